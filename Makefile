@@ -1,0 +1,34 @@
+# One-command entry points. `make demo` sets up and runs the main job; `make test` sets up and
+# runs the tests. Both create .venv on first use.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup demo test test-all bench clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	# CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/bevnav render --world lobby --pedestrians 20 --out docs/lobby.png
+	$(BIN)/bevnav render --world square --video docs/square.mp4 --steps 200 --driver goal
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/bevnav bench sim --json benchmarks/results/sim.json
+
+clean:
+	rm -rf $(VENV) .pytest_cache
