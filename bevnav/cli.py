@@ -1,0 +1,71 @@
+"""The ``bevnav`` command line: one subcommand per job, each in ``bevnav/commands/<name>.py``.
+
+A command module defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``.
+Modules are imported only when their command runs, so ``bevnav --help`` stays fast and a
+command's heavy imports (torch, matplotlib) never slow the others.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> module under bevnav.commands; add a line here to add a command.
+COMMANDS = {
+    "render": "render",
+    "bench": "bench",
+}
+
+# One-line descriptions, kept here so `bevnav --help` imports nothing heavy.
+HELPS = {
+    "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
+    "bench": "run a benchmark (sim, encoders, learner) and print JSON",
+}
+
+
+class UserError(Exception):
+    """A mistake in the user's input: printed as one line, exit code 2, no traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="bevnav",
+        description="bevnav: learning robot navigation from 3D point clouds in bird's-eye view.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        sub.add_parser(name, help=HELPS[name], add_help=False)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        if argv and argv[0] not in ("-h", "--help"):
+            parser.print_usage(sys.stderr)
+            print(f"bevnav: error: unknown command {argv[0]!r} (choose from {', '.join(COMMANDS)})",
+                  file=sys.stderr)
+            return 2
+        parser.print_help()
+        return 0
+    name = argv[0]
+    module = importlib.import_module(f"bevnav.commands.{COMMANDS[name]}")
+    cmd_parser = argparse.ArgumentParser(prog=f"bevnav {name}", description=module.HELP)
+    module.add_arguments(cmd_parser)
+    args = cmd_parser.parse_args(argv[1:])
+    from bevnav.errors import BevnavError
+
+    try:
+        return int(module.run(args) or 0)
+    except (BevnavError, UserError) as exc:
+        print(f"bevnav {name}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"bevnav {name}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

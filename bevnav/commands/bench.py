@@ -1,0 +1,47 @@
+"""``bevnav bench NAME``: run one of the benchmarks in ``bevnav/bench/`` (JSON output).
+
+Each benchmark module ``bevnav.bench.<name>`` defines ``add_arguments(parser)`` and
+``run(args) -> dict``; ``benchmarks/bench_<name>.py`` are thin scripts over the same code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+HELP = "run a benchmark (sim, encoders, learner) and print its JSON"
+BENCHMARKS = ("sim", "encoders", "learner")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", choices=BENCHMARKS, help="which benchmark")
+    parser.add_argument("--json", metavar="PATH", nargs="?", const="-", default=None,
+                        help="write the JSON result to PATH ('-' or no value: stdout)")
+    parser.add_argument("rest", nargs=argparse.REMAINDER,
+                        help="options passed to the benchmark (see `bevnav bench NAME -- --help`)")
+
+
+def run(args: argparse.Namespace) -> int:
+    module = importlib.import_module(f"bevnav.bench.{args.name}")
+    sub = argparse.ArgumentParser(prog=f"bevnav bench {args.name}")
+    module.add_arguments(sub)
+    rest = [a for a in args.rest if a != "--"]
+    result = module.run(sub.parse_args(rest))
+    write_json(result, args.json if args.json is not None else "-")
+    return 0
+
+
+def write_json(result: dict, path: str) -> None:
+    text = json.dumps(result, indent=2)
+    if path == "-":
+        print(text)
+    else:
+        import pathlib
+
+        p = pathlib.Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text + "\n")
+        print(text)
+        print(f"wrote {p}", file=sys.stderr)
