@@ -186,8 +186,8 @@ def _check(file: str, key: str, kind: str, v):
     raise AssertionError(kind)
 
 
-def _table(file: str, name: str, raw: dict) -> dict:
-    schema = _SCHEMA[name]
+def _table(file: str, name: str, raw: dict, kind: str | None = None) -> dict:
+    schema = _SCHEMA[kind or name]
     if not isinstance(raw, dict):
         raise ScenarioError(file, name, f"expected a table, got {type(raw).__name__}")
     for k in raw:
@@ -232,7 +232,7 @@ def load_scenario(world: str | pathlib.Path) -> Scenario:
             items = raw.get(name, [])
             if not isinstance(items, list):
                 raise ScenarioError(file, name, f"expected an array of tables [[{name}]]")
-            tabs[name] = [_table(file, f"{name}[{i}]", it) for i, it in enumerate(items)]
+            tabs[name] = [_table(file, f"{name}[{i}]", it, name) for i, it in enumerate(items)]
         elif name in raw:
             tabs[name] = _table(file, name, raw[name])
     if "spawn" not in tabs:
