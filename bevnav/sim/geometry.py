@@ -1,0 +1,226 @@
+"""2.5D geometry kernels: distances to prisms and exact ray casts against them (numba).
+
+Every obstacle is a vertical prism (DESIGN.md): an oriented box ``(cx, cy, yaw, hx, hy, z0, z1)``
+(half extents ``hx``, ``hy``) or a cylinder ``(cx, cy, r, z0, z1)``. A sensor ray that leaves a
+point at height ``h0`` with horizontal unit direction ``u`` rises ``k`` metres per metre of
+horizontal travel, so its height is ``z(t) = h0 + k t`` at horizontal distance ``t``. Pinhole
+cameras (no roll) and spinning lidars both have this form: every ray of one image column
+(one lidar azimuth) shares ``u``. The cast therefore runs in two stages per column:
+
+1. 2D: intersect the column's horizontal ray with every prism footprint -> intervals
+   ``[t_in, t_out]``; sort them by ``t_in``.
+2. Per row: walk the sorted intervals; the ray hits a prism at the first ``t`` in
+   ``[t_in, t_out]`` where ``z0 <= z(t) <= z1`` (its side, its top, or its underside). The floor
+   (``z = 0``) ends every descending ray at ``t = -h0 / k``.
+
+This is exact for prisms and costs O(columns x prisms + rays x intervals-per-column) instead
+of O(rays x prisms). Arrays are batched over environments: ``boxes (E, NB, 7)`` with ``nb (E,)``
+valid rows each, likewise cylinders. Kernels are written in numba because no library casts
+rays against analytic prisms in batches; ``cache=True`` keeps compiled code between runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+INF = np.inf
+
+
+# --------------------------------------------------------------------------------------
+# Signed distances in 2D (negative inside)
+# --------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def box_sdf(px, py, cx, cy, yaw, hx, hy):
+    """Signed distance from (px, py) to an oriented rectangle's boundary (negative inside)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = px - cx, py - cy
+    qx = abs(dx * c + dy * s) - hx
+    qy = abs(-dx * s + dy * c) - hy
+    ox, oy = max(qx, 0.0), max(qy, 0.0)
+    return math.sqrt(ox * ox + oy * oy) + min(max(qx, qy), 0.0)
+
+
+@njit(cache=True, inline="always")
+def circle_sdf(px, py, cx, cy, r):
+    return math.hypot(px - cx, py - cy) - r
+
+
+@njit(cache=True)
+def clearance(points, boxes, nb, cyls, nc, max_z0):
+    """Distance from each point to the nearest prism whose bottom is below ``max_z0``.
+
+    points: (E, Q, 2); boxes (E, NB, 7), nb (E,); cyls (E, NC, 5), nc (E,).
+    Returns (E, Q) signed distances (negative: the point is inside a prism); inf if none.
+    """
+    E, Q = points.shape[0], points.shape[1]
+    out = np.full((E, Q), INF)
+    for e in range(E):
+        for q in range(Q):
+            px, py = points[e, q, 0], points[e, q, 1]
+            best = INF
+            for i in range(nb[e]):
+                b = boxes[e, i]
+                if b[5] >= max_z0:
+                    continue
+                d = box_sdf(px, py, b[0], b[1], b[2], b[3], b[4])
+                if d < best:
+                    best = d
+            for i in range(nc[e]):
+                cy = cyls[e, i]
+                if cy[3] >= max_z0:
+                    continue
+                d = circle_sdf(px, py, cy[0], cy[1], cy[2])
+                if d < best:
+                    best = d
+            out[e, q] = best
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# 2D ray vs footprint intervals
+# --------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def ray_box_2d(ox, oy, ux, uy, cx, cy, yaw, hx, hy):
+    """Interval [t_in, t_out] of the ray o + t u inside an oriented rectangle (t_in > t_out: miss)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = ox - cx, oy - cy
+    lx, ly = dx * c + dy * s, -dx * s + dy * c  # origin in the box frame
+    vx, vy = ux * c + uy * s, -ux * s + uy * c  # direction in the box frame
+    t_in, t_out = -INF, INF
+    if abs(vx) < 1e-12:
+        if abs(lx) > hx:
+            return 1.0, -1.0
+    else:
+        a, b = (-hx - lx) / vx, (hx - lx) / vx
+        if a > b:
+            a, b = b, a
+        t_in, t_out = max(t_in, a), min(t_out, b)
+    if abs(vy) < 1e-12:
+        if abs(ly) > hy:
+            return 1.0, -1.0
+    else:
+        a, b = (-hy - ly) / vy, (hy - ly) / vy
+        if a > b:
+            a, b = b, a
+        t_in, t_out = max(t_in, a), min(t_out, b)
+    return t_in, t_out
+
+
+@njit(cache=True, inline="always")
+def ray_circle_2d(ox, oy, ux, uy, cx, cy, r):
+    dx, dy = ox - cx, oy - cy
+    b = dx * ux + dy * uy
+    disc = b * b - (dx * dx + dy * dy - r * r)
+    if disc < 0.0:
+        return 1.0, -1.0
+    sq = math.sqrt(disc)
+    return -b - sq, -b + sq
+
+
+@njit(cache=True, inline="always")
+def height_hit(t_in, t_out, z0, z1, h0, k):
+    """First t in [max(t_in, 0), t_out] with z0 <= h0 + k t <= z1, or inf."""
+    lo, hi = max(t_in, 0.0), t_out
+    if k == 0.0:
+        if h0 < z0 or h0 > z1:
+            return INF
+    elif k > 0.0:
+        lo = max(lo, (z0 - h0) / k)
+        hi = min(hi, (z1 - h0) / k)
+    else:
+        lo = max(lo, (z1 - h0) / k)
+        hi = min(hi, (z0 - h0) / k)
+    return lo if lo <= hi else INF
+
+
+# --------------------------------------------------------------------------------------
+# Batched cast
+# --------------------------------------------------------------------------------------
+@njit(cache=True, parallel=True)
+def cast_rays(origin, heading, h0, col_az, slope, max_t, boxes, nb, cyls, nc):
+    """Horizontal hit distance of every ray of every env (floor included).
+
+    origin (E, 2) sensor position in the world; heading (E,) sensor yaw; h0 sensor height;
+    col_az (C,) column azimuths in the sensor frame; slope (C, R) dz per metre of horizontal
+    travel; max_t: ignore hits farther than this horizontally. Returns t (E, C, R), inf = no hit.
+    """
+    E = origin.shape[0]
+    C, R = slope.shape
+    out = np.full((E, C, R), INF)
+    for e in prange(E):
+        ox, oy = origin[e, 0], origin[e, 1]
+        # Cull prisms out of range: a bounding circle farther than max_t cannot be hit.
+        cand_b = np.empty(nb[e], np.int64)
+        n_b = 0
+        for i in range(nb[e]):
+            b = boxes[e, i]
+            rad = math.hypot(b[3], b[4])
+            if math.hypot(b[0] - ox, b[1] - oy) - rad < max_t:
+                cand_b[n_b] = i
+                n_b += 1
+        cand_c = np.empty(nc[e], np.int64)
+        n_c = 0
+        for i in range(nc[e]):
+            cy = cyls[e, i]
+            if math.hypot(cy[0] - ox, cy[1] - oy) - cy[2] < max_t:
+                cand_c[n_c] = i
+                n_c += 1
+        t_in = np.empty(n_b + n_c)
+        t_out = np.empty(n_b + n_c)
+        z0 = np.empty(n_b + n_c)
+        z1 = np.empty(n_b + n_c)
+        for c in range(C):
+            a = heading[e] + col_az[c]
+            ux, uy = math.cos(a), math.sin(a)
+            m = 0
+            for j in range(n_b):
+                b = boxes[e, cand_b[j]]
+                ti, to = ray_box_2d(ox, oy, ux, uy, b[0], b[1], b[2], b[3], b[4])
+                if ti <= to and to >= 0.0 and ti < max_t:
+                    t_in[m], t_out[m], z0[m], z1[m] = ti, to, b[5], b[6]
+                    m += 1
+            for j in range(n_c):
+                cy = cyls[e, cand_c[j]]
+                ti, to = ray_circle_2d(ox, oy, ux, uy, cy[0], cy[1], cy[2])
+                if ti <= to and to >= 0.0 and ti < max_t:
+                    t_in[m], t_out[m], z0[m], z1[m] = ti, to, cy[3], cy[4]
+                    m += 1
+            # insertion sort of the m intervals by t_in (m is small)
+            for i in range(1, m):
+                a0, a1, a2, a3 = t_in[i], t_out[i], z0[i], z1[i]
+                j = i - 1
+                while j >= 0 and t_in[j] > a0:
+                    t_in[j + 1], t_out[j + 1], z0[j + 1], z1[j + 1] = t_in[j], t_out[j], z0[j], z1[j]
+                    j -= 1
+                t_in[j + 1], t_out[j + 1], z0[j + 1], z1[j + 1] = a0, a1, a2, a3
+            for r in range(R):
+                k = slope[c, r]
+                best = -h0 / k if k < 0.0 else INF  # the floor
+                for i in range(m):
+                    if t_in[i] >= best:
+                        break
+                    t = height_hit(t_in[i], t_out[i], z0[i], z1[i], h0, k)
+                    if t < best:
+                        best = t
+                out[e, c, r] = best if best <= max_t else INF
+    return out
+
+
+def brute_force_cast(origin, heading, h0, az, k, boxes, cyls, step=0.002, max_t=12.0):
+    """Reference 3D ray march for tests: first horizontal distance where the ray is inside a
+    prism or below the floor, sampled every ``step`` metres (plain numpy, slow)."""
+    a = heading + az
+    t = np.arange(0.0, max_t, step)
+    x, y, z = origin[0] + t * np.cos(a), origin[1] + t * np.sin(a), h0 + k * t
+    inside = z <= 0.0
+    for b in boxes:
+        c, s = np.cos(b[2]), np.sin(b[2])
+        lx, ly = (x - b[0]) * c + (y - b[1]) * s, -(x - b[0]) * s + (y - b[1]) * c
+        inside |= (np.abs(lx) <= b[3]) & (np.abs(ly) <= b[4]) & (z >= b[5]) & (z <= b[6])
+    for cy in cyls:
+        inside |= (np.hypot(x - cy[0], y - cy[1]) <= cy[2]) & (z >= cy[3]) & (z <= cy[4])
+    idx = np.flatnonzero(inside)
+    return float(t[idx[0]]) if idx.size else np.inf

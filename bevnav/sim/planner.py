@@ -1,0 +1,193 @@
+"""Shortest collision-free path length on the static map (for SPL and spawn feasibility).
+
+The map is an occupancy grid of the scenario's prisms (those low enough to hit the robot)
+inflated by the robot radius: a cell is blocked when its centre lies within ``inflate`` of
+an obstacle. A* on the grid with a 16-connected neighbourhood (moves of (1,0), (1,1) and
+(2,1) cells), then greedy line-of-sight shortcuts along the path (any-angle smoothing), so the
+length is close to the true Euclidean shortest path (tested against an analytic case); when
+the straight segment between start and goal is free, its exact length is returned.
+Written in numba: SciPy and scikit-image offer only 8-connected grid paths.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from bevnav.sim.geometry import clearance
+
+# 16-connected moves
+_MOVES = np.array([(1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1),
+                   (2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1)], np.int64)
+
+
+@dataclass
+class GridMap:
+    """Blocked cells of an inflated occupancy grid. Cell (i, j) has centre
+    (x0 + (i + 0.5) res, y0 + (j + 0.5) res)."""
+
+    blocked: np.ndarray  # (NX, NY) bool
+    x0: float
+    y0: float
+    res: float
+
+    @classmethod
+    def from_prisms(cls, extent, res, boxes, cyls, inflate, max_z0) -> "GridMap":
+        x0, x1, y0, y1 = extent
+        nx, ny = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
+        gx = x0 + (np.arange(nx) + 0.5) * res
+        gy = y0 + (np.arange(ny) + 0.5) * res
+        pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(1, -1, 2)
+        d = clearance(pts, boxes[None], np.array([len(boxes)]), cyls[None], np.array([len(cyls)]), max_z0)
+        return cls(blocked=(d[0] < inflate).reshape(nx, ny), x0=x0, y0=y0, res=res)
+
+    def with_prisms(self, boxes, cyls, inflate, max_z0) -> "GridMap":
+        """A copy with more obstacles (e.g. the episode's random boxes) rasterised in."""
+        blocked = self.blocked.copy()
+        if len(boxes) or len(cyls):
+            _add_prisms(blocked, self.x0, self.y0, self.res, boxes.reshape(-1, 7), cyls.reshape(-1, 5),
+                        inflate, max_z0)
+        return GridMap(blocked=blocked, x0=self.x0, y0=self.y0, res=self.res)
+
+    def cell(self, x, y) -> tuple[int, int]:
+        return int((x - self.x0) // self.res), int((y - self.y0) // self.res)
+
+    def is_free(self, x, y) -> bool:
+        i, j = self.cell(x, y)
+        nx, ny = self.blocked.shape
+        return 0 <= i < nx and 0 <= j < ny and not self.blocked[i, j]
+
+    def segment_free(self, a, b) -> bool:
+        return _visible(self.blocked, self.x0, self.y0, self.res, float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+
+    def path_length(self, start, goal) -> float:
+        """Length of the shortest free path from start to goal (x, y), inf when none exists."""
+        if not (self.is_free(*start) and self.is_free(*goal)):
+            return math.inf
+        if self.segment_free(start, goal):
+            return math.hypot(goal[0] - start[0], goal[1] - start[1])
+        si, sj = self.cell(*start)
+        gi, gj = self.cell(*goal)
+        cells = _astar(self.blocked, si, sj, gi, gj, _MOVES)
+        if len(cells) == 0:
+            return math.inf
+        pts = np.empty((len(cells) + 2, 2))
+        pts[0], pts[-1] = start, goal
+        pts[1:-1] = np.column_stack([self.x0 + (cells[:, 0] + 0.5) * self.res, self.y0 + (cells[:, 1] + 0.5) * self.res])
+        return float(_string_pull(self.blocked, self.x0, self.y0, self.res, pts))
+
+
+@njit(cache=True)
+def _add_prisms(blocked, x0, y0, res, boxes, cyls, inflate, max_z0):
+    nx, ny = blocked.shape
+    for kind in range(2):
+        n = boxes.shape[0] if kind == 0 else cyls.shape[0]
+        for i in range(n):
+            if kind == 0:
+                b = boxes[i]
+                if b[5] >= max_z0:
+                    continue
+                cx, cy, rad = b[0], b[1], math.hypot(b[3], b[4]) + inflate
+            else:
+                c = cyls[i]
+                if c[3] >= max_z0:
+                    continue
+                cx, cy, rad = c[0], c[1], c[2] + inflate
+            i0, i1 = max(0, int((cx - rad - x0) / res)), min(nx, int((cx + rad - x0) / res) + 1)
+            j0, j1 = max(0, int((cy - rad - y0) / res)), min(ny, int((cy + rad - y0) / res) + 1)
+            for a in range(i0, i1):
+                px = x0 + (a + 0.5) * res
+                for b_ in range(j0, j1):
+                    py = y0 + (b_ + 0.5) * res
+                    if kind == 0:
+                        cc, ss = math.cos(b[2]), math.sin(b[2])
+                        dx, dy = px - b[0], py - b[1]
+                        qx = abs(dx * cc + dy * ss) - b[3]
+                        qy = abs(-dx * ss + dy * cc) - b[4]
+                        d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+                    else:
+                        d = math.hypot(px - cx, py - cy) - c[2]
+                    if d < inflate:
+                        blocked[a, b_] = True
+
+
+@njit(cache=True)
+def _astar(blocked, si, sj, gi, gj, moves):
+    """A* over grid cells; returns the cell path (K, 2) from start to goal, empty if unreachable."""
+    nx, ny = blocked.shape
+    g = np.full((nx, ny), np.inf)
+    parent = np.full((nx, ny), -1, np.int64)
+    closed = np.zeros((nx, ny), np.bool_)
+    g[si, sj] = 0.0
+    heap = [(math.hypot(gi - si, gj - sj), si, sj)]
+    while heap:
+        f, i, j = heapq.heappop(heap)
+        if closed[i, j]:
+            continue
+        if i == gi and j == gj:
+            n = 1
+            c = i * ny + j
+            while c != si * ny + sj:
+                c = parent[c // ny, c % ny]
+                n += 1
+            path = np.empty((n, 2), np.int64)
+            c = i * ny + j
+            for k in range(n - 1, -1, -1):
+                path[k, 0], path[k, 1] = c // ny, c % ny
+                if k > 0:
+                    c = parent[c // ny, c % ny]
+            return path
+        closed[i, j] = True
+        for m in range(moves.shape[0]):
+            di, dj = moves[m, 0], moves[m, 1]
+            ni, nj = i + di, j + dj
+            if ni < 0 or nj < 0 or ni >= nx or nj >= ny or blocked[ni, nj] or closed[ni, nj]:
+                continue
+            if abs(di) == 2:  # knight move: both cells its segment crosses must be free
+                if blocked[i + di // 2, j] or blocked[i + di // 2, j + dj]:
+                    continue
+            elif abs(dj) == 2:
+                if blocked[i, j + dj // 2] or blocked[i + di, j + dj // 2]:
+                    continue
+            elif abs(di) + abs(dj) == 2:  # diagonal: no corner cutting
+                if blocked[i + di, j] or blocked[i, j + dj]:
+                    continue
+            ng = g[i, j] + math.sqrt(di * di + dj * dj)
+            if ng < g[ni, nj]:
+                g[ni, nj] = ng
+                parent[ni, nj] = i * ny + j
+                heapq.heappush(heap, (ng + math.hypot(gi - ni, gj - nj), ni, nj))
+    return np.empty((0, 2), np.int64)
+
+
+@njit(cache=True)
+def _visible(blocked, x0, y0, res, ax, ay, bx, by):
+    """True when every sample (every res/4) of the segment a-b lies in a free cell."""
+    nx, ny = blocked.shape
+    n = max(2, int(math.hypot(bx - ax, by - ay) / (0.25 * res)) + 1)
+    for k in range(n):
+        s = k / (n - 1)
+        i = int(math.floor((ax + s * (bx - ax) - x0) / res))
+        j = int(math.floor((ay + s * (by - ay) - y0) / res))
+        if i < 0 or j < 0 or i >= nx or j >= ny or blocked[i, j]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _string_pull(blocked, x0, y0, res, pts):
+    """Length of the path after greedy line-of-sight shortcuts (any-angle smoothing)."""
+    total = 0.0
+    a = 0
+    n = pts.shape[0]
+    while a < n - 1:
+        b = n - 1
+        while b > a + 1 and not _visible(blocked, x0, y0, res, pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1]):
+            b -= 1
+        total += math.hypot(pts[b, 0] - pts[a, 0], pts[b, 1] - pts[a, 1])
+        a = b
+    return total

@@ -1,0 +1,174 @@
+"""Range sensors: a RealSense D435i-like depth camera and a Velodyne VLP-16-like lidar.
+
+Both are tables of rays (see :mod:`bevnav.sim.geometry`): per column an azimuth, per ray a
+slope ``k`` (height gained per metre of horizontal travel) and a ``scale`` that turns the
+horizontal hit distance ``t`` into what the sensor measures (camera: optical-axis depth;
+lidar: range along the beam). The cloud is returned in base_link (REP-103: x forward,
+y left, z up), floor returns removed, randomly downsampled to a fixed number of points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numba import njit, prange
+
+from bevnav.sim.geometry import cast_rays
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """A range sensor. ``kind="camera"``: pinhole, ``columns x rows`` pixels over ``hfov x vfov``,
+    range limits on depth. ``kind="lidar"``: ``columns`` azimuths over ``hfov`` and ``rows``
+    beams over ``vfov``, range limits on the beam range."""
+
+    name: str
+    kind: str  # "camera" | "lidar"
+    columns: int
+    rows: int
+    hfov: float  # radians
+    vfov: float
+    min_range: float
+    max_range: float
+    mount: tuple[float, float, float]  # sensor origin in base_link
+    noise_std: float  # Gaussian noise on the measured depth / range, metres
+    num_points: int = 1024
+    floor_z: float = 0.05  # points below this height (base_link z) are floor returns, dropped
+
+    def with_(self, **kw) -> "SensorConfig":
+        return replace(self, **kw)
+
+
+# RealSense D435i depth stream: 85.2 x 58 deg, 0.3-10 m (the paper); mount (0, 0, 0.35) as in
+# BEVNav's pioneer3dx.xacro. 80 x 60 rays by default (the real stream is 848 x 480 and is
+# downsampled to 1024 points anyway); noise ~1 cm.
+D435 = SensorConfig(name="d435", kind="camera", columns=80, rows=60, hfov=math.radians(85.2),
+                    vfov=math.radians(58.0), min_range=0.3, max_range=10.0, mount=(0.0, 0.0, 0.35),
+                    noise_std=0.01)
+# The official code's Velodyne VLP-16 model: 16 beams over +-15 deg, 360 samples over the front
+# 180 deg, mounted 0.25 m high, noise std 0.008, min range 0.3. Max range capped at 30 m (the
+# model says 130, our worlds are smaller; the cap only shortens the cast).
+VLP16 = SensorConfig(name="vlp16", kind="lidar", columns=360, rows=16, hfov=math.radians(180.0),
+                     vfov=math.radians(30.0), min_range=0.3, max_range=30.0, mount=(0.0, 0.0, 0.25),
+                     noise_std=0.008)
+SENSORS = {"d435": D435, "vlp16": VLP16}
+
+
+def get_sensor(sensor: str | SensorConfig) -> SensorConfig:
+    if isinstance(sensor, SensorConfig):
+        return sensor
+    if sensor not in SENSORS:
+        raise ValueError(f"sensor: unknown sensor {sensor!r} (choose from {', '.join(SENSORS)})")
+    return SENSORS[sensor]
+
+
+@dataclass(frozen=True)
+class RayTable:
+    az: np.ndarray  # (C,) azimuth of each column, sensor frame, CCW from x
+    slope: np.ndarray  # (C, R)
+    scale: np.ndarray  # (C, R) measurement per metre of horizontal distance
+    max_t: float  # farthest horizontal distance a valid return can have
+
+
+def ray_table(cfg: SensorConfig) -> RayTable:
+    """The sensor's rays. Camera rows run top to bottom and columns left to right (image order)."""
+    C, R = cfg.columns, cfg.rows
+    if cfg.kind == "camera":
+        fx = (C / 2) / math.tan(cfg.hfov / 2)
+        fy = (R / 2) / math.tan(cfg.vfov / 2)
+        yu = -((np.arange(C) + 0.5) - C / 2) / fx  # left of the axis is +y (REP-103)
+        zv = -((np.arange(R) + 0.5) - R / 2) / fy  # image row 0 is the top
+        norm = np.sqrt(1.0 + yu**2)  # horizontal length per unit of depth
+        az = np.arctan(yu)
+        slope = zv[None, :] / norm[:, None]
+        scale = np.repeat((1.0 / norm)[:, None], R, axis=1)  # depth = t / norm
+        max_t = cfg.max_range * float(norm.max())
+    elif cfg.kind == "lidar":
+        az = np.linspace(-cfg.hfov / 2, cfg.hfov / 2, C) if C > 1 else np.zeros(1)
+        elev = np.linspace(-cfg.vfov / 2, cfg.vfov / 2, R) if R > 1 else np.zeros(1)
+        slope = np.repeat(np.tan(elev)[None, :], C, axis=0)
+        scale = np.sqrt(1.0 + slope**2)  # range = t * sqrt(1 + k^2)
+        max_t = cfg.max_range
+    else:
+        raise ValueError(f"sensor.kind: unknown kind {cfg.kind!r} (camera or lidar)")
+    return RayTable(az=np.ascontiguousarray(az, np.float64), slope=np.ascontiguousarray(slope, np.float64),
+                    scale=np.ascontiguousarray(scale, np.float64), max_t=float(max_t))
+
+
+@njit(cache=True, parallel=True)
+def _finish(t, az, slope, scale, h0, mx, my, rmin, rmax, noise_std, floor_z, seeds, num_points,
+            points, depth, want_depth):
+    """Hit distances -> noisy measurements -> base_link points -> fixed-size random sample.
+
+    Randomness: numba's generator, reseeded per env from ``seeds`` (drawn by the caller from
+    that env's numpy Generator), so every env's draws are its own and reproducible.
+    """
+    E, C, R = t.shape
+    for e in prange(E):
+        np.random.seed(seeds[e])
+        buf = np.empty((C * R, 3), np.float32)
+        n = 0
+        for c in range(C):
+            ca, sa = math.cos(az[c]), math.sin(az[c])
+            for r in range(R):
+                tt = t[e, c, r]
+                m = tt * scale[c, r] + noise_std * np.random.standard_normal()
+                if not (tt < np.inf) or m < rmin or m > rmax:
+                    if want_depth:
+                        depth[e, r, c] = 0.0  # RealSense convention: 0 = no return
+                    continue
+                if want_depth:
+                    depth[e, r, c] = m
+                tn = m / scale[c, r]
+                z = h0 + slope[c, r] * tn
+                if z < floor_z:
+                    continue
+                buf[n, 0] = mx + tn * ca
+                buf[n, 1] = my + tn * sa
+                buf[n, 2] = z
+                n += 1
+        if n == 0:
+            points[e, :, :] = 0.0
+        elif n >= num_points:
+            # partial Fisher-Yates: a uniform sample without replacement
+            idx = np.arange(n)
+            for i in range(num_points):
+                j = i + np.random.randint(n - i)
+                idx[i], idx[j] = idx[j], idx[i]
+                points[e, i, :] = buf[idx[i]]
+        else:
+            # fewer returns than points: keep every return once, fill with random repeats
+            for i in range(n):
+                points[e, i, :] = buf[i]
+            for i in range(n, num_points):
+                points[e, i, :] = buf[np.random.randint(n)]
+
+
+class Sensor:
+    """Casts a sensor's rays in a batch of worlds and returns base_link clouds (and depth images)."""
+
+    def __init__(self, cfg: SensorConfig | str):
+        self.cfg = get_sensor(cfg)
+        self.rays = ray_table(self.cfg)
+
+    def cast(self, poses, boxes, nb, cyls, nc):
+        """Hit distances (E, C, R) from robot poses (E, 3) = x, y, yaw."""
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        mx, my, _ = self.cfg.mount
+        origin = np.stack([poses[:, 0] + c * mx - s * my, poses[:, 1] + s * mx + c * my], axis=1)
+        return cast_rays(origin, poses[:, 2].copy(), float(self.cfg.mount[2]), self.rays.az, self.rays.slope,
+                         self.rays.max_t, boxes, nb, cyls, nc)
+
+    def observe(self, poses, boxes, nb, cyls, nc, seeds, depth_image: bool = False):
+        """Points (E, num_points, 3) float32 in base_link, and depth (E, rows, columns) or None."""
+        t = self.cast(poses, boxes, nb, cyls, nc)
+        E = poses.shape[0]
+        cfg = self.cfg
+        points = np.empty((E, cfg.num_points, 3), np.float32)
+        depth = np.zeros((E, cfg.rows, cfg.columns), np.float32) if depth_image else np.zeros((1, 1, 1), np.float32)
+        _finish(t, self.rays.az, self.rays.slope, self.rays.scale, float(cfg.mount[2]), float(cfg.mount[0]),
+                float(cfg.mount[1]), cfg.min_range, cfg.max_range, cfg.noise_std, cfg.floor_z,
+                np.asarray(seeds, np.int64), cfg.num_points, points, depth, depth_image)
+        return points, (depth if depth_image else None)
