@@ -100,50 +100,57 @@ def ray_table(cfg: SensorConfig) -> RayTable:
 @njit(cache=True, parallel=True)
 def _finish(t, az, slope, scale, h0, mx, my, rmin, rmax, noise_std, floor_z, seeds, num_points,
             points, depth, want_depth):
-    """Hit distances -> noisy measurements -> base_link points -> fixed-size random sample.
+    """Hit distances -> base_link points -> fixed-size random sample -> measurement noise.
 
+    Noise is added along each sampled ray (to the depth for a camera, the range for a lidar)
+    after sampling, so only ``num_points`` normals are drawn per cloud; validity (range limits,
+    floor) is decided on the noiseless measurement, which differs only in a 1-sigma band at the
+    range limits. The depth image gets its own per-pixel noise.
     Randomness: numba's generator, reseeded per env from ``seeds`` (drawn by the caller from
     that env's numpy Generator), so every env's draws are its own and reproducible.
     """
     E, C, R = t.shape
     for e in prange(E):
         np.random.seed(seeds[e])
-        buf = np.empty((C * R, 3), np.float32)
+        ray = np.empty(C * R, np.int64)  # valid rays as c * R + r
         n = 0
         for c in range(C):
-            ca, sa = math.cos(az[c]), math.sin(az[c])
             for r in range(R):
                 tt = t[e, c, r]
-                m = tt * scale[c, r] + noise_std * np.random.standard_normal()
-                if not (tt < np.inf) or m < rmin or m > rmax:
+                k = slope[c, r]
+                if not (tt < np.inf):
                     if want_depth:
                         depth[e, r, c] = 0.0  # RealSense convention: 0 = no return
                     continue
+                m = tt * scale[c, r]
                 if want_depth:
-                    depth[e, r, c] = m
-                tn = m / scale[c, r]
-                z = h0 + slope[c, r] * tn
-                if z < floor_z:
-                    continue
-                buf[n, 0] = mx + tn * ca
-                buf[n, 1] = my + tn * sa
-                buf[n, 2] = z
+                    mn = m + noise_std * np.random.standard_normal()
+                    depth[e, r, c] = mn if rmin <= mn <= rmax else 0.0
+                if m < rmin or m > rmax or h0 + k * tt < floor_z:
+                    continue  # out of range, or a floor return
+                ray[n] = c * R + r
                 n += 1
         if n == 0:
             points[e, :, :] = 0.0
-        elif n >= num_points:
+            continue
+        if n >= num_points:
             # partial Fisher-Yates: a uniform sample without replacement
-            idx = np.arange(n)
             for i in range(num_points):
                 j = i + np.random.randint(n - i)
-                idx[i], idx[j] = idx[j], idx[i]
-                points[e, i, :] = buf[idx[i]]
+                ray[i], ray[j] = ray[j], ray[i]
         else:
             # fewer returns than points: keep every return once, fill with random repeats
-            for i in range(n):
-                points[e, i, :] = buf[i]
             for i in range(n, num_points):
-                points[e, i, :] = buf[np.random.randint(n)]
+                ray[i] = ray[np.random.randint(n)]
+        for i in range(num_points):
+            c, r = ray[i] // R, ray[i] % R
+            k = slope[c, r]
+            tn = t[e, c, r] * (1.0 + noise_std * np.random.standard_normal() / (t[e, c, r] * scale[c, r]))
+            if h0 + k * tn < floor_z:
+                tn = t[e, c, r]  # keep floor-filtered points above the floor after noise
+            points[e, i, 0] = mx + tn * math.cos(az[c])
+            points[e, i, 1] = my + tn * math.sin(az[c])
+            points[e, i, 2] = h0 + k * tn
 
 
 class Sensor:

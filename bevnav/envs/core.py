@@ -1,0 +1,142 @@
+"""Episode logic shared by the single and the vector env, on batches of E worlds.
+
+Action, observation and reward follow DESIGN.md:
+
+* action ``a`` in [-1, 1]^2 -> linear ``v = (a0 + 1) / 2 * max_v``, angular ``w = a1 * max_w``;
+* observation ``points`` (N, 3) base_link cloud, ``goal`` = (distance, heading error),
+  ``prev_action`` = last (v, w), optional ``depth`` (H, W) metres (0 = no return);
+* reward (paper eq. 1): ``+80`` when the goal distance < 0.2 m, else ``-100`` on collision,
+  else ``v - |w| + (d_prev - d)``; goal and collision terminate, the step limit truncates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+from bevnav.sim.world import BatchedWorld
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    goal_radius: float = 0.2  # eta_D, m
+    goal_reward: float = 80.0  # r_g
+    collision_reward: float = -100.0  # r_c
+
+
+INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_length",
+             "min_obstacle_distance", "min_pedestrian_distance", "time")
+
+
+def check_actions(actions: np.ndarray, num_envs: int) -> np.ndarray:
+    """(E, 2) float actions clipped to [-1, 1]; NaN/inf or a wrong shape raise ValueError."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape == (2,) and num_envs == 1:
+        a = a[None]
+    if a.shape != (num_envs, 2):
+        raise ValueError(f"action: expected shape {(num_envs, 2) if num_envs > 1 else (2,)}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action: must be finite, got {a.tolist()}")
+    return np.clip(a, -1.0, 1.0)
+
+
+class NavCore:
+    """Rewards, terminations and observations for a :class:`BatchedWorld`."""
+
+    def __init__(self, world: BatchedWorld, max_steps: int = 500, depth_image: bool = False,
+                 reward: RewardConfig = RewardConfig()):
+        if max_steps < 1:
+            raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
+        self.world = world
+        self.max_steps = int(max_steps)
+        self.depth_image = depth_image
+        self.reward_cfg = reward
+        E = world.num_envs
+        self.steps = np.zeros(E, np.int64)
+        self.prev_dist = np.zeros(E)
+        self.path_length = np.zeros(E)
+        self.trajectories: list[list[tuple[float, float]]] = [[] for _ in range(E)]
+
+    # ----------------------------------------------------------------------------------
+    def observation_space(self) -> spaces.Dict:
+        cfg = self.world.sensor.cfg
+        r = self.world.robot
+        lim = float(cfg.max_range) * 2
+        d = {
+            "points": spaces.Box(-lim, lim, (cfg.num_points, 3), np.float32),
+            "goal": spaces.Box(np.array([0.0, -math.pi], np.float32), np.array([np.inf, math.pi], np.float32),
+                               dtype=np.float32),
+            "prev_action": spaces.Box(np.array([0.0, -r.max_w], np.float32), np.array([r.max_v, r.max_w], np.float32),
+                                      dtype=np.float32),
+        }
+        if self.depth_image:
+            d["depth"] = spaces.Box(0.0, float(cfg.max_range) + 1.0, (cfg.rows, cfg.columns), np.float32)
+        return spaces.Dict(d)
+
+    @staticmethod
+    def action_space() -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    # ----------------------------------------------------------------------------------
+    def reset_envs(self, ids, rngs) -> None:
+        for e in ids:
+            self.world.reset_env(int(e), rngs[e])
+            self.steps[e] = 0
+            self.path_length[e] = 0.0
+            self.trajectories[e] = [tuple(self.world.pose[e, :2])]
+        self.prev_dist[ids] = self.world.goal_polar()[ids, 0]
+
+    def observe(self, rngs, ids=None) -> dict[str, np.ndarray]:
+        """Observations of all envs, or of ``ids`` only (batched); env e's sensor noise comes from rngs[e]."""
+        w = self.world
+        sel = np.arange(w.num_envs) if ids is None else np.asarray(ids)
+        seeds = np.array([rngs[e].integers(2**62) for e in sel], np.int64)
+        points, depth = w.observe(seeds, self.depth_image, None if ids is None else sel)
+        goal = w.goal_polar()[sel].astype(np.float32)
+        goal[:, 1] = np.clip(goal[:, 1], -math.pi, math.pi)
+        obs = {"points": points, "goal": goal, "prev_action": w.vel[sel].astype(np.float32)}
+        if self.depth_image:
+            obs["depth"] = depth
+        return obs
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None):
+        """Apply (E, 2) checked actions to the envs in ``active`` (all by default).
+
+        Returns (reward, terminated, truncated, info) as (E,) arrays; inactive envs get zeros.
+        """
+        w, rc = self.world, self.reward_cfg
+        E = w.num_envs
+        active = np.ones(E, bool) if active is None else active
+        v = (actions[:, 0] + 1.0) / 2.0 * w.robot.max_v
+        om = actions[:, 1] * w.robot.max_w
+        old = w.pose[:, :2].copy()
+        w.step(v, om, active)
+        moved = np.hypot(*(w.pose[:, :2] - old).T)
+        dist = w.goal_polar()[:, 0]
+        clear, ped = w.clearances()
+        success = active & (dist < rc.goal_radius)
+        collision = active & ~success & (clear < 0.0)
+        shaping = v - np.abs(om) + (self.prev_dist - dist)
+        reward = np.where(success, rc.goal_reward, np.where(collision, rc.collision_reward, shaping))
+        reward = np.where(active, reward, 0.0)
+        self.steps += active
+        self.path_length += np.where(active, moved, 0.0)
+        self.prev_dist = np.where(active, dist, self.prev_dist)
+        terminated = success | collision
+        truncated = active & ~terminated & (self.steps >= self.max_steps)
+        for e in np.flatnonzero(active):
+            self.trajectories[e].append((float(w.pose[e, 0]), float(w.pose[e, 1])))
+        info = {
+            "is_success": success,
+            "collision": collision,
+            "timeout": truncated.copy(),
+            "path_length": self.path_length.copy(),
+            "optimal_path_length": w.optimal_path_length.copy(),
+            "min_obstacle_distance": clear,
+            "min_pedestrian_distance": ped,
+            "time": self.steps * w.robot.dt,
+        }
+        return reward.astype(np.float64), terminated, truncated, info

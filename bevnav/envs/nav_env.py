@@ -1,0 +1,89 @@
+"""``NavEnv``: one robot in one world, as a Gymnasium env (a batch of one ``BatchedWorld``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from bevnav.envs.core import NavCore, RewardConfig, check_actions
+from bevnav.sim.world import BatchedWorld, RobotConfig
+
+
+class NavEnv(gym.Env):
+    """Goal-driven map-less navigation from a depth-camera point cloud.
+
+    Args:
+        world: ``"square"``, ``"lobby"`` or the path of a scenario TOML file.
+        pedestrians: how many of the scenario's pedestrians walk (0..max).
+        sensor: ``"d435"`` (depth camera, default) or ``"vlp16"`` (lidar), or a ``SensorConfig``.
+        depth_image: also return the ``depth`` image (H, W) for image methods.
+        max_steps: steps of 0.1 s before the episode is truncated.
+        seed: seeds the first ``reset()`` called without a seed (later resets continue the stream).
+        render_mode: ``None`` or ``"rgb_array"`` (top-down view beside the cloud seen from above).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, world="square", pedestrians: int = 0, sensor="d435", depth_image: bool = False,
+                 max_steps: int = 500, render_mode: str | None = None, robot: RobotConfig = RobotConfig(),
+                 reward: RewardConfig = RewardConfig(), crowd_params=None, seed: int | None = None):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.core = NavCore(BatchedWorld(world, 1, pedestrians, sensor, robot, crowd_params), max_steps,
+                            depth_image, reward)
+        self.world = self.core.world
+        self.observation_space = self.core.observation_space()
+        self.action_space = self.core.action_space()
+        self._needs_reset = True
+        self._last_obs = None
+        self._renderer = None
+        self._first_seed = seed
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is None and self._first_seed is not None:
+            seed = self._first_seed
+        self._first_seed = None
+        super().reset(seed=seed)
+        self.core.reset_envs([0], [self.np_random])
+        self._needs_reset = False
+        obs = self._obs()
+        return obs, self._info_at_reset()
+
+    def _obs(self):
+        obs = {k: v[0] for k, v in self.core.observe([self.np_random]).items()}
+        self._last_obs = obs
+        return obs
+
+    def _info_at_reset(self) -> dict[str, Any]:
+        clear, ped = self.world.clearances()
+        return {"is_success": False, "collision": False, "timeout": False, "path_length": 0.0,
+                "optimal_path_length": float(self.world.optimal_path_length[0]),
+                "min_obstacle_distance": float(clear[0]), "min_pedestrian_distance": float(ped[0]), "time": 0.0}
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("step() called before reset() or after the episode ended; call reset()")
+        a = check_actions(action, 1)  # raises before any state changes
+        reward, terminated, truncated, info = self.core.step(a)
+        obs = self._obs()
+        info = {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in info.items()}
+        self._needs_reset = bool(terminated[0] or truncated[0])
+        return obs, float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from bevnav.sim.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.world)
+        return self._renderer.draw(0, self._last_obs["points"] if self._last_obs is not None else None,
+                                   self.core.trajectories[0])
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

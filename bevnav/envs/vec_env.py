@@ -1,0 +1,137 @@
+"""``NavVecEnv``: N worlds stepped in one batched call (numba kernels over all envs at once)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from bevnav.envs.core import INFO_KEYS, NavCore, RewardConfig, check_actions
+from bevnav.sim.world import BatchedWorld, RobotConfig
+
+_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+
+
+class NavVecEnv(VectorEnv):
+    """A vector of navigation envs sharing one :class:`BatchedWorld`.
+
+    Env ``i`` has its own generator, seeded with ``seed + i`` on ``reset(seed=seed)``, so the
+    vector behaves exactly like N :class:`NavEnv` seeded ``seed + i`` given the same actions.
+    Autoreset follows Gymnasium: ``"next_step"`` (default; the step after an episode ends resets
+    that env and returns its first observation, reward 0) or ``"same_step"`` (reset at once;
+    the last observation is in ``info["final_obs"]`` and its info in ``info["final_info"]``).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, num_envs: int = 1, world="square", pedestrians: int = 0, sensor="d435",
+                 depth_image: bool = False, max_steps: int = 500, autoreset_mode: str = "next_step",
+                 render_mode: str | None = None, robot: RobotConfig = RobotConfig(),
+                 reward: RewardConfig = RewardConfig(), crowd_params=None, seed: int | None = None):
+        if num_envs < 1:
+            raise ValueError(f"num_envs: must be >= 1, got {num_envs}")
+        if autoreset_mode not in _MODES:
+            raise ValueError(f"autoreset_mode: expected one of {list(_MODES)}, got {autoreset_mode!r}")
+        self.num_envs = int(num_envs)
+        self.core = NavCore(BatchedWorld(world, num_envs, pedestrians, sensor, robot, crowd_params), max_steps,
+                            depth_image, reward)
+        self.world = self.core.world
+        self.single_observation_space = self.core.observation_space()
+        self.single_action_space = self.core.action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.autoreset_mode = _MODES[autoreset_mode]
+        self.metadata = dict(self.metadata, autoreset_mode=self.autoreset_mode)
+        self.render_mode = render_mode
+        self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._first_seed = seed
+        self._done = np.zeros(self.num_envs, bool)
+        self._started = False
+        self._last_obs = None
+        self._renderer = None
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if seed is None and self._first_seed is not None:
+            seed = self._first_seed
+        self._first_seed = None
+        if seed is not None:
+            seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + i for i in range(self.num_envs)]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        ids = np.arange(self.num_envs)
+        self.core.reset_envs(ids, self._rngs)
+        self._done[:] = False
+        self._started = True
+        obs = self._observe()
+        clear, ped = self.world.clearances()
+        info = self._mask({"is_success": np.zeros(self.num_envs, bool), "collision": np.zeros(self.num_envs, bool),
+                           "timeout": np.zeros(self.num_envs, bool), "path_length": np.zeros(self.num_envs),
+                           "optimal_path_length": self.world.optimal_path_length.copy(),
+                           "min_obstacle_distance": clear, "min_pedestrian_distance": ped,
+                           "time": np.zeros(self.num_envs)})
+        return obs, info
+
+    def _observe(self):
+        obs = self.core.observe(self._rngs)
+        self._last_obs = obs
+        return obs
+
+    def _mask(self, info: dict) -> dict:
+        out = dict(info)
+        for k in info:
+            out["_" + k] = np.ones(self.num_envs, bool)
+        return out
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("step() called before reset()")
+        a = check_actions(actions, self.num_envs)
+        E = self.num_envs
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            resetting = self._done.copy()
+            if resetting.any():
+                self.core.reset_envs(np.flatnonzero(resetting), self._rngs)
+            reward, term, trunc, info = self.core.step(a, ~resetting)
+            obs = self._observe()
+            self._done = term | trunc
+            return obs, reward, term, trunc, self._mask(info)
+        # SAME_STEP: step all, observe, then reset the finished envs and observe them again
+        reward, term, trunc, info = self.core.step(a)
+        obs = self._observe()
+        done = term | trunc
+        info = self._mask(info)
+        if done.any():
+            ids = np.flatnonzero(done)
+            info["final_obs"] = np.array([None] * E, dtype=object)
+            info["final_info"] = np.array([None] * E, dtype=object)
+            for e in ids:
+                info["final_obs"][e] = {k: v[e].copy() for k, v in obs.items()}
+                info["final_info"][e] = {k: info[k][e] for k in INFO_KEYS}
+            info["_final_obs"] = done.copy()
+            info["_final_info"] = done.copy()
+            self.core.reset_envs(ids, self._rngs)
+            # a fresh observation for the reset envs; every env draws its noise from its own rng
+            fresh = self.core.observe(self._rngs, ids)
+            for k in obs:
+                obs[k][ids] = fresh[k]
+            self._last_obs = obs
+        return obs, reward, term, trunc, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from bevnav.sim.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.world)
+        pts = self._last_obs["points"] if self._last_obs is not None else [None] * self.num_envs
+        return tuple(self._renderer.draw(e, pts[e], self.core.trajectories[e]) for e in range(self.num_envs))
+
+    def close_extras(self, **kwargs):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

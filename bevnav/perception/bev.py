@@ -1,0 +1,108 @@
+"""The Sparse-Dense BEV network (paper section III-B, sizes from III-F).
+
+points -> pillars (PointPillars) -> sparse 2D blocks while the grid is sparse -> dense 2D
+blocks once downsampling has filled it in -> global max pool -> latent ``s_t`` (eq. 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+from torch import nn
+
+from bevnav.perception.config import from_dict, to_dict
+from bevnav.perception.pillars import PillarFeatureNet
+from bevnav.perception.pointcloud import BEVGrid
+from bevnav.perception.sparse import SparseLayer, SparseStage, channel_post, resolve_backend
+
+
+@dataclasses.dataclass(frozen=True)
+class BEVConfig:
+    """Sizes of a :class:`SparseDenseBEV`.
+
+    ``sparse_channels``: one block each; block 1 at full resolution (SubM), every later one
+    opens with a stride-2 sparse conv. ``subm_per_block`` SubM convs follow in each block.
+    ``dense_channels``: one 3 x 3 dense conv block each, at the last sparse resolution.
+    ``norm``: ``"layer"`` (per-site LayerNorm over channels) or ``"none"``.
+    """
+
+    grid: BEVGrid = BEVGrid()
+    pfn_channels: int = 32
+    sparse_channels: tuple[int, ...] = (16, 32, 64, 128)
+    subm_per_block: int = 1
+    dense_channels: tuple[int, ...] = (128, 128, 128)
+    norm: str = "layer"
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "BEVConfig":
+        return from_dict(cls, data)
+
+
+#: ``paper``: section III-F's sizes. ``cpu``: the same shape (pillars, 4 sparse blocks from full
+#: resolution, dense blocks, max pool, same grid range) at about a tenth of the compute, so
+#: a SAC update at batch 64 fits 100 ms on 2 cores (see docs/perception.md for the figures).
+PRESETS: dict[str, BEVConfig] = {
+    "paper": BEVConfig(),
+    "cpu": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32, 64), subm_per_block=0,
+                     dense_channels=(64,)),
+}
+
+
+def _config(presets: dict, preset: str, config, overrides: dict):
+    if config is None:
+        if preset not in presets:
+            raise ValueError(f"unknown preset {preset!r} (choose from {', '.join(presets)})")
+        config = presets[preset]
+    elif isinstance(config, dict):
+        config = type(presets[preset]).from_dict(config)
+    return dataclasses.replace(config, **overrides) if overrides else config
+
+
+class SparseDenseBEV(nn.Module):
+    """Point cloud ``(B, N, 3)`` (or ``(N, 3)``) in base_link -> latent ``(B, out_dim)``.
+
+    Args:
+        preset: ``"paper"`` or ``"cpu"`` (:data:`PRESETS`).
+        backend: ``"auto"`` (spconv on CUDA when installed, else dense), ``"dense"``,
+            ``"rulebook"`` or ``"spconv"``; all give the same numbers with the same weights,
+            and the state dict is the same, so weights move between backends.
+        config: a :class:`BEVConfig` (or its dict) instead of the preset.
+        **overrides: fields of the config to replace, e.g. ``grid=BEVGrid(cell=0.3)``.
+
+    Points outside ``config.grid`` (the ``(0, 0, 0)`` padding included) are ignored.
+    ``forward(points, return_bev=True)`` also returns the BEV map ``f_bev (B, C, H', W')``.
+    """
+
+    def __init__(self, preset: str = "paper", backend: str = "auto", config=None, **overrides):
+        super().__init__()
+        self.config = _config(PRESETS, preset, config, overrides)
+        resolve_backend(backend, torch.device("cpu"))  # validate the name now
+        self.backend = backend
+        cfg = self.config
+        self.grid = cfg.grid
+        self.pillars = PillarFeatureNet(cfg.grid, cfg.pfn_channels)
+        self.sparse = SparseStage(cfg.pfn_channels, tuple(cfg.sparse_channels),
+                                  cfg.subm_per_block, cfg.norm)
+        dense, c = [], self.sparse.out_channels
+        for c_out in cfg.dense_channels:
+            dense.append(SparseLayer(c, c_out, stride=1, norm=cfg.norm))  # used densely
+            c = c_out
+        self.dense = nn.ModuleList(dense)
+        self.out_dim = c
+        self.bev_shape = self.sparse.output_shape(cfg.grid.shape)
+
+    def forward(self, points: torch.Tensor, backend: str | None = None, return_bev: bool = False):
+        if points.dim() == 2:
+            points = points.unsqueeze(0)
+        backend = resolve_backend(backend or self.backend, points.device)
+        canvas, mask = self.pillars(points)
+        x = self.sparse(canvas, mask, backend)
+        x = x.contiguous(memory_format=torch.channels_last)
+        for layer in self.dense:
+            x = channel_post(layer, layer.conv(x))
+        s = x.amax(dim=(2, 3))  # s_t = Pool(f_bev), eq. 2
+        return (s, x) if return_bev else s

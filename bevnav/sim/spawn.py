@@ -1,0 +1,132 @@
+"""Episode set-up: robot start, goal, random boxes and pedestrian positions, from a seeded RNG.
+
+Order of draws (fixed, so a seed fixes the episode): start, goal, boxes, pedestrians. A start
+or goal is valid when it lies in ``spawn.region``, not strictly inside a forbidden rectangle,
+with ``spawn.clearance`` of free space around the footprint; the goal also has to be at a
+straight-line distance in ``spawn.goal_distance`` and reachable on the inflated map with the
+boxes in place. When no episode is feasible after ``spawn.max_tries`` tries,
+:class:`~bevnav.errors.ScenarioError` says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bevnav.errors import ScenarioError
+from bevnav.sim.geometry import clearance
+from bevnav.sim.planner import GridMap
+from bevnav.sim.scenario import Scenario
+
+
+@dataclass
+class Episode:
+    start: np.ndarray  # (3,) x, y, yaw
+    goal: np.ndarray  # (2,)
+    boxes: np.ndarray  # (count, 7) this episode's random boxes
+    optimal_path_length: float  # shortest free path start -> goal (m), boxes included
+    pedestrians: np.ndarray  # (P, 2) start positions
+
+
+class Spawner:
+    """Draws feasible episodes for one scenario and robot size."""
+
+    def __init__(self, scenario: Scenario, robot_radius: float, robot_height: float, map_resolution: float = 0.05,
+                 pedestrian_starts=None):
+        self.sc = scenario
+        self.radius = robot_radius
+        self.height = robot_height
+        ext = scenario.extent
+        # keep the grid under ~0.5 M cells for big worlds
+        res = max(map_resolution, math.sqrt((ext[1] - ext[0]) * (ext[3] - ext[2]) / 5e5))
+        self.map = GridMap.from_prisms(ext, res, scenario.boxes, scenario.cylinders, robot_radius, robot_height)
+        self._boxes = scenario.boxes[None]
+        self._cyls = scenario.cylinders[None]
+        self._pedestrian_starts = pedestrian_starts  # callable(rng) -> (P, 2), or None
+        sp = scenario.spawn
+        if sp.starts is not None:
+            d = self._static_clearance(sp.starts[:, :2])
+            bad = np.flatnonzero(d < robot_radius)
+            if bad.size:
+                raise ScenarioError(scenario.file, f"spawn.starts[{bad[0]}]",
+                                    f"start {sp.starts[bad[0]].tolist()} overlaps an obstacle for a robot of radius {robot_radius}")
+
+    def _static_clearance(self, xy: np.ndarray) -> np.ndarray:
+        return clearance(xy.reshape(1, -1, 2), self._boxes, np.array([len(self.sc.boxes)]), self._cyls,
+                         np.array([len(self.sc.cylinders)]), self.height)[0]
+
+    def _valid_point(self, x: float, y: float) -> bool:
+        sp = self.sc.spawn
+        x0, x1, y0, y1 = sp.region
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            return False
+        for r in sp.forbidden:
+            if r[0] < x < r[1] and r[2] < y < r[3]:
+                return False
+        return self._static_clearance(np.array([x, y]))[0] >= self.radius + sp.clearance
+
+    def _uniform(self, rng, region):
+        return rng.uniform(region[0], region[1]), rng.uniform(region[2], region[3])
+
+    def _start(self, rng) -> np.ndarray:
+        sp = self.sc.spawn
+        yaw = rng.uniform(*sp.yaw_range)
+        if sp.starts is not None:
+            s = sp.starts[rng.integers(len(sp.starts))]
+            return np.array([s[0], s[1], yaw])
+        for _ in range(sp.max_tries):
+            x, y = self._uniform(rng, sp.region)
+            if self._valid_point(x, y):
+                return np.array([x, y, yaw])
+        raise ScenarioError(self.sc.file, "spawn", f"no valid start found in {sp.max_tries} tries "
+                                                   f"(region {list(sp.region)}, clearance {sp.clearance})")
+
+    def _goal(self, rng, start) -> np.ndarray | None:
+        sp = self.sc.spawn
+        lo, hi = sp.goal_distance
+        for _ in range(sp.max_tries):
+            x, y = self._uniform(rng, sp.region)
+            d = math.hypot(x - start[0], y - start[1])
+            if lo <= d <= hi and self._valid_point(x, y):
+                return np.array([x, y])
+        return None
+
+    def _random_boxes(self, rng, start, goal) -> np.ndarray | None:
+        rb = self.sc.random_boxes
+        if rb is None or rb.count == 0:
+            return np.zeros((0, 7))
+        out = np.zeros((rb.count, 7))
+        for k in range(rb.count):
+            for _ in range(self.sc.spawn.max_tries):
+                x, y = self._uniform(rng, rb.region)
+                yaw = rb.yaw if rb.yaw is not None else rng.uniform(-math.pi, math.pi)
+                if any(r[0] < x < r[1] and r[2] < y < r[3] for r in self.sc.spawn.forbidden):
+                    continue
+                if math.hypot(x - start[0], y - start[1]) >= rb.min_dist_start and \
+                        math.hypot(x - goal[0], y - goal[1]) >= rb.min_dist_goal:
+                    out[k] = [x, y, yaw, rb.size[0] / 2, rb.size[1] / 2, 0.0, rb.size[2]]
+                    break
+            else:
+                return None
+        return out
+
+    def sample(self, rng: np.random.Generator) -> Episode:
+        sp = self.sc.spawn
+        for _ in range(sp.max_tries):
+            start = self._start(rng)
+            goal = self._goal(rng, start)
+            if goal is None:
+                continue
+            boxes = self._random_boxes(rng, start, goal)
+            if boxes is None:
+                continue
+            grid = self.map.with_prisms(boxes, np.zeros((0, 5)), self.radius, self.height) if len(boxes) else self.map
+            length = grid.path_length(start[:2], goal)
+            if not math.isfinite(length):
+                continue
+            peds = self._pedestrian_starts(rng) if self._pedestrian_starts else np.zeros((0, 2))
+            return Episode(start=start, goal=goal, boxes=boxes, optimal_path_length=length, pedestrians=peds)
+        raise ScenarioError(self.sc.file, "spawn", f"no feasible start/goal/boxes found in {sp.max_tries} tries "
+                                                   f"(goal_distance {list(sp.goal_distance)}, clearance {sp.clearance})")

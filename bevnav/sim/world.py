@@ -1,0 +1,162 @@
+"""A batch of independent worlds of one scenario, stepped together.
+
+``BatchedWorld`` owns every array of the simulation for E environments: robot poses, goals,
+the prisms each env's sensor sees (static prisms + that env's random boxes; static cylinders +
+that env's pedestrians) and the crowd. It knows nothing of rewards or learning: the Gymnasium
+layer (:mod:`bevnav.envs`) turns its state into observations and rewards.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bevnav.sim.geometry import clearance
+from bevnav.sim.scenario import Scenario, load_scenario, pedestrian_routes, select_pedestrians
+from bevnav.sim.sensors import Sensor, SensorConfig
+from bevnav.sim.spawn import Episode, Spawner
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Pioneer 3-DX-sized unicycle. The footprint is a disc about base_link (the wheel axle):
+    0.3 m ~ the P3-DX's circumscribed radius about its footprint centre (0.29 m; DRL-VO also
+    uses 0.3). Prisms whose bottom lies above ``height`` pass over the robot."""
+
+    radius: float = 0.3
+    height: float = 0.4
+    dt: float = 0.1  # control period, s
+    max_v: float = 1.0  # m/s
+    max_w: float = 1.0  # rad/s
+
+
+PEDESTRIAN_HEIGHT = 1.7  # the camera sees pedestrians as 1.7 m cylinders
+
+
+def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
+    """Exact unicycle motion over dt with constant (v, w): arcs, straight lines when w ~ 0."""
+    x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
+    straight = np.abs(w) < 1e-9
+    w_safe = np.where(straight, 1.0, w)
+    th1 = th + w * dt
+    dx = np.where(straight, v * dt * np.cos(th), v / w_safe * (np.sin(th1) - np.sin(th)))
+    dy = np.where(straight, v * dt * np.sin(th), -v / w_safe * (np.cos(th1) - np.cos(th)))
+    th1 = (th1 + math.pi) % (2 * math.pi) - math.pi
+    return np.stack([x + dx, y + dy, th1], axis=1)
+
+
+class BatchedWorld:
+    """E copies of a scenario with a robot, a sensor and (optionally) a crowd each."""
+
+    def __init__(self, scenario: Scenario | str, num_envs: int = 1, pedestrians: int = 0,
+                 sensor: str | SensorConfig = "d435", robot: RobotConfig = RobotConfig(), crowd_params=None):
+        sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.scenario = sc
+        self.num_envs = E = int(num_envs)
+        self.robot = robot
+        self.sensor = Sensor(sensor)
+        picked = select_pedestrians(sc, pedestrians)
+        self.num_pedestrians = P = len(picked)
+        self.crowd = None
+        ped_starts = None
+        if P:
+            from bevnav.sim.crowd import Crowd, SocialForceParams, capsules_from_prisms, spawn_positions
+
+            params = crowd_params or SocialForceParams()
+            routes, lens = pedestrian_routes(sc, picked)
+            self.crowd = Crowd(E, routes, lens, params)
+            self.pedestrian_radius = params.radius
+            ped_starts = lambda rng: spawn_positions(sc, picked, rng)  # noqa: E731
+            static_caps = capsules_from_prisms(sc.boxes, sc.cylinders, PEDESTRIAN_HEIGHT)
+        else:
+            self.pedestrian_radius = 0.35
+            static_caps = np.zeros((0, 5))
+        self.spawner = Spawner(sc, robot.radius, robot.height, pedestrian_starts=ped_starts)
+
+        n_rb = sc.random_boxes.count if sc.random_boxes else 0
+        nbs, ncs = len(sc.boxes), len(sc.cylinders)
+        self.num_static_boxes, self.num_static_cyls = nbs, ncs
+        self.boxes = np.zeros((E, nbs + n_rb, 7))
+        self.boxes[:, :nbs] = sc.boxes
+        self.nb = np.full(E, nbs + n_rb, np.int64)
+        self.cyls = np.zeros((E, ncs + P, 5))
+        self.cyls[:, :ncs] = sc.cylinders
+        self.cyls[:, ncs:, 2] = self.pedestrian_radius
+        self.cyls[:, ncs:, 4] = PEDESTRIAN_HEIGHT
+        self.nc = np.full(E, ncs + P, np.int64)
+        # crowd obstacles: static capsules + each env's random boxes as capsules
+        self._caps = np.zeros((E, len(static_caps) + n_rb, 5))
+        self._caps[:, : len(static_caps)] = static_caps
+        self._n_static_caps = len(static_caps)
+        self.n_caps = np.full(E, len(static_caps) + n_rb, np.int64)
+
+        self.pose = np.zeros((E, 3))
+        self.vel = np.zeros((E, 2))  # last commanded (v, w)
+        self.goal = np.zeros((E, 2))
+        self.optimal_path_length = np.zeros(E)
+
+    # ----------------------------------------------------------------------------------
+    def reset_env(self, e: int, rng: np.random.Generator) -> Episode:
+        """Draw a new episode for env ``e`` from ``rng``."""
+        ep = self.spawner.sample(rng)
+        self.pose[e] = ep.start
+        self.vel[e] = 0.0
+        self.goal[e] = ep.goal
+        self.optimal_path_length[e] = ep.optimal_path_length
+        nbs = self.num_static_boxes
+        self.boxes[e, nbs:] = ep.boxes
+        if self.crowd is not None:
+            from bevnav.sim.crowd import capsules_from_prisms
+
+            self._caps[e, self._n_static_caps:] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)), PEDESTRIAN_HEIGHT)
+            self.crowd.reset(np.array([e]), ep.pedestrians[None])
+            self._sync_pedestrians()
+        return ep
+
+    def _sync_pedestrians(self) -> None:
+        ncs = self.num_static_cyls
+        self.cyls[:, ncs:, 0:2] = self.crowd.pos
+
+    def step(self, v: np.ndarray, w: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Move every active env's robot with (v, w) for one control period, then the crowd."""
+        new = integrate_unicycle(self.pose, v, w, self.robot.dt)
+        if active is None:
+            self.pose[:] = new
+            self.vel[:, 0], self.vel[:, 1] = v, w
+        else:
+            self.pose[active] = new[active]
+            self.vel[active, 0], self.vel[active, 1] = v[active], w[active]
+        if self.crowd is not None:
+            rv = np.stack([self.vel[:, 0] * np.cos(self.pose[:, 2]), self.vel[:, 0] * np.sin(self.pose[:, 2])], 1)
+            self.crowd.step(self.robot.dt, self._caps, self.n_caps, self.pose[:, :2].copy(), rv, self.robot.radius)
+            self._sync_pedestrians()
+
+    # ----------------------------------------------------------------------------------
+    def clearances(self) -> tuple[np.ndarray, np.ndarray]:
+        """(E,) free distance from the footprint to the nearest obstacle (pedestrians included),
+        and (E,) to the nearest pedestrian (inf without pedestrians). Negative = overlap."""
+        pts = self.pose[:, None, :2].copy()
+        d = clearance(pts, self.boxes, self.nb, self.cyls, self.nc, self.robot.height)[:, 0] - self.robot.radius
+        if self.num_pedestrians:
+            dp = np.linalg.norm(self.crowd.pos - self.pose[:, None, :2], axis=2).min(1)
+            dp = dp - self.pedestrian_radius - self.robot.radius
+        else:
+            dp = np.full(self.num_envs, np.inf)
+        return d, dp
+
+    def goal_polar(self) -> np.ndarray:
+        """(E, 2) goal distance (m) and heading error (rad, [-pi, pi]) in the robot frame."""
+        d = self.goal - self.pose[:, :2]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        head = np.arctan2(d[:, 1], d[:, 0]) - self.pose[:, 2]
+        head = (head + math.pi) % (2 * math.pi) - math.pi
+        return np.stack([dist, head], axis=1)
+
+    def observe(self, seeds: np.ndarray, depth_image: bool = False, ids: np.ndarray | None = None):
+        """Point clouds (E, N, 3) float32 in base_link (and depth images) for every env, or for ``ids``."""
+        if ids is None:
+            return self.sensor.observe(self.pose, self.boxes, self.nb, self.cyls, self.nc, seeds, depth_image)
+        return self.sensor.observe(self.pose[ids], self.boxes[ids], self.nb[ids], self.cyls[ids], self.nc[ids],
+                                   seeds, depth_image)
