@@ -125,10 +125,9 @@ def _step_env(pos, vel, wp, heading, routes, route_len, obstacles, n_obs, robot_
     acc = np.zeros((P, 2))
     range2 = neighbor_range * neighbor_range
     robot_offset = robot_radius - radius  # robot felt at its surface
-    for k in range(n_sub):
-        # robot position during this substep (advanced with its velocity)
-        rx = robot_pos[0] + robot_vel[0] * (k * h)
-        ry = robot_pos[1] + robot_vel[1] * (k * h)
+    rx = robot_pos[0]  # the robot is held at robot_pos over the interval (it moves on env steps)
+    ry = robot_pos[1]
+    for _ in range(n_sub):
         # 1. update states: area waypoint reached -> next one, looping
         for i in range(P):
             L = route_len[i]
@@ -336,9 +335,9 @@ class Crowd:
 
         obstacles: (E, S, 5) capsules x1, y1, x2, y2, radius (padded; (S, 5) is shared by all
         envs; None: none); n_obstacles: (E,) valid rows per env (default S).
-        robot_pos, robot_vel: (E, 2) world frame at the start of the interval (the robot is
-        advanced with robot_vel over the substeps); the robot is a disc of robot_radius that
-        pedestrians avoid when ``params.avoid_robot`` (None: no robot).
+        robot_pos, robot_vel: (E, 2) world frame; the robot is a disc of robot_radius, held at
+        robot_pos over the interval, with velocity robot_vel (for the social force's velocity
+        difference), that pedestrians avoid when ``params.avoid_robot`` (None: no robot).
         """
         if duration <= 0:
             return
