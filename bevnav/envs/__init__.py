@@ -20,3 +20,15 @@ def make_vec_env(world="square", pedestrians: int = 0, sensor="d435", depth_imag
     """N worlds stepped in one batched call; env i is seeded with ``seed + i``."""
     return NavVecEnv(num_envs=num_envs, world=world, pedestrians=pedestrians, sensor=sensor, depth_image=depth_image,
                      max_steps=max_steps, autoreset_mode=autoreset_mode, render_mode=render_mode, seed=seed, **kwargs)
+
+
+def _register() -> None:
+    import gymnasium as gym
+
+    for env_id, world in (("bevnav/Square-v0", "square"), ("bevnav/Lobby-v0", "lobby")):
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="bevnav.envs.nav_env:NavEnv", kwargs={"world": world},
+                         max_episode_steps=None)
+
+
+_register()

@@ -65,9 +65,11 @@ class NavCore:
         cfg = self.world.sensor.cfg
         r = self.world.robot
         lim = float(cfg.max_range) * 2
+        x0, x1, y0, y1 = self.world.scenario.extent
+        diag = float(math.hypot(x1 - x0, y1 - y0))
         d = {
             "points": spaces.Box(-lim, lim, (cfg.num_points, 3), np.float32),
-            "goal": spaces.Box(np.array([0.0, -math.pi], np.float32), np.array([np.inf, math.pi], np.float32),
+            "goal": spaces.Box(np.array([0.0, -math.pi], np.float32), np.array([diag, math.pi], np.float32),
                                dtype=np.float32),
             "prev_action": spaces.Box(np.array([0.0, -r.max_w], np.float32), np.array([r.max_v, r.max_w], np.float32),
                                       dtype=np.float32),
@@ -81,9 +83,14 @@ class NavCore:
         return spaces.Box(-1.0, 1.0, (2,), np.float32)
 
     # ----------------------------------------------------------------------------------
-    def reset_envs(self, ids, rngs) -> None:
+    def reset_envs(self, ids, rngs, options: dict | None = None) -> None:
+        """Reset envs ``ids``; ``options`` may fix ``"start"`` (x, y, yaw) and ``"goal"`` (x, y)."""
+        options = options or {}
+        unknown = set(options) - {"start", "goal"}
+        if unknown:
+            raise ValueError(f"options: unknown keys {sorted(unknown)} (expected 'start', 'goal')")
         for e in ids:
-            self.world.reset_env(int(e), rngs[e])
+            self.world.reset_env(int(e), rngs[e], options.get("start"), options.get("goal"))
             self.steps[e] = 0
             self.path_length[e] = 0.0
             self.trajectories[e] = [tuple(self.world.pose[e, :2])]

@@ -43,11 +43,13 @@ class NavEnv(gym.Env):
         self._first_seed = seed
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode. ``options={"start": (x, y, yaw), "goal": (x, y)}`` fixes either part
+        (the rest, random boxes and pedestrians included, is still drawn from the env's RNG)."""
         if seed is None and self._first_seed is not None:
             seed = self._first_seed
         self._first_seed = None
         super().reset(seed=seed)
-        self.core.reset_envs([0], [self.np_random])
+        self.core.reset_envs([0], [self.np_random], options)
         self._needs_reset = False
         obs = self._obs()
         return obs, self._info_at_reset()

@@ -112,11 +112,14 @@ class Spawner:
                 return None
         return out
 
-    def sample(self, rng: np.random.Generator) -> Episode:
+    def sample(self, rng: np.random.Generator, start=None, goal=None) -> Episode:
+        """A feasible episode. ``start`` (x, y, yaw) and/or ``goal`` (x, y) fix those parts."""
         sp = self.sc.spawn
+        fixed_start = None if start is None else np.asarray(start, np.float64).reshape(3)
+        fixed_goal = None if goal is None else np.asarray(goal, np.float64).reshape(2)
         for _ in range(sp.max_tries):
-            start = self._start(rng)
-            goal = self._goal(rng, start)
+            start = fixed_start if fixed_start is not None else self._start(rng)
+            goal = fixed_goal if fixed_goal is not None else self._goal(rng, start)
             if goal is None:
                 continue
             boxes = self._random_boxes(rng, start, goal)

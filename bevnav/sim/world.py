@@ -98,9 +98,9 @@ class BatchedWorld:
         self.optimal_path_length = np.zeros(E)
 
     # ----------------------------------------------------------------------------------
-    def reset_env(self, e: int, rng: np.random.Generator) -> Episode:
-        """Draw a new episode for env ``e`` from ``rng``."""
-        ep = self.spawner.sample(rng)
+    def reset_env(self, e: int, rng: np.random.Generator, start=None, goal=None) -> Episode:
+        """Draw a new episode for env ``e`` from ``rng`` (``start``/``goal`` fix those parts)."""
+        ep = self.spawner.sample(rng, start, goal)
         self.pose[e] = ep.start
         self.vel[e] = 0.0
         self.goal[e] = ep.goal

@@ -1,0 +1,173 @@
+"""NavEnv / NavVecEnv: reward (paper eq. 1), terminations, determinism, Gymnasium API."""
+
+import math
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import bevnav
+from bevnav.envs import make_env, make_vec_env
+
+FORWARD = np.array([1.0, 0.0])  # v = 1 m/s, w = 0
+
+
+def test_collision_ends_episode_with_minus_100(open_world):
+    env = make_env(open_world)
+    env.reset(seed=0, options={"start": (0.0, 4.0, math.pi / 2), "goal": (-3.0, 0.0)})  # facing the wall 1 m away
+    for _ in range(20):
+        obs, r, term, trunc, info = env.step(FORWARD)
+        if term:
+            break
+    assert term and not trunc
+    assert r == -100.0 and info["collision"] and not info["is_success"]
+    assert info["min_obstacle_distance"] < 0
+
+
+def test_reaching_the_goal_gives_plus_80(open_world):
+    env = make_env(open_world)
+    env.reset(seed=0, options={"start": (0.0, 0.0, 0.0), "goal": (1.05, 0.0)})
+    rewards = []
+    for _ in range(20):
+        obs, r, term, trunc, info = env.step(FORWARD)
+        rewards.append(r)
+        if term:
+            break
+    assert term and info["is_success"] and not info["collision"]
+    assert rewards[-1] == 80.0 and len(rewards) == 9  # 0.1 m per step: within 0.2 m after 9 steps
+    assert info["path_length"] == pytest.approx(0.9)
+    assert info["optimal_path_length"] == pytest.approx(1.05)
+
+
+def test_shaping_term_equals_v_minus_abs_w_plus_progress(open_world):
+    env = make_env(open_world)
+    obs, _ = env.reset(seed=1, options={"start": (0.0, 0.0, 0.3), "goal": (-3.0, -3.0)})
+    rng = np.random.default_rng(0)
+    d_prev = obs["goal"][0]
+    for _ in range(10):
+        a = rng.uniform(-1, 1, 2)
+        obs, r, term, trunc, info = env.step(a)
+        v, w = (a[0] + 1) / 2, a[1]
+        assert r == pytest.approx(v - abs(w) + (d_prev - obs["goal"][0]), abs=1e-5)
+        np.testing.assert_allclose(obs["prev_action"], [v, w], atol=1e-6)
+        d_prev = obs["goal"][0]
+
+
+def test_timeout_truncates_not_terminates(open_world):
+    env = make_env(open_world, max_steps=5)
+    env.reset(seed=0, options={"start": (0.0, 0.0, 0.0), "goal": (3.0, 0.0)})
+    for i in range(5):
+        _, _, term, trunc, info = env.step(np.array([-1.0, 0.5]))  # turn in place
+    assert trunc and not term and info["timeout"] and info["time"] == pytest.approx(0.5)
+    with pytest.raises(RuntimeError):
+        env.step(FORWARD)
+
+
+def test_goal_observation_is_distance_and_heading_error(open_world):
+    env = make_env(open_world)
+    obs, _ = env.reset(seed=0, options={"start": (1.0, 1.0, math.pi / 2), "goal": (1.0, 4.0)})
+    np.testing.assert_allclose(obs["goal"], [3.0, 0.0], atol=1e-6)
+    obs, _ = env.reset(seed=0, options={"start": (1.0, 1.0, 0.0), "goal": (1.0, 4.0)})
+    np.testing.assert_allclose(obs["goal"], [3.0, math.pi / 2], atol=1e-6)
+
+
+def test_nan_or_inf_action_raises_and_leaves_state_unchanged(open_world):
+    env = make_env(open_world)
+    env.reset(seed=0)
+    env.step(np.array([0.3, 0.1]))
+    pose = env.world.pose.copy()
+    for bad in ([np.nan, 0.0], [0.0, np.inf]):
+        with pytest.raises(ValueError):
+            env.step(np.array(bad))
+    np.testing.assert_array_equal(env.world.pose, pose)
+    _, r, *_ = env.step(np.array([5.0, 0.0]))  # finite actions are clipped to [-1, 1]
+    assert env.world.vel[0, 0] == pytest.approx(1.0)
+
+
+def rollout(env, seed, n, actions_seed=0):
+    rng = np.random.default_rng(actions_seed)
+    obs, _ = env.reset(seed=seed)
+    traj = [obs["points"].copy()]
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2))
+        traj.append((obs["points"].copy(), r, env.world.pose.copy()))
+        if term or trunc:
+            obs, _ = env.reset()
+    return traj
+
+
+def test_same_seed_gives_same_trajectory():
+    a = rollout(make_env("square"), 3, 60)
+    b = rollout(make_env("square"), 3, 60)
+    c = rollout(make_env("square"), 4, 60)
+    for x, y in zip(a[1:], b[1:]):
+        np.testing.assert_array_equal(x[0], y[0])
+        assert x[1] == y[1]
+        np.testing.assert_array_equal(x[2], y[2])
+    assert not np.array_equal(a[0], c[0])
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step"])
+def test_vector_env_equals_n_single_envs_under_the_same_seeds(mode):
+    N, T = 3, 80
+    vec = make_vec_env("square", num_envs=N, max_steps=25, autoreset_mode=mode)
+    singles = [make_env("square", max_steps=25) for _ in range(N)]
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, (T, N, 2))
+    vobs, _ = vec.reset(seed=10)
+    sobs = [s.reset(seed=10 + i)[0] for i, s in enumerate(singles)]
+    for i in range(N):
+        np.testing.assert_array_equal(vobs["points"][i], sobs[i]["points"])
+    pending = [False] * N
+    for t in range(T):
+        vobs, vr, vterm, vtrunc, vinfo = vec.step(acts[t])
+        for i, s in enumerate(singles):
+            if pending[i]:  # next_step: this step resets env i
+                o, _ = s.reset()
+                pending[i] = False
+                np.testing.assert_array_equal(vobs["points"][i], o["points"])
+                assert vr[i] == 0.0
+                continue
+            o, r, term, trunc, info = s.step(acts[t, i])
+            assert vr[i] == pytest.approx(r) and vterm[i] == term and vtrunc[i] == trunc
+            if term or trunc:
+                if mode == "same_step":
+                    np.testing.assert_array_equal(vinfo["final_obs"][i]["points"], o["points"])
+                    o, _ = s.reset()
+                else:
+                    pending[i] = True
+            np.testing.assert_array_equal(vobs["points"][i], o["points"])
+            np.testing.assert_array_equal(vobs["goal"][i], o["goal"])
+
+
+@pytest.mark.parametrize("world", ["square", "lobby"])
+def test_check_env_passes(world):
+    env = make_env(world, pedestrians=0)
+    check_env(env, skip_render_check=True)
+
+
+def test_registered_ids_make_envs():
+    import gymnasium as gym
+
+    env = gym.make("bevnav/Square-v0")
+    obs, _ = env.reset(seed=0)
+    assert obs["points"].shape == (1024, 3)
+    env = gym.make("bevnav/Lobby-v0", max_episode_steps=None)
+    assert env.unwrapped.world.scenario.name == "lobby"
+
+
+def test_depth_image_option_adds_depth_observation(open_world):
+    env = make_env(open_world, depth_image=True)
+    obs, _ = env.reset(seed=0)
+    assert obs["depth"].shape == (60, 80) and env.observation_space.contains(obs)
+
+
+def test_vlp16_sensor_option():
+    env = make_env("square", sensor="vlp16")
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert np.all(obs["points"][:, 0] >= -1e-3)
+
+
+def test_top_level_names():
+    assert callable(bevnav.make_env) and callable(bevnav.make_vec_env)

@@ -1,0 +1,51 @@
+"""Shortest-path lengths for SPL: exact when the way is straight, close to analytic around a wall."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bevnav.sim.planner import GridMap
+
+
+def wall_map(res=0.05):
+    wall = np.array([[0.0, 0.0, 0.0, 0.1, 2.0, 0.0, 1.0]])  # x in [-0.1, 0.1], y in [-2, 2]
+    return GridMap.from_prisms((-5, 5, -5, 5), res, wall, np.zeros((0, 5)), 0.3, 0.4)
+
+
+def test_straight_line_when_free():
+    m = wall_map()
+    assert m.path_length((-2.0, 3.0), (2.0, 3.0)) == pytest.approx(4.0)
+
+
+def test_detour_around_a_wall_is_close_to_the_analytic_shortest_path():
+    # tangent lines to the inflated wall end's rounded corners (r = 0.3 about (+-0.1, 2)), plus arcs
+    p, c, r = np.array([-2.0, 0.0]), np.array([-0.1, 2.0]), 0.3
+    d = np.linalg.norm(c - p)
+    tangent = math.sqrt(d * d - r * r)
+    ang_cp = math.atan2(p[1] - c[1], p[0] - c[0])
+    touch = (ang_cp - math.acos(r / d)) % (2 * math.pi)  # angle of the tangent point on the circle
+    arc = touch - math.pi / 2  # from the tangent point to the top of the corner circle
+    exact = 2 * (tangent + r * arc) + 0.2  # symmetric, plus the flat 0.2 m across the wall's top
+    assert exact == pytest.approx(6.236, abs=1e-3)
+    got = wall_map().path_length((-2.0, 0.0), (2.0, 0.0))
+    assert exact < got < exact * 1.03
+
+
+def test_unreachable_goal_is_inf():
+    box = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0]])
+    ring = np.array([[3.0, 0.0, 0.0, 0.1, 1.5, 0.0, 1.0], [-3.0, 0.0, 0.0, 0.1, 1.5, 0.0, 1.0],
+                     [0.0, 3.0, 0.0, 3.1, 0.1, 0.0, 1.0], [0.0, -3.0, 0.0, 3.1, 0.1, 0.0, 1.0],
+                     [3.0, 2.0, 0.0, 0.1, 1.1, 0.0, 1.0], [-3.0, 2.0, 0.0, 0.1, 1.1, 0.0, 1.0],
+                     [3.0, -2.0, 0.0, 0.1, 1.1, 0.0, 1.0], [-3.0, -2.0, 0.0, 0.1, 1.1, 0.0, 1.0]])
+    m = GridMap.from_prisms((-5, 5, -5, 5), 0.05, np.vstack([box, ring]), np.zeros((0, 5)), 0.3, 0.4)
+    assert math.isinf(m.path_length((-4.5, -4.5), (2.0, 2.0)))  # inside a closed room
+    assert math.isinf(m.path_length((0.0, 0.0), (2.0, 2.0)))  # start inside an obstacle
+
+
+def test_episode_boxes_are_added_to_the_map():
+    m = wall_map()
+    free = m.path_length((-2.0, 3.0), (2.0, 3.0))
+    blocked = m.with_prisms(np.array([[0.0, 3.0, 0.0, 0.25, 0.2, 0.0, 0.3]]), np.zeros((0, 5)), 0.3, 0.4)
+    assert blocked.path_length((-2.0, 3.0), (2.0, 3.0)) > free
+    assert m.path_length((-2.0, 3.0), (2.0, 3.0)) == free  # the static map is unchanged
