@@ -11,7 +11,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from bevnav.perception.config import from_dict, to_dict
+from bevnav.perception.config import from_dict, resolve_config, to_dict
 from bevnav.perception.pillars import PillarFeatureNet
 from bevnav.perception.pointcloud import BEVGrid
 from bevnav.perception.sparse import SparseLayer, SparseStage, channel_post, resolve_backend
@@ -52,22 +52,12 @@ PRESETS: dict[str, BEVConfig] = {
 }
 
 
-def _config(presets: dict, preset: str, config, overrides: dict):
-    if config is None:
-        if preset not in presets:
-            raise ValueError(f"unknown preset {preset!r} (choose from {', '.join(presets)})")
-        config = presets[preset]
-    elif isinstance(config, dict):
-        config = type(presets[preset]).from_dict(config)
-    return dataclasses.replace(config, **overrides) if overrides else config
-
-
 class SparseDenseBEV(nn.Module):
     """Point cloud ``(B, N, 3)`` (or ``(N, 3)``) in base_link -> latent ``(B, out_dim)``.
 
     Args:
         preset: ``"paper"`` or ``"cpu"`` (:data:`PRESETS`).
-        backend: ``"auto"`` (spconv on CUDA when installed, else dense), ``"dense"``,
+        backend: ``"auto"`` (spconv on CUDA when installed, else dense; rulebook on CPU), ``"dense"``,
             ``"rulebook"`` or ``"spconv"``; all give the same numbers with the same weights,
             and the state dict is the same, so weights move between backends.
         config: a :class:`BEVConfig` (or its dict) instead of the preset.
@@ -79,7 +69,7 @@ class SparseDenseBEV(nn.Module):
 
     def __init__(self, preset: str = "paper", backend: str = "auto", config=None, **overrides):
         super().__init__()
-        self.config = _config(PRESETS, preset, config, overrides)
+        self.config = resolve_config(PRESETS, preset, config, overrides)
         resolve_backend(backend, torch.device("cpu"))  # validate the name now
         self.backend = backend
         cfg = self.config
@@ -99,8 +89,7 @@ class SparseDenseBEV(nn.Module):
         if points.dim() == 2:
             points = points.unsqueeze(0)
         backend = resolve_backend(backend or self.backend, points.device)
-        canvas, mask = self.pillars(points)
-        x = self.sparse(canvas, mask, backend)
+        x = self.sparse(self.pillars(points), backend)
         x = x.contiguous(memory_format=torch.channels_last)
         for layer in self.dense:
             x = channel_post(layer, layer.conv(x))

@@ -41,3 +41,15 @@ def from_dict(cls: type[T], data: dict) -> T:
             value = tuple(value)
         kwargs[name] = value
     return cls(**kwargs)
+
+
+def resolve_config(presets: dict, preset: str, config=None, overrides: dict | None = None):
+    """The config an encoder is built from: ``config`` (a dataclass or its dict) if given,
+    else ``presets[preset]``; then ``overrides`` (field -> value) replace fields."""
+    if config is None:
+        if preset not in presets:
+            raise ValueError(f"unknown preset {preset!r} (choose from {', '.join(presets)})")
+        config = presets[preset]
+    elif isinstance(config, dict):
+        config = from_dict(type(next(iter(presets.values()))), config)
+    return dataclasses.replace(config, **overrides) if overrides else config

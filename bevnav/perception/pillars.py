@@ -1,12 +1,15 @@
 """PointPillars-style pillar encoding (Lang et al. 2019), paper section III-B.
 
-A cloud becomes a BEV canvas: every point is binned into its vertical pillar, decorated
-with 8 features, passed through a shared Linear-LayerNorm-ReLU, and max-pooled over the
-points of its pillar (``torch.scatter_reduce``, no cap on points per pillar and no pillar
-sampling, unlike PointPillars' fixed (P, N) tensor). Empty pillars are zero and inactive.
+A cloud becomes a set of active pillars: every point is binned into its vertical pillar,
+decorated with 8 features, passed through a shared Linear-LayerNorm-ReLU, and max-pooled over
+the points of its pillar (``torch.scatter_reduce``; no cap on points per pillar and no pillar
+sampling, unlike PointPillars' fixed (P, N) tensor). Only active pillars are stored, so the
+pooling and its backward cost O(points), not O(canvas).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import torch
 from torch import nn
@@ -18,12 +21,32 @@ from bevnav.perception.pointcloud import BEVGrid, pillar_index
 POINT_FEATURES = 8
 
 
+@dataclasses.dataclass
+class Pillars:
+    """The active pillars of a batch: ``features (M, C)`` at ``coords (M, 3)`` = (b, ix, iy),
+    sorted by flat index ``(b * H + ix) * W + iy`` (so also by batch)."""
+
+    features: torch.Tensor
+    coords: torch.Tensor
+    batch_size: int
+    shape: tuple[int, int]
+
+    def dense(self):
+        """Canvas ``(B, C, H, W)`` (``channels_last`` memory, zero off the active pillars) and
+        active mask ``(B, 1, H, W)`` float."""
+        B, (H, W), C = self.batch_size, self.shape, self.features.shape[1]
+        flat = (self.coords[:, 0] * H + self.coords[:, 1]) * W + self.coords[:, 2]
+        canvas = self.features.new_zeros((B * H * W, C)).index_copy(0, flat, self.features)
+        canvas = canvas.view(B, H, W, C).permute(0, 3, 1, 2)
+        mask = self.features.new_zeros(B * H * W).index_fill(0, flat, 1.0).view(B, 1, H, W)
+        return canvas, mask
+
+
 def decorate(points: torch.Tensor, grid: BEVGrid):
     """Decorate the in-grid points of a ``(B, N, 3)`` cloud.
 
-    Returns ``features (P, 8)`` for the P valid points (all clouds together), their flat
-    pillar index ``(P,)`` into ``B * H * W`` (``(b * H + ix) * W + iy``) and the point count of
-    every pillar ``(B * H * W,)``.
+    Returns ``features (P, 8)`` of the P valid points (all clouds together), each point's slot
+    ``(P,)`` among the M active pillars, and the active pillars' ``coords (M, 3)``.
     """
     B = points.shape[0]
     H, W = grid.shape
@@ -31,25 +54,25 @@ def decorate(points: torch.Tensor, grid: BEVGrid):
     b = torch.arange(B, device=points.device).unsqueeze(1).expand_as(ix)
     flat = ((b * H + ix) * W + iy)[valid]
     p = points[valid]
-    ix, iy = ix[valid], iy[valid]
 
-    n = B * H * W
-    count = torch.zeros(n, device=points.device, dtype=p.dtype).index_add_(
-        0, flat, torch.ones_like(p[:, 0]))
-    total = torch.zeros((n, 3), device=points.device, dtype=p.dtype).index_add_(0, flat, p)
-    mean = total[flat] / count[flat].unsqueeze(1)
-    centre = torch.stack([grid.x_range[0] + (ix.to(p.dtype) + 0.5) * grid.cell,
-                          grid.y_range[0] + (iy.to(p.dtype) + 0.5) * grid.cell], dim=1)
-    features = torch.cat([p, p - mean, p[:, :2] - centre], dim=1)
-    return features, flat, count
+    # active pillars in flat order and each point's slot among them (no sort needed)
+    active = torch.zeros(B * H * W, dtype=torch.bool, device=points.device)
+    active[flat] = True
+    active_flat = active.nonzero().squeeze(1)
+    slot = (active.cumsum(0) - 1)[flat]
+    M = active_flat.shape[0]
+
+    count = p.new_zeros(M).index_add_(0, slot, torch.ones_like(p[:, 0]))
+    mean = p.new_zeros((M, 3)).index_add_(0, slot, p) / count.unsqueeze(1)
+    coords = torch.stack([active_flat // (H * W), (active_flat // W) % H, active_flat % W], dim=1)
+    centre = torch.stack([grid.x_range[0] + (coords[:, 1].to(p.dtype) + 0.5) * grid.cell,
+                          grid.y_range[0] + (coords[:, 2].to(p.dtype) + 0.5) * grid.cell], dim=1)
+    features = torch.cat([p, p - mean[slot], p[:, :2] - centre[slot]], dim=1)
+    return features, slot, coords
 
 
 class PillarFeatureNet(nn.Module):
-    """Points -> BEV canvas ``(B, C, H, W)`` and active-pillar mask ``(B, 1, H, W)``.
-
-    The canvas is in ``channels_last`` memory format (what the masked dense convolutions
-    want); features of inactive pillars are exactly zero.
-    """
+    """Points ``(B, N, 3)`` -> :class:`Pillars` with ``channels`` features per active pillar."""
 
     def __init__(self, grid: BEVGrid, channels: int = 32):
         super().__init__()
@@ -59,17 +82,12 @@ class PillarFeatureNet(nn.Module):
         self.linear = nn.Linear(POINT_FEATURES, channels, bias=False)
         self.norm = nn.LayerNorm(channels)
 
-    def forward(self, points: torch.Tensor):
+    def forward(self, points: torch.Tensor) -> Pillars:
         if points.dim() == 2:
             points = points.unsqueeze(0)
-        B = points.shape[0]
-        H, W = self.grid.shape
-        features, flat, count = decorate(points, self.grid)
+        features, slot, coords = decorate(points, self.grid)
         x = torch.relu(self.norm(self.linear(features)))
-        canvas = x.new_zeros((B * H * W, self.channels))
-        # max over each pillar's points; pillars without points keep their zero.
-        canvas = canvas.scatter_reduce(0, flat.unsqueeze(1).expand_as(x), x, "amax",
-                                       include_self=False)
-        canvas = canvas.view(B, H, W, self.channels).permute(0, 3, 1, 2)  # NCHW, channels_last
-        mask = (count > 0).to(x.dtype).view(B, 1, H, W)
-        return canvas, mask
+        # max over each pillar's points (every slot has at least one point)
+        pooled = x.new_zeros((coords.shape[0], self.channels)).scatter_reduce(
+            0, slot.unsqueeze(1).expand_as(x), x, "amax", include_self=False)
+        return Pillars(pooled, coords, points.shape[0], self.grid.shape)

@@ -46,12 +46,15 @@ def spconv_available() -> bool:
 
 
 def resolve_backend(backend: str, device: torch.device) -> str:
-    """``auto`` -> ``spconv`` on CUDA when spconv imports, else ``dense``."""
+    """``auto`` -> ``spconv`` on CUDA when spconv imports, ``dense`` on CUDA without it,
+    ``rulebook`` on CPU (measured fastest there, at batch 1 and 64: docs/perception.md)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown sparse backend {backend!r} (choose from {', '.join(BACKENDS)})")
     if backend != "auto":
         return backend
-    return "spconv" if device.type == "cuda" and spconv_available() else "dense"
+    if device.type == "cuda":
+        return "spconv" if spconv_available() else "dense"
+    return "rulebook"
 
 
 class SparseLayer(nn.Module):
@@ -122,34 +125,42 @@ def rulebook_conv(layer: SparseLayer, f: torch.Tensor, nbr: torch.Tensor) -> tor
     w = layer.conv.weight  # (C_out, C_in, kh, kw) -> (kh * kw * C_in, C_out), taps as in nbr
     w = w.permute(2, 3, 1, 0).reshape(-1, w.shape[0])
     padded = torch.cat([f, f.new_zeros((1, f.shape[1]))])
-    out = padded[nbr].reshape(nbr.shape[0], -1) @ w
+    # index_select: its backward is an index_add, much faster on CPU than indexing's index_put
+    cols = padded.index_select(0, nbr.reshape(-1)).view(nbr.shape[0], -1)
+    out = cols @ w
     if layer.conv.bias is not None:
         out = out + layer.conv.bias
     return layer.post(out)
 
 
-def rulebook_forward(layers, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Sparse forward over the active sites of ``mask``; returns the dense canvas."""
-    batch = x.shape[0]
-    shape = tuple(x.shape[2:])
-    coords = mask[:, 0].nonzero()  # (M, 3): b, h, w
-    f = x.permute(0, 2, 3, 1)[coords[:, 0], coords[:, 1], coords[:, 2]]
+def _mask(coords: torch.Tensor, batch: int, shape) -> torch.Tensor:
+    H, W = shape
+    flat = (coords[:, 0] * H + coords[:, 1]) * W + coords[:, 2]
+    m = torch.zeros(batch * H * W, device=coords.device).index_fill(0, flat, 1.0)
+    return m.view(batch, 1, H, W)
+
+
+def rulebook_forward(layers, f: torch.Tensor, coords: torch.Tensor, batch: int,
+                     shape) -> torch.Tensor:
+    """Sparse forward of site features ``f (M, C)`` at ``coords (M, 3)``; returns the dense
+    ``(B, C, H', W')`` canvas."""
     nbr = None  # SubM layers at one resolution share their rulebook
     for layer in layers:
         if layer.subm:
             if nbr is None:
                 nbr = _neighbours(coords, coords, shape, batch, 1)
         else:
-            mask = F.max_pool2d(mask, 3, layer.stride, 1)
-            out_coords = mask[:, 0].nonzero()
+            out_mask = F.max_pool2d(_mask(coords, batch, shape), 3, layer.stride, 1)
+            out_coords = out_mask[:, 0].nonzero()
             nbr = _neighbours(out_coords, coords, shape, batch, layer.stride)
             coords, shape = out_coords, out_shape(shape, layer.stride)
         f = rulebook_conv(layer, f, nbr)
         if not layer.subm:
             nbr = None
-    out = f.new_zeros((batch, *shape, f.shape[1]))
-    out[coords[:, 0], coords[:, 1], coords[:, 2]] = f
-    return out.permute(0, 3, 1, 2)
+    H, W = shape
+    flat = (coords[:, 0] * H + coords[:, 1]) * W + coords[:, 2]
+    out = f.new_zeros((batch * H * W, f.shape[1])).index_copy(0, flat, f)
+    return out.view(batch, H, W, -1).permute(0, 3, 1, 2)
 
 
 # --- spconv backend ---------------------------------------------------------------------------
@@ -171,31 +182,30 @@ def _spconv_modules(layers) -> list:
     return mods
 
 
-def spconv_forward(layers, spconv_mods, x: torch.Tensor, mask: torch.Tensor,
-                   training: bool) -> torch.Tensor:
+def spconv_forward(layers, spconv_mods, f: torch.Tensor, coords: torch.Tensor, batch: int,
+                   shape, training: bool) -> torch.Tensor:
     """spconv forward with the layers' own weights; returns the dense canvas.
 
     On CPU it runs with one torch thread: spconv 2.3.8's CPU gather-GEMM-scatter gives wrong
     features at some sites of dense-ish grids when torch uses several threads (measured here:
     most 64 x 128 grids at 50 %+ occupancy; see also spconv issue #679), never with one.
     """
-    if x.device.type == "cpu":
+    args = (layers, spconv_mods, f, coords, batch, shape, training)
+    if f.device.type == "cpu":
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
-            return _spconv_forward(layers, spconv_mods, x, mask, training)
+            return _spconv_forward(*args)
         finally:
             torch.set_num_threads(threads)
-    return _spconv_forward(layers, spconv_mods, x, mask, training)
+    return _spconv_forward(*args)
 
 
-def _spconv_forward(layers, spconv_mods, x, mask, training):
+def _spconv_forward(layers, spconv_mods, f, coords, batch, shape, training):
     import spconv.pytorch as spconv
 
-    coords = mask[:, 0].nonzero()
-    f = x.permute(0, 2, 3, 1)[coords[:, 0], coords[:, 1], coords[:, 2]]
-    # nonzero() returns column-major indices; spconv reads them as row-major memory
-    t = spconv.SparseConvTensor(f, coords.int().contiguous(), list(x.shape[2:]), x.shape[0])
+    # spconv reads indices as row-major int32 memory (nonzero() may return column-major)
+    t = spconv.SparseConvTensor(f, coords.int().contiguous(), list(shape), batch)
     for layer, mod in zip(layers, spconv_mods):
         weight = layer.conv.weight.permute(0, 2, 3, 1).contiguous()  # -> KRSC
         # `_conv_forward` is the call spconv's own `forward` makes, with the weight passed in.
@@ -232,17 +242,20 @@ class SparseStage(nn.Module):
             shape = out_shape(shape, layer.stride)
         return shape
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor, backend: str = "dense") -> torch.Tensor:
+    def forward(self, pillars, backend: str = "dense") -> torch.Tensor:
+        """:class:`~bevnav.perception.pillars.Pillars` -> dense ``(B, C, H', W')``."""
         if backend == "dense":
-            return dense_forward(self.layers, x, mask)
-        if mask.sum() == 0:  # no active site anywhere: the sparse output is all zeros
-            return x.new_zeros((x.shape[0], self.out_channels, *self.output_shape(x.shape[2:])))
+            return dense_forward(self.layers, *pillars.dense())
+        f, coords, batch = pillars.features, pillars.coords, pillars.batch_size
+        if coords.shape[0] == 0:  # no active site anywhere: the sparse output is all zeros
+            return f.new_zeros((batch, self.out_channels, *self.output_shape(pillars.shape)))
         if backend == "rulebook":
-            return rulebook_forward(self.layers, x, mask)
+            return rulebook_forward(self.layers, f, coords, batch, pillars.shape)
         if backend == "spconv":
             if not spconv_available():
                 raise RuntimeError("backend 'spconv' needs the spconv package (pip install spconv-cuXXX)")
             if self._spconv is None:
                 self._spconv = _spconv_modules(self.layers)
-            return spconv_forward(self.layers, self._spconv, x, mask, self.training)
+            return spconv_forward(self.layers, self._spconv, f, coords, batch, pillars.shape,
+                                  self.training)
         raise ValueError(f"unknown sparse backend {backend!r}")

@@ -1,0 +1,86 @@
+"""Depth-image encoder of the DMCL baseline (Jiang et al. 2023; official_code.md).
+
+3 stacked depth frames (100 x 100, depth / 5 m, NaN -> max), randomly cropped to 84 x 84 in
+training; 4 conv layers of 32 filters (3 x 3, the first with stride 2), ReLU, flattened. The
+learner's head (Linear 50, LayerNorm) goes on top, as in CURL/SAC-AE.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+from torch import nn
+
+from bevnav.perception.config import from_dict, resolve_config, to_dict
+
+
+@dataclasses.dataclass(frozen=True)
+class DepthConfig:
+    """``frames`` stacked depth images of ``image_size``^2 pixels; ``layers`` 3 x 3 convs of
+    ``channels`` filters, the first with stride 2; depth is divided by ``max_depth``."""
+
+    frames: int = 3
+    image_size: int = 84
+    channels: int = 32
+    layers: int = 4
+    max_depth: float = 5.0
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "DepthConfig":
+        return from_dict(cls, data)
+
+
+PRESETS: dict[str, DepthConfig] = {
+    "paper": DepthConfig(),
+    "cpu": DepthConfig(channels=16),
+}
+
+
+def normalize_depth(depth: torch.Tensor, max_depth: float = 5.0) -> torch.Tensor:
+    """Depth in metres -> [0, 1]: NaN and inf (no return) become the maximum, then / max."""
+    depth = torch.nan_to_num(depth, nan=max_depth, posinf=max_depth, neginf=0.0)
+    return depth.clamp(0.0, max_depth) / max_depth
+
+
+def random_crop(images: torch.Tensor, size: int, generator: torch.Generator | None = None):
+    """Crop each ``(B, C, H, W)`` image stack at its own uniform offset to ``size``^2 (DrQ)."""
+    B, C, H, W = images.shape
+    top = torch.randint(0, H - size + 1, (B,), generator=generator, device=images.device)
+    left = torch.randint(0, W - size + 1, (B,), generator=generator, device=images.device)
+    rows = (top[:, None] + torch.arange(size, device=images.device))[:, None, :, None]
+    cols = (left[:, None] + torch.arange(size, device=images.device))[:, None, None, :]
+    b = torch.arange(B, device=images.device)[:, None, None, None]
+    c = torch.arange(C, device=images.device)[None, :, None, None]
+    return images[b, c, rows, cols]
+
+
+def center_crop(images: torch.Tensor, size: int) -> torch.Tensor:
+    """The evaluation counterpart of :func:`random_crop`."""
+    H, W = images.shape[-2:]
+    top, left = (H - size) // 2, (W - size) // 2
+    return images[..., top:top + size, left:left + size]
+
+
+class DepthCNN(nn.Module):
+    """Normalised depth stack ``(B, frames, S, S)`` in [0, 1] -> ``(B, out_dim)`` flat conv
+    features (use :func:`normalize_depth` on metres first)."""
+
+    def __init__(self, preset: str = "paper", config=None, **overrides):
+        super().__init__()
+        self.config = cfg = resolve_config(PRESETS, preset, config, overrides)
+        convs, c = [], cfg.frames
+        for i in range(cfg.layers):
+            convs += [nn.Conv2d(c, cfg.channels, 3, stride=2 if i == 0 else 1), nn.ReLU()]
+            c = cfg.channels
+        self.convs = nn.Sequential(*convs)
+        side = (cfg.image_size - 3) // 2 + 1 - 2 * (cfg.layers - 1)
+        self.out_dim = cfg.channels * side * side
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if images.dim() == 3:
+            images = images.unsqueeze(0)
+        return self.convs(images).flatten(1)

@@ -1,0 +1,58 @@
+"""PointNet encoder of the SAC-P baseline (paper Table I; Lobos-Tsunekawa et al. 2020)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+from torch import nn
+
+from bevnav.perception.config import from_dict, resolve_config, to_dict
+from bevnav.perception.pointcloud import BEVGrid, in_grid
+
+
+@dataclasses.dataclass(frozen=True)
+class PointNetConfig:
+    """Shared per-point MLP widths (each Linear -> LayerNorm -> ReLU), then a max pool.
+    Points outside ``grid`` (the padding included) are left out, as for the BEV encoder."""
+
+    grid: BEVGrid = BEVGrid()
+    channels: tuple[int, ...] = (64, 128, 256)
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "PointNetConfig":
+        return from_dict(cls, data)
+
+
+PRESETS: dict[str, PointNetConfig] = {
+    "paper": PointNetConfig(),
+    "cpu": PointNetConfig(channels=(32, 64, 128)),
+}
+
+
+class PointNetEncoder(nn.Module):
+    """Point cloud ``(B, N, 3)`` -> ``(B, out_dim)``: shared MLP, max over the valid points.
+
+    Invariant to point order; a cloud with no valid point maps to zeros (the features are
+    ReLU outputs, >= 0, so the masked max starts from 0).
+    """
+
+    def __init__(self, preset: str = "paper", config=None, **overrides):
+        super().__init__()
+        self.config = resolve_config(PRESETS, preset, config, overrides)
+        layers, c = [], 3
+        for c_out in self.config.channels:
+            layers += [nn.Linear(c, c_out), nn.LayerNorm(c_out), nn.ReLU()]
+            c = c_out
+        self.mlp = nn.Sequential(*layers)
+        self.out_dim = c
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        if points.dim() == 2:
+            points = points.unsqueeze(0)
+        valid = in_grid(points, self.config.grid).unsqueeze(-1)
+        x = self.mlp(points) * valid  # invalid points contribute 0 to the max
+        return x.amax(dim=1)
