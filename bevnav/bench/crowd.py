@@ -49,13 +49,15 @@ def import_pysocialforce():
     if "pysocialforce" in sys.modules:
         return sys.modules["pysocialforce"]
     root = logging.getLogger()
-    level, handlers = root.level, list(root.handlers)
+    level, handlers, disabled = root.level, list(root.handlers), logging.root.manager.disable
     cwd = os.getcwd()
     with tempfile.TemporaryDirectory() as tmp:
         os.chdir(tmp)
+        logging.disable(logging.INFO)  # its import (matplotlib) logs at DEBUG through that handler
         try:
             import pysocialforce
         finally:
+            logging.disable(disabled)
             os.chdir(cwd)
             for h in root.handlers[:]:
                 if h not in handlers:
