@@ -12,7 +12,8 @@ to :meth:`Crowd.step` advances all envs by ``duration`` seconds in substeps of a
 The forces follow libpedsim's ``Ped::Tagent`` (pedsim_ros, ``3rdparty/libpedsim/src/
 ped_agent.cpp``, ``ped_waypoint.cpp``, ``ped_obstacle.cpp``; srl-freiburg/pedsim_ros and the
 TempleRAIL/pedsim_ros_with_gazebo fork that DRL-VO's lobby uses), with the parameters of
-``shared/reference/official_code.md``::
+``shared/reference/official_code.md`` (libpedsim's constructor defaults are social 2.1 and
+sigma 0.8; pedsim_simulator's ``Config`` overrides them with about 5 and 0.2)::
 
     a = f_des * F_desired + f_soc * F_social + f_obs * F_obstacle
 
@@ -31,7 +32,8 @@ PySocialForce's 1.3 x is an option. libpedsim's obstacles are line segments; our
 capsules (a segment with a radius), so ``d_o`` is the segment distance minus the radius.
 The robot is an agent in the social force (PEDSIM adds it to the scene as a ``ROBOT``
 agent); a robot bigger than a pedestrian is felt at its surface: ``d`` is reduced by
-``robot_radius - radius``.
+``robot_radius - radius``, then divided by ``robot_diff_scale`` (PEDSIM's
+``robotPosDiffScalingFactor``: 5 upstream, 2 in DRL-VO's fork; 1 here by default).
 
 Deterministic (no randomness inside :meth:`Crowd.step`) and NaN-free: coincident agents
 repel along a fixed axis, an agent on a waypoint centre or on an obstacle's axis gets a
