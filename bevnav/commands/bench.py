@@ -11,25 +11,26 @@ import importlib
 import json
 import sys
 
-HELP = "run a benchmark (sim, encoders, learner) and print its JSON"
-BENCHMARKS = ("sim", "encoders", "learner")
+HELP = "run a benchmark (sim, crowd, encoders, learner) and print its JSON"
+BENCHMARKS = ("sim", "crowd", "encoders", "learner")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", choices=BENCHMARKS, help="which benchmark")
-    parser.add_argument("--json", metavar="PATH", nargs="?", const="-", default=None,
-                        help="write the JSON result to PATH ('-' or no value: stdout)")
     parser.add_argument("rest", nargs=argparse.REMAINDER,
-                        help="options passed to the benchmark (see `bevnav bench NAME -- --help`)")
+                        help="the benchmark's options, e.g. --json out.json --quick (see `bevnav bench NAME --help`)")
 
 
 def run(args: argparse.Namespace) -> int:
     module = importlib.import_module(f"bevnav.bench.{args.name}")
-    sub = argparse.ArgumentParser(prog=f"bevnav bench {args.name}")
+    sub = argparse.ArgumentParser(prog=f"bevnav bench {args.name}", description=module.__doc__,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub.add_argument("--json", metavar="PATH", nargs="?", const="-", default="-",
+                     help="write the JSON result to PATH (default: stdout only)")
     module.add_arguments(sub)
-    rest = [a for a in args.rest if a != "--"]
-    result = module.run(sub.parse_args(rest))
-    write_json(result, args.json if args.json is not None else "-")
+    opts = sub.parse_args(args.rest)
+    result = module.run(opts)
+    write_json(result, opts.json)
     return 0
 
 

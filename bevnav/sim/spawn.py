@@ -33,7 +33,7 @@ class Episode:
 class Spawner:
     """Draws feasible episodes for one scenario and robot size."""
 
-    def __init__(self, scenario: Scenario, robot_radius: float, robot_height: float, map_resolution: float = 0.05,
+    def __init__(self, scenario: Scenario, robot_radius: float, robot_height: float, map_resolution: float = 0.1,
                  pedestrian_starts=None):
         self.sc = scenario
         self.radius = robot_radius

@@ -1,0 +1,79 @@
+"""Simulator throughput: env steps/s for one env and for a batched vector env, and the crowd
+step beside PySocialForce on the same scene (a ratio in the same run).
+
+Actions are uniform random, so episodes end often (collisions) and the figures include the
+cost of resets (spawn sampling and path planning). Medians over repeats.
+Run: ``bevnav bench sim --json benchmarks/results/sim.json`` or ``python benchmarks/bench_sim.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+CASES = (("square", 0), ("lobby", 20))
+
+
+def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: int, seed: int) -> dict:
+    from bevnav.envs import make_env, make_vec_env
+
+    rng = np.random.default_rng(seed)
+    if num_envs == 1:
+        env = make_env(world, pedestrians=pedestrians, seed=seed)
+        env.reset()
+
+        def run():
+            for _ in range(steps):
+                _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 2))
+                if term or trunc:
+                    env.reset()
+    else:
+        env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, seed=seed)
+        env.reset()
+
+        def run():
+            for _ in range(steps):
+                env.step(rng.uniform(-1, 1, (num_envs, 2)))
+
+    run()  # warm-up: numba compilation and caches
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run()
+        rates.append(steps * num_envs / (time.perf_counter() - t0))
+    return {"world": world, "pedestrians": pedestrians, "num_envs": num_envs,
+            "steps_per_s": round(statistics.median(rates), 1), "steps_per_s_all": [round(r, 1) for r in rates]}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--steps", type=int, default=300, help="steps per timed run (default 300)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs, median reported (default 5)")
+    parser.add_argument("--envs", type=int, nargs="+", default=[1, 16], help="env counts (default 1 16)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-crowd", action="store_true", help="skip the PySocialForce comparison")
+    parser.add_argument("--quick", action="store_true", help="few steps and repeats (a smoke run)")
+
+
+def run(args: argparse.Namespace) -> dict:
+    import numba
+
+    steps, repeats = (30, 2) if args.quick else (args.steps, args.repeats)
+    out = {
+        "benchmark": "sim",
+        "machine": {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(), "python": platform.python_version(),
+                    "processor": platform.processor() or platform.machine()},
+        "sensor": "d435 (80 x 60 rays, 1024 points)",
+        "actions": "uniform random, autoreset (resets included)",
+        "env": [_time_env(w, p, n, steps, repeats, args.seed) for w, p in CASES for n in args.envs],
+    }
+    if not args.no_crowd:
+        from bevnav.bench.crowd import crowd_vs_pysocialforce
+
+        out["crowd"] = crowd_vs_pysocialforce(num_pedestrians=20, steps=10 if args.quick else 50,
+                                              repeats=2 if args.quick else 5)
+    return out
