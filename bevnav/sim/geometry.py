@@ -139,8 +139,7 @@ def height_hit(t_in, t_out, z0, z1, h0, k):
 # --------------------------------------------------------------------------------------
 # Batched cast
 # --------------------------------------------------------------------------------------
-@njit(cache=True, parallel=True)
-def cast_rays(origin, heading, h0, col_az, slope, max_t, boxes, nb, cyls, nc):
+def _cast_rays(origin, heading, h0, col_az, slope, max_t, boxes, nb, cyls, nc):
     """Horizontal hit distance of every ray of every env (floor included).
 
     origin (E, 2) sensor position in the world; heading (E,) sensor yaw; h0 sensor height;
@@ -207,6 +206,19 @@ def cast_rays(origin, heading, h0, col_az, slope, max_t, boxes, nb, cyls, nc):
                         best = t
                 out[e, c, r] = best if best <= max_t else INF
     return out
+
+
+# Two compilations of one kernel: threads pay off only for batches (with one env the
+# thread-pool hand-off costs more than the work, and far more when the cores are busy).
+_cast_rays_serial = njit(cache=True)(_cast_rays)
+_cast_rays_parallel = njit(cache=True, parallel=True)(_cast_rays)
+PARALLEL_MIN_ENVS = 4
+
+
+def cast_rays(origin, heading, h0, col_az, slope, max_t, boxes, nb, cyls, nc):
+    """Horizontal hit distance of every ray of every env (floor included); see ``_cast_rays``."""
+    kernel = _cast_rays_parallel if origin.shape[0] >= PARALLEL_MIN_ENVS else _cast_rays_serial
+    return kernel(origin, heading, h0, col_az, slope, max_t, boxes, nb, cyls, nc)
 
 
 def brute_force_cast(origin, heading, h0, az, k, boxes, cyls, step=0.002, max_t=12.0):

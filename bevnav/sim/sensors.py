@@ -13,9 +13,9 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange  # noqa: F401 - prange runs serially in the serial compilation
 
-from bevnav.sim.geometry import cast_rays
+from bevnav.sim.geometry import PARALLEL_MIN_ENVS, cast_rays
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,6 @@ def ray_table(cfg: SensorConfig) -> RayTable:
                     scale=np.ascontiguousarray(scale, np.float64), max_t=float(max_t))
 
 
-@njit(cache=True, parallel=True)
 def _finish(t, az, slope, scale, h0, mx, my, rmin, rmax, noise_std, floor_z, seeds, num_points,
             points, depth, want_depth):
     """Hit distances -> base_link points -> fixed-size random sample -> measurement noise.
@@ -153,6 +152,10 @@ def _finish(t, az, slope, scale, h0, mx, my, rmin, rmax, noise_std, floor_z, see
             points[e, i, 2] = h0 + k * tn
 
 
+_finish_serial = njit(cache=True)(_finish)
+_finish_parallel = njit(cache=True, parallel=True)(_finish)
+
+
 class Sensor:
     """Casts a sensor's rays in a batch of worlds and returns base_link clouds (and depth images)."""
 
@@ -175,7 +178,8 @@ class Sensor:
         cfg = self.cfg
         points = np.empty((E, cfg.num_points, 3), np.float32)
         depth = np.zeros((E, cfg.rows, cfg.columns), np.float32) if depth_image else np.zeros((1, 1, 1), np.float32)
-        _finish(t, self.rays.az, self.rays.slope, self.rays.scale, float(cfg.mount[2]), float(cfg.mount[0]),
+        kernel = _finish_parallel if E >= PARALLEL_MIN_ENVS else _finish_serial
+        kernel(t, self.rays.az, self.rays.slope, self.rays.scale, float(cfg.mount[2]), float(cfg.mount[0]),
                 float(cfg.mount[1]), cfg.min_range, cfg.max_range, cfg.noise_std, cfg.floor_z,
                 np.asarray(seeds, np.int64), cfg.num_points, points, depth, depth_image)
         return points, (depth if depth_image else None)
