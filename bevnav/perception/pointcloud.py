@@ -76,19 +76,24 @@ def _as_points(points) -> torch.Tensor:
 def pillar_index(points: torch.Tensor, grid: BEVGrid | None = None):
     """Each point's pillar ``(ix, iy)`` (long) and whether it is inside the grid (bool).
 
-    Computed in float64 so that a float32 point is binned by its exact value: a point exactly
-    on a cell boundary ``x_min + k * cell`` goes to pillar ``k`` (half-open cells), never to
-    ``k - 1`` by rounding. ``ix``/``iy`` of points outside the grid are clamped into it (so they
-    index safely) and must be ignored through ``valid``.
+    The grid's bounds are first rounded to the points' dtype (so a float32 point written
+    ``-9.6`` is on the boundary ``y_min = -9.6``, not 4e-7 outside it); the binning is then done
+    in float64, so a point exactly on a cell boundary ``x_min + k * cell`` goes to pillar ``k``
+    (half-open cells), never to ``k - 1`` by rounding. ``ix``/``iy`` of points outside the grid
+    are clamped into it (so they index safely) and must be ignored through ``valid``.
     """
     grid = grid or BEVGrid()
     points = _as_points(points)
+
+    def bound(v: float) -> float:  # the bound as the points' dtype represents it
+        return float(torch.tensor(v, dtype=points.dtype)) if points.is_floating_point() else v
+
     p = points.double()
-    fx = torch.floor((p[..., 0] - grid.x_range[0]) / grid.cell)
-    fy = torch.floor((p[..., 1] - grid.y_range[0]) / grid.cell)
+    fx = torch.floor((p[..., 0] - bound(grid.x_range[0])) / grid.cell)
+    fy = torch.floor((p[..., 1] - bound(grid.y_range[0])) / grid.cell)
     z = p[..., 2]
     valid = ((fx >= 0) & (fx < grid.nx) & (fy >= 0) & (fy < grid.ny)
-             & (z >= grid.z_range[0]) & (z <= grid.z_range[1]))
+             & (z >= bound(grid.z_range[0])) & (z <= bound(grid.z_range[1])))
     ix = fx.clamp(0, grid.nx - 1).long()
     iy = fy.clamp(0, grid.ny - 1).long()
     return ix, iy, valid
