@@ -53,6 +53,9 @@ class PointNetEncoder(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         if points.dim() == 2:
             points = points.unsqueeze(0)
-        valid = in_grid(points, self.config.grid).unsqueeze(-1)
-        x = self.mlp(points) * valid  # invalid points contribute 0 to the max
-        return x.amax(dim=1)
+        valid = in_grid(points, self.config.grid)
+        batch = torch.arange(points.shape[0], device=points.device).unsqueeze(1).expand_as(valid)
+        x = self.mlp(points[valid])  # the MLP runs on the valid points only
+        # max per cloud; starting from 0 is exact since x >= 0 (ReLU), and an empty cloud is 0
+        out = x.new_zeros((points.shape[0], self.out_dim))
+        return out.scatter_reduce(0, batch[valid].unsqueeze(1).expand_as(x), x, "amax")
