@@ -208,6 +208,9 @@ def run(args: argparse.Namespace) -> dict:
     for preset in ("cpu", "paper"):
         enc = make_encoder("bev", preset, backend=auto).to(device)
         sac[f"bev.{preset}"] = _sac_update(enc, obs, next_obs, max(3, reps64), warm64 + 1, sync)
+        if preset == "cpu":  # the same update with 256-wide MLPs (a CPU-sized learner)
+            sac["bev.cpu.mlp256"] = _sac_update(enc, obs, next_obs, max(3, reps64), warm64 + 1,
+                                                sync, hidden=256)
 
     fwd1_paper = get("bev", "paper", auto, "fwd1_ms")
     speedup = ratio(get("bev", "paper", auto, "fb64_ms"), get("bev", "cpu", auto, "fb64_ms"))

@@ -47,7 +47,7 @@ class BEVConfig:
 #: a SAC update at batch 64 fits 100 ms on 2 cores (see docs/perception.md for the figures).
 PRESETS: dict[str, BEVConfig] = {
     "paper": BEVConfig(),
-    "cpu": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32, 64), subm_per_block=0,
+    "cpu": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32, 32), subm_per_block=0,
                      dense_channels=(64,)),
 }
 
