@@ -13,12 +13,14 @@ import sys
 
 # name -> module under bevnav.commands; add a line here to add a command.
 COMMANDS = {
+    "train": "train",
     "render": "render",
     "bench": "bench",
 }
 
 # One-line descriptions, kept here so `bevnav --help` imports nothing heavy.
 HELPS = {
+    "train": "train a navigation policy (SAC + BEVNav or a baseline); --resume continues a run",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
     "bench": "run a benchmark (sim, encoders, learner) and print JSON",
 }

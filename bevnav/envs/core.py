@@ -22,9 +22,14 @@ from bevnav.sim.world import BatchedWorld
 
 @dataclass(frozen=True)
 class RewardConfig:
+    """Paper eq. 1. ``velocity_weight`` scales the ``v - |w|`` term: 1.0 in the paper, 0.5 in
+    the official code (``v/2 - |w|/2``). With 1.0 and no walls to hit, driving on forever earns
+    about as much discounted reward as reaching a goal; in closed worlds the goal wins."""
+
     goal_radius: float = 0.2  # eta_D, m
     goal_reward: float = 80.0  # r_g
     collision_reward: float = -100.0  # r_c
+    velocity_weight: float = 1.0
 
 
 INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_length",
@@ -126,7 +131,7 @@ class NavCore:
         clear, ped = w.clearances()
         success = active & (dist < rc.goal_radius)
         collision = active & ~success & (clear < 0.0)
-        shaping = v - np.abs(om) + (self.prev_dist - dist)
+        shaping = rc.velocity_weight * (v - np.abs(om)) + (self.prev_dist - dist)
         reward = np.where(success, rc.goal_reward, np.where(collision, rc.collision_reward, shaping))
         reward = np.where(active, reward, 0.0)
         self.steps += active

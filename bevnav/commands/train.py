@@ -1,0 +1,63 @@
+"""``bevnav train``: train a method in a world; ``--resume RUN`` continues a run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continues a run"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from bevnav.rl.methods import METHODS
+
+    p.add_argument("--method", default="bevnav", choices=sorted(METHODS), help="method to train (default bevnav)")
+    p.add_argument("--world", default="square", help="square, lobby or a scenario TOML path (default square)")
+    p.add_argument("--pedestrians", type=int, default=0, help="walking pedestrians (default 0)")
+    p.add_argument("--steps", type=int, default=200_000, help="env steps in total (default 200000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="run directory (default runs/METHOD-WORLD-sSEED)")
+    p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="network sizes (default cpu)")
+    p.add_argument("--device", default="auto", help="auto, cpu or cuda[:N] (default auto)")
+    p.add_argument("--num-envs", type=int, default=4, help="parallel envs (one batched vector env; default 4)")
+    p.add_argument("--updates-per-step", type=float, default=0.5, help="gradient updates per env step (default 0.5)")
+    p.add_argument("--warmup", type=int, default=1000, help="random-action env steps first (default 1000)")
+    p.add_argument("--eval-every", type=int, default=10_000, help="env steps between evaluations (default 10000)")
+    p.add_argument("--eval-episodes", type=int, default=20, help="episodes per evaluation (default 20)")
+    p.add_argument("--checkpoint-every", type=int, default=5_000, help="env steps between checkpoints")
+    p.add_argument("--no-save-buffer", action="store_true", help="do not save the replay buffer with checkpoints")
+    p.add_argument("--buffer-size", type=int, default=100_000, help="replay capacity in rows (default 100000)")
+    p.add_argument("--max-episode-steps", type=int, default=500, help="episode limit in steps (default 500)")
+    p.add_argument("--k", type=int, default=None, help="TCL prediction window K (bevnav; 0 disables TCL)")
+    p.add_argument("--shift", type=float, default=None, help="random-shift magnitude in metres (default 0.01)")
+    p.add_argument("--lr-decay-every", type=int, default=None, help="updates between lr halvings (default: none)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (default: all cores)")
+    p.add_argument("--velocity-weight", type=float, default=1.0,
+                   help="weight of the reward's v - |w| term (paper 1.0, official code 0.5)")
+    p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from bevnav.train import make_config, read_config, train
+
+    if args.resume:
+        cfg = read_config(pathlib.Path(args.resume))
+        if args.steps != 200_000:
+            cfg.steps = args.steps  # allow extending a run
+        metrics = train(cfg, resume=True, progress=not args.no_progress)
+    else:
+        sac_over = {k: v for k, v in (("k", args.k), ("shift", args.shift), ("lr_decay_every", args.lr_decay_every))
+                    if v is not None}
+        out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
+        cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians, steps=args.steps,
+                          seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
+                          updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
+                          eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every,
+                          save_buffer=not args.no_save_buffer, buffer_size=args.buffer_size,
+                          max_steps=args.max_episode_steps, threads=args.threads,
+                          velocity_weight=args.velocity_weight, sac_overrides=sac_over)
+        metrics = train(cfg, progress=not args.no_progress)
+    print(json.dumps({"final_eval": metrics}, default=float))
+    return 0

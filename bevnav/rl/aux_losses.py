@@ -1,0 +1,126 @@
+"""Self-supervised auxiliary losses that train the encoder beside the critic.
+
+* :class:`SpatialContrast` (SCL, paper eq. 3): SimSiam between two shifted views of a cloud.
+* :class:`TemporalContrast` (TCL, eqs. 4-7): predict the latent K steps ahead from s_t and the
+  actions in between; InfoNCE against the target encoder's latent, in-batch negatives.
+* :class:`CURLContrast` (CURL-B): bilinear InfoNCE between an anchor view and a momentum view.
+* :class:`MaskedLatentReconstruction` (DMCL): mask frames of a depth sequence, reconstruct their
+  latents with one attention layer, InfoNCE against the EMA encoder's latents.
+
+Each module's ``loss(agent, batch, ctx)`` returns a scalar; ``ctx`` carries what the SAC update
+already computed (``feat``: online latents of the critic's input view, with gradients).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from bevnav.rl.networks import mlp
+
+
+def info_nce(query: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
+    """Softmax cross-entropy over the logits ``query @ keys.T``; the positive of row i is key i.
+
+    The paper's eq. 7 is printed without the exponential (a ratio of raw dot products, which is
+    undefined for negative products); we use the standard InfoNCE, i.e. eq. 7 with exp(.).
+    Callers choose the similarity: bilinear ``q W k^T`` for CURL (as CURL and the official
+    code), cosine / temperature 0.1 for TCL and MLR (bounded logits with tanh latents).
+    Logits are shifted by their row max for stability.
+    """
+    logits = query @ keys.T
+    logits = logits - logits.max(dim=1, keepdim=True).values.detach()
+    return F.cross_entropy(logits, torch.arange(len(query), device=query.device))
+
+
+class SpatialContrast(nn.Module):
+    """L_sc (eq. 3): 1 - cos(h(g(y1)), sg(g(y2))), symmetrised over the two views."""
+
+    def __init__(self, feature_dim: int, hidden: int, shift: float):
+        super().__init__()
+        self.projector = mlp(feature_dim, hidden, feature_dim, layers=1)  # g
+        self.predictor = mlp(feature_dim, hidden, feature_dim, layers=1)  # h
+        self.shift = shift
+
+    def loss(self, agent, batch, ctx) -> torch.Tensor:
+        y1 = ctx["feat"]  # view 1: the critic's input, already shifted
+        y2 = agent.encoder(batch["obs"], shift=self.shift)  # view 2: an independent shift
+        z1, z2 = self.projector(y1), self.projector(y2)
+        p1, p2 = self.predictor(z1), self.predictor(z2)
+        cos = F.cosine_similarity
+        return 1.0 - 0.5 * (cos(p1, z2.detach(), dim=-1).mean() + cos(p2, z1.detach(), dim=-1).mean())
+
+
+class TemporalContrast(nn.Module):
+    """L_tc (eqs. 4-7) with prediction window K.
+
+    c = MLP([a_t .. a_{t+K-1}]) (eq. 4), x_hat = MLP([c, s_t]) (eq. 5), x = MLP(s_{t+K}) with
+    s_{t+K} from the target encoder (eq. 6), InfoNCE (eq. 7). The K actions a_t .. a_{t+K-1}
+    are the ones that lead from o_t to o_{t+K} (the official code uses these K; the paper's
+    a_{t+k} is taken after o_{t+k} and carries nothing about it).
+    """
+
+    def __init__(self, feature_dim: int, hidden: int, k: int, action_dim: int = 2, code_dim: int = 16):
+        super().__init__()
+        self.k = k
+        self.action_mlp = mlp(k * action_dim, hidden, code_dim, layers=1)  # eq. 4
+        self.predict = mlp(code_dim + feature_dim, hidden, feature_dim, layers=1)  # eq. 5
+        self.target_mlp = mlp(feature_dim, hidden, feature_dim, layers=1)  # eq. 6
+
+    def loss(self, agent, batch, ctx) -> torch.Tensor:
+        c = self.action_mlp(batch["actions"].flatten(1))
+        x_hat = self.predict(torch.cat([c, ctx["feat"]], 1))
+        with torch.no_grad():
+            s_future = agent.encoder_target(batch["future_obs"])
+        x = self.target_mlp(s_future)
+        return info_nce(F.normalize(x_hat, dim=-1) / 0.1, F.normalize(x, dim=-1))
+
+
+class CURLContrast(nn.Module):
+    """CURL: logits = q W k^T, q from the online encoder (anchor view), k from the momentum
+    (target) encoder on an independent view."""
+
+    def __init__(self, feature_dim: int, shift: float):
+        super().__init__()
+        self.W = nn.Parameter(torch.rand(feature_dim, feature_dim) * 0.01)
+        self.shift = shift
+
+    def loss(self, agent, batch, ctx) -> torch.Tensor:
+        q = ctx["feat"]
+        with torch.no_grad():
+            k = agent.encoder_target(batch["obs"], shift=self.shift)
+        return info_nce(q @ self.W, k)
+
+
+class MaskedLatentReconstruction(nn.Module):
+    """DMCL / MLR: over a sequence of T depth stacks, replace the latents of a random half of
+    the steps by a learned mask token, add action and position embeddings, run one
+    Transformer layer, and match each masked step's prediction to the EMA encoder's latent of
+    that step (InfoNCE over all masked steps of the batch)."""
+
+    def __init__(self, feature_dim: int, seq_len: int, mask_ratio: float = 0.5, action_dim: int = 2, heads: int = 2):
+        super().__init__()
+        self.seq_len, self.mask_ratio = seq_len, mask_ratio
+        self.mask_token = nn.Parameter(torch.zeros(feature_dim))
+        self.action_embed = nn.Linear(action_dim, feature_dim)
+        self.pos_embed = nn.Parameter(torch.randn(seq_len, feature_dim) * 0.02)
+        self.attention = nn.TransformerEncoderLayer(feature_dim, heads, dim_feedforward=2 * feature_dim,
+                                                    dropout=0.0, batch_first=True)
+        self.projector = nn.Linear(feature_dim, feature_dim)
+        self.target_projector = nn.Linear(feature_dim, feature_dim)
+
+    def loss(self, agent, batch, ctx) -> torch.Tensor:
+        seq = batch["sequence_obs"]  # dict of (B, T, ...) tensors
+        B, T = batch["actions"].shape[:2]
+        flat = {k: v.flatten(0, 1) for k, v in seq.items()}
+        z = agent.encoder(flat, shift=1.0).view(B, T, -1)
+        with torch.no_grad():
+            target = agent.encoder_target(flat, shift=1.0).view(B, T, -1)
+        mask = torch.rand(B, T, device=z.device) < self.mask_ratio
+        mask[:, 0] |= ~mask.any(1)  # at least one masked step per sequence
+        x = torch.where(mask[..., None], self.mask_token.expand_as(z), z)
+        x = x + self.action_embed(batch["actions"]) + self.pos_embed[:T]
+        pred = self.projector(self.attention(x))[mask]
+        keys = self.target_projector(target)[mask]
+        return info_nce(F.normalize(pred, dim=-1) / 0.1, F.normalize(keys, dim=-1))

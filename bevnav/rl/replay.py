@@ -1,0 +1,198 @@
+"""Sequence-aware replay buffer for vector envs.
+
+Rows are stored per env stream, one row per env per vector step: the observation the action
+was applied to, the action, the reward and the termination flags. With Gymnasium's
+``next_step`` autoreset, the step after an episode ends only resets that env; its row holds
+the episode's final observation and is marked ``is_transition = False``. So the observation
+that follows row ``t`` is always row ``t + 1`` of the same stream, and a sample
+
+    (o_t, a_t, r_t, term_t, trunc_t, o_{t+1}; a_t .. a_{t+K-1}, o_{t+K})
+
+is valid when rows t .. t+K-1 are transitions of one episode and row t+K belongs to it too.
+No sample crosses an episode end. Points are stored as float16 (6 KB per 1024-point cloud).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import tempfile
+
+import numpy as np
+import torch
+
+
+class ReplayBuffer:
+    """Ring buffer of ``capacity`` rows in all, split evenly over ``num_envs`` streams.
+
+    Args:
+        obs_shapes: name -> shape of each observation entry (e.g. ``{"points": (1024, 3), "goal": (2,)}``).
+        obs_dtypes: name -> numpy dtype used for storage (default float32; ``points`` float16).
+        action_dim: size of an action.
+    """
+
+    def __init__(self, capacity: int, num_envs: int, obs_shapes: dict[str, tuple[int, ...]], action_dim: int,
+                 obs_dtypes: dict[str, np.dtype] | None = None):
+        if capacity < num_envs * 2:
+            raise ValueError(f"capacity: need at least 2 rows per env ({num_envs * 2}), got {capacity}")
+        self.num_envs = num_envs
+        self.rows = capacity // num_envs  # rows per stream
+        self.capacity = self.rows * num_envs
+        dtypes = {"points": np.float16, "depth": np.float16}
+        dtypes.update(obs_dtypes or {})
+        R, E = self.rows, num_envs
+        self.obs = {k: np.zeros((R, E, *s), dtype=dtypes.get(k, np.float32)) for k, s in obs_shapes.items()}
+        self.action = np.zeros((R, E, action_dim), np.float32)
+        self.reward = np.zeros((R, E), np.float32)
+        self.terminated = np.zeros((R, E), bool)
+        self.truncated = np.zeros((R, E), bool)
+        self.is_transition = np.zeros((R, E), bool)
+        self.episode = np.full((R, E), -1, np.int64)
+        self.pos = 0  # next row to write
+        self.count = 0  # rows written per stream, capped at R
+        self._next_episode = np.arange(E, dtype=np.int64)  # episode id of each env's current episode
+        self._episode_counter = E
+
+    # ----------------------------------------------------------------------------------
+    @property
+    def nbytes(self) -> int:
+        arrays = list(self.obs.values()) + [self.action, self.reward, self.terminated, self.truncated,
+                                            self.is_transition, self.episode]
+        return int(sum(a.nbytes for a in arrays))
+
+    def __len__(self) -> int:
+        return self.count * self.num_envs
+
+    def add(self, obs: dict[str, np.ndarray], action: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+            truncated: np.ndarray, is_transition: np.ndarray) -> None:
+        """Store one vector step. ``is_transition[e]`` is False when env e was only reset this
+        step (``obs[e]`` is then the final observation of its episode)."""
+        p = self.pos
+        for k, buf in self.obs.items():
+            buf[p] = obs[k]
+        self.action[p] = action
+        self.reward[p] = reward
+        self.terminated[p] = terminated
+        self.truncated[p] = truncated
+        self.is_transition[p] = is_transition
+        self.episode[p] = self._next_episode
+        # an env that was reset this step starts a new episode at the next row
+        reset = ~np.asarray(is_transition, bool)
+        n = int(reset.sum())
+        if n:
+            self._next_episode[reset] = self._episode_counter + np.arange(n)
+            self._episode_counter += n
+        self.pos = (p + 1) % self.rows
+        self.count = min(self.count + 1, self.rows)
+
+    # ----------------------------------------------------------------------------------
+    def _valid(self, t: np.ndarray, e: np.ndarray, horizon: int) -> np.ndarray:
+        """Rows t..t+horizon-1 are transitions of one episode and row t+horizon is in it too."""
+        R = self.rows
+        # age of row t counted from the oldest row; a sample needs rows up to t + horizon written
+        oldest = (self.pos - self.count) % R
+        age = (t - oldest) % R
+        ok = age + horizon < self.count
+        ep = self.episode[t, e]
+        for k in range(horizon + 1):
+            tk = (t + k) % R
+            ok &= self.episode[tk, e] == ep
+            if k < horizon:
+                ok &= self.is_transition[tk, e]
+        return ok
+
+    def sample_indices(self, batch_size: int, horizon: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(t, e) of ``batch_size`` valid sample starts for a sequence of ``horizon`` steps."""
+        if self.count < horizon + 1:
+            raise ValueError(f"buffer holds {self.count} rows per env, need {horizon + 1} to sample")
+        ts, es, got = [], [], 0
+        for _ in range(1000):
+            n = max(2 * (batch_size - got), 16)
+            oldest = (self.pos - self.count) % self.rows
+            t = (oldest + rng.integers(0, self.count, n)) % self.rows
+            e = rng.integers(0, self.num_envs, n)
+            ok = self._valid(t, e, horizon)
+            ts.append(t[ok])
+            es.append(e[ok])
+            got += int(ok.sum())
+            if got >= batch_size:
+                break
+        else:
+            raise ValueError("replay buffer: no valid sequences (episodes shorter than the horizon?)")
+        return np.concatenate(ts)[:batch_size], np.concatenate(es)[:batch_size]
+
+    def sample(self, batch_size: int, horizon: int = 1, rng: np.random.Generator | None = None,
+               device: torch.device | str = "cpu", frame_stack: dict[str, int] | None = None,
+               sequence: bool = False) -> dict:
+        """A batch of transitions plus, for ``horizon = K > 1``, the action sequence and o_{t+K}.
+
+        Returns torch tensors: ``obs`` and ``next_obs`` (dicts), ``action`` (B, A), ``reward``,
+        ``terminated``, ``truncated`` (B,), and when ``horizon > 1`` ``actions`` (B, K, A) and
+        ``future_obs`` (o_{t+K}). ``frame_stack={"depth": 3}`` stacks each image entry with
+        its predecessors in the episode (repeating the first frame at episode starts).
+        ``sequence=True`` adds ``sequence_obs``: the observations o_t .. o_{t+K-1} as (B, K, ...).
+        """
+        rng = rng if rng is not None else np.random.default_rng()
+        t, e = self.sample_indices(batch_size, max(1, horizon), rng)
+        R = self.rows
+
+        def obs_at(rows):
+            out = {}
+            for k, buf in self.obs.items():
+                x = buf[rows, e]
+                n = (frame_stack or {}).get(k, 0)
+                if n > 1:
+                    frames = [x]
+                    prev_rows = rows
+                    for _ in range(n - 1):
+                        cand = (prev_rows - 1) % R
+                        same = (self.episode[cand, e] == self.episode[rows, e]) & \
+                               (((cand - (self.pos - self.count)) % R) < self.count)
+                        prev_rows = np.where(same, cand, prev_rows)
+                        frames.insert(0, buf[prev_rows, e])
+                    x = np.stack(frames, axis=1)
+                out[k] = torch.as_tensor(x.astype(np.float32), device=device)
+            return out
+
+        batch = {
+            "obs": obs_at(t),
+            "next_obs": obs_at((t + 1) % R),
+            "action": torch.as_tensor(self.action[t, e], device=device),
+            "reward": torch.as_tensor(self.reward[t, e], device=device),
+            "terminated": torch.as_tensor(self.terminated[t, e].astype(np.float32), device=device),
+            "truncated": torch.as_tensor(self.truncated[t, e].astype(np.float32), device=device),
+        }
+        if horizon > 1:
+            seq = (t[:, None] + np.arange(horizon)[None]) % R
+            batch["actions"] = torch.as_tensor(self.action[seq, e[:, None]], device=device)
+            batch["future_obs"] = obs_at((t + horizon) % R)
+            if sequence:
+                steps = [obs_at((t + k) % R) for k in range(horizon)]
+                batch["sequence_obs"] = {k: torch.stack([s[k] for s in steps], 1) for k in steps[0]}
+        return batch
+
+    # ----------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the buffer atomically (npz next to ``path``, then rename)."""
+        path = pathlib.Path(path)
+        arrays = {f"obs/{k}": v for k, v in self.obs.items()}
+        arrays.update(action=self.action, reward=self.reward, terminated=self.terminated, truncated=self.truncated,
+                      is_transition=self.is_transition, episode=self.episode,
+                      meta=np.array([self.pos, self.count, self._episode_counter], np.int64),
+                      next_episode=self._next_episode)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
+        os.close(fd)
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+
+    def load(self, path: str | os.PathLike) -> None:
+        """Restore a buffer written by :meth:`save` (same capacity, envs and shapes)."""
+        with np.load(path) as z:
+            for k in self.obs:
+                if f"obs/{k}" not in z or z[f"obs/{k}"].shape != self.obs[k].shape:
+                    raise ValueError(f"{path}: replay buffer does not match (obs/{k})")
+                self.obs[k][...] = z[f"obs/{k}"]
+            for name in ("action", "reward", "terminated", "truncated", "is_transition", "episode"):
+                getattr(self, name)[...] = z[name]
+            self.pos, self.count, self._episode_counter = (int(x) for x in z["meta"])
+            self._next_episode[...] = z["next_episode"]

@@ -1,0 +1,223 @@
+"""Soft Actor-Critic with an encoder trained by the critic and auxiliary losses (paper III-E).
+
+One agent class for every method; a method only picks the encoder trunk, the augmentation
+and the auxiliary losses (:mod:`bevnav.rl.methods`). Gradient flow (CURL/DrQ convention):
+the critic loss and the auxiliary losses train the encoder; the actor sees detached latents;
+the target critic bootstraps with its own EMA encoder.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from bevnav.rl.aux_losses import CURLContrast, MaskedLatentReconstruction, SpatialContrast, TemporalContrast
+from bevnav.rl.networks import Actor, Critic, Encoder, state_vector
+
+
+@dataclass
+class SACConfig:
+    """Hyper-parameters (defaults: the paper and the official code, official_code.md)."""
+
+    method: str = "bevnav"
+    preset: str = "cpu"
+    encoder: str = "bev"  # bev | pointnet | depth
+    feature_dim: int = 50
+    hidden_dim: int = 256  # actor/critic MLP width (official: 1024)
+    gamma: float = 0.99
+    tau: float = 0.01  # target critic EMA
+    encoder_tau: float = 0.01  # target encoder EMA
+    batch_size: int = 64
+    lr: float = 1e-3
+    lr_decay_every: int = 0  # steps between lr decays; 0 = constant
+    lr_decay_gamma: float = 0.5
+    init_alpha: float = 0.1
+    alpha_lr: float = 1e-4
+    alpha_betas: tuple[float, float] = (0.5, 0.999)
+    actor_update_every: int = 2
+    target_update_every: int = 2
+    shift: float = 0.01  # random-shift magnitude for views (paper 0.01, official 0.1)
+    augment_critic: bool = False  # DrQ: shift critic inputs and targets
+    aux: tuple[str, ...] = ()  # any of "scl", "tcl", "curl", "mlr"
+    aux_weight: dict = field(default_factory=lambda: {"scl": 1.0, "tcl": 1.0, "curl": 1.0, "mlr": 1.0})
+    k: int = 3  # TCL prediction window (0 disables TCL)
+    seq_len: int = 8  # MLR sequence length
+    frame_stack: int = 1  # depth frames stacked (DMCL: 3)
+    backend: str = "auto"
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["alpha_betas"] = list(self.alpha_betas)
+        d["aux"] = list(self.aux)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SACConfig":
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"config: unknown keys {sorted(unknown)}")
+        d = dict(d)
+        if "alpha_betas" in d:
+            d["alpha_betas"] = tuple(d["alpha_betas"])
+        if "aux" in d:
+            d["aux"] = tuple(d["aux"])
+        return cls(**d)
+
+    @property
+    def horizon(self) -> int:
+        """How many steps ahead the replay samples must reach."""
+        h = 1
+        if "tcl" in self.aux and self.k > 0:
+            h = max(h, self.k)
+        if "mlr" in self.aux:
+            h = max(h, self.seq_len)
+        return h
+
+
+class SACAgent(nn.Module):
+    """Encoder + actor + twin critic (+ targets) + auxiliary heads, and their optimisers."""
+
+    def __init__(self, cfg: SACConfig, action_dim: int = 2, device: str | torch.device = "cpu"):
+        super().__init__()
+        self.cfg = cfg
+        trunk_kw = {"backend": cfg.backend} if cfg.encoder == "bev" else {}
+        if cfg.encoder == "depth":
+            trunk_kw["frames"] = cfg.frame_stack
+            trunk_kw["image_size"] = 56  # square crop of the 80 x 60 depth image
+        self.encoder = Encoder(cfg.encoder, cfg.preset, cfg.feature_dim, **trunk_kw)
+        self.actor = Actor(cfg.feature_dim, cfg.hidden_dim, action_dim)
+        self.critic = Critic(cfg.feature_dim, cfg.hidden_dim, action_dim)
+        self.encoder_target = copy.deepcopy(self.encoder).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.init_alpha)))
+        self.target_entropy = -float(action_dim)
+        aux = {}
+        if "scl" in cfg.aux:
+            aux["scl"] = SpatialContrast(cfg.feature_dim, cfg.hidden_dim, cfg.shift)
+        if "tcl" in cfg.aux and cfg.k > 0:
+            aux["tcl"] = TemporalContrast(cfg.feature_dim, cfg.hidden_dim, cfg.k, action_dim)
+        if "curl" in cfg.aux:
+            aux["curl"] = CURLContrast(cfg.feature_dim, cfg.shift)
+        if "mlr" in cfg.aux:
+            aux["mlr"] = MaskedLatentReconstruction(cfg.feature_dim, cfg.seq_len, action_dim=action_dim)
+        self.aux = nn.ModuleDict(aux)
+        self.to(device)
+        self.device = torch.device(device)
+
+        self.critic_opt = torch.optim.Adam(list(self.critic.parameters()) + list(self.encoder.parameters()), lr=cfg.lr)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr, betas=cfg.alpha_betas)
+        self.aux_opt = torch.optim.Adam(self.aux.parameters(), lr=cfg.lr) if len(self.aux) else None
+        self.optimizers = {"critic": self.critic_opt, "actor": self.actor_opt, "alpha": self.alpha_opt}
+        if self.aux_opt is not None:
+            self.optimizers["aux"] = self.aux_opt
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.exp()
+
+    # ----------------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, obs: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
+        """Actions (B, 2) in [-1, 1] for a batch of observations (torch tensors on the agent's device)."""
+        feat = self.encoder(obs)
+        action, _, mean = self.actor(feat, state_vector(obs), deterministic)
+        return mean if deterministic else action
+
+    # ----------------------------------------------------------------------------------
+    def update(self, batch: dict, step: int) -> dict[str, float]:
+        """One gradient step of SAC (+ auxiliary losses) on a replay batch; returns the losses."""
+        cfg = self.cfg
+        info, feat, state = self.update_critic(batch)
+        if step % cfg.actor_update_every == 0:
+            info.update(self.update_actor(feat.detach(), state))  # the actor never trains the encoder
+        info["alpha"] = self.alpha.item()
+        if step % cfg.target_update_every == 0:
+            soft_update(self.critic_target, self.critic, cfg.tau)
+            soft_update(self.encoder_target, self.encoder, cfg.encoder_tau)
+        self.set_lr(step + 1)
+        return info
+
+    def set_lr(self, updates: int) -> float:
+        """Step decay: lr * gamma ** (updates // lr_decay_every) for actor, critic/encoder and aux."""
+        cfg = self.cfg
+        lr = cfg.lr * (cfg.lr_decay_gamma ** (updates // cfg.lr_decay_every) if cfg.lr_decay_every else 1.0)
+        for name, opt in self.optimizers.items():
+            if name != "alpha":
+                for g in opt.param_groups:
+                    g["lr"] = lr
+        return lr
+
+    @torch.no_grad()
+    def td_target(self, batch: dict) -> torch.Tensor:
+        """y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ pi(s').
+
+        Truncation (timeout) bootstraps; only termination (goal, collision) cuts the return.
+        """
+        cfg = self.cfg
+        nxt = batch["next_obs"]
+        shift = cfg.shift if cfg.augment_critic else 0.0
+        next_state = state_vector(nxt)
+        next_action, next_logp, _ = self.actor(self.encoder(nxt, shift=shift), next_state)
+        q1_t, q2_t = self.critic_target(self.encoder_target(nxt, shift=shift), next_state, next_action)
+        target_v = torch.min(q1_t, q2_t) - self.alpha * next_logp
+        return batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * target_v
+
+    def update_critic(self, batch: dict):
+        """Critic loss + auxiliary losses, one optimiser step for critic, encoder and aux heads."""
+        cfg = self.cfg
+        obs = batch["obs"]
+        state = state_vector(obs)
+        y = self.td_target(batch)
+        view_shift = cfg.shift if (cfg.augment_critic or "scl" in cfg.aux) else 0.0
+        feat = self.encoder(obs, shift=view_shift)  # trains the encoder through the critic
+        q1, q2 = self.critic(feat, state, batch["action"])
+        critic_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
+        # auxiliary losses on the encoder: SCL (eq. 3), TCL (eq. 7), CURL, MLR
+        aux_losses = {name: module.loss(self, batch, {"feat": feat}) for name, module in self.aux.items()}
+        total = critic_loss + sum(cfg.aux_weight.get(n, 1.0) * l for n, l in aux_losses.items())
+        self.critic_opt.zero_grad(set_to_none=True)
+        if self.aux_opt is not None:
+            self.aux_opt.zero_grad(set_to_none=True)
+        total.backward()
+        self.critic_opt.step()
+        if self.aux_opt is not None:
+            self.aux_opt.step()
+        info = {"critic_loss": critic_loss.item(), "q": q1.mean().item()}
+        info.update({f"{n}_loss": l.item() for n, l in aux_losses.items()})
+        return info, feat, state
+
+    def update_actor(self, feat: torch.Tensor, state: torch.Tensor) -> dict[str, float]:
+        """Actor loss E[alpha log pi - min Q] and the temperature loss (target entropy -|A|)."""
+        action, logp, _ = self.actor(feat, state)
+        q1_pi, q2_pi = self.critic(feat, state, action)
+        actor_loss = (self.alpha.detach() * logp - torch.min(q1_pi, q2_pi)).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        alpha_loss = (self.alpha * (-logp.detach() - self.target_entropy)).mean()
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_opt.step()
+        return {"actor_loss": actor_loss.item(), "alpha_loss": alpha_loss.item(), "entropy": -logp.mean().item()}
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """target <- (1 - tau) * target + tau * online, parameters and buffers."""
+    for t, o in zip(target.parameters(), online.parameters()):
+        t.lerp_(o, tau)
+    for t, o in zip(target.buffers(), online.buffers()):
+        t.copy_(o)
+
+
+def seed_everything(seed: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)

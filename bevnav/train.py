@@ -1,0 +1,400 @@
+"""Training loop: vector env -> replay buffer -> SAC updates, with evaluation, logs and checkpoints.
+
+Each iteration first runs the due gradient updates, then steps all N envs once. A checkpoint
+is taken between iterations (before the updates), so a resumed run's first update sees the
+same agent, optimiser, replay buffer and RNG state as the uninterrupted run would.
+
+Files in ``--out``: ``config.toml`` (everything needed to rerun), ``checkpoint.pt`` (latest,
+atomic), ``replay.npz`` (with ``--save-buffer``), ``policy.pt`` (encoder + actor for
+evaluation and deployment), ``train.csv`` / ``eval.csv`` / ``losses.csv`` and TensorBoard
+events under ``tb/``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import pathlib
+import signal
+import tempfile
+import time
+import tomllib
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from bevnav.errors import BevnavError
+from bevnav.evaluate import FrameStack, agent_policy, obs_to_torch, run_episodes, summarize
+from bevnav.rl.methods import method_config
+from bevnav.rl.replay import ReplayBuffer
+from bevnav.rl.sac import SACAgent, SACConfig
+
+
+class CheckpointError(BevnavError):
+    """A checkpoint that cannot be loaded (missing, corrupt or from another configuration)."""
+
+
+@dataclass
+class TrainConfig:
+    method: str = "bevnav"
+    world: str = "square"
+    pedestrians: int = 0
+    steps: int = 200_000  # env steps, all envs together
+    seed: int = 0
+    out: str = "runs/bevnav"
+    preset: str = "cpu"
+    device: str = "auto"
+    num_envs: int = 4
+    max_steps: int = 500  # episode limit
+    warmup: int = 1000  # random-action env steps before learning
+    updates_per_step: float = 0.5  # gradient updates per env step (all envs together)
+    buffer_size: int = 100_000
+    eval_every: int = 10_000
+    eval_episodes: int = 20
+    checkpoint_every: int = 5_000
+    save_buffer: bool = True
+    log_every: int = 1_000
+    threads: int = 0  # torch threads (0: all cores)
+    velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
+    sac: SACConfig = field(default_factory=SACConfig)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["sac"] = self.sac.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        d = dict(d)
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise BevnavError(f"config: unknown keys {sorted(unknown)}")
+        sac = SACConfig.from_dict(d.pop("sac", {}))
+        return cls(sac=sac, **d)
+
+
+def reward_config(cfg: TrainConfig):
+    from bevnav.envs.core import RewardConfig
+
+    return RewardConfig(velocity_weight=cfg.velocity_weight)
+
+
+def resolve_device(device: str) -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise BevnavError(f"--device {device}: CUDA is not available on this machine")
+    return torch.device(device)
+
+
+# ------------------------------------------------------------------------------------------
+# Checkpoints: plain tensors, dicts and numbers only, so torch.load(weights_only=True) works
+# ------------------------------------------------------------------------------------------
+def _atomic_torch_save(obj, path: pathlib.Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _np_rng_state(rng: np.random.Generator) -> dict:
+    st = rng.bit_generator.state
+    return {"bit_generator": st["bit_generator"], "state": {k: int(v) for k, v in st["state"].items()},
+            "has_uint32": int(st["has_uint32"]), "uinteger": int(st["uinteger"])}
+
+
+def _set_np_rng_state(rng: np.random.Generator, st: dict) -> None:
+    rng.bit_generator.state = st
+
+
+def save_checkpoint(path, agent: SACAgent, cfg: TrainConfig, step: int, updates: int, rng: np.random.Generator,
+                    extra: dict | None = None) -> None:
+    ckpt = {
+        "format": "bevnav-checkpoint-1",
+        "config": cfg.to_dict(),
+        "step": step,
+        "updates": updates,
+        "model": agent.state_dict(),
+        "optimizers": {k: o.state_dict() for k, o in agent.optimizers.items()},
+        "rng": {"numpy": _np_rng_state(rng), "torch": torch.get_rng_state()},
+        "extra": extra or {},
+    }
+    _atomic_torch_save(ckpt, pathlib.Path(path))
+
+
+def load_checkpoint(path) -> dict:
+    """Load a checkpoint with ``weights_only=True``; a missing, corrupt or foreign file raises
+    :class:`CheckpointError` with one line."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise CheckpointError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") not in ("bevnav-checkpoint-1", "bevnav-policy-1"):
+        raise CheckpointError(f"{path}: not a bevnav checkpoint")
+    return ckpt
+
+
+def load_agent_state(agent: SACAgent, state: dict, path) -> None:
+    try:
+        agent.load_state_dict(state)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise CheckpointError(f"{path}: checkpoint does not match this configuration ({first})") from None
+
+
+def export_policy(path, agent: SACAgent, cfg: TrainConfig, step: int, metrics: dict | None = None) -> None:
+    """Encoder + actor only (what evaluation and deployment need)."""
+    model = {k: v for k, v in agent.state_dict().items() if k.startswith(("encoder.", "actor."))}
+    _atomic_torch_save({"format": "bevnav-policy-1", "config": cfg.to_dict(), "step": step, "model": model,
+                        "metrics": metrics or {}}, pathlib.Path(path))
+
+
+def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
+    """An agent ready to ``act`` from a policy or training checkpoint."""
+    ckpt = load_checkpoint(path)
+    try:
+        cfg = TrainConfig.from_dict(ckpt["config"])
+    except (TypeError, ValueError, BevnavError) as exc:
+        raise CheckpointError(f"{path}: bad config in checkpoint ({exc})") from None
+    agent = SACAgent(cfg.sac, device=device)
+    model = ckpt["model"]
+    if ckpt["format"] == "bevnav-policy-1":
+        missing = agent.load_state_dict(model, strict=False).missing_keys
+        bad = [k for k in missing if k.startswith(("encoder.", "actor."))]
+        if bad:
+            raise CheckpointError(f"{path}: checkpoint lacks {bad[0]}")
+    else:
+        load_agent_state(agent, model, path)
+    agent.eval()
+    return agent, cfg
+
+
+# ------------------------------------------------------------------------------------------
+class CSVLog:
+    """Appends rows to a CSV file, writing the header once."""
+
+    def __init__(self, path: pathlib.Path, fields: list[str]):
+        self.path, self.fields = path, fields
+        if not path.exists():
+            with path.open("w", newline="") as f:
+                csv.writer(f).writerow(fields)
+
+    def write(self, row: dict) -> None:
+        with self.path.open("a", newline="") as f:
+            csv.writer(f).writerow([row.get(k, "") for k in self.fields])
+
+
+LOSS_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "alpha", "entropy", "q", "scl_loss", "tcl_loss",
+               "curl_loss", "mlr_loss", "env_steps_per_s", "updates_per_s", "lr"]
+EVAL_FIELDS = ["step", "sr", "velocity", "spl", "reward", "collision_rate", "timeout_rate", "time_to_goal",
+               "wall_time"]
+TRAIN_FIELDS = ["step", "return", "length", "success", "collision", "timeout"]
+
+
+def write_config(cfg: TrainConfig, out: pathlib.Path) -> None:
+    import tomli_w
+
+    (out / "config.toml").write_text(tomli_w.dumps(cfg.to_dict()))
+
+
+def read_config(out: pathlib.Path) -> TrainConfig:
+    path = out / "config.toml"
+    if not path.exists():
+        raise BevnavError(f"{out}: no config.toml (is this a bevnav run directory?)")
+    try:
+        return TrainConfig.from_dict(tomllib.loads(path.read_text()))
+    except tomllib.TOMLDecodeError as exc:
+        raise BevnavError(f"{path}: not valid TOML ({exc})") from None
+
+
+def make_config(method="bevnav", preset="cpu", **kw) -> TrainConfig:
+    """A TrainConfig for ``method`` at ``preset``; ``sac_overrides`` (dict) tunes the SAC part."""
+    sac_over = kw.pop("sac_overrides", {}) or {}
+    try:
+        sac = method_config(method, preset, **sac_over)
+    except (ValueError, TypeError) as exc:
+        raise BevnavError(str(exc)) from None
+    return TrainConfig(method=method, preset=preset, sac=sac, **kw)
+
+
+# ------------------------------------------------------------------------------------------
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
+    """Run (or continue) a training run; returns the last evaluation metrics."""
+    from bevnav.envs import make_vec_env
+
+    out = pathlib.Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    device = resolve_device(cfg.device)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    depth = cfg.sac.encoder == "depth"
+    envs = make_vec_env(cfg.world, pedestrians=cfg.pedestrians, num_envs=cfg.num_envs, max_steps=cfg.max_steps,
+                        seed=cfg.seed, depth_image=depth, reward=reward_config(cfg))
+    agent = SACAgent(cfg.sac, device=device)
+    obs, _ = envs.reset()
+    shapes = {k: v.shape[1:] for k, v in obs.items()}
+    if not depth:
+        shapes.pop("depth", None)
+    buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, shapes, 2)
+    step, updates = 0, 0
+    ckpt_path = out / "checkpoint.pt"
+    if resume:
+        ckpt = load_checkpoint(ckpt_path)
+        load_agent_state(agent, ckpt["model"], ckpt_path)
+        for k, o in agent.optimizers.items():
+            o.load_state_dict(ckpt["optimizers"][k])
+        agent.set_lr(int(ckpt["updates"]))
+        _set_np_rng_state(rng, ckpt["rng"]["numpy"])
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        step, updates = int(ckpt["step"]), int(ckpt["updates"])
+        if (out / "replay.npz").exists():
+            buffer.load(out / "replay.npz")
+        # fresh episodes for the envs, seeded from the run's seed and step
+        obs, _ = envs.reset(seed=cfg.seed + 1000 * (step // max(1, cfg.num_envs) + 1))
+    else:
+        write_config(cfg, out)
+    print(f"bevnav train: {cfg.method} on {cfg.world} ({cfg.pedestrians} pedestrians), preset {cfg.preset}, "
+          f"device {device}, {cfg.num_envs} envs; replay buffer {buffer.capacity} rows = "
+          f"{buffer.nbytes / 2**20:.0f} MiB; {sum(p.numel() for p in agent.parameters()) / 1e6:.2f} M parameters"
+          + (f"; resuming at step {step}" if resume else ""), flush=True)
+
+    loss_log = CSVLog(out / "losses.csv", LOSS_FIELDS)
+    eval_log = CSVLog(out / "eval.csv", EVAL_FIELDS)
+    train_log = CSVLog(out / "train.csv", TRAIN_FIELDS)
+    writer = _tensorboard(out / "tb")
+    fs = {"depth": cfg.sac.frame_stack} if depth and cfg.sac.frame_stack > 1 else None
+    stack = FrameStack(cfg.sac.frame_stack) if fs else None
+    E = cfg.num_envs
+    resetting = np.zeros(E, bool)
+    ep_ret, ep_len = np.zeros(E), np.zeros(E, np.int64)
+    last_eval: dict = {}
+    recent_success: list[float] = []
+    update_debt = 0.0
+    next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
+    next_log = (step // cfg.log_every + 1) * cfg.log_every
+    t_start, t_log, s_log, u_log = time.time(), time.time(), step, updates
+    info_acc: dict[str, list[float]] = {}
+    stop = {"now": False}
+
+    def _sigint(signum, frame):  # finish the iteration, checkpoint, exit cleanly
+        stop["now"] = True
+
+    old_handler = signal.signal(signal.SIGINT, _sigint)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.steps, initial=step, unit="step", dynamic_ncols=True, desc=cfg.method)
+
+    def checkpoint():
+        save_checkpoint(ckpt_path, agent, cfg, step, updates, rng)
+        if cfg.save_buffer:
+            buffer.save(out / "replay.npz")
+        export_policy(out / "policy.pt", agent, cfg, step, last_eval)
+
+    try:
+        while step < cfg.steps and not stop["now"]:
+            # ---- 1. gradient updates due (the checkpoint boundary is just before these) ----
+            if step >= cfg.warmup and len(buffer) > cfg.sac.batch_size:
+                update_debt += cfg.updates_per_step * E
+                while update_debt >= 1.0:
+                    batch = buffer.sample(cfg.sac.batch_size, cfg.sac.horizon, rng, device, fs,
+                                          sequence="mlr" in cfg.sac.aux)
+                    info = agent.update(batch, updates)
+                    updates += 1
+                    update_debt -= 1.0
+                    for k, v in info.items():
+                        info_acc.setdefault(k, []).append(v)
+            # ---- 2. act and step every env ----
+            if step < cfg.warmup:
+                actions = rng.uniform(-1.0, 1.0, (E, 2))
+            else:
+                actions = agent.act(obs_to_torch(obs, device, stack, resetting)).cpu().numpy()
+            next_obs, reward, term, trunc, info = envs.step(actions)
+            buffer.add(obs, actions, reward, term, trunc, ~resetting)
+            ep_ret = np.where(resetting, 0.0, ep_ret + reward)
+            ep_len = np.where(resetting, 0, ep_len + 1)
+            for e in np.flatnonzero(term | trunc):
+                train_log.write({"step": step, "return": round(float(ep_ret[e]), 3), "length": int(ep_len[e]),
+                                 "success": int(info["is_success"][e]), "collision": int(info["collision"][e]),
+                                 "timeout": int(info["timeout"][e])})
+                recent_success = (recent_success + [float(info["is_success"][e])])[-100:]
+                if writer:
+                    writer.add_scalar("train/return", ep_ret[e], step)
+            resetting = term | trunc
+            obs = next_obs
+            step += E
+            if bar:
+                bar.update(E)
+            # ---- 3. logs, evaluation, checkpoints ----
+            if step >= next_log:
+                next_log += cfg.log_every
+                now = time.time()
+                row = {k: float(np.mean(v)) for k, v in info_acc.items()}
+                row.update(step=step, updates=updates, env_steps_per_s=(step - s_log) / (now - t_log),
+                           updates_per_s=(updates - u_log) / (now - t_log), lr=agent.critic_opt.param_groups[0]["lr"])
+                loss_log.write({k: (round(v, 5) if isinstance(v, float) else v) for k, v in row.items()})
+                if writer:
+                    for k, v in row.items():
+                        if k != "step":
+                            writer.add_scalar(f"loss/{k}" if k.endswith("loss") else f"train/{k}", v, step)
+                t_log, s_log, u_log, info_acc = now, step, updates, {}
+                if bar:
+                    bar.set_postfix(sr_train=f"{np.mean(recent_success):.2f}" if recent_success else "-",
+                                    sr_eval=f"{last_eval['sr']:.2f}" if last_eval else "-",
+                                    ups=f"{row['updates_per_s']:.1f}")
+            if step >= next_eval:
+                next_eval += cfg.eval_every
+                last_eval = evaluate_agent(agent, cfg, device)
+                last_eval["wall_time"] = round(time.time() - t_start, 1)
+                eval_log.write({"step": step, **{k: _round(v) for k, v in last_eval.items()}})
+                if writer:
+                    for k, v in last_eval.items():
+                        writer.add_scalar(f"eval/{k}", v, step)
+            if step >= next_ckpt:
+                next_ckpt += cfg.checkpoint_every
+                checkpoint()
+    finally:
+        signal.signal(signal.SIGINT, old_handler)
+        if bar:
+            bar.close()
+        checkpoint()
+        envs.close()
+        if writer:
+            writer.close()
+    if stop["now"]:
+        print(f"bevnav train: interrupted at step {step}; checkpoint written to {ckpt_path} "
+              f"(continue with --resume {out})")
+    return last_eval
+
+
+def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | None = None, seed: int = 10_000) -> dict:
+    """Deterministic-policy evaluation on a fixed episode set (seed 10000, unseen in training)."""
+    agent.eval()
+    eps = run_episodes(agent_policy(agent), world=cfg.world, pedestrians=cfg.pedestrians,
+                       episodes=episodes or cfg.eval_episodes, seed=seed, num_envs=10, max_steps=cfg.max_steps,
+                       depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
+                       reward=reward_config(cfg))
+    agent.train()
+    return summarize(eps)
+
+
+def _round(v):
+    return round(v, 4) if isinstance(v, float) and math.isfinite(v) else v
+
+
+def _tensorboard(path: pathlib.Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # tensorboard is optional: CSV logs are always written
+        return None
+    return SummaryWriter(str(path))

@@ -1,0 +1,85 @@
+"""Replay buffer: sequences never cross an episode end; frame stacks; save/load."""
+
+import numpy as np
+import pytest
+import torch
+
+from bevnav.rl.replay import ReplayBuffer
+
+
+def fill(buf, episode_lengths_per_env, steps):
+    """Simulate next_step autoreset streams; obs['x'] = (episode id, index in episode)."""
+    E = buf.num_envs
+    ep = np.arange(E)
+    idx = np.zeros(E, int)
+    next_ep = E
+    resetting = np.zeros(E, bool)
+    lengths = [list(l) for l in episode_lengths_per_env]
+    for _ in range(steps):
+        obs = {"x": np.stack([ep, idx], 1).astype(np.float32), "depth": np.stack([ep * 100 + idx] * 1, 1)[:, :, None]
+               .astype(np.float32)}
+        term = np.zeros(E, bool)
+        for e in range(E):
+            if not resetting[e] and idx[e] + 1 >= lengths[e][0]:
+                term[e] = True
+        buf.add(obs, np.stack([ep, idx], 1).astype(np.float32), idx.astype(np.float32), term & (ep % 2 == 0),
+                term & (ep % 2 == 1), ~resetting)
+        for e in range(E):
+            if resetting[e]:
+                ep[e], idx[e] = next_ep, 0
+                next_ep += 1
+                lengths[e] = lengths[e][1:] + lengths[e][:1]
+            else:
+                idx[e] += 1
+        resetting = term
+
+
+@pytest.mark.parametrize("capacity", [10_000, 90])  # 90: the ring wraps around
+def test_no_sample_crosses_an_episode_end(capacity):
+    buf = ReplayBuffer(capacity, 3, {"x": (2,), "depth": (1, 1)}, 2)
+    fill(buf, [[3, 7, 2], [5, 1, 9], [4, 4, 6]], 200)
+    rng = np.random.default_rng(0)
+    for K in (1, 3):
+        b = buf.sample(256, K, rng)
+        o, n = b["obs"]["x"], b["next_obs"]["x"]
+        assert torch.all(o[:, 0] == n[:, 0]) and torch.all(n[:, 1] == o[:, 1] + 1)  # same episode, next index
+        np.testing.assert_array_equal(b["action"].numpy(), o.numpy())  # the action stored with o_t
+        if K > 1:
+            f = b["future_obs"]["x"]
+            assert torch.all(f[:, 0] == o[:, 0]) and torch.all(f[:, 1] == o[:, 1] + K)
+            assert torch.all(b["actions"][:, :, 1] == o[:, 1:2] + torch.arange(K))
+    # terminal rows are sampled as transitions (their next row is the final obs)
+    b = buf.sample(2000, 1, rng)
+    assert b["terminated"].sum() > 0 and b["truncated"].sum() > 0
+
+
+def test_episodes_shorter_than_the_horizon_are_never_sampled():
+    buf = ReplayBuffer(1000, 2, {"x": (2,), "depth": (1, 1)}, 2)
+    fill(buf, [[2, 6], [2, 2]], 100)
+    b = buf.sample(200, 5, np.random.default_rng(1))
+    # a 6-transition episode has rows 0..6: only starts 0 and 1 reach 5 steps ahead; 2-step episodes never
+    assert set(b["obs"]["x"][:, 1].tolist()) == {0.0, 1.0}
+
+
+def test_frame_stack_repeats_the_first_frame_of_an_episode():
+    buf = ReplayBuffer(1000, 1, {"x": (2,), "depth": (1, 1)}, 2)
+    fill(buf, [[5]], 40)
+    b = buf.sample(300, 1, np.random.default_rng(2), frame_stack={"depth": 3})
+    d, x = b["obs"]["depth"][:, :, 0, 0], b["obs"]["x"]
+    idx = x[:, 1]
+    expect_prev = torch.clamp(idx - 1, min=0)
+    assert torch.all(d[:, 2] - d[:, 1] == idx - expect_prev)  # consecutive frames or a repeat at the start
+    assert torch.all(d[:, 2] == x[:, 0] * 100 + idx)
+
+
+def test_save_and_load_round_trip(tmp_path):
+    buf = ReplayBuffer(500, 2, {"x": (2,), "depth": (1, 1)}, 2)
+    fill(buf, [[4, 3], [6, 2]], 120)
+    buf.save(tmp_path / "r.npz")
+    other = ReplayBuffer(500, 2, {"x": (2,), "depth": (1, 1)}, 2)
+    other.load(tmp_path / "r.npz")
+    a = buf.sample(50, 2, np.random.default_rng(3))
+    b = other.sample(50, 2, np.random.default_rng(3))
+    for k in ("action", "reward", "terminated"):
+        assert torch.equal(a[k], b[k])
+    assert other.obs["depth"].dtype == np.float16 and len(other) == len(buf)

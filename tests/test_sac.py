@@ -1,0 +1,151 @@
+"""SAC + auxiliary losses: targets, gradient flow, loss behaviour, per-method smoke runs, resume."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from bevnav.rl.methods import METHODS, method_config
+from bevnav.rl.sac import SACAgent, soft_update
+from bevnav.train import CheckpointError, load_checkpoint, load_policy, make_config, train
+
+B = 16
+
+
+def fake_batch(cfg, seed=0, horizon=1):
+    g = torch.Generator().manual_seed(seed)
+    def obs():
+        pts = torch.rand(B, 256, 3, generator=g) * torch.tensor([6.0, 8.0, 1.5]) + torch.tensor([0.5, -4.0, 0.1])
+        o = {"points": pts, "goal": torch.rand(B, 2, generator=g) * 3, "prev_action": torch.rand(B, 2, generator=g)}
+        if cfg.encoder == "depth":  # smooth images (planes), so random crops of one image look alike
+            c = torch.rand(B, cfg.frame_stack, 3, 1, 1, generator=g)
+            rows, cols = torch.linspace(0, 1, 60)[:, None], torch.linspace(0, 1, 80)[None]
+            o["depth"] = 5 * (c[:, :, 0] + c[:, :, 1] * rows + c[:, :, 2] * cols) / 3
+        return o
+    b = {"obs": obs(), "next_obs": obs(), "action": torch.rand(B, 2, generator=g) * 2 - 1,
+         "reward": torch.randn(B, generator=g), "terminated": torch.zeros(B), "truncated": torch.zeros(B)}
+    if horizon > 1:
+        b["actions"] = torch.rand(B, horizon, 2, generator=g) * 2 - 1
+        b["future_obs"] = obs()
+        seq = [obs() for _ in range(horizon)]
+        b["sequence_obs"] = {k: torch.stack([s[k] for s in seq], 1) for k in seq[0]}
+    return b
+
+
+def small(method, **kw):
+    return method_config(method, "cpu", hidden_dim=32, **kw)
+
+
+def test_truncation_bootstraps_and_termination_does_not():
+    cfg = small("sac-b")
+    agent = SACAgent(cfg)
+    b = fake_batch(cfg)
+    torch.manual_seed(0)
+    y_boot = agent.td_target(b)
+    b_term = dict(b, terminated=torch.ones(B))
+    b_trunc = dict(b, truncated=torch.ones(B))
+    torch.manual_seed(0)
+    assert torch.allclose(agent.td_target(b_term), b["reward"])  # no bootstrap at termination
+    torch.manual_seed(0)
+    assert torch.allclose(agent.td_target(b_trunc), y_boot)  # a timeout still bootstraps
+    assert not torch.allclose(y_boot, b["reward"])
+
+
+def test_targets_move_by_tau():
+    cfg = small("sac-b")
+    agent = SACAgent(cfg)
+    with torch.no_grad():
+        for p in agent.critic.parameters():
+            p.add_(1.0)
+    before = [p.clone() for p in agent.critic_target.parameters()]
+    soft_update(agent.critic_target, agent.critic, cfg.tau)
+    for b0, t, o in zip(before, agent.critic_target.parameters(), agent.critic.parameters()):
+        assert torch.allclose(t, (1 - cfg.tau) * b0 + cfg.tau * o, atol=1e-6)
+
+
+def test_update_moves_the_target_encoder_by_encoder_tau_every_target_period():
+    cfg = small("sac-b")
+    agent = SACAgent(cfg)
+    b = fake_batch(cfg)
+    tgt0 = [p.clone() for p in agent.encoder_target.parameters()]
+    agent.update(b, step=1)  # odd step: no target update
+    assert all(torch.equal(a, p) for a, p in zip(tgt0, agent.encoder_target.parameters()))
+    agent.update(b, step=2)
+    online = list(agent.encoder.parameters())
+    moved = [torch.allclose(t, (1 - cfg.encoder_tau) * a + cfg.encoder_tau * o, atol=1e-6)
+             for a, t, o in zip(tgt0, agent.encoder_target.parameters(), online)]
+    assert all(moved)
+
+
+def test_actor_loss_leaves_the_encoder_unchanged():
+    cfg = small("bevnav")
+    agent = SACAgent(cfg)
+    b = fake_batch(cfg, horizon=3)
+    enc = copy.deepcopy(agent.encoder.state_dict())
+    actor0 = copy.deepcopy(agent.actor.state_dict())
+    feat = agent.encoder(b["obs"]).detach()
+    from bevnav.rl.networks import state_vector
+    agent.update_actor(feat, state_vector(b["obs"]))
+    for k, v in agent.encoder.state_dict().items():
+        assert torch.equal(v, enc[k])
+    assert all(p.grad is None or torch.all(p.grad == 0) for p in agent.encoder.parameters())
+    assert any(not torch.equal(v, actor0[k]) for k, v in agent.actor.state_dict().items())
+
+
+@pytest.mark.parametrize("method, loss", [("bevnav", "scl_loss"), ("bevnav", "tcl_loss"), ("curl-b", "curl_loss"),
+                                          ("dmcl", "mlr_loss")])
+def test_each_auxiliary_loss_falls_when_overfitting_one_batch(method, loss):
+    torch.manual_seed(0)
+    cfg = small(method, seq_len=4) if method == "dmcl" else small(method)
+    agent = SACAgent(cfg)
+    b = fake_batch(cfg, horizon=cfg.horizon)
+    if method == "dmcl":  # a coherent sequence: masked steps are predictable from their context
+        b["sequence_obs"] = {k: v[:, :1].expand_as(v).clone() for k, v in b["sequence_obs"].items()}
+    n, fall = (80, 0.85) if method == "dmcl" else (40, 0.7)  # MLR predicts through attention: slower
+    first = [agent.update(b, i)[loss] for i in range(3)]
+    last = [agent.update(b, i)[loss] for i in range(3, n)][-3:]
+    assert np.mean(last) < fall * np.mean(first), (first, last)
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_smoke_run_per_method_writes_a_checkpoint(method, tmp_path, open_world):
+    cfg = make_config(method, "cpu", world=str(open_world), steps=120, warmup=40, num_envs=2, updates_per_step=0.25,
+                      eval_every=10**9, checkpoint_every=10**9, buffer_size=2000, out=str(tmp_path / method),
+                      max_steps=30, sac_overrides={"hidden_dim": 32, "batch_size": 8, "seq_len": 4})
+    train(cfg, progress=False)
+    ckpt = load_checkpoint(tmp_path / method / "checkpoint.pt")
+    assert ckpt["step"] == 120 and ckpt["updates"] > 0
+    agent, _ = load_policy(tmp_path / method / "policy.pt")
+    assert agent.cfg.method == method
+    assert (tmp_path / method / "config.toml").exists() and (tmp_path / method / "train.csv").exists()
+
+
+def test_resume_gives_the_same_next_losses_as_an_uninterrupted_run(tmp_path, open_world):
+    common = dict(world=str(open_world), warmup=40, num_envs=2, updates_per_step=0.5, eval_every=10**9,
+                  checkpoint_every=100, buffer_size=2000, max_steps=30, log_every=2, seed=3,
+                  sac_overrides={"hidden_dim": 32, "batch_size": 8})
+    full = make_config("bevnav", "cpu", steps=140, out=str(tmp_path / "full"), **common)
+    train(full, progress=False)
+    part = make_config("bevnav", "cpu", steps=100, out=str(tmp_path / "part"), **common)
+    train(part, progress=False)
+    part.steps = 140
+    train(part, resume=True, progress=False)
+    import csv
+    rows_full = {r["step"]: r for r in csv.DictReader(open(tmp_path / "full" / "losses.csv"))}
+    rows_part = {r["step"]: r for r in csv.DictReader(open(tmp_path / "part" / "losses.csv"))}
+    # the first logged losses after the resume point come from identical state
+    assert rows_full["102"]["critic_loss"] == rows_part["102"]["critic_loss"]
+    assert rows_full["102"]["scl_loss"] == rows_part["102"]["scl_loss"]
+
+
+def test_corrupt_or_foreign_checkpoint_gives_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_checkpoint(bad)
+    torch.save({"hello": torch.zeros(1)}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a bevnav checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")
