@@ -85,15 +85,23 @@ def square(src: dict) -> str:
         "max_tries": 1000,
     }, False))
     out.append("# Pedestrian routes (a bevnav extension: the paper has no pedestrians in Square-World; its\n"
-               "# Table 2 uses Lobby-World). Waypoints lie in open floor; each group loops its route.\n")
-    wps = {"sw": (-0.5, -4.5), "se": (4.5, -4.4), "ne": (4.0, 4.3), "nw": (-3.0, 4.0),
-           "centre": (0.3, 0.2), "west": (-4.6, -1.9), "east": (4.6, 1.0), "south": (0.0, -1.5)}
-    for k, (x, y) in wps.items():
-        out.append(table("waypoint", {"id": k, "x": x, "y": y, "r": 0.6}))
-    groups = [((-0.5, -4.5), ["sw", "ne"]), ((4.5, -4.4), ["se", "nw"]), ((4.0, 4.3), ["ne", "west"]),
-              ((-3.0, 4.0), ["nw", "east"]), ((0.3, 0.2), ["centre", "se"]), ((-4.6, -1.9), ["west", "south", "east"])]
-    for (x, y), route in groups:
-        out.append(table("pedestrian_group", {"x": x, "y": y, "n": 4, "dx": 0.6, "dy": 0.6, "waypoints": route}))
+               "# Table 2 uses Lobby-World). Six straight lanes of open floor with line of sight end to end\n"
+               "# (the social force model has no path planning); each group walks its lane back and forth.\n")
+    lanes = {
+        "centre_x": ((0.0, -4.5), (0.0, 4.4), (0.3, 3.0)),  # the free vertical lane through the middle
+        "north": ((-3.4, 4.4), (4.5, 4.4), (3.0, 0.3)),
+        "south": ((-4.4, -4.6), (3.6, -4.6), (3.0, 0.3)),
+        "east": ((4.6, -3.0), (4.6, 4.4), (0.3, 3.0)),
+        "centre_y": ((-1.6, 0.9), (4.4, 0.9), (3.0, 0.3)),
+        "west": ((-4.5, 0.4), (-4.5, 3.6), (0.3, 1.5)),
+    }
+    for name, (a, b, _) in lanes.items():
+        out.append(table("waypoint", {"id": f"{name}_a", "x": a[0], "y": a[1], "r": 0.5}))
+        out.append(table("waypoint", {"id": f"{name}_b", "x": b[0], "y": b[1], "r": 0.5}))
+    for name, (a, b, (dx, dy)) in lanes.items():
+        mid = ((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)
+        out.append(table("pedestrian_group", {"x": mid[0], "y": mid[1], "n": 4, "dx": dx, "dy": dy,
+                                              "waypoints": [f"{name}_a", f"{name}_b"]}))
     return "".join(out)
 
 

@@ -34,7 +34,7 @@ class Spawner:
     """Draws feasible episodes for one scenario and robot size."""
 
     def __init__(self, scenario: Scenario, robot_radius: float, robot_height: float, map_resolution: float = 0.1,
-                 pedestrian_starts=None):
+                 pedestrians: list[tuple[int, int]] | None = None, pedestrian_radius: float = 0.35):
         self.sc = scenario
         self.radius = robot_radius
         self.height = robot_height
@@ -44,7 +44,8 @@ class Spawner:
         self.map = GridMap.from_prisms(ext, res, scenario.boxes, scenario.cylinders, robot_radius, robot_height)
         self._boxes = scenario.boxes[None]
         self._cyls = scenario.cylinders[None]
-        self._pedestrian_starts = pedestrian_starts  # callable(rng) -> (P, 2), or None
+        self.pedestrians = list(pedestrians or [])  # (group, member) pairs
+        self.pedestrian_radius = pedestrian_radius
         sp = scenario.spawn
         if sp.starts is not None:
             d = self._static_clearance(sp.starts[:, :2])
@@ -112,6 +113,29 @@ class Spawner:
                 return None
         return out
 
+    def _pedestrian_positions(self, rng, start, goal, boxes) -> np.ndarray:
+        """PEDSIM cluster placement (uniform in each group's dx x dy rectangle), redrawn where a
+        draw would overlap an obstacle or an earlier pedestrian, or come within 0.5 m of the
+        robot's start or the goal; the rectangle grows by a quarter every 5 failed draws (a
+        PEDSIM cluster of 8 in 1 x 1.5 m cannot hold 8 discs of 0.35 m)."""
+        P, r = len(self.pedestrians), self.pedestrian_radius
+        out = np.zeros((P, 2))
+        bx = np.concatenate([self.sc.boxes, boxes]) if len(boxes) else self.sc.boxes
+        nb, nc = np.array([len(bx)]), np.array([len(self.sc.cylinders)])
+        for i, (g, _) in enumerate(self.pedestrians):
+            grp = self.sc.pedestrian_groups[g]
+            for k in range(60):
+                size = np.array([grp.dx, grp.dy]) * (1.0 + 0.25 * (k // 5)) + 0.1 * (k // 5)
+                p = np.array([grp.x, grp.y]) + rng.uniform(-0.5, 0.5, 2) * size
+                free = clearance(p.reshape(1, 1, 2), bx[None], nb, self._cyls, nc, 1.7)[0, 0] >= r
+                apart = i == 0 or np.min(np.hypot(*(out[:i] - p).T)) >= 2 * r
+                clear_robot = math.hypot(*(p - start[:2])) >= self.radius + r + 0.5
+                clear_goal = math.hypot(*(p - goal)) >= r + 0.5
+                if free and apart and clear_robot and clear_goal:
+                    break
+            out[i] = p  # the last draw when none fit: the crowd model pushes agents apart
+        return out
+
     def sample(self, rng: np.random.Generator, start=None, goal=None) -> Episode:
         """A feasible episode. ``start`` (x, y, yaw) and/or ``goal`` (x, y) fix those parts."""
         sp = self.sc.spawn
@@ -129,7 +153,7 @@ class Spawner:
             length = grid.path_length(start[:2], goal)
             if not math.isfinite(length):
                 continue
-            peds = self._pedestrian_starts(rng) if self._pedestrian_starts else np.zeros((0, 2))
+            peds = self._pedestrian_positions(rng, start, goal, boxes)
             return Episode(start=start, goal=goal, boxes=boxes, optimal_path_length=length, pedestrians=peds)
         raise ScenarioError(self.sc.file, "spawn", f"no feasible start/goal/boxes found in {sp.max_tries} tries "
                                                    f"(goal_distance {list(sp.goal_distance)}, clearance {sp.clearance})")

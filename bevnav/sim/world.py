@@ -60,20 +60,19 @@ class BatchedWorld:
         picked = select_pedestrians(sc, pedestrians)
         self.num_pedestrians = P = len(picked)
         self.crowd = None
-        ped_starts = None
         if P:
-            from bevnav.sim.crowd import Crowd, SocialForceParams, capsules_from_prisms, spawn_positions
+            from bevnav.sim.crowd import Crowd, SocialForceParams, capsules_from_prisms
 
             params = crowd_params or SocialForceParams()
             routes, lens = pedestrian_routes(sc, picked)
             self.crowd = Crowd(E, routes, lens, params)
             self.pedestrian_radius = params.radius
-            ped_starts = lambda rng: spawn_positions(sc, picked, rng)  # noqa: E731
             static_caps = capsules_from_prisms(sc.boxes, sc.cylinders, PEDESTRIAN_HEIGHT)
         else:
             self.pedestrian_radius = 0.35
             static_caps = np.zeros((0, 5))
-        self.spawner = Spawner(sc, robot.radius, robot.height, pedestrian_starts=ped_starts)
+        self.spawner = Spawner(sc, robot.radius, robot.height, pedestrians=picked,
+                               pedestrian_radius=self.pedestrian_radius)
 
         n_rb = sc.random_boxes.count if sc.random_boxes else 0
         nbs, ncs = len(sc.boxes), len(sc.cylinders)
