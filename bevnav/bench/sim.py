@@ -1,8 +1,10 @@
 """Simulator throughput: env steps/s for one env and for a batched vector env, and the crowd
 step beside PySocialForce on the same scene (a ratio in the same run).
 
-Actions are uniform random, so episodes end often (collisions) and the figures include the
-cost of resets (spawn sampling and path planning). Medians over repeats.
+Two drivers: ``random`` (uniform random actions: episodes end often in collisions, so the
+figure includes the cost of resets, i.e. spawn sampling and path planning) and ``spin``
+(turning in place: no collisions, resets only at the step limit, i.e. the steady cost of a
+step: robot, crowd, ray cast, point sampling). Medians over repeats.
 Run: ``bevnav bench sim --json benchmarks/results/sim.json`` or ``python benchmarks/bench_sim.py``.
 """
 
@@ -19,17 +21,24 @@ import numpy as np
 CASES = (("square", 0), ("lobby", 20))
 
 
-def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: int, seed: int) -> dict:
+def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: int, seed: int,
+              driver: str = "random") -> dict:
     from bevnav.envs import make_env, make_vec_env
 
     rng = np.random.default_rng(seed)
+
+    def action(n):
+        if driver == "spin":
+            return np.tile([-1.0, 0.5], (n, 1))  # v = 0, w = 0.5 rad/s
+        return rng.uniform(-1, 1, (n, 2))
+
     if num_envs == 1:
         env = make_env(world, pedestrians=pedestrians, seed=seed)
         env.reset()
 
         def run():
             for _ in range(steps):
-                _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 2))
+                _, _, term, trunc, _ = env.step(action(1)[0])
                 if term or trunc:
                     env.reset()
     else:
@@ -38,7 +47,7 @@ def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: 
 
         def run():
             for _ in range(steps):
-                env.step(rng.uniform(-1, 1, (num_envs, 2)))
+                env.step(action(num_envs))
 
     run()  # warm-up: numba compilation and caches
     rates = []
@@ -46,7 +55,7 @@ def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: 
         t0 = time.perf_counter()
         run()
         rates.append(steps * num_envs / (time.perf_counter() - t0))
-    return {"world": world, "pedestrians": pedestrians, "num_envs": num_envs,
+    return {"world": world, "pedestrians": pedestrians, "num_envs": num_envs, "driver": driver,
             "steps_per_s": round(statistics.median(rates), 1), "steps_per_s_all": [round(r, 1) for r in rates]}
 
 
@@ -68,8 +77,10 @@ def run(args: argparse.Namespace) -> dict:
         "machine": {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(), "python": platform.python_version(),
                     "processor": platform.processor() or platform.machine()},
         "sensor": "d435 (80 x 60 rays, 1024 points)",
-        "actions": "uniform random, autoreset (resets included)",
-        "env": [_time_env(w, p, n, steps, repeats, args.seed) for w, p in CASES for n in args.envs],
+        "drivers": {"random": "uniform random actions, autoreset (resets included)",
+                    "spin": "turn in place (steady stepping cost, few resets)"},
+        "env": [_time_env(w, p, n, steps, repeats, args.seed, d) for d in ("random", "spin") for w, p in CASES
+                for n in args.envs],
     }
     if not args.no_crowd:
         from bevnav.bench.crowd import crowd_vs_pysocialforce

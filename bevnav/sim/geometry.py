@@ -136,6 +136,20 @@ def height_hit(t_in, t_out, z0, z1, h0, k):
     return lo if lo <= hi else INF
 
 
+@njit(cache=True, inline="always")
+def _visible(dx, dy, rad, heading, az_lo, az_hi, max_t):
+    """Can a ray with azimuth in [az_lo, az_hi] (relative to heading) and horizontal reach
+    max_t hit a footprint whose bounding circle has centre (dx, dy) relative to the sensor?"""
+    d = math.hypot(dx, dy)
+    if d - rad >= max_t:
+        return False
+    if d <= rad:
+        return True
+    rel = math.atan2(dy, dx) - heading - 0.5 * (az_lo + az_hi)
+    rel = (rel + math.pi) % (2.0 * math.pi) - math.pi
+    return abs(rel) <= 0.5 * (az_hi - az_lo) + math.asin(rad / d) + 1e-9
+
+
 # --------------------------------------------------------------------------------------
 # Batched cast
 # --------------------------------------------------------------------------------------
@@ -149,22 +163,23 @@ def _cast_rays(origin, heading, h0, col_az, slope, max_t, boxes, nb, cyls, nc):
     E = origin.shape[0]
     C, R = slope.shape
     out = np.full((E, C, R), INF)
+    az_lo, az_hi = col_az.min(), col_az.max()
     for e in prange(E):
         ox, oy = origin[e, 0], origin[e, 1]
-        # Cull prisms out of range: a bounding circle farther than max_t cannot be hit.
+        # Cull prisms that no ray can hit: bounding circle beyond max_t or outside the columns'
+        # azimuth range [az_lo, az_hi] (widened by the circle's angular radius).
         cand_b = np.empty(nb[e], np.int64)
         n_b = 0
         for i in range(nb[e]):
             b = boxes[e, i]
-            rad = math.hypot(b[3], b[4])
-            if math.hypot(b[0] - ox, b[1] - oy) - rad < max_t:
+            if _visible(b[0] - ox, b[1] - oy, math.hypot(b[3], b[4]), heading[e], az_lo, az_hi, max_t):
                 cand_b[n_b] = i
                 n_b += 1
         cand_c = np.empty(nc[e], np.int64)
         n_c = 0
         for i in range(nc[e]):
             cy = cyls[e, i]
-            if math.hypot(cy[0] - ox, cy[1] - oy) - cy[2] < max_t:
+            if _visible(cy[0] - ox, cy[1] - oy, cy[2], heading[e], az_lo, az_hi, max_t):
                 cand_c[n_c] = i
                 n_c += 1
         t_in = np.empty(n_b + n_c)
