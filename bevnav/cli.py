@@ -14,6 +14,7 @@ import sys
 # name -> module under bevnav.commands; add a line here to add a command.
 COMMANDS = {
     "train": "train",
+    "plot": "plot",
     "render": "render",
     "bench": "bench",
 }
@@ -21,6 +22,7 @@ COMMANDS = {
 # One-line descriptions, kept here so `bevnav --help` imports nothing heavy.
 HELPS = {
     "train": "train a navigation policy (SAC + BEVNav or a baseline); --resume continues a run",
+    "plot": "plot learning curves (eval SR and return, training success, losses) of run directories",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
     "bench": "run a benchmark (sim, encoders, learner) and print JSON",
 }

@@ -1,0 +1,68 @@
+"""Reports: learning curves of training runs (PNG), read from their CSV logs."""
+
+from __future__ import annotations
+
+import csv
+import pathlib
+
+import numpy as np
+
+
+def read_csv(path: pathlib.Path) -> dict[str, np.ndarray]:
+    """Columns of a CSV log as float arrays (empty cells -> NaN); {} when the file is missing."""
+    if not path.exists():
+        return {}
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {k: np.array([float(r[k]) if r[k] not in ("", "nan") else np.nan for r in rows]) for k in rows[0]}
+
+
+def rolling(x: np.ndarray, n: int) -> np.ndarray:
+    if len(x) == 0:
+        return x
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    k = np.minimum(np.arange(1, len(x) + 1), n)
+    return (c[1:] - c[np.arange(1, len(x) + 1) - k]) / k
+
+
+def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: str | None = None) -> pathlib.Path:
+    """Evaluation SR and return, training success (rolling 100 episodes) and the critic /
+    auxiliary losses against env steps, one line per run directory."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    (ax_sr, ax_ret), (ax_train, ax_loss) = axes
+    for run in runs:
+        run = pathlib.Path(run)
+        label = run.name
+        ev, tr, lo = read_csv(run / "eval.csv"), read_csv(run / "train.csv"), read_csv(run / "losses.csv")
+        if ev:
+            ax_sr.plot(ev["step"], ev["sr"], "o-", label=label)
+            ax_ret.plot(ev["step"], ev["reward"], "o-", label=label)
+        if tr:
+            ax_train.plot(tr["step"], rolling(tr["success"], 100), label=f"{label} success")
+            ax_train.plot(tr["step"], rolling(tr["collision"], 100), "--", label=f"{label} collision")
+        if lo:
+            for k in ("critic_loss", "scl_loss", "tcl_loss", "curl_loss", "mlr_loss"):
+                if k in lo and np.isfinite(lo[k]).any():
+                    ax_loss.plot(lo["step"], lo[k], label=f"{label} {k}")
+    ax_sr.set(title="evaluation success rate (deterministic policy)", xlabel="env steps", ylabel="SR", ylim=(-0.02, 1.02))
+    ax_ret.set(title="evaluation mean episode return", xlabel="env steps")
+    ax_train.set(title="training episodes (rolling 100)", xlabel="env steps", ylim=(-0.02, 1.02))
+    ax_loss.set(title="losses", xlabel="env steps", yscale="log")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.suptitle(title or "bevnav training")
+    fig.tight_layout()
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
