@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(BIN)/bevnav render --world square --video docs/square.mp4 --steps 200 --driver goal
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow" --durations=15
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -259,8 +259,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             buffer.load(out / "replay.npz")
         # fresh episodes for the envs, seeded from the run's seed and step
         obs, _ = envs.reset(seed=cfg.seed + 1000 * (step // max(1, cfg.num_envs) + 1))
-    else:
-        write_config(cfg, out)
+    write_config(cfg, out)  # on resume too: --steps may have been extended
     print(f"bevnav train: {cfg.method} on {cfg.world} ({cfg.pedestrians} pedestrians), preset {cfg.preset}, "
           f"device {device}, {cfg.num_envs} envs; replay buffer {buffer.capacity} rows = "
           f"{buffer.nbytes / 2**20:.0f} MiB; {sum(p.numel() for p in agent.parameters()) / 1e6:.2f} M parameters"
@@ -274,6 +273,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     stack = FrameStack(cfg.sac.frame_stack) if fs else None
     E = cfg.num_envs
     resetting = np.zeros(E, bool)
+    first_obs = np.ones(E, bool)
     ep_ret, ep_len = np.zeros(E), np.zeros(E, np.int64)
     last_eval: dict = {}
     recent_success: list[float] = []
@@ -315,11 +315,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                     for k, v in info.items():
                         info_acc.setdefault(k, []).append(v)
             # ---- 2. act and step every env ----
+            # (next_step autoreset: an env that ended last step is only reset by this one)
             if step < cfg.warmup:
                 actions = rng.uniform(-1.0, 1.0, (E, 2))
             else:
-                actions = agent.act(obs_to_torch(obs, device, stack, resetting)).cpu().numpy()
+                actions = agent.act(obs_to_torch(obs, device, stack, first_obs)).cpu().numpy()
             next_obs, reward, term, trunc, info = envs.step(actions)
+            first_obs = resetting  # next_obs opens an episode for the envs reset by this step
             buffer.add(obs, actions, reward, term, trunc, ~resetting)
             ep_ret = np.where(resetting, 0.0, ep_ret + reward)
             ep_len = np.where(resetting, 0, ep_len + 1)
