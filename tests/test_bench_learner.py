@@ -1,0 +1,26 @@
+"""``bevnav bench learner --quick``: a smoke run of the learner benchmark (not a measurement; ~15 s)."""
+
+import argparse
+import importlib.util
+import json
+
+from bevnav.bench import learner
+
+
+def test_quick_learner_bench_times_every_method_and_reports_targets():
+    parser = argparse.ArgumentParser()
+    learner.add_arguments(parser)
+    have_sb3 = importlib.util.find_spec("stable_baselines3") is not None
+    args = parser.parse_args(["--quick", "--threads", "1"] + ([] if have_sb3 else ["--no-sb3"]))
+    result = json.loads(json.dumps(learner.run(args)))  # JSON-serialisable as written
+
+    rows = {r["method"]: r for r in result["methods"] if r["preset"] == "cpu"}
+    assert set(rows) == set(learner.METHODS)
+    for r in rows.values():
+        assert r["update_ms"] > 0 and r["sample_ms"] > 0 and r["act1_ms"] > 0
+    assert result["targets"]["cpu.bevnav_over_sac_b"] > 0
+    assert isinstance(result["targets"]["cpu.bevnav_over_sac_b_ok"], bool)
+    if have_sb3:
+        assert result["sb3"]["train_ms_per_step"] > 0
+        assert result["sb3"]["share_features_extractor"] == result["sb3"]["sb3_default_share_features_extractor"]
+        assert isinstance(result["targets"]["cpu.sac_b_over_sb3_ok"], bool)
