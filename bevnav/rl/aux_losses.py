@@ -35,7 +35,13 @@ def info_nce(query: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
 
 
 class SpatialContrast(nn.Module):
-    """L_sc (eq. 3): 1 - cos(h(g(y1)), sg(g(y2))), symmetrised over the two views."""
+    """L_sc (eq. 3): 1 - cos(h(g(y1)), sg(g(y2))) over two independently shifted views.
+
+    One-sided, as eq. 3 is printed: the online branch is the critic's input view y1 (already
+    computed, with gradients); the stop-gradient branch y2 is a second shift of the same cloud
+    through the same encoder under no_grad (SimSiam's stop-gradient; symmetrising the loss
+    would need a second backward pass through the encoder, ~1.8x the update cost).
+    """
 
     def __init__(self, feature_dim: int, hidden: int, shift: float):
         super().__init__()
@@ -45,11 +51,11 @@ class SpatialContrast(nn.Module):
 
     def loss(self, agent, batch, ctx) -> torch.Tensor:
         y1 = ctx["feat"]  # view 1: the critic's input, already shifted
-        y2 = agent.encoder(batch["obs"], shift=self.shift)  # view 2: an independent shift
-        z1, z2 = self.projector(y1), self.projector(y2)
-        p1, p2 = self.predictor(z1), self.predictor(z2)
-        cos = F.cosine_similarity
-        return 1.0 - 0.5 * (cos(p1, z2.detach(), dim=-1).mean() + cos(p2, z1.detach(), dim=-1).mean())
+        with torch.no_grad():
+            y2 = agent.encoder(batch["obs"], shift=self.shift)  # view 2: an independent shift
+            z2 = self.projector(y2)
+        p1 = self.predictor(self.projector(y1))
+        return 1.0 - F.cosine_similarity(p1, z2, dim=-1).mean()
 
 
 class TemporalContrast(nn.Module):

@@ -165,8 +165,11 @@ class SACAgent(nn.Module):
         nxt = batch["next_obs"]
         shift = cfg.shift if cfg.augment_critic else 0.0
         next_state = state_vector(nxt)
-        next_action, next_logp, _ = self.actor(self.encoder(nxt, shift=shift), next_state)
-        q1_t, q2_t = self.critic_target(self.encoder_target(nxt, shift=shift), next_state, next_action)
+        # one encoder pass: the target encoder's latent feeds both a' ~ pi and Q' (the official
+        # code also uses one trunk pass here; the online encoder would cost another forward)
+        next_feat = self.encoder_target(nxt, shift=shift)
+        next_action, next_logp, _ = self.actor(next_feat, next_state)
+        q1_t, q2_t = self.critic_target(next_feat, next_state, next_action)
         target_v = torch.min(q1_t, q2_t) - self.alpha * next_logp
         return batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * target_v
 
