@@ -107,11 +107,12 @@ def test_same_seed_gives_same_trajectory():
     assert not np.array_equal(a[0], c[0])
 
 
-@pytest.mark.parametrize("mode", ["next_step", "same_step"])
-def test_vector_env_equals_n_single_envs_under_the_same_seeds(mode):
-    N, T = 3, 80
-    vec = make_vec_env("square", num_envs=N, max_steps=25, autoreset_mode=mode)
-    singles = [make_env("square", max_steps=25) for _ in range(N)]
+@pytest.mark.parametrize("mode, world, peds, N", [("next_step", "square", 0, 3), ("same_step", "square", 0, 3),
+                                                  ("next_step", "lobby", 10, 5)])  # N >= 4: threaded kernels
+def test_vector_env_equals_n_single_envs_under_the_same_seeds(mode, world, peds, N):
+    T = 80
+    vec = make_vec_env(world, pedestrians=peds, num_envs=N, max_steps=25, autoreset_mode=mode)
+    singles = [make_env(world, pedestrians=peds, max_steps=25) for _ in range(N)]
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (T, N, 2))
     vobs, _ = vec.reset(seed=10)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bevnav.sim.geometry import clearance
+from bevnav.sim.geometry import PARALLEL_MIN_ENVS, clearance
 from bevnav.sim.scenario import Scenario, load_scenario, pedestrian_routes, select_pedestrians
 from bevnav.sim.sensors import Sensor, SensorConfig
 from bevnav.sim.spawn import Episode, Spawner
@@ -65,7 +65,8 @@ class BatchedWorld:
 
             params = crowd_params or SocialForceParams()
             routes, lens = pedestrian_routes(sc, picked)
-            self.crowd = Crowd(E, routes, lens, params)
+            # threads pay off for batches, as for the ray cast (geometry.PARALLEL_MIN_ENVS)
+            self.crowd = Crowd(E, routes, lens, params, parallel=E >= PARALLEL_MIN_ENVS)
             self.pedestrian_radius = params.radius
             static_caps = capsules_from_prisms(sc.boxes, sc.cylinders, PEDESTRIAN_HEIGHT)
         else:
