@@ -129,8 +129,14 @@ class BatchedWorld:
             self.pose[active] = new[active]
             self.vel[active, 0], self.vel[active, 1] = v[active], w[active]
         if self.crowd is not None:
+            c = self.crowd
+            frozen = None if active is None or active.all() else ~active
+            if frozen is not None:  # envs reset this step keep their crowd where the reset put it
+                keep = (c.pos[frozen].copy(), c.vel[frozen].copy(), c.wp[frozen].copy(), c._heading[frozen].copy())
             rv = np.stack([self.vel[:, 0] * np.cos(self.pose[:, 2]), self.vel[:, 0] * np.sin(self.pose[:, 2])], 1)
-            self.crowd.step(self.robot.dt, self._caps, self.n_caps, self.pose[:, :2].copy(), rv, self.robot.radius)
+            c.step(self.robot.dt, self._caps, self.n_caps, self.pose[:, :2].copy(), rv, self.robot.radius)
+            if frozen is not None:
+                c.pos[frozen], c.vel[frozen], c.wp[frozen], c._heading[frozen] = keep
             self._sync_pedestrians()
 
     # ----------------------------------------------------------------------------------
