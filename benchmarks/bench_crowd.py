@@ -1,14 +1,9 @@
-"""Crowd step speed vs PySocialForce (JSON on stdout); same code as ``bevnav bench crowd``.
+"""The crowd benchmark as a script: same code and options as `bevnav bench crowd` (prints JSON;
+`--json PATH` also writes it; `--help` lists the options). See bevnav/bench/crowd.py."""
 
-    .venv/bin/python benchmarks/bench_crowd.py --pedestrians 20 --steps 50 --repeats 5
-"""
+import sys
 
-import argparse
-import json
-
-from bevnav.bench import crowd
+from bevnav.cli import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(prog="bench_crowd.py", description=__doc__.splitlines()[0])
-    crowd.add_arguments(parser)
-    print(json.dumps(crowd.run(parser.parse_args()), indent=2))
+    sys.exit(main(["bench", "crowd", *sys.argv[1:]]))

@@ -1,14 +1,9 @@
-"""Encoder latency benchmark; prints JSON. Same code as `bevnav bench encoders`.
+"""The encoders benchmark as a script: same code and options as `bevnav bench encoders` (prints JSON;
+`--json PATH` also writes it; `--help` lists the options). See bevnav/bench/encoders.py."""
 
-    python benchmarks/bench_encoders.py [--quick] [--device cuda]
-"""
+import sys
 
-import argparse
-import json
-
-from bevnav.bench import encoders
+from bevnav.cli import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    encoders.add_arguments(parser)
-    print(json.dumps(encoders.run(parser.parse_args()), indent=2))
+    sys.exit(main(["bench", "encoders", *sys.argv[1:]]))

@@ -1,18 +1,9 @@
-"""Learner benchmark (same as ``bevnav bench learner``): prints JSON. See bevnav/bench/learner.py."""
+"""The learner benchmark as a script: same code and options as `bevnav bench learner` (prints JSON;
+`--json PATH` also writes it; `--help` lists the options). See bevnav/bench/learner.py."""
 
-import argparse
-import json
+import sys
 
-from bevnav.bench import learner
+from bevnav.cli import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=learner.__doc__)
-    learner.add_arguments(parser)
-    parser.add_argument("--json", metavar="PATH", help="also write the JSON here")
-    args = parser.parse_args()
-    result = learner.run(args)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        with open(args.json, "w") as f:
-            f.write(text + "\n")
+    sys.exit(main(["bench", "learner", *sys.argv[1:]]))

@@ -235,30 +235,25 @@ def _step_env(pos, vel, wp, heading, routes, route_len, obstacles, n_obs, robot_
                 heading[i] = math.atan2(vy, vx)
 
 
-@njit(cache=True)
-def _step_envs_serial(pos, vel, wp, heading, routes, route_len, obstacles, n_obs, robot_pos, robot_vel,
-                      robot_radius, use_robot, n_sub, h, v0, vmax, radius, tau, f_des, f_soc, lam, gamma,
-                      n, n_prime, neighbor_range, f_obs, sigma, robot_scale, heading_min_speed):
-    for e in range(pos.shape[0]):
-        _step_env(pos[e], vel[e], wp[e], heading[e], routes, route_len, obstacles[e], n_obs[e], robot_pos[e],
-                  robot_vel[e], robot_radius, use_robot, n_sub, h, v0, vmax, radius, tau, f_des, f_soc, lam,
-                  gamma, n, n_prime, neighbor_range, f_obs, sigma, robot_scale, heading_min_speed)
-
-
-@njit(cache=True, parallel=True)
-def _step_envs_parallel(pos, vel, wp, heading, routes, route_len, obstacles, n_obs, robot_pos, robot_vel,
-                        robot_radius, use_robot, n_sub, h, v0, vmax, radius, tau, f_des, f_soc, lam, gamma,
-                        n, n_prime, neighbor_range, f_obs, sigma, robot_scale, heading_min_speed):
+def _step_envs(pos, vel, wp, heading, routes, route_len, obstacles, n_obs, robot_pos, robot_vel,
+               robot_radius, use_robot, n_sub, h, v0, vmax, radius, tau, f_des, f_soc, lam, gamma,
+               n, n_prime, neighbor_range, f_obs, sigma, robot_scale, heading_min_speed):
     for e in prange(pos.shape[0]):
         _step_env(pos[e], vel[e], wp[e], heading[e], routes, route_len, obstacles[e], n_obs[e], robot_pos[e],
                   robot_vel[e], robot_radius, use_robot, n_sub, h, v0, vmax, radius, tau, f_des, f_soc, lam,
                   gamma, n, n_prime, neighbor_range, f_obs, sigma, robot_scale, heading_min_speed)
 
 
+# One kernel compiled twice (prange runs serially in the serial compilation).
+_step_envs_serial = njit(cache=True)(_step_envs)
+_step_envs_parallel = njit(cache=True, parallel=True)(_step_envs)
+
+
 # Serial by default. Measured on the 2-core dev machine (lobby, P=20, 79 walls, E=16): the
-# serial kernel takes about 0.8-1.4 ms per 0.1 s; the prange kernel between 0.9 ms and 8-12 ms
-# (numba's OpenMP layer often stalls ~8 ms per call here; the workqueue layer is no faster than
-# serial), and it competes with torch's threads in training. `Crowd(..., parallel=True)` opts in.
+# serial kernel takes about 0.8-1.4 ms per 0.1 s; the prange kernel 0.8 ms on idle cores but up
+# to 8-12 ms when another process holds a core. `Crowd(..., parallel=True)` opts in;
+# BatchedWorld does so for batches of >= 4 envs, like the ray cast (set NUMBA_NUM_THREADS=1
+# on a shared machine).
 
 
 class Crowd:
