@@ -14,6 +14,7 @@ import sys
 # name -> module under bevnav.commands; add a line here to add a command.
 COMMANDS = {
     "train": "train",
+    "eval": "eval",
     "plot": "plot",
     "render": "render",
     "bench": "bench",
@@ -22,6 +23,7 @@ COMMANDS = {
 # One-line descriptions, kept here so `bevnav --help` imports nothing heavy.
 HELPS = {
     "train": "train a navigation policy (SAC + BEVNav or a baseline); --resume continues a run",
+    "eval": "evaluate a policy: SR, velocity, SPL, reward (+ CIs) on a fixed episode set; JSON, plot, video",
     "plot": "plot learning curves (eval SR and return, training success, losses) of run directories",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
     "bench": "run a benchmark (sim, encoders, learner) and print JSON",

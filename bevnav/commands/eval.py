@@ -1,0 +1,99 @@
+"""``bevnav eval CHECKPOINT``: the paper's metrics on a fixed episode set, with 95% intervals."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+
+HELP = "evaluate a policy: SR, velocity, SPL, reward (+ CIs) on a fixed episode set; JSON, plot, video"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("checkpoint", help="policy.pt or checkpoint.pt written by `bevnav train`")
+    p.add_argument("--world", default=None, help="square, lobby or a scenario path (default: the training world)")
+    p.add_argument("--pedestrians", type=int, default=0)
+    p.add_argument("--episodes", type=int, default=100, help="episodes (default 100, as the paper)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode set (default 0)")
+    p.add_argument("--num-envs", type=int, default=10, help="parallel envs; part of the episode set's definition")
+    p.add_argument("--max-steps", type=int, default=500)
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
+    p.add_argument("--json", default=None, help="write metrics and per-episode results here")
+    p.add_argument("--plot", default=None, help="top-down PNG of all trajectories, coloured by outcome")
+    p.add_argument("--video", default=None, help="MP4/GIF of the set's first episode (top-down + cloud)")
+    p.add_argument("--device", default="cpu")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from bevnav.cli import UserError
+    from bevnav.evaluate import agent_policy, episode_dicts, plot_trajectories, run_episodes, summarize_with_ci
+    from bevnav.train import load_policy
+
+    if args.episodes < 1:
+        raise UserError(f"--episodes: must be >= 1, got {args.episodes}")
+    agent, cfg = load_policy(args.checkpoint, device=args.device)
+    world = args.world or cfg.world
+    with torch.inference_mode():
+        eps = run_episodes(agent_policy(agent, deterministic=not args.stochastic), world=world,
+                           pedestrians=args.pedestrians, episodes=args.episodes, seed=args.seed,
+                           num_envs=args.num_envs, max_steps=args.max_steps, depth_image=cfg.sac.encoder == "depth",
+                           frame_stack=cfg.sac.frame_stack, device=args.device, progress=True)
+    metrics = summarize_with_ci(eps, seed=args.seed)
+    clean = _clean(metrics)
+    print(json.dumps({"checkpoint": str(args.checkpoint), "method": cfg.method, "world": str(world),
+                      "pedestrians": args.pedestrians, **clean}, indent=2, default=float))
+    if args.json:
+        out = {"checkpoint": str(args.checkpoint), "method": cfg.method, "world": str(world),
+               "pedestrians": args.pedestrians, "episodes_seed": args.seed, "num_envs": args.num_envs,
+               "metrics": clean, "episodes": episode_dicts(eps)}
+        pathlib.Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
+    if args.plot:
+        plot_trajectories(eps, world, args.plot, title=f"{cfg.method} in {pathlib.Path(str(world)).stem}, "
+                                                        f"{args.pedestrians} pedestrians: SR {metrics['sr']:.2f}")
+        print(f"wrote {args.plot}")
+    if args.video:
+        record_episode(agent, cfg, world, args, args.video)
+        print(f"wrote {args.video}")
+    return 0
+
+
+def _clean(v):
+    """JSON-safe: NaN/inf -> None, tuples -> lists, recursively."""
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def record_episode(agent, cfg, world, args, path) -> None:
+    """Episode 0 of the set again in a single env (env 0 of the set is seeded ``seed``, so it is
+    the same episode), rendered frame by frame."""
+    import imageio.v2 as imageio
+    import torch
+
+    from bevnav.envs import make_env
+    from bevnav.evaluate import FrameStack, obs_to_torch
+
+    env = make_env(world, pedestrians=args.pedestrians, max_steps=args.max_steps, render_mode="rgb_array",
+                   depth_image=cfg.sac.encoder == "depth")
+    obs, _ = env.reset(seed=args.seed)
+    stack = FrameStack(cfg.sac.frame_stack) if cfg.sac.frame_stack > 1 else None
+    frames, first = [env.render()], True
+    with torch.inference_mode():
+        while True:
+            batch = {k: v[None] for k, v in obs.items()}
+            a = agent.act(obs_to_torch(batch, args.device, stack, [first]), deterministic=not args.stochastic)
+            obs, _, term, trunc, _ = env.step(a[0].cpu().numpy())
+            frames.append(env.render())
+            first = False
+            if term or trunc:
+                break
+    env.close()
+    kw = {"fps": 10} if str(path).endswith((".mp4", ".gif")) else {}
+    imageio.mimsave(path, frames, **kw)

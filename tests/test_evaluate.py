@@ -1,0 +1,87 @@
+"""Evaluation metrics against hand-computed cases, the intervals, and determinism of eval."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from bevnav.cli import main
+from bevnav.evaluate import Episode, bootstrap_interval, spl, summarize, summarize_with_ci, wilson_interval
+
+
+def ep(success, path, optimal, time=10.0, ret=0.0, collision=False):
+    return Episode(success=success, collision=collision, timeout=not (success or collision), ret=ret, steps=int(time * 10),
+                   time=time, path_length=path, optimal_path_length=optimal, min_obstacle_distance=1.0,
+                   min_pedestrian_distance=math.inf, trajectory=[])
+
+
+def test_spl_failures_add_zero_and_short_paths_cap_at_one():
+    eps = [ep(True, 10.0, 5.0), ep(False, 3.0, 5.0, collision=True), ep(True, 4.0, 5.0)]
+    # (5/10 + 0 + 5/max(4, 5)) / 3
+    assert spl(eps) == pytest.approx((0.5 + 0.0 + 1.0) / 3)
+
+
+def test_summary_velocity_is_over_successful_episodes_only():
+    eps = [ep(True, 10.0, 8.0, time=20.0, ret=50.0), ep(True, 6.0, 6.0, time=10.0, ret=70.0),
+           ep(False, 100.0, 5.0, time=5.0, ret=-100.0, collision=True)]
+    s = summarize(eps)
+    assert s["sr"] == pytest.approx(2 / 3) and s["collision_rate"] == pytest.approx(1 / 3)
+    assert s["velocity"] == pytest.approx((0.5 + 0.6) / 2)
+    assert s["reward"] == pytest.approx(20 / 3) and s["time_to_goal"] == pytest.approx(15.0)
+
+
+def test_wilson_interval_known_values_and_edges():
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-3) and hi == pytest.approx(0.9433, abs=1e-3)
+    lo, hi = wilson_interval(0, 20)
+    assert lo == 0.0 and 0.1 < hi < 0.2  # not the degenerate [0, 0] of the normal approximation
+    lo, hi = wilson_interval(20, 20)
+    assert hi == 1.0 and 0.8 < lo < 0.9
+
+
+def test_bootstrap_interval_covers_the_mean_and_narrows_with_n():
+    rng = np.random.default_rng(0)
+    small = bootstrap_interval(rng.normal(3.0, 1.0, 20))
+    big = bootstrap_interval(rng.normal(3.0, 1.0, 2000))
+    assert small[0] < 3.0 < small[1] and big[0] < 3.0 < big[1]
+    assert (big[1] - big[0]) < (small[1] - small[0]) / 5
+    assert all(math.isnan(v) for v in bootstrap_interval([1.0]))
+
+
+def test_summary_with_ci_has_an_interval_per_metric():
+    eps = [ep(i % 3 != 0, 5.0 + i % 4, 5.0, ret=float(i)) for i in range(30)]
+    s = summarize_with_ci(eps)
+    for k in ("sr", "spl", "reward", "velocity"):
+        lo, hi = s[f"{k}_ci"]
+        assert lo <= s[k] <= hi
+
+
+@pytest.fixture(scope="module")
+def tiny_policy(tmp_path_factory):
+    from bevnav.train import make_config, train
+
+    out = tmp_path_factory.mktemp("run")
+    cfg = make_config("sac-b", "cpu", world="square", steps=40, warmup=40, num_envs=2, eval_every=10**9,
+                      checkpoint_every=10**9, save_buffer=False, buffer_size=500, out=str(out),
+                      sac_overrides={"hidden_dim": 16})
+    train(cfg, progress=False)
+    return out / "policy.pt"
+
+
+def test_eval_is_deterministic_for_the_same_checkpoint_and_seed(tiny_policy, tmp_path, capsys):
+    runs = []
+    for i in range(2):
+        assert main(["eval", str(tiny_policy), "--episodes", "4", "--num-envs", "2", "--max-steps", "30",
+                     "--json", str(tmp_path / f"e{i}.json")]) == 0
+        runs.append(json.loads((tmp_path / f"e{i}.json").read_text()))
+    assert runs[0]["metrics"] == runs[1]["metrics"] and runs[0]["episodes"] == runs[1]["episodes"]
+    assert len(runs[0]["episodes"]) == 4
+
+
+def test_eval_bad_checkpoint_is_one_line_error(tmp_path, capsys):
+    bad = tmp_path / "x.pt"
+    bad.write_text("garbage")
+    assert main(["eval", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a readable checkpoint" in err[0]
