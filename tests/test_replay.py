@@ -45,20 +45,25 @@ def test_no_sample_crosses_an_episode_end(capacity):
         assert torch.all(o[:, 0] == n[:, 0]) and torch.all(n[:, 1] == o[:, 1] + 1)  # same episode, next index
         np.testing.assert_array_equal(b["action"].numpy(), o.numpy())  # the action stored with o_t
         if K > 1:
-            f = b["future_obs"]["x"]
-            assert torch.all(f[:, 0] == o[:, 0]) and torch.all(f[:, 1] == o[:, 1] + K)
-            assert torch.all(b["actions"][:, :, 1] == o[:, 1:2] + torch.arange(K))
+            m = b["seq_mask"]
+            f, om = b["future_obs"]["x"], o[m]
+            assert 0 < int(m.sum()) < 256
+            assert torch.all(f[:, 0] == om[:, 0]) and torch.all(f[:, 1] == om[:, 1] + K)
+            assert torch.all(b["actions"][:, :, 1] == om[:, 1:2] + torch.arange(K))
     # terminal rows are sampled as transitions (their next row is the final obs)
     b = buf.sample(2000, 1, rng)
     assert b["terminated"].sum() > 0 and b["truncated"].sum() > 0
 
 
-def test_episodes_shorter_than_the_horizon_are_never_sampled():
+def test_sequences_never_reach_past_the_episode_but_every_transition_is_sampled():
     buf = ReplayBuffer(1000, 2, {"x": (2,), "depth": (1, 1)}, 2)
     fill(buf, [[2, 6], [2, 2]], 100)
-    b = buf.sample(200, 5, np.random.default_rng(1))
+    b = buf.sample(400, 5, np.random.default_rng(1))
     # a 6-transition episode has rows 0..6: only starts 0 and 1 reach 5 steps ahead; 2-step episodes never
-    assert set(b["obs"]["x"][:, 1].tolist()) == {0.0, 1.0}
+    assert set(b["obs"]["x"][b["seq_mask"], 1].tolist()) == {0.0, 1.0}
+    # ...while the SAC transitions include the last (terminal) ones of every episode
+    assert b["terminated"].sum() + b["truncated"].sum() > 0
+    assert set(b["obs"]["x"][:, 1].tolist()) == {0.0, 1.0, 2.0, 3.0, 4.0, 5.0}
 
 
 def test_frame_stack_repeats_the_first_frame_of_an_episode():

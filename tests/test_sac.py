@@ -26,6 +26,7 @@ def fake_batch(cfg, seed=0, horizon=1):
     b = {"obs": obs(), "next_obs": obs(), "action": torch.rand(B, 2, generator=g) * 2 - 1,
          "reward": torch.randn(B, generator=g), "terminated": torch.zeros(B), "truncated": torch.zeros(B)}
     if horizon > 1:
+        b["seq_mask"] = torch.ones(B, dtype=torch.bool)
         b["actions"] = torch.rand(B, horizon, 2, generator=g) * 2 - 1
         b["future_obs"] = obs()
         seq = [obs() for _ in range(horizon)]

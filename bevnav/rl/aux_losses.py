@@ -75,8 +75,11 @@ class TemporalContrast(nn.Module):
         self.target_mlp = mlp(feature_dim, hidden, feature_dim, layers=1)  # eq. 6
 
     def loss(self, agent, batch, ctx) -> torch.Tensor:
+        m = batch["seq_mask"]  # rows that reach K steps ahead inside their episode
+        if int(m.sum()) < 2:
+            return ctx["feat"].sum() * 0.0
         c = self.action_mlp(batch["actions"].flatten(1))
-        x_hat = self.predict(torch.cat([c, ctx["feat"]], 1))
+        x_hat = self.predict(torch.cat([c, ctx["feat"][m]], 1))
         with torch.no_grad():
             s_future = agent.encoder_target(batch["future_obs"])
         x = self.target_mlp(s_future)
@@ -117,8 +120,10 @@ class MaskedLatentReconstruction(nn.Module):
         self.target_projector = nn.Linear(feature_dim, feature_dim)
 
     def loss(self, agent, batch, ctx) -> torch.Tensor:
-        seq = batch["sequence_obs"]  # dict of (B, T, ...) tensors
+        seq = batch["sequence_obs"]  # dict of (M, T, ...) tensors, the rows of batch["seq_mask"]
         B, T = batch["actions"].shape[:2]
+        if B < 2:
+            return ctx["feat"].sum() * 0.0
         flat = {k: v.flatten(0, 1) for k, v in seq.items()}
         z = agent.encoder(flat, shift=1.0).view(B, T, -1)
         with torch.no_grad():

@@ -124,50 +124,56 @@ class ReplayBuffer:
     def sample(self, batch_size: int, horizon: int = 1, rng: np.random.Generator | None = None,
                device: torch.device | str = "cpu", frame_stack: dict[str, int] | None = None,
                sequence: bool = False) -> dict:
-        """A batch of transitions plus, for ``horizon = K > 1``, the action sequence and o_{t+K}.
+        """A batch of transitions plus, for ``horizon = K > 1``, sequences for the auxiliary losses.
 
-        Returns torch tensors: ``obs`` and ``next_obs`` (dicts), ``action`` (B, A), ``reward``,
-        ``terminated``, ``truncated`` (B,), and when ``horizon > 1`` ``actions`` (B, K, A) and
-        ``future_obs`` (o_{t+K}). ``frame_stack={"depth": 3}`` stacks each image entry with
-        its predecessors in the episode (repeating the first frame at episode starts).
-        ``sequence=True`` adds ``sequence_obs``: the observations o_t .. o_{t+K-1} as (B, K, ...).
+        Every transition is equally likely, terminal ones included (the critic must see them).
+        With ``horizon = K > 1`` the batch also has ``seq_mask`` (B,): the rows whose sample
+        reaches K steps ahead inside its episode, and for those rows (in batch order)
+        ``actions`` (M, K, A) = a_t .. a_{t+K-1} and ``future_obs`` = o_{t+K}; ``sequence=True``
+        adds ``sequence_obs``: o_t .. o_{t+K-1} as (M, K, ...). Returns torch tensors:
+        ``obs`` and ``next_obs`` (dicts), ``action`` (B, A), ``reward``, ``terminated``,
+        ``truncated`` (B,). ``frame_stack={"depth": 3}`` stacks each image entry with its
+        predecessors in the episode (repeating the first frame at episode starts).
         """
         rng = rng if rng is not None else np.random.default_rng()
-        t, e = self.sample_indices(batch_size, max(1, horizon), rng)
+        t, e = self.sample_indices(batch_size, 1, rng)
         R = self.rows
 
-        def obs_at(rows):
+        def obs_at(rows, envs):
             out = {}
             for k, buf in self.obs.items():
-                x = buf[rows, e]
+                x = buf[rows, envs]
                 n = (frame_stack or {}).get(k, 0)
                 if n > 1:
                     frames = [x]
                     prev_rows = rows
                     for _ in range(n - 1):
                         cand = (prev_rows - 1) % R
-                        same = (self.episode[cand, e] == self.episode[rows, e]) & \
+                        same = (self.episode[cand, envs] == self.episode[rows, envs]) & \
                                (((cand - (self.pos - self.count)) % R) < self.count)
                         prev_rows = np.where(same, cand, prev_rows)
-                        frames.insert(0, buf[prev_rows, e])
+                        frames.insert(0, buf[prev_rows, envs])
                     x = np.stack(frames, axis=1)
                 out[k] = torch.as_tensor(x.astype(np.float32), device=device)
             return out
 
         batch = {
-            "obs": obs_at(t),
-            "next_obs": obs_at((t + 1) % R),
+            "obs": obs_at(t, e),
+            "next_obs": obs_at((t + 1) % R, e),
             "action": torch.as_tensor(self.action[t, e], device=device),
             "reward": torch.as_tensor(self.reward[t, e], device=device),
             "terminated": torch.as_tensor(self.terminated[t, e].astype(np.float32), device=device),
             "truncated": torch.as_tensor(self.truncated[t, e].astype(np.float32), device=device),
         }
         if horizon > 1:
-            seq = (t[:, None] + np.arange(horizon)[None]) % R
-            batch["actions"] = torch.as_tensor(self.action[seq, e[:, None]], device=device)
-            batch["future_obs"] = obs_at((t + horizon) % R)
+            ok = self._valid(t, e, horizon)
+            ts, es = t[ok], e[ok]
+            batch["seq_mask"] = torch.as_tensor(ok, device=device)
+            seq = (ts[:, None] + np.arange(horizon)[None]) % R
+            batch["actions"] = torch.as_tensor(self.action[seq, es[:, None]], device=device)
+            batch["future_obs"] = obs_at((ts + horizon) % R, es)
             if sequence:
-                steps = [obs_at((t + k) % R) for k in range(horizon)]
+                steps = [obs_at((ts + k) % R, es) for k in range(horizon)]
                 batch["sequence_obs"] = {k: torch.stack([s[k] for s in steps], 1) for k in steps[0]}
         return batch
 

@@ -72,7 +72,8 @@ class SACConfig:
 
     @property
     def horizon(self) -> int:
-        """How many steps ahead the replay samples must reach."""
+        """How many steps ahead the auxiliary losses look (the replay batch's sequence length;
+        the SAC transitions themselves are sampled from every step)."""
         h = 1
         if "tcl" in self.aux and self.k > 0:
             h = max(h, self.k)
