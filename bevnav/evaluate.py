@@ -20,7 +20,7 @@ import torch
 
 
 @dataclass
-class Episode:
+class EpisodeResult:
     success: bool
     collision: bool
     timeout: bool
@@ -34,7 +34,7 @@ class Episode:
     trajectory: list
 
 
-def spl(episodes: list[Episode]) -> float:
+def spl(episodes: list[EpisodeResult]) -> float:
     """Success weighted by path length: failures add 0, a path shorter than L_i counts as 1."""
     if not episodes:
         return float("nan")
@@ -42,7 +42,7 @@ def spl(episodes: list[Episode]) -> float:
                           for e in episodes]))
 
 
-def summarize(episodes: list[Episode]) -> dict:
+def summarize(episodes: list[EpisodeResult]) -> dict:
     """The paper's metrics plus collision/timeout rates and time to goal."""
     n = len(episodes)
     succ = [e for e in episodes if e.success]
@@ -84,7 +84,7 @@ def obs_to_torch(obs: dict, device, stack: FrameStack | None = None, new_episode
 
 def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
                  num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
-                 device="cpu", progress: bool = False, sensor="d435", reward=None) -> list[Episode]:
+                 device="cpu", progress: bool = False, sensor="d435", reward=None) -> list[EpisodeResult]:
     """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order."""
     from bevnav.envs import make_vec_env
 
@@ -93,7 +93,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, max_steps=max_steps, seed=seed,
                        depth_image=depth_image, sensor=sensor, **kw)
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
-    done_eps: list[list[Episode]] = [[] for _ in range(num_envs)]
+    done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
     obs, info = env.reset()
     stack = FrameStack(frame_stack) if frame_stack > 1 else None
     new_ep = np.ones(num_envs, bool)
@@ -116,7 +116,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
         min_ped = np.where(resetting, np.inf, np.minimum(min_ped, info["min_pedestrian_distance"]))
         for e in np.flatnonzero(term | trunc):
             if len(done_eps[e]) < share[e]:
-                done_eps[e].append(Episode(
+                done_eps[e].append(EpisodeResult(
                     success=bool(info["is_success"][e]), collision=bool(info["collision"][e]),
                     timeout=bool(info["timeout"][e]), ret=float(ret[e]), steps=int(env.core.steps[e]),
                     time=float(info["time"][e]), path_length=float(info["path_length"][e]),
@@ -139,7 +139,7 @@ def agent_policy(agent, deterministic: bool = True):
     return policy
 
 
-def episode_dicts(episodes: list[Episode], with_trajectory: bool = False) -> list[dict]:
+def episode_dicts(episodes: list[EpisodeResult], with_trajectory: bool = False) -> list[dict]:
     out = []
     for e in episodes:
         d = asdict(e)
@@ -176,7 +176,7 @@ def bootstrap_interval(values, stat=np.mean, n_boot: int = 2000, seed: int = 0,
     return (float(lo), float(hi))
 
 
-def summarize_with_ci(episodes: list[Episode], seed: int = 0) -> dict:
+def summarize_with_ci(episodes: list[EpisodeResult], seed: int = 0) -> dict:
     """:func:`summarize` plus 95% intervals (``<metric>_ci``) and pedestrian distances."""
     out = summarize(episodes)
     n = len(episodes)
@@ -194,7 +194,7 @@ def summarize_with_ci(episodes: list[Episode], seed: int = 0) -> dict:
     return out
 
 
-def plot_trajectories(episodes: list[Episode], world, path, title: str = "") -> None:
+def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "") -> None:
     """Top-down map of the world with every episode's path, coloured by outcome."""
     import matplotlib
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from bevnav.cli import main
-from bevnav.evaluate import Episode, bootstrap_interval, spl, summarize, summarize_with_ci, wilson_interval
+from bevnav.evaluate import EpisodeResult, bootstrap_interval, spl, summarize, summarize_with_ci, wilson_interval
 
 
 def ep(success, path, optimal, time=10.0, ret=0.0, collision=False):
-    return Episode(success=success, collision=collision, timeout=not (success or collision), ret=ret, steps=int(time * 10),
+    return EpisodeResult(success=success, collision=collision, timeout=not (success or collision), ret=ret, steps=int(time * 10),
                    time=time, path_length=path, optimal_path_length=optimal, min_obstacle_distance=1.0,
                    min_pedestrian_distance=math.inf, trajectory=[])
 

@@ -101,6 +101,15 @@ class NavCore:
             self.trajectories[e] = [tuple(self.world.pose[e, :2])]
         self.prev_dist[ids] = self.world.goal_polar()[ids, 0]
 
+    def reset_info(self) -> dict[str, np.ndarray]:
+        """The info of every env right after a reset (E,) arrays, keys :data:`INFO_KEYS`."""
+        E = self.world.num_envs
+        clear, ped = self.world.clearances()
+        no = np.zeros(E, bool)
+        return {"is_success": no, "collision": no.copy(), "timeout": no.copy(), "path_length": np.zeros(E),
+                "optimal_path_length": self.world.optimal_path_length.copy(), "min_obstacle_distance": clear,
+                "min_pedestrian_distance": ped, "time": np.zeros(E)}
+
     def observe(self, rngs, ids=None) -> dict[str, np.ndarray]:
         """Observations of all envs, or of ``ids`` only (batched); env e's sensor noise comes from rngs[e]."""
         w = self.world

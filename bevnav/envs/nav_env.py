@@ -52,18 +52,12 @@ class NavEnv(gym.Env):
         self.core.reset_envs([0], [self.np_random], options)
         self._needs_reset = False
         obs = self._obs()
-        return obs, self._info_at_reset()
+        return obs, _first(self.core.reset_info())
 
     def _obs(self):
         obs = {k: v[0] for k, v in self.core.observe([self.np_random]).items()}
         self._last_obs = obs
         return obs
-
-    def _info_at_reset(self) -> dict[str, Any]:
-        clear, ped = self.world.clearances()
-        return {"is_success": False, "collision": False, "timeout": False, "path_length": 0.0,
-                "optimal_path_length": float(self.world.optimal_path_length[0]),
-                "min_obstacle_distance": float(clear[0]), "min_pedestrian_distance": float(ped[0]), "time": 0.0}
 
     def step(self, action):
         if self._needs_reset:
@@ -71,7 +65,7 @@ class NavEnv(gym.Env):
         a = check_actions(action, 1)  # raises before any state changes
         reward, terminated, truncated, info = self.core.step(a)
         obs = self._obs()
-        info = {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in info.items()}
+        info = _first(info)
         self._needs_reset = bool(terminated[0] or truncated[0])
         return obs, float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
@@ -89,3 +83,8 @@ class NavEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _first(info: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Env 0's entries of a batched info dict, as Python scalars."""
+    return {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in info.items()}

@@ -67,12 +67,7 @@ class NavVecEnv(VectorEnv):
         self._done[:] = False
         self._started = True
         obs = self._observe()
-        clear, ped = self.world.clearances()
-        info = self._mask({"is_success": np.zeros(self.num_envs, bool), "collision": np.zeros(self.num_envs, bool),
-                           "timeout": np.zeros(self.num_envs, bool), "path_length": np.zeros(self.num_envs),
-                           "optimal_path_length": self.world.optimal_path_length.copy(),
-                           "min_obstacle_distance": clear, "min_pedestrian_distance": ped,
-                           "time": np.zeros(self.num_envs)})
+        info = self._mask(self.core.reset_info())
         return obs, info
 
     def _observe(self):

@@ -43,7 +43,3 @@ def method_config(method: str, preset: str = "cpu", **overrides) -> SACConfig:
         raise ValueError(f"preset: unknown preset {preset!r} (choose from {', '.join(SCALES)})")
     cfg = SACConfig(method=method, **METHODS[method], **SCALES[preset])
     return dataclasses.replace(cfg, **overrides) if overrides else cfg
-
-
-def needs_depth(cfg: SACConfig) -> bool:
-    return cfg.encoder == "depth"
