@@ -15,7 +15,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default="bevnav", choices=sorted(METHODS), help="method to train (default bevnav)")
     p.add_argument("--world", default="square", help="square, lobby or a scenario TOML path (default square)")
     p.add_argument("--pedestrians", type=int, default=0, help="walking pedestrians (default 0)")
-    p.add_argument("--steps", type=int, default=200_000, help="env steps in total (default 200000)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="env steps in total (default 200000; with --resume: a new total to extend the run)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="run directory (default runs/METHOD-WORLD-sSEED)")
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="network sizes (default cpu)")
@@ -45,14 +46,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resume:
         cfg = read_config(pathlib.Path(args.resume))
-        if args.steps != 200_000:
-            cfg.steps = args.steps  # allow extending a run
+        if args.steps is not None:
+            cfg.steps = args.steps  # extend (or shorten) the run
         metrics = train(cfg, resume=True, progress=not args.no_progress)
     else:
         sac_over = {k: v for k, v in (("k", args.k), ("shift", args.shift), ("lr_decay_every", args.lr_decay_every))
                     if v is not None}
         out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
-        cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians, steps=args.steps,
+        cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians,
+                          steps=args.steps if args.steps is not None else 200_000,
                           seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
                           updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
                           eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
