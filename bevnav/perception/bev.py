@@ -11,14 +11,14 @@ import dataclasses
 import torch
 from torch import nn
 
-from bevnav.perception.config import from_dict, resolve_config, to_dict
+from bevnav.perception.config import DictConfig, resolve_config
 from bevnav.perception.pillars import PillarFeatureNet
 from bevnav.perception.pointcloud import BEVGrid
 from bevnav.perception.sparse import SparseLayer, SparseStage, channel_post, resolve_backend
 
 
 @dataclasses.dataclass(frozen=True)
-class BEVConfig:
+class BEVConfig(DictConfig):
     """Sizes of a :class:`SparseDenseBEV`.
 
     ``sparse_channels``: one block each; block 1 at full resolution (SubM), every later one
@@ -33,13 +33,6 @@ class BEVConfig:
     subm_per_block: int = 1
     dense_channels: tuple[int, ...] = (128, 128, 128)
     norm: str = "layer"
-
-    def to_dict(self) -> dict:
-        return to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "BEVConfig":
-        return from_dict(cls, data)
 
 
 #: ``paper``: section III-F's sizes. ``cpu``: the same shape (pillars, 4 sparse blocks from full

@@ -43,6 +43,17 @@ def from_dict(cls: type[T], data: dict) -> T:
     return cls(**kwargs)
 
 
+class DictConfig:
+    """Mixin for the frozen config dataclasses: ``to_dict()`` / ``from_dict(data)``."""
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        return from_dict(cls, data)
+
+
 def resolve_config(presets: dict, preset: str, config=None, overrides: dict | None = None):
     """The config an encoder is built from: ``config`` (a dataclass or its dict) if given,
     else ``presets[preset]``; then ``overrides`` (field -> value) replace fields."""

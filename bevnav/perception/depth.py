@@ -12,11 +12,11 @@ import dataclasses
 import torch
 from torch import nn
 
-from bevnav.perception.config import from_dict, resolve_config, to_dict
+from bevnav.perception.config import DictConfig, resolve_config
 
 
 @dataclasses.dataclass(frozen=True)
-class DepthConfig:
+class DepthConfig(DictConfig):
     """``frames`` stacked depth images of ``image_size``^2 pixels; ``layers`` 3 x 3 convs of
     ``channels`` filters, the first with stride 2; depth is divided by ``max_depth``."""
 
@@ -25,13 +25,6 @@ class DepthConfig:
     channels: int = 32
     layers: int = 4
     max_depth: float = 5.0
-
-    def to_dict(self) -> dict:
-        return to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "DepthConfig":
-        return from_dict(cls, data)
 
 
 PRESETS: dict[str, DepthConfig] = {

@@ -7,24 +7,17 @@ import dataclasses
 import torch
 from torch import nn
 
-from bevnav.perception.config import from_dict, resolve_config, to_dict
+from bevnav.perception.config import DictConfig, resolve_config
 from bevnav.perception.pointcloud import BEVGrid, in_grid
 
 
 @dataclasses.dataclass(frozen=True)
-class PointNetConfig:
+class PointNetConfig(DictConfig):
     """Shared per-point MLP widths (each Linear -> LayerNorm -> ReLU), then a max pool.
     Points outside ``grid`` (the padding included) are left out, as for the BEV encoder."""
 
     grid: BEVGrid = BEVGrid()
     channels: tuple[int, ...] = (64, 128, 256)
-
-    def to_dict(self) -> dict:
-        return to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "PointNetConfig":
-        return from_dict(cls, data)
 
 
 PRESETS: dict[str, PointNetConfig] = {

@@ -89,23 +89,19 @@ def ray_box_2d(ox, oy, ux, uy, cx, cy, yaw, hx, hy):
     dx, dy = ox - cx, oy - cy
     lx, ly = dx * c + dy * s, -dx * s + dy * c  # origin in the box frame
     vx, vy = ux * c + uy * s, -ux * s + uy * c  # direction in the box frame
-    t_in, t_out = -INF, INF
-    if abs(vx) < 1e-12:
-        if abs(lx) > hx:
-            return 1.0, -1.0
-    else:
-        a, b = (-hx - lx) / vx, (hx - lx) / vx
-        if a > b:
-            a, b = b, a
-        t_in, t_out = max(t_in, a), min(t_out, b)
-    if abs(vy) < 1e-12:
-        if abs(ly) > hy:
-            return 1.0, -1.0
-    else:
-        a, b = (-hy - ly) / vy, (hy - ly) / vy
-        if a > b:
-            a, b = b, a
-        t_in, t_out = max(t_in, a), min(t_out, b)
+    t_in, t_out = _slab(lx, vx, hx, -INF, INF)
+    return _slab(ly, vy, hy, t_in, t_out)
+
+
+@njit(cache=True, inline="always")
+def _slab(o, v, h, t_in, t_out):
+    """Clip [t_in, t_out] to where o + t v lies in [-h, h] (one axis of the slab method)."""
+    if abs(v) < 1e-12:
+        return (t_in, t_out) if abs(o) <= h else (1.0, -1.0)
+    a, b = (-h - o) / v, (h - o) / v
+    if a > b:
+        a, b = b, a
+    return max(t_in, a), min(t_out, b)
     return t_in, t_out
 
 
