@@ -3,7 +3,9 @@
 Observation -> features, CURL/SAC-AE style: the perception trunk (BEV, PointNet or depth CNN)
 gives ``(B, C)``; a head ``Linear(C, feature_dim) -> LayerNorm -> tanh`` gives the latent
 ``s_t`` (official code: Linear(128, 50) -> tanh). Actor and critic see ``[s_t, state]`` with
-``state = [goal distance / 10, heading error / pi, previous v, previous w]``.
+``state = [goal distance / 10, heading error (rad), previous v, previous w]`` (the official
+code's state; the heading is not divided by pi: small heading errors must steer the policy,
+and with /pi a tiny agent learned a goal 2 m ahead in only some seeds).
 """
 
 from __future__ import annotations
@@ -22,9 +24,10 @@ LOG_STD_MIN, LOG_STD_MAX = -10.0, 2.0
 
 
 def state_vector(obs: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Goal and previous action as the (B, 4) state the heads see (the same on the robot)."""
+    """Goal and previous action as the (B, 4) state the heads see (the same on the robot):
+    [distance / 10, heading error in radians, previous v, previous w]."""
     g = obs["goal"]
-    return torch.cat([g[:, :1] / 10.0, g[:, 1:2] / math.pi, obs["prev_action"]], dim=1)
+    return torch.cat([g[:, :1] / 10.0, g[:, 1:2], obs["prev_action"]], dim=1)
 
 
 def mlp(inp: int, hidden: int, out: int, layers: int = 2) -> nn.Sequential:
