@@ -288,7 +288,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     def _sigint(signum, frame):  # finish the iteration, checkpoint, exit cleanly
         stop["now"] = True
 
-    old_handler = signal.signal(signal.SIGINT, _sigint)
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()  # signals: main thread only
+    old_handler = signal.signal(signal.SIGINT, _sigint) if main_thread else None
     bar = None
     if progress:
         from tqdm import tqdm
@@ -366,7 +369,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 next_ckpt += cfg.checkpoint_every
                 checkpoint()
     finally:
-        signal.signal(signal.SIGINT, old_handler)
+        if main_thread:
+            signal.signal(signal.SIGINT, old_handler)
         if bar:
             bar.close()
         checkpoint()
