@@ -32,6 +32,7 @@ class EpisodeResult:
     min_obstacle_distance: float
     min_pedestrian_distance: float
     trajectory: list
+    boxes: list | None = None  # the episode's random boxes (cx, cy, yaw, hx, hy, z0, z1)
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -122,7 +123,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     time=float(info["time"][e]), path_length=float(info["path_length"][e]),
                     optimal_path_length=float(info["optimal_path_length"][e]),
                     min_obstacle_distance=float(min_obs[e]), min_pedestrian_distance=float(min_ped[e]),
-                    trajectory=list(env.core.trajectories[e])))
+                    trajectory=list(env.core.trajectories[e]),
+                    boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist()))
                 if bar:
                     bar.update(1)
         resetting = term | trunc
@@ -145,6 +147,7 @@ def episode_dicts(episodes: list[EpisodeResult], with_trajectory: bool = False) 
         d = asdict(e)
         if not with_trajectory:
             d.pop("trajectory")
+            d.pop("boxes")
         d = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
         out.append(d)
     return out
@@ -206,15 +209,20 @@ def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "
 
     sc = load_scenario(world)
     fig, ax = plt.subplots(figsize=(7, 7 * (sc.extent[3] - sc.extent[2]) / (sc.extent[1] - sc.extent[0]) + 0.5))
-    for b in sc.boxes:
-        if b[5] >= 0.4:
-            continue
+    def box_patch(b, **kw):
         c, s = math.cos(b[2]), math.sin(b[2])
         corners = [(b[0] + c * dx * b[3] - s * dy * b[4], b[1] + s * dx * b[3] + c * dy * b[4])
                    for dx, dy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-        ax.add_patch(Polygon(corners, closed=True, color="0.35"))
+        return Polygon(corners, closed=True, **kw)
+
+    for b in sc.boxes:
+        if b[5] < 0.4:  # what the robot can hit
+            ax.add_patch(box_patch(b, color="0.35"))
     for cy in sc.cylinders:
         ax.add_patch(Circle(cy[:2], cy[2], color="0.35"))
+    for e in episodes:  # every episode's random boxes, faintly
+        for b in e.boxes or []:
+            ax.add_patch(box_patch(b, color="tab:brown", alpha=0.15))
     colours = {"success": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
     for e in episodes:
         kind = "success" if e.success else "collision" if e.collision else "timeout"
