@@ -46,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resume:
         cfg = read_config(pathlib.Path(args.resume))
+        cfg.out = str(args.resume)  # the run may have been moved or copied
         if args.steps is not None:
             cfg.steps = args.steps  # extend (or shorten) the run
         metrics = train(cfg, resume=True, progress=not args.no_progress)
