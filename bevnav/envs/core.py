@@ -36,6 +36,42 @@ INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_
              "min_obstacle_distance", "min_pedestrian_distance", "time")
 
 
+def action_to_velocity(actions: np.ndarray, max_v: float, max_w: float) -> tuple[np.ndarray, np.ndarray]:
+    """Actions ``(..., 2)`` in [-1, 1] -> linear ``v = (a0 + 1) / 2 * max_v`` and angular
+    ``w = a1 * max_w`` (DESIGN.md); the env and the ROS node both map actions with this."""
+    a = np.asarray(actions, dtype=np.float64)
+    return (a[..., 0] + 1.0) / 2.0 * max_v, a[..., 1] * max_w
+
+
+def velocity_to_action(v, w, max_v: float, max_w: float) -> np.ndarray:
+    """The inverse of :func:`action_to_velocity`, clipped to [-1, 1] (``(..., 2)`` actions)."""
+    a = np.stack([2.0 * np.asarray(v, np.float64) / max_v - 1.0, np.asarray(w, np.float64) / max_w], axis=-1)
+    return np.clip(a, -1.0, 1.0)
+
+
+def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``(E, 2)`` goal distance (m) and heading error (rad, in [-pi, pi]) of goals ``(E, 2)``
+    seen from robot poses ``(E, 3)`` = (x, y, yaw), as float32: the observation's ``goal``."""
+    pose, goal = np.atleast_2d(np.asarray(pose, np.float64)), np.atleast_2d(np.asarray(goal, np.float64))
+    d = goal - pose[:, :2]
+    head = np.arctan2(d[:, 1], d[:, 0]) - pose[:, 2]
+    head = (head + math.pi) % (2 * math.pi) - math.pi
+    out = np.stack([np.hypot(d[:, 0], d[:, 1]), head], axis=1).astype(np.float32)
+    out[:, 1] = np.clip(out[:, 1], -math.pi, math.pi)  # float32 rounding may step past pi
+    return out
+
+
+def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig):
+    """Paper eq. 1 on arrays: ``(reward, success, collision)``. Success (``dist < goal_radius``)
+    wins over a collision in the same step; otherwise the shaping
+    ``velocity_weight * (v - |w|) + (d_prev - d)``."""
+    success = np.asarray(dist) < rc.goal_radius
+    collision = ~success & np.asarray(collided, bool)
+    shaping = rc.velocity_weight * (np.asarray(v) - np.abs(w)) + (np.asarray(prev_dist) - np.asarray(dist))
+    reward = np.where(success, rc.goal_reward, np.where(collision, rc.collision_reward, shaping))
+    return reward, success, collision
+
+
 def check_actions(actions: np.ndarray, num_envs: int) -> np.ndarray:
     """(E, 2) float actions clipped to [-1, 1]; NaN/inf or a wrong shape raise ValueError."""
     a = np.asarray(actions, dtype=np.float64)
@@ -116,9 +152,8 @@ class NavCore:
         sel = np.arange(w.num_envs) if ids is None else np.asarray(ids)
         seeds = np.array([rngs[e].integers(2**62) for e in sel], np.int64)
         points, depth = w.observe(seeds, self.depth_image, None if ids is None else sel)
-        goal = w.goal_polar()[sel].astype(np.float32)
-        goal[:, 1] = np.clip(goal[:, 1], -math.pi, math.pi)
-        obs = {"points": points, "goal": goal, "prev_action": w.vel[sel].astype(np.float32)}
+        obs = {"points": points, "goal": goal_polar(w.pose[sel], w.goal[sel]),
+               "prev_action": w.vel[sel].astype(np.float32)}
         if self.depth_image:
             obs["depth"] = depth
         return obs
@@ -131,17 +166,14 @@ class NavCore:
         w, rc = self.world, self.reward_cfg
         E = w.num_envs
         active = np.ones(E, bool) if active is None else active
-        v = (actions[:, 0] + 1.0) / 2.0 * w.robot.max_v
-        om = actions[:, 1] * w.robot.max_w
+        v, om = action_to_velocity(actions, w.robot.max_v, w.robot.max_w)
         old = w.pose[:, :2].copy()
         w.step(v, om, active)
         moved = np.hypot(*(w.pose[:, :2] - old).T)
         dist = w.goal_polar()[:, 0]
         clear, ped = w.clearances()
-        success = active & (dist < rc.goal_radius)
-        collision = active & ~success & (clear < 0.0)
-        shaping = rc.velocity_weight * (v - np.abs(om)) + (self.prev_dist - dist)
-        reward = np.where(success, rc.goal_reward, np.where(collision, rc.collision_reward, shaping))
+        reward, success, collision = eq1_reward(v, om, dist, self.prev_dist, clear < 0.0, rc)
+        success, collision = active & success, active & collision
         reward = np.where(active, reward, 0.0)
         self.steps += active
         self.path_length += np.where(active, moved, 0.0)

@@ -12,9 +12,9 @@ import torch
 from torch import nn
 
 from bevnav.perception.config import DictConfig, resolve_config
-from bevnav.perception.pillars import PillarFeatureNet
+from bevnav.perception.pillars import PillarFeatureNet, dense_pillar_canvas
 from bevnav.perception.pointcloud import BEVGrid
-from bevnav.perception.sparse import SparseLayer, SparseStage, channel_post, resolve_backend
+from bevnav.perception.sparse import SparseLayer, SparseStage, channel_post, dense_forward, resolve_backend
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,3 +88,14 @@ class SparseDenseBEV(nn.Module):
             x = channel_post(layer, layer.conv(x))
         s = x.amax(dim=(2, 3))  # s_t = Pool(f_bev), eq. 2
         return (s, x) if return_bev else s
+
+    def forward_static(self, points: torch.Tensor) -> torch.Tensor:
+        """``forward`` with static shapes, for ONNX export: the pillar scatter of
+        :func:`~bevnav.perception.pillars.dense_pillar_canvas`, then the ``dense`` (masked)
+        sparse backend; the same latent as every backend (tested to 1e-5)."""
+        if points.dim() == 2:
+            points = points.unsqueeze(0)
+        x = dense_forward(self.sparse.layers, *dense_pillar_canvas(self.pillars, points))
+        for layer in self.dense:
+            x = channel_post(layer, layer.conv(x))
+        return x.amax(dim=(2, 3))

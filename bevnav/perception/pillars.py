@@ -91,3 +91,38 @@ class PillarFeatureNet(nn.Module):
         pooled = x.new_zeros((coords.shape[0], self.channels)).scatter_reduce(
             0, slot.unsqueeze(1).expand_as(x), x, "amax", include_self=False)
         return Pillars(pooled, coords, points.shape[0], self.grid.shape)
+
+
+def dense_pillar_canvas(pfn: PillarFeatureNet, points: torch.Tensor):
+    """``pfn(points).dense()`` with static shapes: canvas ``(B, C, H, W)`` and mask ``(B, 1, H, W)``.
+
+    The same numbers as :func:`decorate` + pooling + :meth:`Pillars.dense` (to float rounding
+    of the per-pillar means), computed without selecting the valid points or the active pillars:
+    every point keeps its row, and points outside the grid go to one extra trash slot of the
+    canvas. No op depends on how many points or pillars are valid, so the graph traces to ONNX
+    (``bevnav export``); the max pool over a pillar's points starts from 0, which is exact
+    because the pooled features are ReLU outputs (>= 0). Slower than the sparse path when
+    training (a full canvas per cloud), so only deployment uses it.
+    """
+    if points.dim() == 2:
+        points = points.unsqueeze(0)
+    grid, C = pfn.grid, pfn.channels
+    B, N = points.shape[0], points.shape[1]
+    H, W = grid.shape
+    ix, iy, valid = pillar_index(points, grid)
+    b = torch.arange(B, device=points.device).unsqueeze(1).expand_as(ix)
+    trash = B * H * W
+    flat = torch.where(valid, (b * H + ix) * W + iy, torch.full_like(ix, trash)).reshape(-1)
+    p = points.reshape(-1, 3)
+    vf = valid.reshape(-1, 1).to(p.dtype)
+    count = p.new_zeros(trash + 1).scatter_add(0, flat, vf[:, 0])
+    total = p.new_zeros((trash + 1, 3)).scatter_add(0, flat.unsqueeze(1).expand(-1, 3), p * vf)
+    mean = total / count.clamp(min=1.0).unsqueeze(1)
+    centre = torch.stack([grid.x_range[0] + (ix.reshape(-1).to(p.dtype) + 0.5) * grid.cell,
+                          grid.y_range[0] + (iy.reshape(-1).to(p.dtype) + 0.5) * grid.cell], dim=1)
+    features = torch.cat([p, p - mean[flat], p[:, :2] - centre], dim=1)
+    x = torch.relu(pfn.norm(pfn.linear(features))) * vf
+    pooled = p.new_zeros((trash + 1, C)).scatter_reduce(0, flat.unsqueeze(1).expand(-1, C), x, "amax")
+    canvas = pooled[:trash].view(B, H, W, C).permute(0, 3, 1, 2)
+    mask = (count[:trash] > 0).to(p.dtype).view(B, 1, H, W)
+    return canvas, mask

@@ -52,3 +52,11 @@ class PointNetEncoder(nn.Module):
         # max per cloud; starting from 0 is exact since x >= 0 (ReLU), and an empty cloud is 0
         out = x.new_zeros((points.shape[0], self.out_dim))
         return out.scatter_reduce(0, batch[valid].unsqueeze(1).expand_as(x), x, "amax")
+
+    def forward_static(self, points: torch.Tensor) -> torch.Tensor:
+        """``forward`` with static shapes (ONNX export): the MLP on every point, invalid rows
+        zeroed before the max (exact, the features are >= 0)."""
+        if points.dim() == 2:
+            points = points.unsqueeze(0)
+        valid = in_grid(points, self.config.grid).unsqueeze(-1).to(points.dtype)
+        return (self.mlp(points) * valid).amax(dim=1)

@@ -1,0 +1,54 @@
+"""``bevnav export CHECKPOINT --onnx policy.onnx``: the deterministic policy as ONNX.
+
+After writing, the graph is checked in onnxruntime against torch on synthetic clouds
+(``--verify N``, default 8); a difference above 1e-4 is an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+
+HELP = "export a policy's deterministic action (point cloud, goal, previous action -> action) to ONNX"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("checkpoint", help="policy.pt or checkpoint.pt written by `bevnav train`")
+    p.add_argument("--onnx", required=True, help="output file, e.g. policy.onnx")
+    p.add_argument("--num-points", type=int, default=1024, help="points of the example cloud (any N runs)")
+    p.add_argument("--verify", type=int, default=8, metavar="N",
+                   help="compare onnxruntime with torch on N synthetic clouds (0: skip)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from bevnav.cli import UserError
+    from bevnav.deploy.export import export_onnx
+    from bevnav.deploy.policy import OnnxPolicy, TorchPolicy
+
+    if args.num_points < 1:
+        raise UserError(f"--num-points: must be >= 1, got {args.num_points}")
+    try:
+        import onnx  # noqa: F401
+    except ImportError:
+        raise UserError("export needs the onnx package (pip install onnx onnxruntime)") from None
+    torch_policy = TorchPolicy(args.checkpoint)
+    out = export_onnx(torch_policy.agent, torch_policy.config, args.onnx, args.num_points,
+                      metadata={"source": pathlib.Path(args.checkpoint).name})
+    print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KiB)")
+    if args.verify > 0:
+        from bevnav.perception.synthetic import synthetic_cloud
+
+        onnx_policy = OnnxPolicy(out)
+        rng = np.random.default_rng(0)
+        worst = 0.0
+        for _ in range(args.verify):
+            pts = synthetic_cloud(rng, n=args.num_points).astype(np.float32)
+            goal = np.array([rng.uniform(0.2, 8.0), rng.uniform(-np.pi, np.pi)], np.float32)
+            prev = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)], np.float32)
+            worst = max(worst, float(np.abs(torch_policy(pts, goal, prev) - onnx_policy(pts, goal, prev)).max()))
+        if worst > 1e-4:
+            raise UserError(f"{out}: onnxruntime and torch disagree by {worst:.2e} (> 1e-4)")
+        print(f"verified on {args.verify} synthetic clouds: max |onnx - torch| = {worst:.1e}")
+    return 0

@@ -1,0 +1,79 @@
+"""``bevnav export``: a trained policy's deterministic action as one ONNX graph.
+
+The graph maps ``points (1, N, 3)`` float32 base_link (the env's observation, N = 1024 from
+the env, any N accepted), ``goal (1, 2)`` and ``prev_action (1, 2)`` to ``action (1, 2)``
+in [-1, 1] = tanh(mean) of the actor: everything from the cloud on, pillar scatter and
+masked sparse convolutions included, runs in onnxruntime. Only what happens before the
+observation stays in numpy (:mod:`bevnav.deploy.cloud`: NaN/range/floor filtering and
+the sampling to N points, which draws random numbers and has data-dependent sizes).
+
+The encoder runs its static-shape path (``forward_static``): the pillar scatter writes every
+point into a full canvas (points outside the grid into a trash slot) instead of selecting
+the active pillars, and the sparse layers use the ``dense`` masked backend. Same numbers as
+the training backends (tested to 1e-4 on the actions); the batch size is fixed at 1.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import warnings
+
+import torch
+from torch import nn
+
+from bevnav.errors import BevnavError
+from bevnav.rl.networks import state_vector
+
+FORMAT = "bevnav-onnx-policy-1"
+INPUTS = ("points", "goal", "prev_action")
+OUTPUT = "action"
+OPSET = 18  # ScatterElements with reduction "max" (the pillar max pool) needs opset >= 18
+
+
+class DeterministicPolicy(nn.Module):
+    """``(points, goal, prev_action) -> tanh(mean)``: an agent's encoder (static-shape path),
+    latent head and actor as one module. Only point-cloud encoders (``bev``, ``pointnet``)."""
+
+    def __init__(self, agent):
+        super().__init__()
+        enc = agent.encoder
+        if enc.modality != "points" or not hasattr(enc.trunk, "forward_static"):
+            raise BevnavError(f"only point-cloud policies (bev, pointnet encoders) can be deployed, "
+                              f"this one uses the {agent.cfg.encoder!r} encoder")
+        self.trunk, self.head, self.actor = enc.trunk, enc.head, agent.actor
+
+    def forward(self, points: torch.Tensor, goal: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
+        feat = torch.tanh(self.head(self.trunk.forward_static(points)))
+        state = state_vector({"goal": goal, "prev_action": prev_action})
+        return self.actor(feat, state, deterministic=True)[0]
+
+
+def export_onnx(agent, cfg, path, num_points: int = 1024, metadata: dict | None = None) -> pathlib.Path:
+    """Write ``agent``'s deterministic policy to ``path`` as ONNX (opset :data:`OPSET`).
+
+    The model's metadata holds ``format`` (:data:`FORMAT`), ``config`` (the TrainConfig as
+    JSON, so the robot knows what it runs) and ``num_points``; ``metadata`` adds entries.
+    """
+    import onnx
+
+    path = pathlib.Path(path)
+    module = DeterministicPolicy(agent).eval()
+    example = (torch.zeros(1, num_points, 3), torch.zeros(1, 2), torch.zeros(1, 2))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with warnings.catch_warnings(), torch.no_grad():
+        # the TorchScript exporter (dynamo=False) traces our static graph as is and needs no
+        # onnxscript; it warns that it is deprecated
+        warnings.simplefilter("ignore")
+        torch.onnx.export(module, example, str(path), dynamo=False, input_names=list(INPUTS),
+                          output_names=[OUTPUT], opset_version=OPSET,
+                          dynamic_axes={"points": {1: "num_points"}})
+    model = onnx.load(str(path))
+    meta = {"format": FORMAT, "config": json.dumps(cfg.to_dict()), "num_points": str(num_points),
+            **{k: str(v) for k, v in (metadata or {}).items()}}
+    for k, v in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = k, v
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    return path
