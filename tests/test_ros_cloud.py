@@ -245,6 +245,6 @@ def test_sim_core_steps_velocities_and_ends_episodes_on_collision():
 
 
 def test_importing_bevnav_and_its_ros_package_does_not_import_rospy():
-    code = ("import sys, bevnav, bevnav.envs, bevnav.ros, bevnav.ros.node, bevnav.ros.sim; "
+    code = ("import sys, bevnav, bevnav.envs, bevnav.ros, bevnav.ros.node, bevnav.ros.sim, bevnav.ros.env; from bevnav.envs import NavEnv; "
             "assert 'rospy' not in sys.modules, 'rospy imported'")
     subprocess.run([sys.executable, "-c", code], check=True, env={"NUMBA_NUM_THREADS": "1", "PATH": ""})

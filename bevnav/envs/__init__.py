@@ -4,7 +4,16 @@ from bevnav.envs.core import RewardConfig
 from bevnav.envs.nav_env import NavEnv
 from bevnav.envs.vec_env import NavVecEnv
 
-__all__ = ["NavEnv", "NavVecEnv", "RewardConfig", "make_env", "make_vec_env"]
+__all__ = ["NavEnv", "NavVecEnv", "RewardConfig", "RosNavEnv", "make_env", "make_vec_env"]
+
+
+def __getattr__(name: str):
+    """``RosNavEnv`` on first use: importing it imports ROS, which the core package never does."""
+    if name == "RosNavEnv":
+        from bevnav.ros.env import RosNavEnv
+
+        return RosNavEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_env(world="square", pedestrians: int = 0, sensor="d435", depth_image: bool = False, max_steps: int = 500,
@@ -29,6 +38,9 @@ def _register() -> None:
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point="bevnav.envs.nav_env:NavEnv", kwargs={"world": world},
                          max_episode_steps=None)
+    if "bevnav/Ros-v0" not in gym.registry:  # the entry point (and so rospy) loads on gym.make only
+        gym.register(id="bevnav/Ros-v0", entry_point="bevnav.ros.env:RosNavEnv", max_episode_steps=None,
+                     nondeterministic=True)
 
 
 _register()

@@ -191,27 +191,43 @@ def run_node(args) -> int:
         rospy.Subscriber("/tf_static", m.tf2.TFMessage, tree.add_message, queue_size=50)
     pub = rospy.Publisher(topics["cmd_topic"], m.geometry.Twist, queue_size=1)
     odom_frame = {"id": ""}
+    warned: dict[str, float] = {}
 
-    def publish(cmd: Command) -> None:
+    def warn(kind: str, text: str, period: float = 2.0) -> None:
+        """A warning at most every ``period`` s per kind (rospy's throttle keys by call site)."""
+        now = time.monotonic()
+        if now - warned.get(kind, -math.inf) >= period:
+            warned[kind] = now
+            rospy.logwarn(text)
+
+    closing = threading.Event()  # set on shutdown: no command but zero leaves after that
+    pub_lock = threading.Lock()
+
+    def publish(cmd: Command, final: bool = False) -> None:
         t = m.geometry.Twist()
         t.linear.x, t.angular.z = cmd.v, cmd.w
-        pub.publish(t)
+        with pub_lock:
+            if final:
+                closing.set()
+            elif closing.is_set():
+                return
+            pub.publish(t)
 
     def on_cloud(msg) -> None:
         to_base = static_to_base
         if tree is not None:
             to_base = tree.lookup(base_frame, msg.header.frame_id)
             if to_base is None:
-                rospy.logwarn_throttle(5.0, f"no tf from {msg.header.frame_id!r} to {base_frame!r} yet: cloud dropped")
+                warn("tf", f"no tf from {msg.header.frame_id!r} to {base_frame!r} yet: cloud dropped", 5.0)
                 return
         try:
             pts = decode_pointcloud2(msg)
         except CloudError as exc:
-            rospy.logwarn_throttle(2.0, f"malformed PointCloud2 on {topics['cloud_topic']}: {exc}: dropped")
+            warn(str(exc)[:20], f"malformed PointCloud2 on {topics['cloud_topic']}: {exc}: dropped")
             return
         warning = core.on_cloud(pts, to_base, rospy.get_time())
         if warning:
-            rospy.logwarn_throttle(2.0, f"{topics['cloud_topic']}: {warning}")
+            warn(warning[:12], f"{topics['cloud_topic']}: {warning}")
 
     def on_odom(msg) -> None:
         odom_frame["id"] = msg.header.frame_id.lstrip("/")
@@ -258,7 +274,7 @@ def run_node(args) -> int:
             last["reason"] = cmd.reason
 
     def on_shutdown() -> None:
-        publish(Command(0.0, 0.0, "shutdown"))
+        publish(Command(0.0, 0.0, "shutdown"), final=True)
         rospy.loginfo(f"shutdown: zero Twist published; {core.latency_summary()}")
         time.sleep(0.2)  # let the last message leave before the connections close
 

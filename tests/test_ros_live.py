@@ -1,0 +1,364 @@
+"""The ROS bridge end to end, over a ROS master: ros-sim + ros-node, the watchdog, malformed
+clouds, shutdown, RosNavEnv.
+
+Needs ROS 1 (Debian: ``apt-get install python3-rospy ... ros-core``, see .ci/run); skipped
+without it. The master is ``$ROS_MASTER_URI`` when one answers there (.ci/run starts one),
+else a ``roscore`` this module starts on a free port and stops. ``ros-sim`` and ``ros-node``
+run as subprocesses (rospy allows one node per process); this process is a node of its own.
+Each test uses its own topic namespace, so tests never hear each other.
+"""
+
+import contextlib
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+
+import numpy as np
+import pytest
+
+from bevnav.cli import main
+from bevnav.ros.rosimport import RosUnavailable, import_ros_messages, import_rospy
+
+try:
+    rospy = import_rospy()
+    M = import_ros_messages()
+except RosUnavailable as exc:
+    pytest.skip(f"ROS 1 not installed: {exc}", allow_module_level=True)
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # rospy's threading calls
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _master_online(uri: str) -> bool:
+    import rosgraph.masterapi
+
+    old = socket.getdefaulttimeout()
+    socket.setdefaulttimeout(1.0)
+    try:
+        return rosgraph.masterapi.is_online(uri)
+    except Exception:  # noqa: BLE001 - refused, timed out, bad URI: not online
+        return False
+    finally:
+        socket.setdefaulttimeout(old)
+
+
+@pytest.fixture(scope="module")
+def master(tmp_path_factory):
+    """A reachable ROS master URI; this process joins it as a node."""
+    uri = os.environ.get("ROS_MASTER_URI")
+    proc = None
+    if not (uri and _master_online(uri)):
+        if shutil.which("roscore") is None:
+            pytest.skip("no ROS master at $ROS_MASTER_URI and no roscore to start one")
+        port = _free_port()
+        uri = f"http://127.0.0.1:{port}"
+        home = tmp_path_factory.mktemp("roscore")
+        env = dict(os.environ, ROS_MASTER_URI=uri, ROS_HOME=str(home), ROS_LOG_DIR=str(home))
+        proc = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+        end = time.monotonic() + 30
+        while not _master_online(uri):
+            if time.monotonic() > end or proc.poll() is not None:
+                proc.kill()
+                pytest.fail("roscore did not come up within 30 s")
+            time.sleep(0.2)
+    os.environ["ROS_MASTER_URI"] = uri
+    if not rospy.core.is_initialized():
+        rospy.init_node("bevnav_tests", anonymous=True, disable_signals=True)
+    yield uri
+    if proc is not None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+@contextlib.contextmanager
+def bevnav(tmp_path, name, *args):
+    """``bevnav ARGS`` as a subprocess on the master; SIGINT (rospy's shutdown) at the end."""
+    log_path = tmp_path / f"{name}.log"
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", ROS_LOG_DIR=str(tmp_path / "roslog"),
+               ROS_HOME=str(tmp_path / "roshome"), PYTHONUNBUFFERED="1")
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "bevnav.cli", *args], env=env, stdout=log,
+                                stderr=subprocess.STDOUT)
+        proc.log_path = log_path
+        try:
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(15)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+
+
+def _log(proc) -> str:
+    return proc.log_path.read_text()
+
+
+class Recorder:
+    """Keeps (receive time, message) of a topic."""
+
+    def __init__(self, topic, cls):
+        self.items, self.lock = [], threading.Lock()
+        self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=50)
+
+    def _cb(self, msg):
+        with self.lock:
+            self.items.append((time.monotonic(), msg))
+
+    def last(self):
+        with self.lock:
+            return self.items[-1][1] if self.items else None
+
+    def since(self, t):
+        with self.lock:
+            return [(tt, m) for tt, m in self.items if tt >= t]
+
+    def close(self):
+        self.sub.unregister()
+
+
+def _wait_for(cond, timeout, what, proc=None):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        if proc is not None and proc.poll() is not None:
+            pytest.fail(f"{what}: process exited ({proc.returncode}):\n{_log(proc)[-3000:]}")
+        time.sleep(0.02)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}" + (f"\n{_log(proc)[-3000:]}" if proc else ""))
+
+
+def _ns():
+    return f"/t{uuid.uuid4().hex[:8]}"
+
+
+def _topics(ns):
+    return ["--cloud-topic", f"{ns}/points", "--odom-topic", f"{ns}/odom", "--cmd-topic", f"{ns}/cmd_vel",
+            "--goal-topic", f"{ns}/goal"]
+
+
+def test_ros_node_drives_ros_sim_robot_to_the_goal_and_stops_there(master, tmp_path):
+    # the scripted goal seeker: a bridge test (topics, frames through tf, stopping), not a
+    # navigation test; test_ros_node_runs_an_onnx_policy... checks a trained network's path
+    ns = _ns()
+    status = Recorder(f"{ns}_sim/status", M.std.String)
+    odom = Recorder(f"{ns}/odom", M.nav.Odometry)
+    cmd = Recorder(f"{ns}/cmd_vel", M.geometry.Twist)
+    try:
+        with bevnav(tmp_path, "sim", "ros-sim", "--name", f"{ns[1:]}_sim", "--start", "0 0 0.3", "--goal", "2.0 -0.5",
+                    "--rate", "20", *_topics(ns)) as sim, \
+                bevnav(tmp_path, "node", "ros-node", "--scripted", "--tf", *_topics(ns)) as node:
+            _wait_for(lambda: status.last() is not None and status.last().data == "success", 40,
+                      "the sim to report success", node)
+            p = odom.last().pose.pose.position
+            assert math.hypot(p.x - 2.0, p.y + 0.5) < 0.25
+            t = time.monotonic()
+            time.sleep(0.5)
+            after = cmd.since(t)
+            assert after and all(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in after)
+            assert "goal reached" in _log(node)
+            assert sim.poll() is None
+    finally:
+        for r in (status, odom, cmd):
+            r.close()
+
+
+@pytest.fixture(scope="module")
+def onnx_policy(tmp_path_factory):
+    pytest.importorskip("onnxruntime", reason="the ONNX node test needs onnxruntime")
+    import torch
+
+    from bevnav.deploy.export import export_onnx
+    from bevnav.rl.sac import SACAgent
+    from bevnav.train import make_config
+
+    torch.manual_seed(0)
+    cfg = make_config("sac-b", "cpu", sac_overrides={"hidden_dim": 32})
+    path = tmp_path_factory.mktemp("onnx") / "policy.onnx"
+    return export_onnx(SACAgent(cfg.sac), cfg, path)
+
+
+class Feeder:
+    """Publishes a simulated camera cloud and odometry at 10 Hz from this process; the cloud
+    can be stopped or replaced by a malformed one."""
+
+    def __init__(self, ns):
+        from bevnav.ros.messages import fill_pointcloud2, set_pose2d
+        from bevnav.ros.sim import SimCore
+
+        self.sim = SimCore("square", seed=0)
+        self.cloud = self.sim.cloud()
+        self.cloud = self.cloud[np.isfinite(self.cloud).all(1)]
+        self.fill, self.set_pose = fill_pointcloud2, set_pose2d
+        self.pub_cloud = rospy.Publisher(f"{ns}/points", M.sensor.PointCloud2, queue_size=1)
+        self.pub_odom = rospy.Publisher(f"{ns}/odom", M.nav.Odometry, queue_size=1)
+        self.pub_goal = rospy.Publisher(f"{ns}/goal", M.geometry.PoseStamped, queue_size=1, latch=True)
+        self.mode = "good"
+        self.last_cloud = None
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def goal(self, x, y):
+        g = M.geometry.PoseStamped()
+        g.header.frame_id = "odom"
+        self.set_pose(g.pose, x, y, 0.0)
+        self.pub_goal.publish(g)
+
+    def _cloud_msg(self):
+        msg = self.fill(M.sensor.PointCloud2(), M.sensor.PointField, self.cloud, "camera_depth_optical_frame",
+                        rospy.Time.now())
+        if self.mode == "no_z":
+            msg.fields = msg.fields[:2]
+        elif self.mode == "nan":
+            msg = self.fill(M.sensor.PointCloud2(), M.sensor.PointField, np.full((500, 3), np.nan),
+                            "camera_depth_optical_frame", rospy.Time.now())
+        elif self.mode == "empty":
+            msg = self.fill(M.sensor.PointCloud2(), M.sensor.PointField, np.zeros((0, 3)),
+                            "camera_depth_optical_frame", rospy.Time.now())
+        return msg
+
+    def _run(self):
+        while not self.stop.is_set():
+            odom = M.nav.Odometry()
+            odom.header.frame_id, odom.header.stamp, odom.child_frame_id = "odom", rospy.Time.now(), "base_link"
+            self.set_pose(odom.pose.pose, 0.0, 0.0, 0.0)
+            self.pub_odom.publish(odom)
+            if self.mode != "silent":
+                self.pub_cloud.publish(self._cloud_msg())
+                if self.mode == "good":
+                    self.last_cloud = time.monotonic()
+            time.sleep(0.1)
+
+    def close(self):
+        self.stop.set()
+        self.thread.join()
+        for p in (self.pub_cloud, self.pub_odom, self.pub_goal):
+            p.unregister()
+
+
+def _moving(cmd, since):
+    return any(m.linear.x != 0.0 or m.angular.z != 0.0 for _, m in cmd.since(since))
+
+
+def test_ros_node_runs_an_onnx_policy_stops_on_watchdog_survives_malformed_clouds_and_stops_on_shutdown(
+        master, tmp_path, onnx_policy):
+    ns = _ns()
+    feeder = Feeder(ns)
+    cmd = Recorder(f"{ns}/cmd_vel", M.geometry.Twist)
+    try:
+        with bevnav(tmp_path, "node", "ros-node", "--onnx", str(onnx_policy), *_topics(ns)) as node:
+            feeder.goal(3.0, 0.0)
+            t = time.monotonic()
+            _wait_for(lambda: _moving(cmd, t), 30, "the policy to move the robot", node)
+            for _, m in cmd.since(t):
+                assert 0.0 <= m.linear.x <= 1.0 and -1.0 <= m.angular.z <= 1.0
+
+            # watchdog: the cloud stops; the robot stops within 0.6 s of the last cloud
+            feeder.mode = "silent"
+            time.sleep(0.15)
+            last = feeder.last_cloud
+            _wait_for(lambda: any(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in cmd.since(last)), 3,
+                      "a zero Twist after the cloud stopped", node)
+            stop_t = next(tt for tt, m in cmd.since(last) if m.linear.x == 0.0 and m.angular.z == 0.0)
+            assert stop_t - last <= 0.6, f"stopped {stop_t - last:.3f} s after the last cloud"
+            time.sleep(0.3)
+            assert not _moving(cmd, stop_t + 0.05)
+
+            # malformed clouds are dropped with a warning: the node stays up and stopped
+            for mode in ("no_z", "nan", "empty"):
+                feeder.mode = mode
+                time.sleep(0.7)
+                assert node.poll() is None
+            assert not _moving(cmd, stop_t + 0.05)
+            feeder.mode = "good"
+            t = time.monotonic()
+            _wait_for(lambda: _moving(cmd, t), 5, "the robot to move again on a good cloud", node)
+
+            # shutdown while moving: the last Twist is zero
+            node.send_signal(signal.SIGINT)
+            assert node.wait(15) == 0
+            time.sleep(0.2)
+            last_msg = cmd.last()
+            assert (last_msg.linear.x, last_msg.angular.z) == (0.0, 0.0)
+        log = _log(node)
+        assert "missing field(s) z" in log and "without a finite point" in log and "empty cloud" in log
+        assert "watchdog: cloud timeout" in log
+        assert "policy latency over" in log and "Traceback" not in log
+    finally:
+        feeder.close()
+        cmd.close()
+
+
+def test_ros_nav_env_passes_check_env_and_matches_nav_env_rewards_against_ros_sim(master, tmp_path):
+    from gymnasium.utils.env_checker import check_env
+
+    from bevnav.envs import RosNavEnv, make_env
+
+    ns = _ns()
+    name = f"{ns[1:]}_sim"
+    with bevnav(tmp_path, "sim", "ros-sim", "--name", name, "--lockstep", *_topics(ns)) as sim:
+        _wait_for(lambda: f"/{name}/reset" in _services(), 30, "the sim's reset service", sim)
+        env = RosNavEnv(cloud_topic=f"{ns}/points", odom_topic=f"{ns}/odom", cmd_topic=f"{ns}/cmd_vel",
+                        goal_topic=f"{ns}/goal", reset_service=f"/{name}/reset", reset_params=f"/{name}",
+                        collision_topic=f"/{name}/collision", lockstep=True, max_steps=30)
+        try:
+            check_env(env.unwrapped, skip_render_check=True)
+            # same start, goal and actions as a NavEnv: same rewards and goal observations
+            opts = {"start": (-1.0, -1.0, 0.3), "goal": (0.4, -0.6)}
+            ref = make_env("square", seed=0)
+            obs, _ = env.reset(seed=7, options=opts)
+            ref_obs, _ = ref.reset(seed=7, options=opts)
+            np.testing.assert_allclose(obs["goal"], ref_obs["goal"], atol=1e-6)
+            rng = np.random.default_rng(0)
+            for _ in range(12):
+                a = rng.uniform(-1, 1, 2)
+                obs, r, term, trunc, _ = env.step(a)
+                ref_obs, ref_r, ref_term, ref_trunc, _ = ref.step(a)
+                assert r == pytest.approx(ref_r, abs=1e-6)
+                assert (term, trunc) == (ref_term, ref_trunc)
+                np.testing.assert_allclose(obs["goal"], ref_obs["goal"], atol=1e-5)
+                np.testing.assert_allclose(obs["prev_action"], ref_obs["prev_action"], atol=1e-6)
+                if term:
+                    break
+        finally:
+            env.close()
+
+
+def _services():
+    import rosservice
+
+    try:
+        return set(rosservice.get_service_list())
+    except Exception:  # noqa: BLE001 - master busy: try again
+        return set()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--scripted", "--cloud-topic", "bad topic"], "--cloud-topic: 'bad topic' is not a legal ROS name"),
+    (["--onnx", "missing.onnx"], "no such ONNX file"),
+    (["--checkpoint", "missing.pt"], "no such checkpoint"),
+    (["--scripted", "--camera-pose", "0 0 1"], "expected 6 numbers"),
+])
+def test_ros_node_bad_parameters_are_one_line_errors(args, message, capsys):
+    assert main(["ros-node", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
