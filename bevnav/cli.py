@@ -18,6 +18,7 @@ COMMANDS = {
     "plot": "plot",
     "render": "render",
     "bench": "bench",
+    "reproduce": "reproduce",
 }
 
 # One-line descriptions, kept here so `bevnav --help` imports nothing heavy.
@@ -27,6 +28,7 @@ HELPS = {
     "plot": "plot learning curves (eval SR and return, training success, losses) of run directories",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
     "bench": "run a benchmark (sim, encoders, learner) and print JSON",
+    "reproduce": "re-run one of the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)",
 }
 
 

@@ -238,3 +238,46 @@ def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------
+# One call from a policy file to the metrics JSON (used by `bevnav eval` and `bevnav reproduce`)
+# ------------------------------------------------------------------------------------------
+def json_safe(v):
+    """JSON-safe copy: NaN/inf -> None, tuples -> lists, recursively."""
+    if isinstance(v, dict):
+        return {k: json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int = 100, seed: int = 0,
+                    num_envs: int = 10, max_steps: int = 500, deterministic: bool = True, device="cpu",
+                    progress: bool = False):
+    """Run a trained policy on the fixed episode set ``(world, pedestrians, episodes, seed,
+    num_envs)`` and return ``(report, episodes, agent, cfg)``.
+
+    ``report`` is JSON-ready: checkpoint, method, world, training step, the set's definition,
+    ``metrics`` (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode).
+    ``world=None`` evaluates in the training world.
+    """
+    import torch
+
+    from bevnav.train import load_policy
+
+    agent, cfg = load_policy(checkpoint, device=device)
+    world = world or cfg.world
+    with torch.inference_mode():
+        eps = run_episodes(agent_policy(agent, deterministic=deterministic), world=world, pedestrians=pedestrians,
+                           episodes=episodes, seed=seed, num_envs=num_envs, max_steps=max_steps,
+                           depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
+                           progress=progress)
+    report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
+              "policy_step": agent.step, "episodes_seed": seed,
+              "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,
+              "deterministic": deterministic, "metrics": json_safe(summarize_with_ci(eps, seed=seed)),
+              "episodes": episode_dicts(eps)}
+    return report, eps, agent, cfg

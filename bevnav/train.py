@@ -156,7 +156,8 @@ def export_policy(path, agent: SACAgent, cfg: TrainConfig, step: int, metrics: d
 
 
 def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
-    """An agent ready to ``act`` from a policy or training checkpoint."""
+    """An agent ready to ``act`` from a policy or training checkpoint; ``agent.step`` is the
+    env step the checkpoint was written at."""
     ckpt = load_checkpoint(path)
     try:
         cfg = TrainConfig.from_dict(ckpt["config"])
@@ -172,6 +173,7 @@ def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
     else:
         load_agent_state(agent, model, path)
     agent.eval()
+    agent.step = int(ckpt.get("step", -1))
     return agent, cfg
 
 

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import pathlib
 
 HELP = "evaluate a policy: SR, velocity, SPL, reward (+ CIs) on a fixed episode set; JSON, plot, video"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("checkpoint", help="policy.pt or checkpoint.pt written by `bevnav train`")
+    p.add_argument("checkpoint", nargs="?", default=None, help="policy.pt or checkpoint.pt written by `bevnav train`")
+    p.add_argument("--pretrained", action="store_true",
+                   help="evaluate the policy shipped with bevnav (bevnav/pretrained/) instead of a CHECKPOINT")
     p.add_argument("--world", default=None, help="square, lobby or a scenario path (default: the training world)")
     p.add_argument("--pedestrians", type=int, default=0)
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100, as the paper)")
@@ -26,49 +27,35 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from bevnav.cli import UserError
-    from bevnav.evaluate import agent_policy, episode_dicts, plot_trajectories, run_episodes, summarize_with_ci
-    from bevnav.train import load_policy
+    from bevnav.evaluate import evaluate_policy, plot_trajectories
 
     if args.episodes < 1:
         raise UserError(f"--episodes: must be >= 1, got {args.episodes}")
-    agent, cfg = load_policy(args.checkpoint, device=args.device)
-    world = args.world or cfg.world
-    with torch.inference_mode():
-        eps = run_episodes(agent_policy(agent, deterministic=not args.stochastic), world=world,
-                           pedestrians=args.pedestrians, episodes=args.episodes, seed=args.seed,
-                           num_envs=args.num_envs, max_steps=args.max_steps, depth_image=cfg.sac.encoder == "depth",
-                           frame_stack=cfg.sac.frame_stack, device=args.device, progress=True)
-    metrics = summarize_with_ci(eps, seed=args.seed)
-    clean = _clean(metrics)
-    print(json.dumps({"checkpoint": str(args.checkpoint), "method": cfg.method, "world": str(world),
-                      "pedestrians": args.pedestrians, **clean}, indent=2, default=float))
+    if (args.checkpoint is None) == (not args.pretrained):
+        raise UserError("give a CHECKPOINT or --pretrained (not both)")
+    checkpoint = args.checkpoint
+    if args.pretrained:
+        from bevnav.pretrained import pretrained_path
+
+        checkpoint = pretrained_path()
+    report, eps, agent, cfg = evaluate_policy(checkpoint, world=args.world, pedestrians=args.pedestrians,
+                                              episodes=args.episodes, seed=args.seed, num_envs=args.num_envs,
+                                              max_steps=args.max_steps, deterministic=not args.stochastic,
+                                              device=args.device, progress=True)
+    print(json.dumps({k: v for k, v in report.items() if k != "episodes"}, indent=2))
     if args.json:
-        out = {"checkpoint": str(args.checkpoint), "method": cfg.method, "world": str(world),
-               "pedestrians": args.pedestrians, "episodes_seed": args.seed, "num_envs": args.num_envs,
-               "metrics": clean, "episodes": episode_dicts(eps)}
-        pathlib.Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
+        pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    world = report["world"]
     if args.plot:
-        plot_trajectories(eps, world, args.plot, title=f"{cfg.method} in {pathlib.Path(str(world)).stem}, "
-                                                        f"{args.pedestrians} pedestrians: SR {metrics['sr']:.2f}")
+        plot_trajectories(eps, world, args.plot, title=f"{cfg.method} in {pathlib.Path(world).stem}, "
+                                                        f"{args.pedestrians} pedestrians: SR {report['metrics']['sr']:.2f}")
         print(f"wrote {args.plot}")
     if args.video:
         record_episode(agent, cfg, world, args, args.video)
         print(f"wrote {args.video}")
     return 0
-
-
-def _clean(v):
-    """JSON-safe: NaN/inf -> None, tuples -> lists, recursively."""
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def record_episode(agent, cfg, world, args, path) -> None:

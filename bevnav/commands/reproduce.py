@@ -1,0 +1,66 @@
+"""``bevnav reproduce table1|table2|table3``: train every (method, seed) a table needs, evaluate
+the table's settings, and write ``docs/results/<table>.md`` beside the paper's numbers."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+HELP = "re-run one of the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians) or table3 (K = 0..3)")
+    p.add_argument("--seeds", type=int, default=3, help="training seeds per method (default 3)")
+    p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="network sizes (default cpu)")
+    p.add_argument("--steps", type=int, default=200_000, help="env steps per training run (default 200000)")
+    p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per setting (default 100)")
+    p.add_argument("--episode-seed", type=int, default=0, help="seed of the fixed evaluation episode set")
+    p.add_argument("--out", default="runs/reproduce", help="where the runs go (default runs/reproduce)")
+    p.add_argument("--results", default="docs/results", help="where the Markdown tables go (default docs/results)")
+    p.add_argument("--methods", default=None, help="only these methods' rows, comma-separated (default: all)")
+    p.add_argument("--num-envs", type=int, default=4, help="envs per training run (default 4)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
+    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: start Ray locally)")
+    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
+    p.add_argument("--serial", action="store_true", help="no Ray: run the jobs one after another here")
+    p.add_argument("--dry-run", action="store_true", help="print what would be trained and evaluated, then stop")
+    p.add_argument("--report-only", action="store_true", help="write the Markdown from what is done, train nothing")
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from bevnav.cli import UserError
+    from bevnav.reproduce import ReproduceConfig, execute, get_table, plan, write_table
+    from bevnav.rl.methods import METHODS
+
+    table = get_table(args.table)
+    if args.seeds < 1:
+        raise UserError(f"--seeds: must be >= 1, got {args.seeds}")
+    if args.methods:
+        wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
+        bad = [m for m in wanted if m not in METHODS]
+        if bad:
+            raise UserError(f"--methods: unknown method {bad[0]!r} (choose from {', '.join(METHODS)})")
+        table = dataclasses.replace(table, rows=[r for r in table.rows if r.method in wanted])
+        if not table.rows:
+            raise UserError(f"--methods: {args.table} has no rows for {', '.join(wanted)}")
+    rc = ReproduceConfig(out=args.out, seeds=args.seeds, preset=args.preset, steps=args.steps,
+                         episodes=args.episodes, episode_seed=args.episode_seed, device=args.device)
+    rc.train["num_envs"] = args.num_envs
+    p = plan(table, rc)
+    print(f"bevnav reproduce {table.name}: {p.summary()}")
+    if args.dry_run:
+        for spec, state in p.train:
+            print(f"  train {spec.name} ({state})")
+        for spec, world, peds in p.evaluate:
+            print(f"  eval  {spec.name} in {world}-p{peds}")
+        return 0
+    if not args.report_only:
+        execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
+                num_cpus=args.num_cpus)
+    command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:] if a != "--report-only")
+    print(f"wrote {write_table(table, rc, args.results, command)}")
+    return 0

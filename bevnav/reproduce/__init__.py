@@ -1,0 +1,9 @@
+"""Re-running the paper's tables: specifications (:mod:`.tables`), the Ray runner that trains
+and evaluates what is missing (:mod:`.runner`), and the Markdown report (:mod:`.report`)."""
+
+from bevnav.reproduce.report import write_table
+from bevnav.reproduce.runner import Plan, ReproduceConfig, execute, plan, run_config
+from bevnav.reproduce.tables import Row, RunSpec, Table, get_table, load_tables
+
+__all__ = ["Plan", "ReproduceConfig", "Row", "RunSpec", "Table", "execute", "get_table", "load_tables", "plan",
+           "run_config", "write_table"]

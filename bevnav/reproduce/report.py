@@ -1,0 +1,107 @@
+"""A table's results as Markdown: our mean and 95% interval over seeds beside the paper's numbers,
+learning curves and trajectory plots.
+
+With two or more seeds the interval is Student's t over the per-seed values (each seed's value is
+the metric over the fixed episode set). With one seed it is the episode-level interval of that
+seed's evaluation (Wilson for SR, bootstrap for the rest), marked as such.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import shutil
+
+import numpy as np
+
+from bevnav.reproduce.runner import ReproduceConfig, eval_paths
+from bevnav.reproduce.tables import METRICS, Row, Table
+
+DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
+
+
+def seed_interval(values: list[float], level: float = 0.95) -> tuple[float, float]:
+    """Mean and the half-width of Student's t interval over per-seed values (NaN for n < 2)."""
+    from scipy import stats
+
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], np.float64)
+    if len(x) == 0:
+        return float("nan"), float("nan")
+    if len(x) < 2:
+        return float(x[0]), float("nan")
+    half = stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
+    return float(x.mean()), float(half)
+
+
+def row_results(row: Row, rc: ReproduceConfig) -> dict:
+    """Per-seed metrics of one row from the evaluation JSONs that exist; ``seeds`` counts them."""
+    reports = []
+    for s in range(rc.seeds):
+        path, _ = eval_paths(pathlib.Path(rc.out) / row.run(s).name, row.world, row.pedestrians)
+        if path.exists():
+            reports.append(json.loads(path.read_text()))
+    out = {"seeds": len(reports), "steps": sorted({r["policy_step"] for r in reports})}
+    for m in METRICS:
+        vals = [r["metrics"].get(m) for r in reports]
+        vals = [float("nan") if v is None else float(v) for v in vals]
+        mean, half = seed_interval(vals)
+        if len(reports) == 1:
+            lo, hi = reports[0]["metrics"].get(f"{m}_ci") or (None, None)
+            half = (hi - lo) / 2 if lo is not None and hi is not None else float("nan")
+        out[m] = (mean, half)
+    return out
+
+
+def _fmt(mean: float, half: float, digits: int) -> str:
+    if not math.isfinite(mean):
+        return "–"
+    s = f"{mean:.{digits}f}"
+    return s + (f" ± {half:.{digits}f}" if math.isfinite(half) else "")
+
+
+def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
+    """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots)."""
+    from bevnav.report import plot_curves
+
+    results_dir = pathlib.Path(results_dir)
+    fig_dir = results_dir / table.name
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    rows = [(row, row_results(row, rc)) for row in table.rows]
+    seeds_seen = max((r["seeds"] for _, r in rows), default=0)
+    ci_note = ("mean ± 95% t-interval over seeds" if seeds_seen > 1
+               else "one seed: ± is the 95% interval over its episodes (Wilson for SR, bootstrap otherwise)")
+    lines = [f"# {table.title}", "",
+             f"Ours: bevnav's embedded simulator (not Gazebo), `{rc.preset}` preset, trained "
+             f"{rc.steps:,} env steps in Square-World, up to {rc.seeds} seeds, {rc.episodes} evaluation "
+             f"episodes per setting (episode set seed {rc.episode_seed}); {ci_note}. "
+             "Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful episodes.", "",
+             f"Produced by `{command}`.", ""]
+    extra = "| K " if table.name == "table3" else ""
+    lines.append(f"| world | pedestrians | method {extra}| seeds | SR ours | SR paper | velocity ours | velocity paper "
+                 "| SPL ours | SPL paper | reward ours | reward paper |")
+    lines.append("|" + "---|" * (12 + bool(extra)))
+    for row, res in rows:
+        k = f"| {3 if row.k is None else row.k} " if extra else ""
+        cells = []
+        for m in METRICS:
+            cells += [_fmt(*res[m], DIGITS[m]), f"{row.paper[m]:.{DIGITS[m]}f}"]
+        lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | " + " | ".join(cells) + " |")
+    # learning curves of every run the table uses, and seed 0's trajectories per row
+    run_dirs = [pathlib.Path(rc.out) / spec.name for spec in table.runs(rc.seeds)]
+    run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
+    if run_dirs:
+        curves = plot_curves(run_dirs, fig_dir / "curves.png", title=f"{table.name}: training runs")
+        lines += ["", "## Learning curves", "", f"![learning curves]({table.name}/{pathlib.Path(curves).name})"]
+    shots = []
+    for row, _ in rows:
+        _, png = eval_paths(pathlib.Path(rc.out) / row.run(0).name, row.world, row.pedestrians)
+        if png.exists():
+            dst = fig_dir / f"{row.run(0).name}_{row.setting}.png"
+            shutil.copy2(png, dst)
+            shots.append(f"![{row.run(0).name} in {row.setting}]({table.name}/{dst.name})")
+    if shots:
+        lines += ["", "## Trajectories (seed 0)", "", *shots]
+    path = results_dir / f"{table.name}.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

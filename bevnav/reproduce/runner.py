@@ -1,0 +1,285 @@
+"""Train and evaluate everything a table needs, as Ray tasks, skipping what is already done.
+
+Layout under ``out`` (default ``runs/reproduce``)::
+
+    <run>/                      a `bevnav train` run directory (config.toml, checkpoint.pt, ...)
+    <run>/done.json             written when training reached its step budget
+    <run>/eval/<world>-p<N>.json  `bevnav eval` report of the final policy on the fixed episode set
+    <run>/eval/<world>-p<N>.png   its trajectories
+
+A run is *done* when ``done.json`` exists and its config equals the one asked for; a run with
+a checkpoint but no ``done.json`` (an interrupted reproduce) resumes from that checkpoint. An
+evaluation is done when its JSON exists for the same policy step and episode set. So running
+the same ``bevnav reproduce`` again only does what is missing.
+
+Each training run is one Ray task (1 CPU, one torch and numba thread); each evaluation is a
+task that waits for its run's task. ``ray.init()`` starts a local Ray with the machine's CPUs,
+or joins a cluster at ``ray_address`` (every node needs bevnav installed and ``out`` on a
+shared filesystem). ``executor="serial"`` runs the same jobs one after another in this
+process (no Ray), for debugging.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import socket
+import time
+from dataclasses import dataclass, field
+
+from bevnav.errors import BevnavError
+from bevnav.reproduce.tables import RunSpec, Table
+
+#: what each job sets before its first numba/torch import: one thread per task, so the cores go
+#: to parallel tasks (set in the job, not as a Ray runtime_env, which costs seconds per worker)
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@dataclass
+class ReproduceConfig:
+    """What `bevnav reproduce` trains and evaluates; shared by every run of a table.
+
+    ``train`` holds :class:`bevnav.train.TrainConfig` fields and ``sac`` SACConfig fields that
+    override the defaults (tests use tiny ones). The defaults match the README's long runs:
+    4 envs, 0.5 updates per env step, one thread, and the official code's reward weighting.
+    """
+
+    out: str = "runs/reproduce"
+    seeds: int = 3
+    preset: str = "cpu"
+    steps: int = 200_000
+    episodes: int = 100  # evaluation episodes per setting (the paper: 100)
+    episode_seed: int = 0  # seed of the fixed evaluation episode set
+    eval_envs: int = 10
+    eval_max_steps: int = 500  # evaluation episode limit (the training one: train["max_steps"], 500)
+    device: str = "cpu"
+    train: dict = field(default_factory=lambda: {"num_envs": 4, "updates_per_step": 0.5, "threads": 1,
+                                                 "velocity_weight": 0.5})
+    sac: dict = field(default_factory=dict)
+
+
+def run_config(spec: RunSpec, rc: ReproduceConfig):
+    """The :class:`TrainConfig` of one run: ``spec``'s method, seed and K in Square-World."""
+    from bevnav.train import make_config
+
+    sac = dict(rc.sac)
+    if spec.k is not None:
+        sac["k"] = spec.k
+    return make_config(spec.method, rc.preset, world="square", pedestrians=0, steps=rc.steps, seed=spec.seed,
+                       out=str(pathlib.Path(rc.out) / spec.name), device=rc.device,
+                       **{"sac_overrides": sac, **rc.train})
+
+
+# ------------------------------------------------------------------------------------------
+# What is done already
+# ------------------------------------------------------------------------------------------
+def _comparable(d: dict) -> dict:
+    """A config dict without the fields that may change between invocations of one run."""
+    d = {k: v for k, v in d.items() if k not in ("out", "steps", "device", "threads")}
+    return json.loads(json.dumps(d))  # tuples -> lists, as read back from TOML / JSON
+
+
+def check_run_dir(cfg) -> str:
+    """``"done"``, ``"resume"`` (a checkpoint exists) or ``"new"`` for the run at ``cfg.out``.
+
+    A run directory trained with another configuration raises :class:`BevnavError` (a
+    different method or K must not be mixed into a table)."""
+    from bevnav.train import read_config
+
+    out = pathlib.Path(cfg.out)
+    if not (out / "config.toml").exists():
+        return "new"
+    old = read_config(out)
+    a, b = _comparable(old.to_dict()), _comparable(cfg.to_dict())
+    if a != b:
+        key = next(k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k))
+        raise BevnavError(f"{out}: trained with {key} = {a.get(key)!r}, this reproduce asks for {b.get(key)!r} "
+                          "(use another --out or remove the run)")
+    done = out / "done.json"
+    if done.exists() and json.loads(done.read_text()).get("step", -1) >= cfg.steps:
+        return "done"
+    return "resume" if (out / "checkpoint.pt").exists() else "new"
+
+
+def eval_paths(run_dir: pathlib.Path, world: str, pedestrians: int) -> tuple[pathlib.Path, pathlib.Path]:
+    stem = f"{world}-p{pedestrians}"
+    return run_dir / "eval" / f"{stem}.json", run_dir / "eval" / f"{stem}.png"
+
+
+def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: ReproduceConfig) -> bool:
+    """True when the evaluation's JSON exists for the run's final policy and this episode set."""
+    path, _ = eval_paths(run_dir, world, pedestrians)
+    done = run_dir / "done.json"
+    if not (path.exists() and done.exists()):
+        return False
+    try:
+        r = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return False
+    return (r.get("policy_step") == json.loads(done.read_text()).get("step") and r.get("num_episodes") == rc.episodes
+            and r.get("episodes_seed") == rc.episode_seed and r.get("num_envs") == rc.eval_envs
+            and r.get("max_steps") == rc.eval_max_steps)
+
+
+# ------------------------------------------------------------------------------------------
+# The jobs (plain functions: Ray runs them as tasks, the serial executor calls them)
+# ------------------------------------------------------------------------------------------
+def train_job(cfg_dict: dict) -> dict:
+    """Train (or resume) one run to its step budget and mark it done."""
+    for k, v in WORKER_ENV.items():
+        os.environ.setdefault(k, v)
+    from bevnav.train import TrainConfig, load_checkpoint, train
+
+    cfg = TrainConfig.from_dict(cfg_dict)
+    out = pathlib.Path(cfg.out)
+    t0 = time.time()
+    train(cfg, resume=(out / "checkpoint.pt").exists(), progress=False)
+    step = int(load_checkpoint(out / "checkpoint.pt")["step"])
+    if step < cfg.steps:  # interrupted: leave it resumable, not done
+        raise BevnavError(f"{out}: training stopped at step {step} of {cfg.steps}")
+    info = {"run": out.name, "step": step, "wall_s": round(time.time() - t0, 1)}
+    tmp = out / "done.json.tmp"
+    tmp.write_text(json.dumps(info) + "\n")
+    tmp.replace(out / "done.json")
+    return info
+
+
+def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict, _after=None) -> dict:
+    """Evaluate a run's final policy in ``(world, pedestrians)``; writes the JSON and the plot.
+    ``_after`` is the run's training result: passing it makes Ray wait for training."""
+    for k, v in WORKER_ENV.items():
+        os.environ.setdefault(k, v)
+    import torch
+
+    from bevnav.evaluate import evaluate_policy, plot_trajectories
+
+    torch.set_num_threads(1)
+    rc = ReproduceConfig(**rc_dict)
+    run = pathlib.Path(run_dir)
+    report, eps, _, cfg = evaluate_policy(run / "policy.pt", world=world, pedestrians=pedestrians,
+                                          episodes=rc.episodes, seed=rc.episode_seed, num_envs=rc.eval_envs,
+                                          max_steps=rc.eval_max_steps, device=rc.device)
+    report["run"] = run.name
+    js, png = eval_paths(run, world, pedestrians)
+    js.parent.mkdir(parents=True, exist_ok=True)
+    tmp = js.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(report, indent=1) + "\n")
+    tmp.replace(js)
+    plot_trajectories(eps, world, png, title=f"{run.name} in {world}, {pedestrians} pedestrians: "
+                                             f"SR {report['metrics']['sr']:.2f}")
+    return {"run": run.name, "setting": f"{world}-p{pedestrians}", "sr": report["metrics"]["sr"]}
+
+
+# ------------------------------------------------------------------------------------------
+# Planning and execution
+# ------------------------------------------------------------------------------------------
+@dataclass
+class Plan:
+    """What a reproduce will do: runs to train (new or resumed) and evaluations to run; the
+    rest is done already."""
+
+    train: list[tuple[RunSpec, str]]  # (run, "new" | "resume")
+    evaluate: list[tuple[RunSpec, str, int]]
+    done_runs: list[RunSpec]
+    done_evals: list[tuple[RunSpec, str, int]]
+
+    def summary(self) -> str:
+        new = sum(1 for _, s in self.train if s == "new")
+        return (f"{len(self.train)} runs to train ({new} new, {len(self.train) - new} resumed), "
+                f"{len(self.done_runs)} done; {len(self.evaluate)} evaluations to run, {len(self.done_evals)} done")
+
+
+def plan(table: Table, rc: ReproduceConfig) -> Plan:
+    """Compare what ``table`` needs with what is under ``rc.out``."""
+    train, done_runs, todo_ev, done_ev = [], [], [], []
+    runs = table.runs(rc.seeds)
+    states = {spec: check_run_dir(run_config(spec, rc)) for spec in runs}
+    for spec in runs:
+        (done_runs.append(spec) if states[spec] == "done" else train.append((spec, states[spec])))
+    for spec, world, peds in table.evaluations(rc.seeds):
+        run_dir = pathlib.Path(rc.out) / spec.name
+        ok = states[spec] == "done" and eval_done(run_dir, world, peds, rc)
+        (done_ev if ok else todo_ev).append((spec, world, peds))
+    return Plan(train, todo_ev, done_runs, done_ev)
+
+
+def check_ray_address(address: str, timeout: float = 3.0) -> None:
+    """Fail fast, in one line, when nothing listens at a Ray address (``ray.init`` would retry
+    for a long time). ``auto`` and ``local`` are left to Ray."""
+    if address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise BevnavError(f"--ray-address: expected HOST:PORT or ray://HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise BevnavError(f"--ray-address: cannot reach a Ray cluster at {address} ({exc.strerror or exc})") from None
+
+
+def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: str | None = None,
+            num_cpus: int | None = None, log=print) -> list[dict]:
+    """Run the plan's jobs; returns one result dict per job, in completion order."""
+    train_cfgs = {spec: run_config(spec, rc).to_dict() for spec, _ in p.train}
+    rc_dict = dataclasses.asdict(rc)
+    total = len(p.train) + len(p.evaluate)
+    if total == 0:
+        return []
+    if executor == "serial":
+        results = []
+        for spec, _ in p.train:
+            results.append({"job": "train", **train_job(train_cfgs[spec])})
+            log(f"[{len(results)}/{total}] trained {results[-1]['run']} ({results[-1]['wall_s']:.0f} s)")
+        for spec, world, peds in p.evaluate:
+            results.append({"job": "eval", **eval_job(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)})
+            log(f"[{len(results)}/{total}] evaluated {spec.name} in {world}-p{peds}: SR {results[-1]['sr']:.2f}")
+        return results
+    if executor != "ray":
+        raise BevnavError(f"executor: expected 'ray' or 'serial', got {executor!r}")
+    ray = _import_ray()
+    if ray_address:
+        check_ray_address(ray_address)
+    started_here = not ray.is_initialized()
+    if started_here:
+        kw = {"address": ray_address} if ray_address else {"num_cpus": num_cpus or os.cpu_count()}
+        try:
+            ray.init(**kw, log_to_driver=False, include_dashboard=False)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}") from None
+    try:
+        train_task = ray.remote(num_cpus=1)(train_job)
+        eval_task = ray.remote(num_cpus=1)(eval_job)
+        trained = {spec: train_task.remote(train_cfgs[spec]) for spec, _ in p.train}
+        pending = {ref: ("train", spec.name) for spec, ref in trained.items()}
+        for spec, world, peds in p.evaluate:
+            ref = eval_task.remote(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict, trained.get(spec))
+            pending[ref] = ("eval", f"{spec.name} in {world}-p{peds}")
+        results = []
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            kind, what = pending.pop(ready[0])
+            try:
+                r = ray.get(ready[0])
+            except ray.exceptions.RayError as exc:
+                cause = getattr(exc, "cause", None) or exc
+                for ref in pending:
+                    ray.cancel(ref)
+                raise BevnavError(f"{kind} job {what} failed: {str(cause).strip().splitlines()[-1]}") from None
+            results.append({"job": kind, **r})
+            note = f"({r['wall_s']:.0f} s)" if kind == "train" else f"SR {r['sr']:.2f}"
+            log(f"[{len(results)}/{total}] {'trained' if kind == 'train' else 'evaluated'} {what} {note}")
+        return results
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise BevnavError("Ray is not installed: pip install 'bevnav[ray]' (or use --serial)") from None
+    return ray

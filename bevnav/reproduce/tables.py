@@ -1,0 +1,103 @@
+"""The paper's Tables 1-3 as experiment specifications, beside the paper's numbers.
+
+Every model is trained in Square-World without pedestrians, as in the paper; a table is a list
+of rows, each an evaluation setting (world, pedestrians) of one trained configuration
+(method, K) over seeds. A run needed by several rows or tables (bevnav with the default K = 3
+is Table 1's BEVNav rows, Table 2's and Table 3's K = 3 row) is trained once.
+
+The paper's numbers come from ``bevnav/data/paper_tables.toml`` (a copy of
+``shared/reference/paper_tables.toml``).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+
+from bevnav.errors import BevnavError
+
+METRICS = ("sr", "velocity", "spl", "reward")
+DEFAULT_K = 3  # bevnav's temporal window; Table 3's K = 3 row is the plain bevnav run
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run: ``method`` with seed ``seed``; ``k`` overrides the temporal window
+    (Table 3), ``None`` keeps the method's default."""
+
+    method: str
+    seed: int
+    k: int | None = None
+
+    @property
+    def name(self) -> str:
+        """Run directory name, e.g. ``bevnav-s0`` or ``bevnav-k1-s2``."""
+        return f"{self.method}{'' if self.k is None else f'-k{self.k}'}-s{self.seed}"
+
+    def sort_key(self) -> tuple:
+        return (self.method, -1 if self.k is None else self.k, self.seed)
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of a table: configuration (method, K) evaluated at (world, pedestrians)."""
+
+    method: str
+    world: str
+    pedestrians: int
+    paper: dict  # the paper's sr, velocity, spl, reward
+    k: int | None = None
+
+    def run(self, seed: int) -> RunSpec:
+        return RunSpec(self.method, seed, self.k)
+
+    @property
+    def setting(self) -> str:
+        """The evaluation's file stem, e.g. ``lobby-p10``."""
+        return f"{self.world}-p{self.pedestrians}"
+
+
+@dataclass(frozen=True)
+class Table:
+    name: str
+    title: str
+    rows: list[Row] = field(default_factory=list)
+
+    def runs(self, seeds: int) -> list[RunSpec]:
+        """The training runs the table needs, each once, sorted."""
+        return sorted({row.run(s) for row in self.rows for s in range(seeds)}, key=RunSpec.sort_key)
+
+    def evaluations(self, seeds: int) -> list[tuple[RunSpec, str, int]]:
+        """(run, world, pedestrians) for every evaluation the table needs, each once."""
+        return sorted({(row.run(s), row.world, row.pedestrians) for row in self.rows for s in range(seeds)},
+                      key=lambda e: (e[0].sort_key(), e[1], e[2]))
+
+
+def _paper_rows(name: str) -> list[dict]:
+    text = resources.files("bevnav.data").joinpath("paper_tables.toml").read_text()
+    return tomllib.loads(text)[name]["rows"]
+
+
+def _paper(r: dict) -> dict:
+    return {m: r[m] for m in METRICS}
+
+
+def load_tables() -> dict[str, Table]:
+    """The three tables of the paper: Table 1 (no pedestrians, Square and Lobby), Table 2
+    (Lobby with 5-20 pedestrians) and Table 3 (bevnav's window K = 0..3, Square)."""
+    t1 = Table("table1", "Results without pedestrians (paper Table 1)",
+               [Row(r["method"], r["world"], 0, _paper(r)) for r in _paper_rows("table1")])
+    t2 = Table("table2", "Lobby-World with pedestrians, trained in Square-World (paper Table 2)",
+               [Row(r["method"], "lobby", int(r["pedestrians"]), _paper(r)) for r in _paper_rows("table2")])
+    t3 = Table("table3", "Ablation of the prediction window K, Square-World (paper Table 3)",
+               [Row("bevnav", "square", 0, _paper(r), None if int(r["k"]) == DEFAULT_K else int(r["k"]))
+                for r in _paper_rows("table3")])
+    return {t.name: t for t in (t1, t2, t3)}
+
+
+def get_table(name: str) -> Table:
+    tables = load_tables()
+    if name not in tables:
+        raise BevnavError(f"table: unknown table {name!r} (choose from {', '.join(tables)})")
+    return tables[name]

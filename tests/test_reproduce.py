@@ -1,0 +1,91 @@
+"""`bevnav reproduce`: table specifications, the Ray runner end to end on a tiny config with 2
+local workers, resuming without redoing finished runs, the Markdown report, and one-line errors."""
+
+import dataclasses
+import json
+
+import pytest
+
+from bevnav.errors import BevnavError
+from bevnav.reproduce import ReproduceConfig, Row, RunSpec, Table, execute, get_table, plan, run_config, write_table
+from bevnav.reproduce.runner import check_ray_address, eval_job, eval_paths, train_job
+
+PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
+
+
+def test_tables_share_runs_and_cover_the_paper():
+    t1, t2, t3 = (get_table(f"table{i}") for i in (1, 2, 3))
+    assert [r.name for r in t1.runs(1)] == ["bevnav-s0", "curl-b-s0", "dmcl-s0", "sac-b-s0", "sac-p-s0"]
+    assert len(t1.evaluations(3)) == 8 * 3  # 8 rows of (method, world)
+    assert {(w, p) for _, w, p in t2.evaluations(1)} == {("lobby", n) for n in (5, 10, 15, 20)}
+    names = {r.name for r in t3.runs(2)}
+    assert "bevnav-s1" in names and "bevnav-k0-s1" in names and "bevnav-k3-s0" not in names  # K=3 is plain bevnav
+    assert run_config(RunSpec("bevnav", 0, 0), ReproduceConfig()).sac.k == 0
+    assert run_config(RunSpec("bevnav", 0), ReproduceConfig()).sac.k == 3
+    with pytest.raises(BevnavError, match="unknown table 'table4'"):
+        get_table("table4")
+
+
+def test_ray_address_errors_are_one_line():
+    with pytest.raises(BevnavError, match="expected HOST:PORT"):
+        check_ray_address("nonsense")
+    with pytest.raises(BevnavError, match="cannot reach a Ray cluster at 127.0.0.1:1"):
+        check_ray_address("127.0.0.1:1", timeout=1.0)
+
+
+def tiny(tmp_path, steps=120) -> ReproduceConfig:
+    return ReproduceConfig(
+        out=str(tmp_path / "runs"), seeds=2, steps=steps, episodes=2, eval_envs=2, eval_max_steps=40,
+        train={"num_envs": 2, "threads": 1, "warmup": 40, "updates_per_step": 0.5, "eval_every": 10**9,
+               "checkpoint_every": 60, "save_buffer": False, "buffer_size": 1000, "max_steps": 40,
+               "log_every": 60, "velocity_weight": 0.5},
+        sac={"hidden_dim": 32, "batch_size": 16})
+
+
+def mtimes(run_dir):
+    return {p.name: p.stat().st_mtime_ns for p in sorted(run_dir.rglob("*")) if p.is_file()}
+
+
+def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
+    pytest.importorskip("ray")
+    table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER), Row("sac-b", "lobby", 2, PAPER)])
+    rc = tiny(tmp_path)
+    # an earlier, interrupted reproduce: seed 0 trained and evaluated, seed 1 stopped at step 60
+    train_job(run_config(RunSpec("sac-b", 0), rc).to_dict())
+    for _, world, peds in [e for e in table.evaluations(2) if e[0].seed == 0]:
+        eval_job(f"{rc.out}/sac-b-s0", world, peds, dataclasses.asdict(rc))
+    train_job(run_config(RunSpec("sac-b", 1), tiny(tmp_path, steps=60)).to_dict())
+
+    p = plan(table, rc)
+    assert p.train == [(RunSpec("sac-b", 1), "resume")]
+    assert [(s.seed, w) for s, w, _ in p.evaluate] == [(1, "lobby"), (1, "square")]
+    assert p.done_runs == [RunSpec("sac-b", 0)] and len(p.done_evals) == 2
+    before = mtimes(tmp_path / "runs" / "sac-b-s0")
+
+    results = execute(p, rc, executor="ray", num_cpus=2, log=lambda *_: None)
+
+    assert sorted(r["job"] for r in results) == ["eval", "eval", "train"]
+    assert {r["run"] for r in results} == {"sac-b-s1"}
+    assert mtimes(tmp_path / "runs" / "sac-b-s0") == before  # the finished run was not touched
+    done = json.loads((tmp_path / "runs" / "sac-b-s1" / "done.json").read_text())
+    assert done["step"] >= 120
+    for world, peds in (("square", 0), ("lobby", 2)):
+        js, png = eval_paths(tmp_path / "runs" / "sac-b-s1", world, peds)
+        report = json.loads(js.read_text())
+        assert report["policy_step"] == done["step"] and report["num_episodes"] == 2 and png.exists()
+    again = plan(table, rc)
+    assert not again.train and not again.evaluate
+
+    md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
+    rows = [line for line in md.splitlines() if line.startswith("| square") or line.startswith("| lobby")]
+    assert len(rows) == 2 and all("| 2 |" in r for r in rows)  # both seeds found
+    assert "0.90" in rows[0] and "60.0" in rows[0]  # the paper's numbers beside ours
+    assert (tmp_path / "results" / "tiny" / "curves.png").exists()
+
+
+def test_a_run_trained_with_another_config_is_refused(tmp_path):
+    rc = tiny(tmp_path, steps=40)
+    train_job(run_config(RunSpec("sac-b", 0), rc).to_dict())
+    other = dataclasses.replace(rc, sac={"hidden_dim": 64, "batch_size": 16})
+    with pytest.raises(BevnavError, match="hidden_dim|sac"):
+        plan(Table("t", "t", [Row("sac-b", "square", 0, PAPER)]), dataclasses.replace(other, seeds=1))
