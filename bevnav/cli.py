@@ -19,6 +19,9 @@ COMMANDS = {
     "render": "render",
     "bench": "bench",
     "reproduce": "reproduce",
+    "export": "export",
+    "ros-node": "ros_node",
+    "ros-sim": "ros_sim",
 }
 
 # One-line descriptions, kept here so `bevnav --help` imports nothing heavy.
@@ -29,6 +32,9 @@ HELPS = {
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
     "bench": "run a benchmark (sim, encoders, learner) and print JSON",
     "reproduce": "re-run one of the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)",
+    "export": "export a trained policy to ONNX (runs with onnxruntime, no torch)",
+    "ros-node": "drive a ROS robot with a trained policy (PointCloud2 + Odometry + goal -> Twist)",
+    "ros-sim": "the embedded simulator as a ROS node (PointCloud2, Odometry, markers; takes Twist)",
 }
 
 

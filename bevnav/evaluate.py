@@ -33,6 +33,7 @@ class EpisodeResult:
     min_pedestrian_distance: float
     trajectory: list
     boxes: list | None = None  # the episode's random boxes (cx, cy, yaw, hx, hy, z0, z1)
+    goal: list | None = None  # (x, y) in the world frame
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -124,7 +125,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     optimal_path_length=float(info["optimal_path_length"][e]),
                     min_obstacle_distance=float(min_obs[e]), min_pedestrian_distance=float(min_ped[e]),
                     trajectory=list(env.core.trajectories[e]),
-                    boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist()))
+                    boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
+                    goal=env.world.goal[e].tolist()))
                 if bar:
                     bar.update(1)
         resetting = term | trunc
@@ -231,6 +233,10 @@ def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "
             ax.plot(t[:, 0], t[:, 1], color=colours[kind], lw=1, alpha=0.7)
             ax.plot(*t[0], "o", color=colours[kind], ms=3)
             ax.plot(*t[-1], "x" if kind == "collision" else ".", color=colours[kind], ms=5)
+        if e.goal is not None:  # the goal, joined to where the episode ended
+            ax.plot(*e.goal, "*", color=colours[kind], ms=7, mec="k", mew=0.4)
+            if len(t) and kind != "success":
+                ax.plot([t[-1][0], e.goal[0]], [t[-1][1], e.goal[1]], ":", color=colours[kind], lw=0.6)
     for k, c in colours.items():
         ax.plot([], [], color=c, label=f"{k} ({sum(1 for e in episodes if (e.success if k == 'success' else e.collision if k == 'collision' else e.timeout))})")
     ax.set(xlim=sc.extent[:2], ylim=sc.extent[2:], aspect="equal", xlabel="x (m)", ylabel="y (m)", title=title)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 import os
 import pathlib
@@ -382,6 +383,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     if stop["now"]:
         print(f"bevnav train: interrupted at step {step}; checkpoint written to {ckpt_path} "
               f"(continue with --resume {out})")
+    elif step >= cfg.steps:  # the step budget is spent: mark the run finished (bevnav reproduce reads it)
+        tmp = out / "done.json.tmp"
+        tmp.write_text(json.dumps({"step": step, "updates": updates}) + "\n")
+        tmp.replace(out / "done.json")
     return last_eval
 
 

@@ -1,17 +1,21 @@
 """Copy the small artifacts of training runs into the repo (so a later session, on a new
 machine, can look at them and resume) and plot their learning curves.
 
-    python tools/snapshot_runs.py runs/bevnav-square-s0 runs/sac-b-square-s0 --curves docs/curves_square.png
+    python tools/snapshot_runs.py runs/bevnav-square-s0 runs/sac-b-square-s0 --curves docs/curves_square.png \
+        --pretrained runs/bevnav-square-s0
 
 Copies config.toml, the CSV logs, checkpoint.pt and policy.pt (not the replay buffer, which is
 hundreds of MB) to artifacts/runs/<name>/. Resume with
 ``cp -r artifacts/runs/<name> runs/ && bevnav train --resume runs/<name>``: the replay buffer
-refills from the resumed policy.
+refills from the resumed policy. ``--pretrained RUN`` also makes RUN's policy the one shipped
+in the package (``bevnav/pretrained/``, what ``bevnav eval --pretrained`` runs), with a card
+saying which run, at which step, and its last evaluation.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 import shutil
 
@@ -23,6 +27,7 @@ def main() -> None:
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--dest", default="artifacts/runs")
     ap.add_argument("--curves", default=None, help="also write learning curves here (PNG)")
+    ap.add_argument("--pretrained", default=None, metavar="RUN", help="ship RUN's policy.pt as the pretrained policy")
     args = ap.parse_args()
     for run in map(pathlib.Path, args.runs):
         dst = pathlib.Path(args.dest) / run.name
@@ -35,6 +40,29 @@ def main() -> None:
         from bevnav.report import plot_curves
 
         print("wrote", plot_curves(args.runs, args.curves, title="Square-World, cpu preset, seed 0"))
+    if args.pretrained:
+        ship_pretrained(pathlib.Path(args.pretrained))
+
+
+def ship_pretrained(run: pathlib.Path) -> None:
+    """Copy RUN/policy.pt into bevnav/pretrained/ with a card.json describing it."""
+    import torch
+
+    from bevnav.pretrained import CARD_FILE, POLICY_FILE
+    from bevnav.report import read_csv
+
+    dest = pathlib.Path(__file__).resolve().parents[1] / "bevnav" / "pretrained"
+    policy = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)
+    cfg = policy["config"]
+    ev = read_csv(run / "eval.csv")
+    last = {k: float(v[-1]) for k, v in ev.items()} if ev else {}
+    card = {"run": run.name, "method": cfg["method"], "preset": cfg["preset"], "world": cfg["world"],
+            "seed": cfg["seed"], "step": int(policy["step"]), "velocity_weight": cfg["velocity_weight"],
+            "last_training_evaluation": {"note": f"{cfg['eval_episodes']} episodes, episode seed 10000, during training",
+                                         **last}}
+    shutil.copy2(run / "policy.pt", dest / POLICY_FILE)
+    (dest / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    print(f"{run}/policy.pt -> {dest / POLICY_FILE} (step {card['step']})")
 
 
 if __name__ == "__main__":

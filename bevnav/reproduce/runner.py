@@ -3,7 +3,7 @@
 Layout under ``out`` (default ``runs/reproduce``)::
 
     <run>/                      a `bevnav train` run directory (config.toml, checkpoint.pt, ...)
-    <run>/done.json             written when training reached its step budget
+    <run>/done.json             written by `bevnav train` when the run reached its step budget
     <run>/eval/<world>-p<N>.json  `bevnav eval` report of the final policy on the fixed episode set
     <run>/eval/<world>-p<N>.png   its trajectories
 
@@ -137,12 +137,9 @@ def train_job(cfg_dict: dict) -> dict:
     t0 = time.time()
     train(cfg, resume=(out / "checkpoint.pt").exists(), progress=False)
     step = int(load_checkpoint(out / "checkpoint.pt")["step"])
-    if step < cfg.steps:  # interrupted: leave it resumable, not done
+    if not (out / "done.json").exists() or step < cfg.steps:  # interrupted: leave it resumable, not done
         raise BevnavError(f"{out}: training stopped at step {step} of {cfg.steps}")
     info = {"run": out.name, "step": step, "wall_s": round(time.time() - t0, 1)}
-    tmp = out / "done.json.tmp"
-    tmp.write_text(json.dumps(info) + "\n")
-    tmp.replace(out / "done.json")
     return info
 
 
