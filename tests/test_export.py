@@ -40,22 +40,26 @@ def test_static_pillar_canvas_equals_the_sparse_pillars_dense_canvas():
 
 
 @pytest.mark.parametrize("preset", ["cpu", "paper"])
-def test_forward_static_equals_every_cpu_backend(preset):
+def test_forward_traceable_equals_every_cpu_backend(preset):
     torch.manual_seed(0)
     enc = SparseDenseBEV(preset=preset).eval()
     pts = _clouds()
     with torch.no_grad():
-        static = enc.forward_static(pts)
+        ref = enc(pts, backend="rulebook")
+        torch.testing.assert_close(enc(pts, backend="dense"), ref, atol=1e-5, rtol=0)
         for backend in ("rulebook", "dense"):
-            torch.testing.assert_close(static, enc(pts, backend=backend), atol=1e-5, rtol=0)
+            torch.testing.assert_close(enc.forward_traceable(pts, backend), ref, atol=1e-5, rtol=0)
+            for i in range(len(pts)):  # batch 1 (the export's), the empty cloud included
+                torch.testing.assert_close(enc.forward_traceable(pts[i:i + 1], backend), ref[i:i + 1], atol=1e-5,
+                                           rtol=0)
 
 
-def test_pointnet_forward_static_equals_forward():
+def test_pointnet_forward_traceable_equals_forward():
     torch.manual_seed(0)
     enc = PointNetEncoder(preset="cpu")
     pts = _clouds()
     with torch.no_grad():
-        torch.testing.assert_close(enc.forward_static(pts), enc(pts), atol=1e-6, rtol=0)
+        torch.testing.assert_close(enc.forward_traceable(pts), enc(pts), atol=1e-6, rtol=0)
 
 
 @pytest.fixture(scope="module")
@@ -88,21 +92,22 @@ def _tiny_policy(tmp_path, method, seed=0):
     return path
 
 
-@pytest.mark.parametrize("method", ["sac-b", "sac-p"])
-def test_onnx_actions_equal_torch_actions_on_recorded_observations(tmp_path, method, recorded_observations):
+@pytest.mark.parametrize("method, backend", [("sac-b", "rulebook"), ("sac-b", "dense"), ("sac-p", "rulebook")])
+def test_onnx_actions_equal_torch_actions_on_recorded_observations(tmp_path, method, backend, recorded_observations):
     ckpt = _tiny_policy(tmp_path, method)
     onnx_path = tmp_path / "policy.onnx"
-    assert main(["export", str(ckpt), "--onnx", str(onnx_path), "--verify", "2"]) == 0
+    assert main(["export", str(ckpt), "--onnx", str(onnx_path), "--verify", "2", "--backend", backend]) == 0
     torch_policy, onnx_policy = TorchPolicy(ckpt), OnnxPolicy(onnx_path)
     assert onnx_policy.config["method"] == method
     a_t = np.array([torch_policy(o["points"], o["goal"], o["prev_action"]) for o in recorded_observations])
     a_o = np.array([onnx_policy(o["points"], o["goal"], o["prev_action"]) for o in recorded_observations])
     assert a_t.std(axis=0).min() > 1e-3  # the observations do move the actions
     np.testing.assert_allclose(a_o, a_t, atol=1e-4, rtol=0)
-    # any cloud size runs (the point axis is dynamic)
+    # any cloud size runs (the point axis is dynamic), an empty cloud too
     o = recorded_observations[0]
-    np.testing.assert_allclose(onnx_policy(o["points"][:300], o["goal"], o["prev_action"]),
-                               torch_policy(o["points"][:300], o["goal"], o["prev_action"]), atol=1e-4, rtol=0)
+    for pts in (o["points"][:300], np.zeros((1024, 3), np.float32)):
+        np.testing.assert_allclose(onnx_policy(pts, o["goal"], o["prev_action"]),
+                                   torch_policy(pts, o["goal"], o["prev_action"]), atol=1e-4, rtol=0)
 
 
 def test_export_of_a_missing_checkpoint_is_a_one_line_error(tmp_path, capsys):

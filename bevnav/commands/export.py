@@ -16,6 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", help="policy.pt or checkpoint.pt written by `bevnav train`")
     p.add_argument("--onnx", required=True, help="output file, e.g. policy.onnx")
     p.add_argument("--num-points", type=int, default=1024, help="points of the example cloud (any N runs)")
+    p.add_argument("--backend", choices=("rulebook", "dense"), default="rulebook",
+                   help="sparse layers as gather-GEMM over active sites (default, faster) or masked dense convs")
     p.add_argument("--verify", type=int, default=8, metavar="N",
                    help="compare onnxruntime with torch on N synthetic clouds (0: skip)")
 
@@ -35,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("export needs the onnx package (pip install onnx onnxruntime)") from None
     torch_policy = TorchPolicy(args.checkpoint)
     out = export_onnx(torch_policy.agent, torch_policy.config, args.onnx, args.num_points,
-                      metadata={"source": pathlib.Path(args.checkpoint).name})
+                      metadata={"source": pathlib.Path(args.checkpoint).name}, backend=args.backend)
     print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KiB)")
     if args.verify > 0:
         from bevnav.perception.synthetic import synthetic_cloud

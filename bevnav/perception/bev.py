@@ -14,7 +14,8 @@ from torch import nn
 from bevnav.perception.config import DictConfig, resolve_config
 from bevnav.perception.pillars import PillarFeatureNet, dense_pillar_canvas
 from bevnav.perception.pointcloud import BEVGrid
-from bevnav.perception.sparse import SparseLayer, SparseStage, channel_post, dense_forward, resolve_backend
+from bevnav.perception.sparse import (SparseLayer, SparseStage, channel_post, dense_forward, resolve_backend,
+                                      rulebook_forward)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,13 +90,32 @@ class SparseDenseBEV(nn.Module):
         s = x.amax(dim=(2, 3))  # s_t = Pool(f_bev), eq. 2
         return (s, x) if return_bev else s
 
-    def forward_static(self, points: torch.Tensor) -> torch.Tensor:
-        """``forward`` with static shapes, for ONNX export: the pillar scatter of
-        :func:`~bevnav.perception.pillars.dense_pillar_canvas`, then the ``dense`` (masked)
-        sparse backend; the same latent as every backend (tested to 1e-5)."""
+    def forward_traceable(self, points: torch.Tensor, backend: str = "rulebook") -> torch.Tensor:
+        """``forward`` in ops that trace to ONNX (``bevnav export``); the same latent as every
+        backend (tested to 1e-5). The pillar scatter is
+        :func:`~bevnav.perception.pillars.dense_pillar_canvas` (static shapes); the sparse
+        layers run as ``rulebook`` (gather-GEMM over the active sites; their number is
+        data-dependent, which ONNX carries through NonZero) or ``dense`` (masked dense convs,
+        static shapes, slower at our ~1 % occupancy). The batch size is traced as a constant.
+        """
         if points.dim() == 2:
             points = points.unsqueeze(0)
-        x = dense_forward(self.sparse.layers, *dense_pillar_canvas(self.pillars, points))
+        canvas, mask = dense_pillar_canvas(self.pillars, points)
+        if backend == "dense":
+            x = dense_forward(self.sparse.layers, canvas, mask)
+        elif backend == "rulebook":
+            B = points.shape[0]
+            coords = mask[:, 0].nonzero()
+            f = canvas.permute(0, 2, 3, 1)[coords[:, 0], coords[:, 1], coords[:, 2]]
+            # one extra cloud (batch index B) with one zero site, so the site list is never
+            # empty (onnxruntime cannot reshape 0 rows); it has no neighbour in the real
+            # clouds (the rulebook is per cloud) and its output is dropped
+            coords = torch.cat([coords, torch.tensor([[B, 0, 0]], dtype=coords.dtype, device=coords.device)])
+            f = torch.cat([f, f.new_zeros((1, f.shape[1]))])
+            x = rulebook_forward(self.sparse.layers, f, coords, B + 1, self.grid.shape)[:B]
+        else:
+            raise ValueError(f"forward_traceable: backend must be 'rulebook' or 'dense', got {backend!r}")
+        x = x.contiguous(memory_format=torch.channels_last)
         for layer in self.dense:
             x = channel_post(layer, layer.conv(x))
         return x.amax(dim=(2, 3))

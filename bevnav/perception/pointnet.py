@@ -53,9 +53,9 @@ class PointNetEncoder(nn.Module):
         out = x.new_zeros((points.shape[0], self.out_dim))
         return out.scatter_reduce(0, batch[valid].unsqueeze(1).expand_as(x), x, "amax")
 
-    def forward_static(self, points: torch.Tensor) -> torch.Tensor:
-        """``forward`` with static shapes (ONNX export): the MLP on every point, invalid rows
-        zeroed before the max (exact, the features are >= 0)."""
+    def forward_traceable(self, points: torch.Tensor, backend: str | None = None) -> torch.Tensor:
+        """``forward`` with static shapes, for ONNX export: the MLP on every point, invalid
+        rows zeroed before the max (exact, the features are >= 0). ``backend`` is ignored."""
         if points.dim() == 2:
             points = points.unsqueeze(0)
         valid = in_grid(points, self.config.grid).unsqueeze(-1).to(points.dtype)
