@@ -150,3 +150,15 @@ def test_corrupt_or_foreign_checkpoint_gives_a_clear_error(tmp_path):
         load_checkpoint(tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("aux_rows, expected", [(0, B), (6, 6)])
+def test_aux_rows_limits_the_rows_of_the_auxiliary_encoder_passes(aux_rows, expected):
+    cfg = small("bevnav", aux_rows=aux_rows)
+    agent = SACAgent(cfg)
+    seen = {"online": [], "target": []}
+    agent.encoder.register_forward_hook(lambda m, a, out: seen["online"].append(len(out)))
+    agent.encoder_target.register_forward_hook(lambda m, a, out: seen["target"].append(len(out)))
+    agent.update(fake_batch(cfg, horizon=cfg.horizon), 1)
+    # online: the critic's view (all B rows), then SCL's second view; target: TD target, then TCL's s_{t+K}
+    assert seen["online"] == [B, expected] and seen["target"] == [B, expected]

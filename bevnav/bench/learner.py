@@ -98,13 +98,13 @@ def _sampler(cfg, buffers, batch: int, rng, device):
 class _Case:
     """One method at one preset: its agent, its sampler and the timings collected so far."""
 
-    def __init__(self, method: str, preset: str, buffers, batch: int, seed: int, device):
+    def __init__(self, method: str, preset: str, buffers, batch: int, seed: int, device, **overrides):
         from bevnav.rl.methods import method_config
         from bevnav.rl.sac import SACAgent
 
         torch.manual_seed(seed)
-        self.method, self.preset = method, preset
-        self.cfg = method_config(method, preset)
+        self.method, self.preset, self.overrides = method, preset, overrides
+        self.cfg = method_config(method, preset, **overrides)
         self.agent = SACAgent(self.cfg, device=device)
         self.sample = _sampler(self.cfg, buffers, batch, np.random.default_rng(seed), device)
         self.step = 0
@@ -139,7 +139,7 @@ class _Case:
 
     def row(self, act_reps: int) -> dict:
         med = lambda k: round(statistics.median(self.times[k]), 2)
-        return {"method": self.method, "preset": self.preset, "encoder": self.cfg.encoder,
+        return {"method": self.method, "preset": self.preset, "overrides": self.overrides, "encoder": self.cfg.encoder,
                 "aux": list(self.cfg.aux), "augment_critic": self.cfg.augment_critic,
                 "params": sum(p.numel() for p in self.agent.parameters() if p.requires_grad),
                 "update_ms": med("update"), "update_ms_actor": med("actor"), "update_ms_critic": med("critic"),
@@ -292,6 +292,9 @@ def _run(args: argparse.Namespace) -> dict:
     _log(f"replay filled: {env_steps} x {args.num_envs} steps, {episodes} episodes ended", t0)
 
     cases = {(m, p): _Case(m, p, buffers, args.batch, args.seed, device) for p in presets for m in methods}
+    if "bevnav" in methods:  # bevnav with its auxiliary losses on half the batch (--aux-rows 32)
+        for p in presets:
+            cases["bevnav-aux32", p] = _Case("bevnav", p, buffers, args.batch, args.seed, device, aux_rows=args.batch // 2)
     sb3 = {}
     if with_sb3:
         sb3["default"] = _SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device)
@@ -314,13 +317,15 @@ def _run(args: argparse.Namespace) -> dict:
             total = max(1, reps["cpu"] // 2)
             c.run_pairs(total // rounds + (1 if r < total % rounds else 0))
         _log(f"round {r + 1}/{rounds} done", t0)
-    rows = [c.row(act_reps) for c in cases.values()]
+    for c in cases.values():
+        c.row_cache = c.row(act_reps)
+    rows = [c.row_cache for c in cases.values()]
     profile = {p: _profile(cases["bevnav", p], prof_reps if p == "cpu" else min(prof_reps, 3))
                for p in presets if ("bevnav", p) in cases}
     _log("act latency and profile done", t0)
 
     def get(method, preset, key="update_ms"):
-        return next((r[key] for r in rows if (r["method"], r["preset"]) == (method, preset)), None)
+        return next((c.row_cache[key] for (m, p), c in cases.items() if (m, p) == (method, preset)), None)
 
     def ratio(a, b):
         return None if a is None or b is None else round(a / b, 3)
@@ -331,6 +336,9 @@ def _run(args: argparse.Namespace) -> dict:
         targets[f"{p}.bevnav_over_sac_b"] = r
         targets[f"{p}.bevnav_over_sac_b_step"] = ratio(get("bevnav", p, "step_ms"), get("sac-b", p, "step_ms"))
         targets[f"{p}.bevnav_over_sac_b_ok"] = None if r is None else r <= TARGET_BEVNAV_OVER_SACB
+        r = ratio(get("bevnav-aux32", p), get("sac-b", p))
+        targets[f"{p}.bevnav_aux_rows_half_over_sac_b"] = r
+        targets[f"{p}.bevnav_aux_rows_half_over_sac_b_ok"] = None if r is None else r <= TARGET_BEVNAV_OVER_SACB
     sb3_out = None
     if sb3:
         d = sb3["default"].row()

@@ -9,6 +9,8 @@
 
 Each module's ``loss(agent, batch, ctx)`` returns a scalar; ``ctx`` carries what the SAC update
 already computed (``feat``: online latents of the critic's input view, with gradients).
+SCL, TCL and CURL use the first ``agent.cfg.aux_rows`` rows of the (randomly sampled) batch
+when that is > 0: their extra encoder passes cost in proportion to the rows.
 """
 
 from __future__ import annotations
@@ -18,6 +20,16 @@ import torch.nn.functional as F
 from torch import nn
 
 from bevnav.rl.networks import mlp
+
+
+def _rows(agent, n: int) -> slice:
+    """The first ``aux_rows`` of ``n`` rows (all when ``aux_rows`` is 0)."""
+    r = agent.cfg.aux_rows
+    return slice(0, min(r, n) if r > 0 else n)
+
+
+def _take(obs: dict, rows: slice) -> dict:
+    return {k: v[rows] for k, v in obs.items()}
 
 
 def info_nce(query: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
@@ -50,9 +62,10 @@ class SpatialContrast(nn.Module):
         self.shift = shift
 
     def loss(self, agent, batch, ctx) -> torch.Tensor:
-        y1 = ctx["feat"]  # view 1: the critic's input, already shifted
+        rows = _rows(agent, len(ctx["feat"]))
+        y1 = ctx["feat"][rows]  # view 1: the critic's input, already shifted
         with torch.no_grad():
-            y2 = agent.encoder(batch["obs"], shift=self.shift)  # view 2: an independent shift
+            y2 = agent.encoder(_take(batch["obs"], rows), shift=self.shift)  # view 2: an independent shift
             z2 = self.projector(y2)
         p1 = self.predictor(self.projector(y1))
         return 1.0 - F.cosine_similarity(p1, z2, dim=-1).mean()
@@ -78,10 +91,11 @@ class TemporalContrast(nn.Module):
         m = batch["seq_mask"]  # rows that reach K steps ahead inside their episode
         if int(m.sum()) < 2:
             return ctx["feat"].sum() * 0.0
-        c = self.action_mlp(batch["actions"].flatten(1))
-        x_hat = self.predict(torch.cat([c, ctx["feat"][m]], 1))
+        rows = _rows(agent, int(m.sum()))  # actions and future_obs hold the masked rows, in order
+        c = self.action_mlp(batch["actions"][rows].flatten(1))
+        x_hat = self.predict(torch.cat([c, ctx["feat"][m][rows]], 1))
         with torch.no_grad():
-            s_future = agent.encoder_target(batch["future_obs"])
+            s_future = agent.encoder_target(_take(batch["future_obs"], rows))
         x = self.target_mlp(s_future)
         return info_nce(F.normalize(x_hat, dim=-1) / 0.1, F.normalize(x, dim=-1))
 
@@ -96,9 +110,10 @@ class CURLContrast(nn.Module):
         self.shift = shift
 
     def loss(self, agent, batch, ctx) -> torch.Tensor:
-        q = ctx["feat"]
+        rows = _rows(agent, len(ctx["feat"]))
+        q = ctx["feat"][rows]
         with torch.no_grad():
-            k = agent.encoder_target(batch["obs"], shift=self.shift)
+            k = agent.encoder_target(_take(batch["obs"], rows), shift=self.shift)
         return info_nce(q @ self.W, k)
 
 
