@@ -131,3 +131,17 @@ def test_a_depth_image_policy_is_refused(tmp_path):
     export_policy(path, SACAgent(cfg.sac), cfg, step=0)
     with pytest.raises(BevnavError, match="depth images"):
         TorchPolicy(path)
+
+
+def test_running_an_onnx_policy_imports_no_torch(tmp_path):
+    import subprocess
+    import sys
+
+    ckpt = _tiny_policy(tmp_path, "sac-b")
+    onnx_path = tmp_path / "policy.onnx"
+    assert main(["export", str(ckpt), "--onnx", str(onnx_path), "--verify", "0"]) == 0
+    code = ("import sys, numpy as np, bevnav.ros.node, bevnav.commands.ros_node\n"
+            "from bevnav.deploy.policy import OnnxPolicy\n"
+            f"a = OnnxPolicy({str(onnx_path)!r})(np.zeros((1024, 3), np.float32), np.ones(2), np.zeros(2))\n"
+            "assert a.shape == (2,) and 'torch' not in sys.modules, sorted(m for m in sys.modules if 'torch' in m)[:3]")
+    subprocess.run([sys.executable, "-c", code], check=True, env={"NUMBA_NUM_THREADS": "1", "PATH": ""})

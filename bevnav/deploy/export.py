@@ -24,12 +24,9 @@ import warnings
 import torch
 from torch import nn
 
+from bevnav.deploy.policy import FORMAT, INPUTS, OUTPUT
 from bevnav.errors import BevnavError
 from bevnav.rl.networks import state_vector
-
-FORMAT = "bevnav-onnx-policy-1"
-INPUTS = ("points", "goal", "prev_action")
-OUTPUT = "action"
 OPSET = 18  # ScatterElements with reduction "max" (the pillar max pool) needs opset >= 18
 
 

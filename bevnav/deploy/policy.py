@@ -20,6 +20,11 @@ import numpy as np
 
 from bevnav.errors import BevnavError
 
+#: The exported graph's interface (``bevnav export``); here so that running it needs no torch.
+FORMAT = "bevnav-onnx-policy-1"
+INPUTS = ("points", "goal", "prev_action")
+OUTPUT = "action"
+
 
 class TorchPolicy:
     """A trained checkpoint's deterministic action with torch on the CPU, ``threads`` threads."""
@@ -54,8 +59,6 @@ class OnnxPolicy:
     name = "onnx"
 
     def __init__(self, path, threads: int = 1):
-        from bevnav.deploy.export import FORMAT, INPUTS
-
         path = pathlib.Path(path)
         if not path.is_file():
             raise BevnavError(f"{path}: no such ONNX file")
