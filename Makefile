@@ -18,8 +18,9 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 demo: $(STAMP)
+	$(BIN)/bevnav eval --pretrained --world square --episodes 20 --num-envs 10 \
+		--plot docs/pretrained_square.png --video docs/pretrained_square.mp4 --json docs/pretrained_square.json
 	$(BIN)/bevnav render --world lobby --pedestrians 20 --out docs/lobby.png
-	$(BIN)/bevnav render --world square --video docs/square.mp4 --steps 200 --driver goal
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow" --durations=15

@@ -28,6 +28,8 @@ def main() -> None:
     ap.add_argument("--dest", default="artifacts/runs")
     ap.add_argument("--curves", default=None, help="also write learning curves here (PNG)")
     ap.add_argument("--pretrained", default=None, metavar="RUN", help="ship RUN's policy.pt as the pretrained policy")
+    ap.add_argument("--pretrained-episodes", type=int, default=50,
+                    help="evaluate the shipped policy on this many episodes (seed 0) for its card (0: skip)")
     args = ap.parse_args()
     for run in map(pathlib.Path, args.runs):
         dst = pathlib.Path(args.dest) / run.name
@@ -41,13 +43,17 @@ def main() -> None:
 
         print("wrote", plot_curves(args.runs, args.curves, title="Square-World, cpu preset, seed 0"))
     if args.pretrained:
-        ship_pretrained(pathlib.Path(args.pretrained))
+        ship_pretrained(pathlib.Path(args.pretrained), args.pretrained_episodes)
 
 
-def ship_pretrained(run: pathlib.Path) -> None:
-    """Copy RUN/policy.pt into bevnav/pretrained/ with a card.json describing it."""
+def ship_pretrained(run: pathlib.Path, episodes: int) -> None:
+    """Copy RUN/policy.pt into bevnav/pretrained/ with a card.json describing it, including an
+    evaluation of exactly that file (`bevnav eval --pretrained --episodes N --seed 0`)."""
+    import math
+
     import torch
 
+    from bevnav.evaluate import evaluate_policy, json_safe
     from bevnav.pretrained import CARD_FILE, POLICY_FILE
     from bevnav.report import read_csv
 
@@ -55,13 +61,19 @@ def ship_pretrained(run: pathlib.Path) -> None:
     policy = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)
     cfg = policy["config"]
     ev = read_csv(run / "eval.csv")
-    last = {k: float(v[-1]) for k, v in ev.items()} if ev else {}
+    last = {k: (float(v[-1]) if math.isfinite(v[-1]) else None) for k, v in ev.items()} if ev else {}
     card = {"run": run.name, "method": cfg["method"], "preset": cfg["preset"], "world": cfg["world"],
             "seed": cfg["seed"], "step": int(policy["step"]), "velocity_weight": cfg["velocity_weight"],
             "last_training_evaluation": {"note": f"{cfg['eval_episodes']} episodes, episode seed 10000, during training",
                                          **last}}
+    if episodes:
+        report = evaluate_policy(run / "policy.pt", world=cfg["world"], episodes=episodes, seed=0)[0]
+        m = report["metrics"]
+        card["evaluation"] = {"command": f"bevnav eval --pretrained --world {cfg['world']} --episodes {episodes} --seed 0",
+                              **{k: m[k] for k in ("sr", "sr_ci", "velocity", "spl", "reward", "collision_rate",
+                                                   "timeout_rate")}}
     shutil.copy2(run / "policy.pt", dest / POLICY_FILE)
-    (dest / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    (dest / CARD_FILE).write_text(json.dumps(json_safe(card), indent=2) + "\n")
     print(f"{run}/policy.pt -> {dest / POLICY_FILE} (step {card['step']})")
 
 
