@@ -60,6 +60,7 @@ class TrainConfig:
     log_every: int = 1_000
     threads: int = 0  # torch threads (0: all cores)
     velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
+    progress_weight: float = 1.0  # reward's d_prev - d weight (paper and official code 1.0)
     sac: SACConfig = field(default_factory=SACConfig)
 
     def to_dict(self) -> dict:
@@ -80,7 +81,7 @@ class TrainConfig:
 def reward_config(cfg: TrainConfig):
     from bevnav.envs.core import RewardConfig
 
-    return RewardConfig(velocity_weight=cfg.velocity_weight)
+    return RewardConfig(velocity_weight=cfg.velocity_weight, progress_weight=cfg.progress_weight)
 
 
 def resolve_device(device: str) -> torch.device:

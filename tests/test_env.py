@@ -39,8 +39,11 @@ def test_reaching_the_goal_gives_plus_80(open_world):
     assert info["optimal_path_length"] == pytest.approx(1.05)
 
 
-def test_shaping_term_equals_v_minus_abs_w_plus_progress(open_world):
-    env = make_env(open_world)
+@pytest.mark.parametrize("vw, pw", [(1.0, 1.0), (0.5, 10.0)])
+def test_shaping_term_equals_v_minus_abs_w_plus_progress(open_world, vw, pw):
+    from bevnav.envs.core import RewardConfig
+
+    env = make_env(open_world, reward=RewardConfig(velocity_weight=vw, progress_weight=pw))
     obs, _ = env.reset(seed=1, options={"start": (0.0, 0.0, 0.3), "goal": (-3.0, -3.0)})
     rng = np.random.default_rng(0)
     d_prev = obs["goal"][0]
@@ -48,7 +51,7 @@ def test_shaping_term_equals_v_minus_abs_w_plus_progress(open_world):
         a = rng.uniform(-1, 1, 2)
         obs, r, term, trunc, info = env.step(a)
         v, w = (a[0] + 1) / 2, a[1]
-        assert r == pytest.approx(v - abs(w) + (d_prev - obs["goal"][0]), abs=1e-5)
+        assert r == pytest.approx(vw * (v - abs(w)) + pw * (d_prev - obs["goal"][0]), abs=1e-4)
         np.testing.assert_allclose(obs["prev_action"], [v, w], atol=1e-6)
         d_prev = obs["goal"][0]
 

@@ -39,6 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: all cores)")
     p.add_argument("--velocity-weight", type=float, default=1.0,
                    help="weight of the reward's v - |w| term (paper 1.0, official code 0.5)")
+    p.add_argument("--progress-weight", type=float, default=1.0,
+                   help="weight of the reward's d_prev - d term (paper 1.0; the long runs use 10, see README)")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -63,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
                           eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
                           save_buffer=not args.no_save_buffer, buffer_size=args.buffer_size,
                           max_steps=args.max_episode_steps, threads=args.threads,
-                          velocity_weight=args.velocity_weight, sac_overrides=sac_over)
+                          velocity_weight=args.velocity_weight, progress_weight=args.progress_weight,
+                          sac_overrides=sac_over)
         metrics = train(cfg, progress=not args.no_progress)
     print(json.dumps({"final_eval": metrics}, default=float))
     return 0

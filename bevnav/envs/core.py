@@ -30,6 +30,7 @@ class RewardConfig:
     goal_reward: float = 80.0  # r_g
     collision_reward: float = -100.0  # r_c
     velocity_weight: float = 1.0
+    progress_weight: float = 1.0  # weight of d_prev - d (1.0 in the paper and the official code)
 
 
 INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_length",
@@ -64,10 +65,11 @@ def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
 def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig):
     """Paper eq. 1 on arrays: ``(reward, success, collision)``. Success (``dist < goal_radius``)
     wins over a collision in the same step; otherwise the shaping
-    ``velocity_weight * (v - |w|) + (d_prev - d)``."""
+    ``velocity_weight * (v - |w|) + progress_weight * (d_prev - d)``."""
     success = np.asarray(dist) < rc.goal_radius
     collision = ~success & np.asarray(collided, bool)
-    shaping = rc.velocity_weight * (np.asarray(v) - np.abs(w)) + (np.asarray(prev_dist) - np.asarray(dist))
+    shaping = (rc.velocity_weight * (np.asarray(v) - np.abs(w))
+               + rc.progress_weight * (np.asarray(prev_dist) - np.asarray(dist)))
     reward = np.where(success, rc.goal_reward, np.where(collision, rc.collision_reward, shaping))
     return reward, success, collision
 

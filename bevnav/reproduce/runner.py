@@ -56,7 +56,7 @@ class ReproduceConfig:
     eval_max_steps: int = 500  # evaluation episode limit (the training one: train["max_steps"], 500)
     device: str = "cpu"
     train: dict = field(default_factory=lambda: {"num_envs": 4, "updates_per_step": 0.5, "threads": 1,
-                                                 "velocity_weight": 0.5})
+                                                 "velocity_weight": 0.5, "progress_weight": 10.0})
     sac: dict = field(default_factory=dict)
 
 
