@@ -78,7 +78,7 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
 
     md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
     rows = [line for line in md.splitlines() if line.startswith("| square") or line.startswith("| lobby")]
-    assert len(rows) == 2 and all("| 2 |" in r for r in rows)  # both seeds found
+    assert len(rows) == 2 and all("| 2 | 120 |" in r for r in rows)  # both seeds found, at 120 steps
     assert "0.90" in rows[0] and "60.0" in rows[0]  # the paper's numbers beside ours
     assert (tmp_path / "results" / "tiny" / "curves.png").exists()
 
@@ -89,3 +89,16 @@ def test_a_run_trained_with_another_config_is_refused(tmp_path):
     other = dataclasses.replace(rc, sac={"hidden_dim": 64, "batch_size": 16})
     with pytest.raises(BevnavError, match="hidden_dim|sac"):
         plan(Table("t", "t", [Row("sac-b", "square", 0, PAPER)]), dataclasses.replace(other, seeds=1))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce", "table7"], "unknown table 'table7'"),
+    (["reproduce", "table1", "--methods", "sac-x"], "unknown method 'sac-x'"),
+    (["reproduce", "table1", "--seeds", "1", "--ray-address", "127.0.0.1:1"], "cannot reach a Ray cluster"),
+])
+def test_reproduce_cli_errors_are_one_line(argv, message, tmp_path, capsys):
+    from bevnav.cli import main
+
+    assert main([*argv, "--out", str(tmp_path / "runs")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err

@@ -72,21 +72,24 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     ci_note = ("mean ± 95% t-interval over seeds" if seeds_seen > 1
                else "one seed: ± is the 95% interval over its episodes (Wilson for SR, bootstrap otherwise)")
     lines = [f"# {table.title}", "",
-             f"Ours: bevnav's embedded simulator (not Gazebo), `{rc.preset}` preset, trained "
-             f"{rc.steps:,} env steps in Square-World, up to {rc.seeds} seeds, {rc.episodes} evaluation "
-             f"episodes per setting (episode set seed {rc.episode_seed}); {ci_note}. "
-             "Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful episodes.", "",
+             f"Ours: bevnav's embedded simulator (not Gazebo), `{rc.preset}` preset, trained in Square-World "
+             f"(steps: the evaluated policies' env steps), up to {rc.seeds} seeds, {rc.episodes} evaluation "
+             f"episodes per setting (episode set seed {rc.episode_seed}), scored with the paper's eq. 1 reward; "
+             f"{ci_note}. Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful "
+             "episodes.", "",
              f"Produced by `{command}`.", ""]
     extra = "| K " if table.name == "table3" else ""
-    lines.append(f"| world | pedestrians | method {extra}| seeds | SR ours | SR paper | velocity ours | velocity paper "
-                 "| SPL ours | SPL paper | reward ours | reward paper |")
-    lines.append("|" + "---|" * (12 + bool(extra)))
+    lines.append(f"| world | pedestrians | method {extra}| seeds | steps | SR ours | SR paper | velocity ours "
+                 "| velocity paper | SPL ours | SPL paper | reward ours | reward paper |")
+    lines.append("|" + "---|" * (13 + bool(extra)))
     for row, res in rows:
         k = f"| {3 if row.k is None else row.k} " if extra else ""
         cells = []
         for m in METRICS:
             cells += [_fmt(*res[m], DIGITS[m]), f"{row.paper[m]:.{DIGITS[m]}f}"]
-        lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | " + " | ".join(cells) + " |")
+        steps = "/".join(f"{n / 1000:g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
+        lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
+                     + " | ".join(cells) + " |")
     # learning curves of every run the table uses, and seed 0's trajectories per row
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in table.runs(rc.seeds)]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
