@@ -22,9 +22,15 @@ from bevnav.sim.world import BatchedWorld
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Paper eq. 1. ``velocity_weight`` scales the ``v - |w|`` term: 1.0 in the paper, 0.5 in
-    the official code (``v/2 - |w|/2``). With 1.0 and no walls to hit, driving on forever earns
-    about as much discounted reward as reaching a goal; in closed worlds the goal wins."""
+    """Paper eq. 1: ``velocity_weight * (v - |w|) + progress_weight * (d_prev - d)`` per step.
+
+    The defaults are the paper's (1, 1); the official code uses ``velocity_weight`` 0.5. Both
+    make goal-seeking hard to learn: the speed term pays for driving in any direction and
+    charges every turn, while progress pays at most 0.1 per step, so agents learn to drive
+    fast and straight (tools/reward_ablation.py, README "Does it learn?"). bevnav's training
+    recipe uses (0.5, 10): the progress term is (up to the discount) potential-based shaping,
+    so scaling it keeps the task; evaluation always scores the defaults (the paper's reward).
+    This departs from DESIGN.md's reward for training only."""
 
     goal_radius: float = 0.2  # eta_D, m
     goal_reward: float = 80.0  # r_g
