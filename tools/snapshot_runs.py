@@ -44,6 +44,26 @@ def main() -> None:
         print("wrote", plot_curves(args.runs, args.curves, title="Square-World, cpu preset, seed 0"))
     if args.pretrained:
         ship_pretrained(pathlib.Path(args.pretrained), args.pretrained_episodes)
+    print(run_table(map(pathlib.Path, args.runs)))
+
+
+def run_table(runs) -> str:
+    """The README's table of the long runs: steps so far and every evaluation's SR."""
+    from bevnav.report import read_csv
+
+    lines = ["| run | env steps so far | evaluation SR (20 episodes) at 10k, 20k, ... | last evaluation: SR, SPL, "
+             "reward, collisions |", "| --- | ---: | --- | --- |"]
+    for run in runs:
+        ev, lo = read_csv(run / "eval.csv"), read_csv(run / "losses.csv")
+        steps = int(lo["step"][-1]) if lo else 0
+        if not ev:
+            lines.append(f"| {run.name} | {steps} | – | – |")
+            continue
+        srs = ", ".join(f"{v:.2f}" for v in ev["sr"])
+        last = (f"step {int(ev['step'][-1])}: SR {ev['sr'][-1]:.2f}, SPL {ev['spl'][-1]:.2f}, "
+                f"reward {ev['reward'][-1]:.1f}, collisions {ev['collision_rate'][-1]:.2f}")
+        lines.append(f"| {run.name} | {steps} | {srs} | {last} |")
+    return "\n".join(lines)
 
 
 def ship_pretrained(run: pathlib.Path, episodes: int) -> None:
