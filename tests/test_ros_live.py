@@ -11,6 +11,7 @@ Each test uses its own topic namespace, so tests never hear each other.
 import contextlib
 import math
 import os
+import pathlib
 import shutil
 import signal
 import socket
@@ -155,21 +156,30 @@ def _topics(ns):
             "--goal-topic", f"{ns}/goal"]
 
 
-def test_ros_node_drives_ros_sim_robot_to_the_goal_and_stops_there(master, tmp_path):
-    # the scripted goal seeker: a bridge test (topics, frames through tf, stopping), not a
-    # navigation test; test_ros_node_runs_an_onnx_policy... checks a trained network's path
+DATA = pathlib.Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize("policy, world, start, goal", [
+    # the scripted goal seeker: a bridge test (topics, frames through tf, stopping) with a turn
+    (["--scripted"], [], "0 0 0.3", (2.0, -0.5)),
+    # a trained network (tests/data/tiny_goal_ahead.pt, tools/make_tiny_policy.py: the tiny
+    # sac-b agent of test_learning.py) in the world it learned, goal 2 m ahead
+    (["--checkpoint", str(DATA / "tiny_goal_ahead.pt")], ["--world", str(DATA / "goal_ahead.toml")], "0 0 0",
+     (2.0, 0.0)),
+], ids=["scripted", "tiny-policy"])
+def test_ros_node_drives_ros_sim_robot_to_the_goal_and_stops_there(master, tmp_path, policy, world, start, goal):
     ns = _ns()
     status = Recorder(f"{ns}_sim/status", M.std.String)
     odom = Recorder(f"{ns}/odom", M.nav.Odometry)
     cmd = Recorder(f"{ns}/cmd_vel", M.geometry.Twist)
     try:
-        with bevnav(tmp_path, "sim", "ros-sim", "--name", f"{ns[1:]}_sim", "--start", "0 0 0.3", "--goal", "2.0 -0.5",
-                    "--rate", "20", *_topics(ns)) as sim, \
-                bevnav(tmp_path, "node", "ros-node", "--scripted", "--tf", *_topics(ns)) as node:
+        with bevnav(tmp_path, "sim", "ros-sim", "--name", f"{ns[1:]}_sim", *world, "--start", start, "--goal",
+                    f"{goal[0]} {goal[1]}", "--rate", "20", *_topics(ns)) as sim, \
+                bevnav(tmp_path, "node", "ros-node", *policy, "--tf", *_topics(ns)) as node:
             _wait_for(lambda: status.last() is not None and status.last().data == "success", 40,
                       "the sim to report success", node)
             p = odom.last().pose.pose.position
-            assert math.hypot(p.x - 2.0, p.y + 0.5) < 0.25
+            assert math.hypot(p.x - goal[0], p.y - goal[1]) < 0.25
             t = time.monotonic()
             time.sleep(0.5)
             after = cmd.since(t)

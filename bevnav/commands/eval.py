@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise UserError(f"--episodes: must be >= 1, got {args.episodes}")
     if (args.checkpoint is None) == (not args.pretrained):
-        raise UserError("give a CHECKPOINT or --pretrained (not both)")
+        raise UserError("give either a CHECKPOINT or --pretrained")
     checkpoint = args.checkpoint
     if args.pretrained:
         from bevnav.pretrained import pretrained_path
