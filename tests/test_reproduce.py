@@ -102,3 +102,13 @@ def test_reproduce_cli_errors_are_one_line(argv, message, tmp_path, capsys):
     assert main([*argv, "--out", str(tmp_path / "runs")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_seed_interval_and_cell_format_by_hand():
+    from bevnav.reproduce.report import _fmt, seed_interval
+
+    mean, half = seed_interval([0.8, 0.9, 1.0])
+    assert mean == pytest.approx(0.9) and half == pytest.approx(4.302653 * 0.1 / 3 ** 0.5, rel=1e-5)
+    assert _fmt(mean, half, 2) == "0.90 ± 0.25"
+    assert _fmt(0.0, (0.0, 0.66), 2) == "0.00 [0.00, 0.66]"  # one seed: its episode interval
+    assert _fmt(float("nan"), float("nan"), 2) == "–"

@@ -46,18 +46,21 @@ def row_results(row: Row, rc: ReproduceConfig) -> dict:
         vals = [r["metrics"].get(m) for r in reports]
         vals = [float("nan") if v is None else float(v) for v in vals]
         mean, half = seed_interval(vals)
-        if len(reports) == 1:
+        if len(reports) == 1:  # the episode-level interval, which need not be symmetric
             lo, hi = reports[0]["metrics"].get(f"{m}_ci") or (None, None)
-            half = (hi - lo) / 2 if lo is not None and hi is not None else float("nan")
+            half = (lo, hi) if lo is not None and hi is not None else float("nan")
         out[m] = (mean, half)
     return out
 
 
-def _fmt(mean: float, half: float, digits: int) -> str:
+def _fmt(mean: float, spread, digits: int) -> str:
+    """``mean ± half`` (seeds) or ``mean [lo, hi]`` (one seed's episode interval)."""
     if not math.isfinite(mean):
         return "–"
     s = f"{mean:.{digits}f}"
-    return s + (f" ± {half:.{digits}f}" if math.isfinite(half) else "")
+    if isinstance(spread, tuple):
+        return s + f" [{spread[0]:.{digits}f}, {spread[1]:.{digits}f}]"
+    return s + (f" ± {spread:.{digits}f}" if math.isfinite(spread) else "")
 
 
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
@@ -70,10 +73,11 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     rows = [(row, row_results(row, rc)) for row in table.rows]
     seeds_seen = max((r["seeds"] for _, r in rows), default=0)
     ci_note = ("mean ± 95% t-interval over seeds" if seeds_seen > 1
-               else "one seed: ± is the 95% interval over its episodes (Wilson for SR, bootstrap otherwise)")
+               else "one seed: [lo, hi] is the 95% interval over its episodes (Wilson for SR, bootstrap otherwise)")
     lines = [f"# {table.title}", "",
              f"Ours: bevnav's embedded simulator (not Gazebo), `{rc.preset}` preset, trained in Square-World "
-             f"(steps: the evaluated policies' env steps), up to {rc.seeds} seeds, {rc.episodes} evaluation "
+             f"(steps: the evaluated policies' env steps), seeds per row as listed (of {rc.seeds} asked), "
+             f"{rc.episodes} evaluation "
              f"episodes per setting (episode set seed {rc.episode_seed}), scored with the paper's eq. 1 reward; "
              f"{ci_note}. Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful "
              "episodes.", "",
