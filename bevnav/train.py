@@ -193,6 +193,21 @@ class CSVLog:
         with self.path.open("a", newline="") as f:
             csv.writer(f).writerow([row.get(k, "") for k in self.fields])
 
+    def drop_after(self, step: int) -> int:
+        """Remove the rows logged after ``step`` (a resumed run repeats them); returns how many."""
+        if not self.path.exists():
+            return 0
+        with self.path.open(newline="") as f:
+            rows = list(csv.reader(f))
+        keep = [rows[0]] + [r for r in rows[1:] if r and float(r[0]) <= step]
+        if len(keep) == len(rows):
+            return 0
+        tmp = self.path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            csv.writer(f).writerows(keep)
+        tmp.replace(self.path)
+        return len(rows) - len(keep)
+
 
 LOSS_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "alpha", "entropy", "q", "scl_loss", "tcl_loss",
                "curl_loss", "mlr_loss", "env_steps_per_s", "updates_per_s", "lr"]
@@ -272,6 +287,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     loss_log = CSVLog(out / "losses.csv", LOSS_FIELDS)
     eval_log = CSVLog(out / "eval.csv", EVAL_FIELDS)
     train_log = CSVLog(out / "train.csv", TRAIN_FIELDS)
+    if resume:  # rows logged after the checkpoint will be logged again
+        for log in (loss_log, eval_log, train_log):
+            log.drop_after(step)
     writer = _tensorboard(out / "tb")
     fs = {"depth": cfg.sac.frame_stack} if depth and cfg.sac.frame_stack > 1 else None
     stack = FrameStack(cfg.sac.frame_stack) if fs else None

@@ -130,9 +130,13 @@ def test_resume_gives_the_same_next_losses_as_an_uninterrupted_run(tmp_path, ope
     train(full, progress=False)
     part = make_config("bevnav", "cpu", steps=100, out=str(tmp_path / "part"), **common)
     train(part, progress=False)
+    with open(tmp_path / "part" / "losses.csv", "a") as f:  # logged after the checkpoint, then killed
+        f.write("104,50,1.0,,,,,,,,,,,\n")
     part.steps = 140
     train(part, resume=True, progress=False)
     import csv
+    steps = [r["step"] for r in csv.DictReader(open(tmp_path / "part" / "losses.csv"))]
+    assert len(steps) == len(set(steps)), steps  # no row logged twice across the resume
     rows_full = {r["step"]: r for r in csv.DictReader(open(tmp_path / "full" / "losses.csv"))}
     rows_part = {r["step"]: r for r in csv.DictReader(open(tmp_path / "part" / "losses.csv"))}
     # the first logged losses after the resume point come from identical state
