@@ -19,6 +19,16 @@ def read_csv(path: pathlib.Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) if r[k] not in ("", "nan") else np.nan for r in rows]) for k in rows[0]}
 
 
+def _eval_episodes(run: pathlib.Path) -> int | None:
+    """Episodes per evaluation of a run directory (its config.toml), None when unknown."""
+    import tomllib
+
+    try:
+        return int(tomllib.loads((run / "config.toml").read_text())["eval_episodes"])
+    except (OSError, KeyError, ValueError, tomllib.TOMLDecodeError):
+        return None
+
+
 def rolling(x: np.ndarray, n: int) -> np.ndarray:
     if len(x) == 0:
         return x
@@ -35,6 +45,8 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from bevnav.evaluate import wilson_interval
+
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
     (ax_sr, ax_ret), (ax_train, ax_loss) = axes
     for run in runs:
@@ -42,7 +54,11 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
         label = run.name
         ev, tr, lo = read_csv(run / "eval.csv"), read_csv(run / "train.csv"), read_csv(run / "losses.csv")
         if ev:
-            ax_sr.plot(ev["step"], ev["sr"], "o-", label=label)
+            line, = ax_sr.plot(ev["step"], ev["sr"], "o-", label=label)
+            n = _eval_episodes(run)
+            if n:  # each point is a rate over n episodes: its 95% Wilson interval
+                sr_lo, sr_hi = np.array([wilson_interval(round(sr * n), n) for sr in ev["sr"]]).T
+                ax_sr.fill_between(ev["step"], sr_lo, sr_hi, color=line.get_color(), alpha=0.15, lw=0)
             ax_ret.plot(ev["step"], ev["reward"], "o-", label=label)
         if tr:
             ax_train.plot(tr["step"], rolling(tr["success"], 100), label=f"{label} success")
@@ -51,7 +67,7 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
             for k in ("critic_loss", "scl_loss", "tcl_loss", "curl_loss", "mlr_loss"):
                 if k in lo and np.isfinite(lo[k]).any():
                     ax_loss.plot(lo["step"], lo[k], label=f"{label} {k}")
-    ax_sr.set(title="evaluation success rate (deterministic policy)", xlabel="env steps", ylabel="SR", ylim=(-0.02, 1.02))
+    ax_sr.set(title="evaluation success rate (deterministic policy; band: 95% Wilson)", xlabel="env steps", ylabel="SR", ylim=(-0.02, 1.02))
     ax_ret.set(title="evaluation mean episode return", xlabel="env steps")
     ax_train.set(title="training episodes (rolling 100)", xlabel="env steps", ylim=(-0.02, 1.02))
     ax_loss.set(title="losses", xlabel="env steps", yscale="log")
