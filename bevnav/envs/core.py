@@ -28,8 +28,9 @@ class RewardConfig:
     make goal-seeking hard to learn: the speed term pays for driving in any direction and
     charges every turn, while progress pays at most 0.1 per step, so agents learn to drive
     fast and straight (tools/reward_ablation.py, README "Does it learn?"). bevnav's training
-    recipe uses (0.5, 10): the progress term is (up to the discount) potential-based shaping,
-    so scaling it keeps the task; evaluation always scores the defaults (the paper's reward).
+    recipe uses (0.5, 10): ``10 (d_prev - d)`` is potential-based shaping with potential
+    ``-10 d`` plus a ``10 (1 - gamma) d`` per-step distance penalty, so it rewards nothing the
+    task does not want; evaluation always scores the defaults (the paper's reward).
     This departs from DESIGN.md's reward for training only."""
 
     goal_radius: float = 0.2  # eta_D, m
