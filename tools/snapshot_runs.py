@@ -2,7 +2,7 @@
 machine, can look at them and resume) and plot their learning curves.
 
     python tools/snapshot_runs.py runs/bevnav-square-s0 runs/sac-b-square-s0 --curves docs/curves_square.png \
-        --pretrained runs/bevnav-square-s0
+        --pretrained best
 
 Copies config.toml, the CSV logs, checkpoint.pt and policy.pt (not the replay buffer, which is
 hundreds of MB) to artifacts/runs/<name>/. Resume with
@@ -27,8 +27,10 @@ def main() -> None:
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--dest", default="artifacts/runs")
     ap.add_argument("--curves", default=None, help="also write learning curves here (PNG)")
-    ap.add_argument("--pretrained", default=None, metavar="RUN", help="ship RUN's policy.pt as the pretrained policy")
-    ap.add_argument("--pretrained-episodes", type=int, default=50,
+    ap.add_argument("--pretrained", default=None, metavar="RUN",
+                    help="ship RUN's policy.pt as the pretrained policy; 'best': the run whose last evaluation "
+                         "has the highest SR")
+    ap.add_argument("--pretrained-episodes", type=int, default=100,
                     help="evaluate the shipped policy on this many episodes (seed 0) for its card (0: skip)")
     args = ap.parse_args()
     for run in map(pathlib.Path, args.runs):
@@ -43,7 +45,8 @@ def main() -> None:
 
         print("wrote", plot_curves(args.runs, args.curves, title="Square-World, cpu preset, seed 0"))
     if args.pretrained:
-        ship_pretrained(pathlib.Path(args.pretrained), args.pretrained_episodes)
+        run = best_run(args.runs) if args.pretrained == "best" else pathlib.Path(args.pretrained)
+        ship_pretrained(run, args.pretrained_episodes)
     print(run_table(map(pathlib.Path, args.runs)))
 
 
@@ -64,6 +67,17 @@ def run_table(runs) -> str:
                 f"reward {ev['reward'][-1]:.1f}, collisions {ev['collision_rate'][-1]:.2f}")
         lines.append(f"| {run.name} | {steps} | {srs} | {last} |")
     return "\n".join(lines)
+
+
+def best_run(runs) -> pathlib.Path:
+    """The run whose last evaluation has the highest SR (ties: the later step)."""
+    from bevnav.report import read_csv
+
+    def key(run):
+        ev = read_csv(pathlib.Path(run) / "eval.csv")
+        return (float(ev["sr"][-1]), float(ev["step"][-1])) if ev else (-1.0, 0.0)
+
+    return pathlib.Path(max(runs, key=key))
 
 
 def ship_pretrained(run: pathlib.Path, episodes: int) -> None:

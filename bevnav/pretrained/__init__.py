@@ -1,9 +1,9 @@
 """The policy shipped with bevnav: ``bevnav eval --pretrained`` runs it right after install.
 
-``bevnav-square-cpu.pt`` is a policy file (encoder + actor, ``bevnav train``'s ``policy.pt``)
-of the ``bevnav`` method with the ``cpu`` preset, trained in Square-World; ``card.json`` beside
-it says which run, how many steps, and its evaluation at the time it was copied here
-(``tools/snapshot_runs.py --pretrained RUN`` refreshes both).
+``square-cpu.pt`` is a policy file (encoder + actor, ``bevnav train``'s ``policy.pt``) with the
+``cpu`` preset, trained in Square-World: the best of the long runs when it was copied here.
+``card.json`` beside it says which run and method, at which step, and its evaluation on 100
+fixed episodes (``tools/snapshot_runs.py --pretrained RUN|best`` refreshes both).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from importlib import resources
 
 from bevnav.errors import BevnavError
 
-POLICY_FILE = "bevnav-square-cpu.pt"
+POLICY_FILE = "square-cpu.pt"
 CARD_FILE = "card.json"
 
 
