@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import math
 import os
 import pathlib
 import signal
 import tempfile
+import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -100,6 +102,15 @@ def _atomic_torch_save(obj, path: pathlib.Path) -> None:
     os.close(fd)
     torch.save(obj, tmp)
     os.replace(tmp, path)
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename: readers see the old
+    file or the new one, never half of one."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 def _np_rng_state(rng: np.random.Generator) -> dict:
@@ -202,10 +213,9 @@ class CSVLog:
         keep = [rows[0]] + [r for r in rows[1:] if r and float(r[0]) <= step]
         if len(keep) == len(rows):
             return 0
-        tmp = self.path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
-            csv.writer(f).writerows(keep)
-        tmp.replace(self.path)
+        text = io.StringIO(newline="")
+        csv.writer(text).writerows(keep)
+        atomic_write_text(self.path, text.getvalue())
         return len(rows) - len(keep)
 
 
@@ -310,8 +320,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     def _sigint(signum, frame):  # finish the iteration, checkpoint, exit cleanly
         stop["now"] = True
 
-    import threading
-
     main_thread = threading.current_thread() is threading.main_thread()  # signals: main thread only
     old_handler = signal.signal(signal.SIGINT, _sigint) if main_thread else None
     bar = None
@@ -403,9 +411,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         print(f"bevnav train: interrupted at step {step}; checkpoint written to {ckpt_path} "
               f"(continue with --resume {out})")
     elif step >= cfg.steps:  # the step budget is spent: mark the run finished (bevnav reproduce reads it)
-        tmp = out / "done.json.tmp"
-        tmp.write_text(json.dumps({"step": step, "updates": updates}) + "\n")
-        tmp.replace(out / "done.json")
+        atomic_write_text(out / "done.json", json.dumps({"step": step, "updates": updates}) + "\n")
     return last_eval
 
 

@@ -317,15 +317,15 @@ def _run(args: argparse.Namespace) -> dict:
             total = max(1, reps["cpu"] // 2)
             c.run_pairs(total // rounds + (1 if r < total % rounds else 0))
         _log(f"round {r + 1}/{rounds} done", t0)
-    for c in cases.values():
-        c.row_cache = c.row(act_reps)
-    rows = [c.row_cache for c in cases.values()]
+    by_case = {key: c.row(act_reps) for key, c in cases.items()}
+    rows = list(by_case.values())
     profile = {p: _profile(cases["bevnav", p], prof_reps if p == "cpu" else min(prof_reps, 3))
                for p in presets if ("bevnav", p) in cases}
     _log("act latency and profile done", t0)
 
     def get(method, preset, key="update_ms"):
-        return next((c.row_cache[key] for (m, p), c in cases.items() if (m, p) == (method, preset)), None)
+        row = by_case.get((method, preset))
+        return None if row is None else row[key]
 
     def ratio(a, b):
         return None if a is None or b is None else round(a / b, 3)

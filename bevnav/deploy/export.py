@@ -41,10 +41,10 @@ class DeterministicPolicy(nn.Module):
         if enc.modality != "points" or not hasattr(enc.trunk, "forward_traceable"):
             raise BevnavError(f"only point-cloud policies (bev, pointnet encoders) can be deployed, "
                               f"this one uses the {agent.cfg.encoder!r} encoder")
-        self.trunk, self.head, self.actor = enc.trunk, enc.head, agent.actor
+        self.encoder, self.actor = enc, agent.actor
 
     def forward(self, points: torch.Tensor, goal: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
-        feat = torch.tanh(self.head(self.trunk.forward_traceable(points, self.backend)))
+        feat = self.encoder.latent(self.encoder.trunk.forward_traceable(points, self.backend))
         state = state_vector({"goal": goal, "prev_action": prev_action})
         return self.actor(feat, state, deterministic=True)[0]
 

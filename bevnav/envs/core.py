@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
-from bevnav.sim.world import BatchedWorld
+from bevnav.sim.world import BatchedWorld, goal_polar as world_goal_polar
 
 
 @dataclass(frozen=True)
@@ -58,13 +58,9 @@ def velocity_to_action(v, w, max_v: float, max_w: float) -> np.ndarray:
 
 
 def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """``(E, 2)`` goal distance (m) and heading error (rad, in [-pi, pi]) of goals ``(E, 2)``
-    seen from robot poses ``(E, 3)`` = (x, y, yaw), as float32: the observation's ``goal``."""
-    pose, goal = np.atleast_2d(np.asarray(pose, np.float64)), np.atleast_2d(np.asarray(goal, np.float64))
-    d = goal - pose[:, :2]
-    head = np.arctan2(d[:, 1], d[:, 0]) - pose[:, 2]
-    head = (head + math.pi) % (2 * math.pi) - math.pi
-    out = np.stack([np.hypot(d[:, 0], d[:, 1]), head], axis=1).astype(np.float32)
+    """The observation's ``goal``: :func:`bevnav.sim.world.goal_polar` (distance, heading error)
+    of goals ``(E, 2)`` from poses ``(E, 3)``, as float32."""
+    out = world_goal_polar(pose, goal).astype(np.float32)
     out[:, 1] = np.clip(out[:, 1], -math.pi, math.pi)  # float32 rounding may step past pi
     return out
 

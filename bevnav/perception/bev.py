@@ -83,12 +83,16 @@ class SparseDenseBEV(nn.Module):
         if points.dim() == 2:
             points = points.unsqueeze(0)
         backend = resolve_backend(backend or self.backend, points.device)
-        x = self.sparse(self.pillars(points), backend)
+        x = self._dense_blocks(self.sparse(self.pillars(points), backend))
+        s = x.amax(dim=(2, 3))  # s_t = Pool(f_bev), eq. 2
+        return (s, x) if return_bev else s
+
+    def _dense_blocks(self, x: torch.Tensor) -> torch.Tensor:
+        """The dense blocks on the sparse stage's (densified) output: ``f_bev``."""
         x = x.contiguous(memory_format=torch.channels_last)
         for layer in self.dense:
             x = channel_post(layer, layer.conv(x))
-        s = x.amax(dim=(2, 3))  # s_t = Pool(f_bev), eq. 2
-        return (s, x) if return_bev else s
+        return x
 
     def forward_traceable(self, points: torch.Tensor, backend: str = "rulebook") -> torch.Tensor:
         """``forward`` in ops that trace to ONNX (``bevnav export``); the same latent as every
@@ -115,7 +119,4 @@ class SparseDenseBEV(nn.Module):
             x = rulebook_forward(self.sparse.layers, f, coords, B + 1, self.grid.shape)[:B]
         else:
             raise ValueError(f"forward_traceable: backend must be 'rulebook' or 'dense', got {backend!r}")
-        x = x.contiguous(memory_format=torch.channels_last)
-        for layer in self.dense:
-            x = channel_post(layer, layer.conv(x))
-        return x.amax(dim=(2, 3))
+        return self._dense_blocks(x).amax(dim=(2, 3))

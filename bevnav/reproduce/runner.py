@@ -151,6 +151,7 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict, _after=N
     import torch
 
     from bevnav.evaluate import evaluate_policy, plot_trajectories
+    from bevnav.train import atomic_write_text
 
     torch.set_num_threads(1)
     rc = ReproduceConfig(**rc_dict)
@@ -161,9 +162,7 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict, _after=N
     report["run"] = run.name
     js, png = eval_paths(run, world, pedestrians)
     js.parent.mkdir(parents=True, exist_ok=True)
-    tmp = js.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(report, indent=1) + "\n")
-    tmp.replace(js)
+    atomic_write_text(js, json.dumps(report, indent=1) + "\n")
     plot_trajectories(eps, world, png, title=f"{run.name} in {world}, {pedestrians} pedestrians: "
                                              f"SR {report['metrics']['sr']:.2f}")
     return {"run": run.name, "setting": f"{world}-p{pedestrians}", "sr": report["metrics"]["sr"]}

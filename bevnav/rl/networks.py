@@ -65,7 +65,11 @@ class Encoder(nn.Module):
 
     def forward(self, obs: dict[str, torch.Tensor] | torch.Tensor, shift: float = 0.0) -> torch.Tensor:
         x = obs if isinstance(obs, torch.Tensor) else self.prepare(obs, shift)
-        return torch.tanh(self.head(self.trunk(x)))
+        return self.latent(self.trunk(x))
+
+    def latent(self, trunk_features: torch.Tensor) -> torch.Tensor:
+        """The head: trunk features ``(B, C)`` -> ``s_t`` ``(B, feature_dim)`` in (-1, 1)."""
+        return torch.tanh(self.head(trunk_features))
 
 
 class Actor(nn.Module):

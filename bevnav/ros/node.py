@@ -107,9 +107,10 @@ class NodeCore:
             return "no odometry" if self.pose is None else "odometry timeout"
         return None
 
-    def observation(self) -> dict[str, np.ndarray]:
-        """The env-shaped observation from the latest inputs (needs cloud, odometry and goal)."""
-        return {"points": self.points, "goal": goal_polar(self.pose, self.goal)[0],
+    def observation(self, goal: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The env-shaped observation from the latest inputs (needs cloud, odometry and goal);
+        ``goal``: the goal observation when the caller has computed it already."""
+        return {"points": self.points, "goal": goal_polar(self.pose, self.goal)[0] if goal is None else goal,
                 "prev_action": self.prev.astype(np.float32)}
 
     def tick(self, now: float) -> Command:
@@ -118,11 +119,12 @@ class NodeCore:
             reason = self.stale(now)
             if reason is None and self.goal is None:
                 reason = "no goal"
-            if reason is None and goal_polar(self.pose, self.goal)[0, 0] < self.cfg.goal_radius:
+            goal = goal_polar(self.pose, self.goal)[0] if reason is None else None
+            if goal is not None and goal[0] < self.cfg.goal_radius:
                 reason, self.goal = "goal reached", None
             if reason is not None:
                 return self._stop(reason)
-            obs = self.observation()
+            obs = self.observation(goal)
             t0 = time.perf_counter()
             action = np.asarray(self.policy(obs["points"], obs["goal"], obs["prev_action"]), np.float64)
             latency = time.perf_counter() - t0

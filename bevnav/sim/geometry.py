@@ -102,7 +102,6 @@ def _slab(o, v, h, t_in, t_out):
     if a > b:
         a, b = b, a
     return max(t_in, a), min(t_out, b)
-    return t_in, t_out
 
 
 @njit(cache=True, inline="always")

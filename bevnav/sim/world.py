@@ -47,6 +47,16 @@ def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float
     return np.stack([x + dx, y + dy, th1], axis=1)
 
 
+def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``(E, 2)`` distance (m) and heading error (rad, in [-pi, pi]) of goals ``(E, 2)`` seen
+    from robot poses ``(E, 3)`` = (x, y, yaw); 1-d inputs count as one env."""
+    pose, goal = np.atleast_2d(np.asarray(pose, np.float64)), np.atleast_2d(np.asarray(goal, np.float64))
+    d = goal - pose[:, :2]
+    head = np.arctan2(d[:, 1], d[:, 0]) - pose[:, 2]
+    head = (head + math.pi) % (2 * math.pi) - math.pi
+    return np.stack([np.hypot(d[:, 0], d[:, 1]), head], axis=1)
+
+
 class BatchedWorld:
     """E copies of a scenario with a robot, a sensor and (optionally) a crowd each."""
 
@@ -154,11 +164,7 @@ class BatchedWorld:
 
     def goal_polar(self) -> np.ndarray:
         """(E, 2) goal distance (m) and heading error (rad, [-pi, pi]) in the robot frame."""
-        d = self.goal - self.pose[:, :2]
-        dist = np.hypot(d[:, 0], d[:, 1])
-        head = np.arctan2(d[:, 1], d[:, 0]) - self.pose[:, 2]
-        head = (head + math.pi) % (2 * math.pi) - math.pi
-        return np.stack([dist, head], axis=1)
+        return goal_polar(self.pose, self.goal)
 
     def observe(self, seeds: np.ndarray, depth_image: bool = False, ids: np.ndarray | None = None):
         """Point clouds (E, N, 3) float32 in base_link (and depth images) for every env, or for ``ids``."""
