@@ -194,3 +194,36 @@ def test_runs_on_device_and_matches_cpu(device, name, clouds):
         out = enc.to(device)(clouds.to(device))
     assert out.device.type == device
     assert torch.allclose(out.cpu(), ref, atol=1e-4)
+
+
+def _post(x, y, n=64):
+    """A thin vertical post of ``n`` points at (x, y), 0.1-0.6 m high."""
+    z = torch.linspace(0.1, 0.6, n)
+    return torch.stack([torch.full((n,), x), torch.full((n,), y), z], dim=1)
+
+
+def test_flatten_pool_puts_an_obstacle_left_or_right_into_different_cells():
+    # the same post 1.2 m to the left or to the right: the flattened latent keeps the BEV
+    # map's cells apart, so the head can tell which side the obstacle is on and steer
+    torch.manual_seed(0)
+    net = _randomize(SparseDenseBEV(**SMALL, pool="flatten", backend="dense"))
+    s, bev = net(torch.stack([_post(3.0, 1.2), _post(3.0, -1.2)]), return_bev=True)
+    assert s.shape == (2, net.out_dim)
+    # the cells where the two maps differ most lie in the left and the right half respectively
+    diff = (bev[0] - bev[1]).abs().sum(0)  # (H', W'); columns run along y (left = high index)
+    W = diff.shape[1]
+    assert diff[:, W // 2:].sum() > 0 and diff[:, :W // 2].sum() > 0
+    assert not torch.allclose(s[0], s[1], atol=1e-3)
+
+
+def test_flatten_pool_matches_the_bev_map_and_the_traceable_forward(clouds):
+    net = _randomize(SparseDenseBEV(**SMALL, pool="flatten", backend="rulebook"))
+    s, bev = net(clouds, return_bev=True)
+    assert net.out_dim == bev.shape[1] * bev.shape[2] * bev.shape[3]
+    assert torch.equal(s, bev.flatten(1))
+    assert torch.allclose(net.forward_traceable(clouds), s, atol=1e-5)
+
+
+def test_unknown_pool_is_a_clear_error():
+    with pytest.raises(ValueError, match="BEVConfig.pool"):
+        SparseDenseBEV(**SMALL, pool="mean")

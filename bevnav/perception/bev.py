@@ -26,6 +26,10 @@ class BEVConfig(DictConfig):
     opens with a stride-2 sparse conv. ``subm_per_block`` SubM convs follow in each block.
     ``dense_channels``: one 3 x 3 dense conv block each, at the last sparse resolution.
     ``norm``: ``"layer"`` (per-site LayerNorm over channels) or ``"none"``.
+    ``pool``: how ``f_bev`` becomes the latent: ``"max"`` (the paper's global max pool, eq. 2;
+    ``C`` features that do not say where in the grid a feature fired) or ``"flatten"`` (all
+    ``C x H' x W'`` values, as the CURL / SAC-AE pixel encoders do, so the head sees where
+    obstacles are; a departure from the paper, see docs/perception.md "Pooling").
     """
 
     grid: BEVGrid = BEVGrid()
@@ -34,11 +38,14 @@ class BEVConfig(DictConfig):
     subm_per_block: int = 1
     dense_channels: tuple[int, ...] = (128, 128, 128)
     norm: str = "layer"
+    pool: str = "max"
 
 
 #: ``paper``: section III-F's sizes. ``cpu``: the same shape (pillars, 4 sparse blocks from full
 #: resolution, dense blocks, max pool, same grid range) at about a tenth of the compute, so
 #: a SAC update at batch 64 fits 100 ms on 2 cores (see docs/perception.md for the figures).
+POOLS = ("max", "flatten")
+
 PRESETS: dict[str, BEVConfig] = {
     "paper": BEVConfig(),
     "cpu": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32, 32), subm_per_block=0,
@@ -76,16 +83,24 @@ class SparseDenseBEV(nn.Module):
             dense.append(SparseLayer(c, c_out, stride=1, norm=cfg.norm))  # used densely
             c = c_out
         self.dense = nn.ModuleList(dense)
-        self.out_dim = c
+        if cfg.pool not in POOLS:
+            raise ValueError(f"BEVConfig.pool: must be one of {', '.join(POOLS)}, got {cfg.pool!r}")
         self.bev_shape = self.sparse.output_shape(cfg.grid.shape)
+        self.out_dim = c if cfg.pool == "max" else c * self.bev_shape[0] * self.bev_shape[1]
 
     def forward(self, points: torch.Tensor, backend: str | None = None, return_bev: bool = False):
         if points.dim() == 2:
             points = points.unsqueeze(0)
         backend = resolve_backend(backend or self.backend, points.device)
         x = self._dense_blocks(self.sparse(self.pillars(points), backend))
-        s = x.amax(dim=(2, 3))  # s_t = Pool(f_bev), eq. 2
+        s = self._pool(x)
         return (s, x) if return_bev else s
+
+    def _pool(self, x: torch.Tensor) -> torch.Tensor:
+        """``f_bev (B, C, H', W')`` -> ``(B, out_dim)``: ``s_t = Pool(f_bev)``, eq. 2."""
+        if self.config.pool == "max":
+            return x.amax(dim=(2, 3))
+        return x.flatten(1)  # channels_last memory, but flatten follows the logical (C, H', W') order
 
     def _dense_blocks(self, x: torch.Tensor) -> torch.Tensor:
         """The dense blocks on the sparse stage's (densified) output: ``f_bev``."""
@@ -119,4 +134,4 @@ class SparseDenseBEV(nn.Module):
             x = rulebook_forward(self.sparse.layers, f, coords, B + 1, self.grid.shape)[:B]
         else:
             raise ValueError(f"forward_traceable: backend must be 'rulebook' or 'dense', got {backend!r}")
-        return self._dense_blocks(x).amax(dim=(2, 3))
+        return self._pool(self._dense_blocks(x))

@@ -50,6 +50,7 @@ class SACConfig:
     seq_len: int = 8  # MLR sequence length
     frame_stack: int = 1  # depth frames stacked (DMCL: 3)
     backend: str = "auto"
+    pool: str = "max"  # BEV latent pooling: "max" (paper eq. 2) or "flatten" (see BEVConfig.pool)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -88,7 +89,7 @@ class SACAgent(nn.Module):
     def __init__(self, cfg: SACConfig, action_dim: int = 2, device: str | torch.device = "cpu"):
         super().__init__()
         self.cfg = cfg
-        trunk_kw = {"backend": cfg.backend} if cfg.encoder == "bev" else {}
+        trunk_kw = {"backend": cfg.backend, "pool": cfg.pool} if cfg.encoder == "bev" else {}
         if cfg.encoder == "depth":
             trunk_kw["frames"] = cfg.frame_stack
             trunk_kw["image_size"] = 56  # square crop of the 80 x 60 depth image
