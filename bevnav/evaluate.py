@@ -260,12 +260,40 @@ def json_safe(v):
     return v
 
 
+class ScriptedAgent:
+    """:class:`bevnav.deploy.policy.GoalSeeker` (turns to the goal, ignores the cloud) behind the
+    agent interface, as a floor for the learned policies: whatever SR it gets comes from goals
+    with no obstacle in the way."""
+
+    step = 0
+
+    def __init__(self):
+        from bevnav.deploy.policy import GoalSeeker
+
+        self.seeker = GoalSeeker()
+
+    def act(self, obs: dict, deterministic: bool = True):
+        import torch
+
+        goals = obs["goal"].cpu().numpy()
+        return torch.as_tensor(np.stack([self.seeker(None, g, None) for g in goals]), dtype=torch.float32)
+
+
+def scripted_config(world: str = "square"):
+    """A minimal stand-in for a run's config: what evaluation reads from it."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(method="goal-seeker", world=world,
+                           sac=SimpleNamespace(encoder="scripted", frame_stack=1))
+
+
 def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int = 100, seed: int = 0,
                     num_envs: int = 10, max_steps: int = 500, deterministic: bool = True, device="cpu",
                     progress: bool = False):
     """Run a trained policy on the fixed episode set ``(world, pedestrians, episodes, seed,
     num_envs)`` and return ``(report, episodes, agent, cfg)``.
 
+    ``checkpoint="goal-seeker"`` evaluates :class:`ScriptedAgent` instead of a trained policy.
     ``report`` is JSON-ready: checkpoint, method, world, training step, the set's definition,
     ``metrics`` (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode).
     ``world=None`` evaluates in the training world.
@@ -274,7 +302,10 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
 
     from bevnav.train import load_policy
 
-    agent, cfg = load_policy(checkpoint, device=device)
+    if str(checkpoint) == "goal-seeker":
+        agent, cfg = ScriptedAgent(), scripted_config(world or "square")
+    else:
+        agent, cfg = load_policy(checkpoint, device=device)
     world = world or cfg.world
     with torch.inference_mode():
         eps = run_episodes(agent_policy(agent, deterministic=deterministic), world=world, pedestrians=pedestrians,

@@ -85,3 +85,19 @@ def test_eval_bad_checkpoint_is_one_line_error(tmp_path, capsys):
     assert main(["eval", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a readable checkpoint" in err[0]
+
+
+def test_scripted_goal_seeker_reaches_an_unobstructed_goal_and_is_refused_beside_a_checkpoint(tiny_policy, tmp_path,
+                                                                                              capsys):
+    from pathlib import Path
+
+    world = Path(__file__).parent / "data" / "goal_ahead.toml"
+    out = tmp_path / "gs.json"
+    assert main(["eval", "--scripted", "--world", str(world), "--episodes", "3", "--num-envs", "3",
+                 "--max-steps", "80", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["method"] == "goal-seeker" and report["metrics"]["sr"] == 1.0
+    capsys.readouterr()
+    assert main(["eval", str(tiny_policy), "--scripted"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "exactly one of" in err[0]

@@ -13,6 +13,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", nargs="?", default=None, help="policy.pt or checkpoint.pt written by `bevnav train`")
     p.add_argument("--pretrained", action="store_true",
                    help="evaluate the policy shipped with bevnav (bevnav/pretrained/) instead of a CHECKPOINT")
+    p.add_argument("--scripted", action="store_true",
+                   help="evaluate the scripted goal-seeker (turns to the goal, ignores obstacles): a floor for SR")
     p.add_argument("--world", default=None, help="square, lobby or a scenario path (default: the training world)")
     p.add_argument("--pedestrians", type=int, default=0)
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100, as the paper)")
@@ -32,9 +34,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UserError(f"--episodes: must be >= 1, got {args.episodes}")
-    if (args.checkpoint is None) == (not args.pretrained):
-        raise UserError("give either a CHECKPOINT or --pretrained")
-    checkpoint = args.checkpoint
+    if sum([args.checkpoint is not None, args.pretrained, args.scripted]) != 1:
+        raise UserError("give exactly one of CHECKPOINT, --pretrained and --scripted")
+    checkpoint = "goal-seeker" if args.scripted else args.checkpoint
     if args.pretrained:
         from bevnav.pretrained import pretrained_path
 
