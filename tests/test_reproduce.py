@@ -77,10 +77,19 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
     assert not again.train and not again.evaluate
 
     md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
-    rows = [line for line in md.splitlines() if line.startswith("| square") or line.startswith("| lobby")]
+    lines = [line for line in md.splitlines() if line.startswith(("| square", "| lobby"))]
+    rows = [line for line in lines if "goal-seeker" not in line]
     assert len(rows) == 2 and all("| 2 | 120 |" in r for r in rows)  # both seeds found, at 120 steps
     assert "0.90" in rows[0] and "60.0" in rows[0]  # the paper's numbers beside ours
     assert (tmp_path / "results" / "tiny" / "curves.png").exists()
+    # the scripted floor: one row per setting, evaluated once on the same episode set, then cached
+    floors = [line for line in lines if "goal-seeker" in line]
+    assert [f.split("|")[1].strip() for f in floors] == ["lobby", "square"]
+    floor_json, _ = eval_paths(tmp_path / "runs" / "goal-seeker", "square", 0)
+    assert json.loads(floor_json.read_text())["num_episodes"] == 2
+    stamp = floor_json.stat().st_mtime_ns
+    write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny")
+    assert floor_json.stat().st_mtime_ns == stamp
 
 
 def test_a_run_trained_with_another_config_is_refused(tmp_path):

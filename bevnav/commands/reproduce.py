@@ -22,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", default=None, help="only these methods' rows, comma-separated (default: all)")
     p.add_argument("--num-envs", type=int, default=4, help="envs per training run (default 4)")
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
+    p.add_argument("--pool", default=None, choices=["max", "flatten"],
+                   help="BEV latent pooling of the runs (default: max, the paper's; see `bevnav train --pool`)")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: start Ray locally)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
     p.add_argument("--serial", action="store_true", help="no Ray: run the jobs one after another here")
@@ -50,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
     rc = ReproduceConfig(out=args.out, seeds=args.seeds, preset=args.preset, steps=args.steps,
                          episodes=args.episodes, episode_seed=args.episode_seed, device=args.device)
     rc.train["num_envs"] = args.num_envs
+    if args.pool:
+        rc.sac["pool"] = args.pool
     p = plan(table, rc)
     print(f"bevnav reproduce {table.name}: {p.summary()}")
     if args.dry_run:

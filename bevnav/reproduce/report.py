@@ -15,7 +15,7 @@ import shutil
 
 import numpy as np
 
-from bevnav.reproduce.runner import ReproduceConfig, eval_paths
+from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval
 from bevnav.reproduce.tables import METRICS, Row, Table
 
 DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
@@ -47,10 +47,19 @@ def row_results(row: Row, rc: ReproduceConfig) -> dict:
         vals = [float("nan") if v is None else float(v) for v in vals]
         mean, half = seed_interval(vals)
         if len(reports) == 1:  # the episode-level interval, which need not be symmetric
-            lo, hi = reports[0]["metrics"].get(f"{m}_ci") or (None, None)
-            half = (lo, hi) if lo is not None and hi is not None else float("nan")
+            half = _episode_interval(reports[0]["metrics"], m)
         out[m] = (mean, half)
     return out
+
+
+def _num(v) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def _episode_interval(metrics: dict, name: str):
+    """``(lo, hi)`` of one evaluation's ``<name>_ci``, or NaN when it has none."""
+    lo, hi = metrics.get(f"{name}_ci") or (None, None)
+    return (lo, hi) if lo is not None and hi is not None else float("nan")
 
 
 def _fmt(mean: float, spread, digits: int) -> str:
@@ -94,6 +103,16 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         steps = "/".join(f"{n / 1000:g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
         lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
                      + " | ".join(cells) + " |")
+    # the floor: a scripted goal-seeker that ignores obstacles, on the same episode sets
+    for world, peds in sorted({(row.world, row.pedestrians) for row in table.rows}):
+        m = floor_eval(world, peds, rc)["metrics"]
+        cells = []
+        for name in METRICS:
+            cells += [_fmt(_num(m.get(name)), _episode_interval(m, name), DIGITS[name]), "–"]
+        k = "| – " if extra else ""
+        lines.append(f"| {world} | {peds} | goal-seeker (scripted floor) {k}| – | – | " + " | ".join(cells) + " |")
+    lines += ["", "goal-seeker: turns to the goal and drives, ignoring the cloud "
+              "(`bevnav eval --scripted`); its SR is what reaching goals with nothing in the way gives."]
     # learning curves of every run the table uses, and seed 0's trajectories per row
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in table.runs(rc.seeds)]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]

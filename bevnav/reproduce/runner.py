@@ -103,6 +103,9 @@ def check_run_dir(cfg) -> str:
     return "resume" if (out / "checkpoint.pt").exists() else "new"
 
 
+FLOOR = "goal-seeker"  # the scripted floor's name (bevnav.evaluate.ScriptedAgent)
+
+
 def eval_paths(run_dir: pathlib.Path, world: str, pedestrians: int) -> tuple[pathlib.Path, pathlib.Path]:
     stem = f"{world}-p{pedestrians}"
     return run_dir / "eval" / f"{stem}.json", run_dir / "eval" / f"{stem}.png"
@@ -166,6 +169,26 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict, _after=N
     plot_trajectories(eps, world, png, title=f"{run.name} in {world}, {pedestrians} pedestrians: "
                                              f"SR {report['metrics']['sr']:.2f}")
     return {"run": run.name, "setting": f"{world}-p{pedestrians}", "sr": report["metrics"]["sr"]}
+
+
+def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
+    """The scripted goal-seeker (turns to the goal, ignores obstacles) on the table's episode set
+    for ``(world, pedestrians)``: the SR any learned policy should beat. Cached as JSON under
+    ``rc.out/goal-seeker/eval``; no training, so it runs here and not as a Ray task."""
+    from bevnav.evaluate import evaluate_policy
+    from bevnav.train import atomic_write_text
+
+    path, _ = eval_paths(pathlib.Path(rc.out) / FLOOR, world, pedestrians)
+    if path.exists():
+        r = json.loads(path.read_text())
+        if (r.get("num_episodes"), r.get("episodes_seed"), r.get("num_envs"), r.get("max_steps")) == (
+                rc.episodes, rc.episode_seed, rc.eval_envs, rc.eval_max_steps):
+            return r
+    report, *_ = evaluate_policy(FLOOR, world=world, pedestrians=pedestrians, episodes=rc.episodes,
+                                 seed=rc.episode_seed, num_envs=rc.eval_envs, max_steps=rc.eval_max_steps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(report, indent=1) + "\n")
+    return report
 
 
 # ------------------------------------------------------------------------------------------
