@@ -341,7 +341,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 update_debt += cfg.updates_per_step * E
                 while update_debt >= 1.0:
                     batch = buffer.sample(cfg.sac.batch_size, cfg.sac.horizon, rng, device, fs,
-                                          sequence="mlr" in cfg.sac.aux)
+                                          sequence="mlr" in cfg.sac.aux, n_step=cfg.sac.n_step, gamma=cfg.sac.gamma)
                     info = agent.update(batch, updates)
                     updates += 1
                     update_debt -= 1.0

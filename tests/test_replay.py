@@ -88,3 +88,31 @@ def test_save_and_load_round_trip(tmp_path):
     for k in ("action", "reward", "terminated"):
         assert torch.equal(a[k], b[k])
     assert other.obs["depth"].dtype == np.float16 and len(other) == len(buf)
+
+
+def test_n_step_returns_sum_discounted_rewards_and_stop_at_the_episode_end():
+    # rewards are the step index in the episode; even episodes terminate, odd ones truncate
+    buf = ReplayBuffer(10_000, 3, {"x": (2,)}, 2)
+    fill(buf, [[3, 7, 2], [5, 1, 9], [4, 4, 6]], 200)
+    rows = buf.episode[:buf.count]
+    complete = set(rows[~buf.is_transition[:buf.count]].tolist())  # episodes whose final row is stored
+    length = {int(ep): int((buf.is_transition[:buf.count] & (rows == ep)).sum()) for ep in complete}
+    n, gamma = 3, 0.5
+    b = buf.sample(1024, 1, np.random.default_rng(0), n_step=n, gamma=gamma)
+    ep, idx = b["obs"]["x"][:, 0].long(), b["obs"]["x"][:, 1].long()
+    checked = 0
+    for i in range(len(ep)):
+        e, j = int(ep[i]), int(idx[i])
+        if e not in length:
+            continue
+        m = min(n, length[e] - j)
+        ends = j + m == length[e]
+        assert b["next_obs"]["x"][i].tolist() == [e, j + m]
+        assert b["reward"][i].item() == pytest.approx(sum(gamma ** k * (j + k) for k in range(m)))
+        assert b["discount"][i].item() == pytest.approx(gamma ** m)
+        assert (b["terminated"][i].item(), b["truncated"][i].item()) == (float(ends and e % 2 == 0),
+                                                                          float(ends and e % 2 == 1))
+        checked += 1
+    assert checked > 500
+    one = buf.sample(64, 1, np.random.default_rng(0))
+    assert "discount" not in one and torch.equal(one["next_obs"]["x"][:, 1], one["obs"]["x"][:, 1] + 1)

@@ -53,6 +53,17 @@ def test_truncation_bootstraps_and_termination_does_not():
     assert not torch.allclose(y_boot, b["reward"])
 
 
+def test_n_step_target_bootstraps_with_the_batch_discount():
+    cfg = small("sac-b")
+    agent = SACAgent(cfg)
+    b = fake_batch(cfg)
+    torch.manual_seed(0)
+    v = (agent.td_target(b) - b["reward"]) / cfg.gamma  # the bootstrap value, one-step
+    discount = torch.full((B,), cfg.gamma ** 3)
+    torch.manual_seed(0)
+    assert torch.allclose(agent.td_target(dict(b, discount=discount)), b["reward"] + discount * v, atol=1e-5)
+
+
 def test_targets_move_by_tau():
     cfg = small("sac-b")
     agent = SACAgent(cfg)

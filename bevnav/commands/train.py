@@ -34,6 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--k", type=int, default=None, help="TCL prediction window K (bevnav; 0 disables TCL)")
     p.add_argument("--aux-rows", type=int, default=None,
                    help="batch rows the SCL/TCL/CURL losses use (default 0: all; 32 at batch 64 halves their cost)")
+    p.add_argument("--n-step", type=int, default=None, help="n-step returns for the critic (default 1, the paper's)")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling: max (the paper's, default) or flatten (keeps where obstacles are)")
     p.add_argument("--shift", type=float, default=None, help="random-shift magnitude in metres (default 0.01)")
@@ -57,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
             cfg.steps = args.steps  # extend (or shorten) the run
         metrics = train(cfg, resume=True, progress=not args.no_progress)
     else:
-        sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift), ("pool", args.pool),
+        sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift), ("pool", args.pool), ("n_step", args.n_step),
                                       ("lr_decay_every", args.lr_decay_every)) if v is not None}
         out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
         cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians,

@@ -9,7 +9,10 @@ that follows row ``t`` is always row ``t + 1`` of the same stream, and a sample
     (o_t, a_t, r_t, term_t, trunc_t, o_{t+1}; a_t .. a_{t+K-1}, o_{t+K})
 
 is valid when rows t .. t+K-1 are transitions of one episode and row t+K belongs to it too.
-No sample crosses an episode end. Points are stored as float16 (6 KB per 1024-point cloud).
+No sample crosses an episode end. With ``n_step = n > 1`` the SAC transition becomes
+``(o_t, a_t, sum_{j<m} gamma^j r_{t+j}, term_{t+m-1}, o_{t+m})`` with ``m <= n`` steps, cut
+short where the episode ends (terminated or truncated) or the buffer's newest row is reached,
+and ``discount = gamma^m`` for the bootstrap. Points are stored as float16 (6 KB per 1024-point cloud).
 """
 
 from __future__ import annotations
@@ -86,6 +89,26 @@ class ReplayBuffer:
         self.count = min(self.count + 1, self.rows)
 
     # ----------------------------------------------------------------------------------
+    def _n_step(self, t: np.ndarray, e: np.ndarray, n: int, gamma: float):
+        """Discounted reward sums over up to ``n`` steps from transitions ``(t, e)``; returns
+        ``(reward (B,), last row (B,), steps m (B,))``. Step k is added while step k - 1 did not
+        end the episode and row t + k is a transition whose successor is written."""
+        R = self.rows
+        reward = self.reward[t, e].astype(np.float64)
+        m = np.ones(len(t), np.int64)
+        last = t.copy()
+        going = np.ones(len(t), bool)
+        oldest = (self.pos - self.count) % R
+        for k in range(1, n):
+            tk = (t + k) % R
+            going &= ~(self.terminated[last, e] | self.truncated[last, e])
+            going &= (((tk - oldest) % R) + 1 < self.count) & self.is_transition[tk, e]
+            going &= self.episode[tk, e] == self.episode[t, e]
+            reward += np.where(going, gamma ** k * self.reward[tk, e], 0.0)
+            last = np.where(going, tk, last)
+            m += going
+        return reward.astype(np.float32), last, m
+
     def _valid(self, t: np.ndarray, e: np.ndarray, horizon: int) -> np.ndarray:
         """Rows t..t+horizon-1 are transitions of one episode and row t+horizon is in it too."""
         R = self.rows
@@ -123,7 +146,7 @@ class ReplayBuffer:
 
     def sample(self, batch_size: int, horizon: int = 1, rng: np.random.Generator | None = None,
                device: torch.device | str = "cpu", frame_stack: dict[str, int] | None = None,
-               sequence: bool = False) -> dict:
+               sequence: bool = False, n_step: int = 1, gamma: float = 0.99) -> dict:
         """A batch of transitions plus, for ``horizon = K > 1``, sequences for the auxiliary losses.
 
         Every transition is equally likely, terminal ones included (the critic must see them).
@@ -134,6 +157,8 @@ class ReplayBuffer:
         ``obs`` and ``next_obs`` (dicts), ``action`` (B, A), ``reward``, ``terminated``,
         ``truncated`` (B,). ``frame_stack={"depth": 3}`` stacks each image entry with its
         predecessors in the episode (repeating the first frame at episode starts).
+        ``n_step > 1``: n-step returns (module docstring); ``reward`` is then the discounted sum,
+        ``next_obs`` the observation m steps on, and ``discount`` (B,) is ``gamma^m``.
         """
         rng = rng if rng is not None else np.random.default_rng()
         t, e = self.sample_indices(batch_size, 1, rng)
@@ -157,14 +182,17 @@ class ReplayBuffer:
                 out[k] = torch.as_tensor(x.astype(np.float32), device=device)
             return out
 
+        reward, last, m = self._n_step(t, e, n_step, gamma)
         batch = {
             "obs": obs_at(t, e),
-            "next_obs": obs_at((t + 1) % R, e),
+            "next_obs": obs_at((t + m) % R, e),
             "action": torch.as_tensor(self.action[t, e], device=device),
-            "reward": torch.as_tensor(self.reward[t, e], device=device),
-            "terminated": torch.as_tensor(self.terminated[t, e].astype(np.float32), device=device),
-            "truncated": torch.as_tensor(self.truncated[t, e].astype(np.float32), device=device),
+            "reward": torch.as_tensor(reward, device=device),
+            "terminated": torch.as_tensor(self.terminated[last, e].astype(np.float32), device=device),
+            "truncated": torch.as_tensor(self.truncated[last, e].astype(np.float32), device=device),
         }
+        if n_step > 1:
+            batch["discount"] = torch.as_tensor((gamma ** m).astype(np.float32), device=device)
         if horizon > 1:
             ok = self._valid(t, e, horizon)
             ts, es = t[ok], e[ok]

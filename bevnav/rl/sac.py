@@ -50,6 +50,7 @@ class SACConfig:
     seq_len: int = 8  # MLR sequence length
     frame_stack: int = 1  # depth frames stacked (DMCL: 3)
     backend: str = "auto"
+    n_step: int = 1  # n-step returns for the critic target (1: the paper's one-step SAC)
     pool: str = "max"  # BEV latent pooling: "max" (paper eq. 2) or "flatten" (see BEVConfig.pool)
 
     def to_dict(self) -> dict:
@@ -162,6 +163,8 @@ class SACAgent(nn.Module):
         """y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ pi(s').
 
         Truncation (timeout) bootstraps; only termination (goal, collision) cuts the return.
+        With n-step batches ``r`` is the discounted sum and ``gamma`` becomes ``discount = gamma^m``
+        (the usual uncorrected n-step SAC target, as DrQ-v2 uses).
         """
         cfg = self.cfg
         nxt = batch["next_obs"]
@@ -173,7 +176,8 @@ class SACAgent(nn.Module):
         next_action, next_logp, _ = self.actor(next_feat, next_state)
         q1_t, q2_t = self.critic_target(next_feat, next_state, next_action)
         target_v = torch.min(q1_t, q2_t) - self.alpha * next_logp
-        return batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * target_v
+        discount = batch.get("discount", cfg.gamma)
+        return batch["reward"] + discount * (1.0 - batch["terminated"]) * target_v
 
     def update_critic(self, batch: dict):
         """Critic loss + auxiliary losses, one optimiser step for critic, encoder and aux heads."""
