@@ -100,7 +100,7 @@ def fit(pool: str, clouds: torch.Tensor, labels: torch.Tensor, train_idx, test_i
         pred = torch.cat([net(clouds[test[i:i + 256]]) for i in range(0, len(test), 256)])
         r2 = 1.0 - ((pred - labels[test]) ** 2).mean(0) / labels[test].var(0)
     return {"pool": pool, "r2_per_sector": [round(float(v), 4) for v in r2], "r2_mean": round(float(r2.mean()), 4),
-            "final_train_mse": round(float(loss), 4), "seconds": round(time.perf_counter() - t0, 1)}
+            "final_train_mse": round(loss.item(), 4), "seconds": round(time.perf_counter() - t0, 1)}
 
 
 def main() -> None:

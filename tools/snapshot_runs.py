@@ -98,7 +98,8 @@ def ship_pretrained(run: pathlib.Path, episodes: int) -> None:
     last = {k: (float(v[-1]) if math.isfinite(v[-1]) else None) for k, v in ev.items()} if ev else {}
     card = {"run": run.name, "method": cfg["method"], "preset": cfg["preset"], "world": cfg["world"],
             "seed": cfg["seed"], "step": int(policy["step"]), "velocity_weight": cfg["velocity_weight"],
-            "progress_weight": cfg.get("progress_weight", 1.0),
+            "progress_weight": cfg.get("progress_weight", 1.0), "pool": cfg["sac"].get("pool", "max"),
+            "n_step": cfg["sac"].get("n_step", 1),
             "last_training_evaluation": {"note": f"{cfg['eval_episodes']} episodes, episode seed 10000, during training",
                                          **last}}
     if episodes:
