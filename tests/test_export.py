@@ -79,9 +79,9 @@ def recorded_observations():
     return out
 
 
-def _tiny_policy(tmp_path, method, seed=0):
+def _tiny_policy(tmp_path, method, seed=0, **sac):
     torch.manual_seed(seed)
-    cfg = make_config(method, "cpu", sac_overrides={"hidden_dim": 32})
+    cfg = make_config(method, "cpu", sac_overrides={"hidden_dim": 32, **sac})
     agent = SACAgent(cfg.sac)
     # nudge the actor off its near-zero init so actions differ between observations
     with torch.no_grad():
@@ -92,9 +92,11 @@ def _tiny_policy(tmp_path, method, seed=0):
     return path
 
 
-@pytest.mark.parametrize("method, backend", [("sac-b", "rulebook"), ("sac-b", "dense"), ("sac-p", "rulebook")])
-def test_onnx_actions_equal_torch_actions_on_recorded_observations(tmp_path, method, backend, recorded_observations):
-    ckpt = _tiny_policy(tmp_path, method)
+@pytest.mark.parametrize("method, backend, pool", [("sac-b", "rulebook", "max"), ("sac-b", "dense", "max"),
+                                                  ("sac-p", "rulebook", "max"), ("sac-b", "rulebook", "flatten")])
+def test_onnx_actions_equal_torch_actions_on_recorded_observations(tmp_path, method, backend, pool,
+                                                                    recorded_observations):
+    ckpt = _tiny_policy(tmp_path, method, **({"pool": pool} if pool != "max" else {}))
     onnx_path = tmp_path / "policy.onnx"
     assert main(["export", str(ckpt), "--onnx", str(onnx_path), "--verify", "2", "--backend", backend]) == 0
     torch_policy, onnx_policy = TorchPolicy(ckpt), OnnxPolicy(onnx_path)
