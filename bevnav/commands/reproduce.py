@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--num-envs", type=int, default=4, help="envs per training run (default 4)")
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
-                   help="BEV latent pooling of the runs (default: max, the paper's; see `bevnav train --pool`)")
+                   help="BEV latent pooling of the runs (default flatten; max is the paper's, see docs/perception.md)")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: start Ray locally)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
     p.add_argument("--serial", action="store_true", help="no Ray: run the jobs one after another here")

@@ -62,6 +62,14 @@ def _episode_interval(metrics: dict, name: str):
     return (lo, hi) if lo is not None and hi is not None else float("nan")
 
 
+def _recipe(rc: ReproduceConfig) -> str:
+    """The training settings that depart from the paper, in words."""
+    t = rc.train
+    pool = rc.sac.get("pool", "max")
+    return (f"reward weights velocity {t.get('velocity_weight', 1.0):g} / progress {t.get('progress_weight', 1.0):g} "
+            f"(paper 1 / 1) and BEV pooling {pool}{' (paper)' if pool == 'max' else ' (paper: max)'}")
+
+
 def _fmt(mean: float, spread, digits: int) -> str:
     """``mean ± half`` (seeds) or ``mean [lo, hi]`` (one seed's episode interval)."""
     if not math.isfinite(mean):
@@ -88,6 +96,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
              f"(steps: the evaluated policies' env steps), seeds per row as listed (of {rc.seeds} asked), "
              f"{rc.episodes} evaluation "
              f"episodes per setting (episode set seed {rc.episode_seed}), scored with the paper's eq. 1 reward; "
+             f"trained with {_recipe(rc)}; "
              f"{ci_note}. Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful "
              "episodes.", "",
              f"Produced by `{command}`.", ""]

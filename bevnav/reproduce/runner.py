@@ -43,7 +43,9 @@ class ReproduceConfig:
 
     ``train`` holds :class:`bevnav.train.TrainConfig` fields and ``sac`` SACConfig fields that
     override the defaults (tests use tiny ones). The defaults match the README's long runs:
-    4 envs, 0.5 updates per env step, one thread, and the official code's reward weighting.
+    4 envs, 0.5 updates per env step, one thread, the training reward weighting (0.5, 10) and
+    flattened BEV pooling (``pool="flatten"``: with the paper's max pool the ``cpu`` preset
+    learns no obstacle avoidance, docs/perception.md "Pooling"; ``--pool max`` restores it).
     """
 
     out: str = "runs/reproduce"
@@ -57,7 +59,7 @@ class ReproduceConfig:
     device: str = "cpu"
     train: dict = field(default_factory=lambda: {"num_envs": 4, "updates_per_step": 0.5, "threads": 1,
                                                  "velocity_weight": 0.5, "progress_weight": 10.0})
-    sac: dict = field(default_factory=dict)
+    sac: dict = field(default_factory=lambda: {"pool": "flatten"})
 
 
 def run_config(spec: RunSpec, rc: ReproduceConfig):
