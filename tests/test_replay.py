@@ -90,13 +90,16 @@ def test_save_and_load_round_trip(tmp_path):
     assert other.obs["depth"].dtype == np.float16 and len(other) == len(buf)
 
 
-def test_n_step_returns_sum_discounted_rewards_and_stop_at_the_episode_end():
+@pytest.mark.parametrize("capacity", [10_000, 90])  # 90: the ring wraps around
+def test_n_step_returns_sum_discounted_rewards_and_stop_at_the_episode_end(capacity):
     # rewards are the step index in the episode; even episodes terminate, odd ones truncate
-    buf = ReplayBuffer(10_000, 3, {"x": (2,)}, 2)
+    buf = ReplayBuffer(capacity, 3, {"x": (2,)}, 2)
     fill(buf, [[3, 7, 2], [5, 1, 9], [4, 4, 6]], 200)
-    rows = buf.episode[:buf.count]
-    complete = set(rows[~buf.is_transition[:buf.count]].tolist())  # episodes whose final row is stored
-    length = {int(ep): int((buf.is_transition[:buf.count] & (rows == ep)).sum()) for ep in complete}
+    rows, trans = buf.episode[:buf.count], buf.is_transition[:buf.count]
+    first = buf.obs["x"][:buf.count, :, 1] == 0
+    # episodes stored whole: their first and their final (reset-only) rows are in the buffer
+    complete = set(rows[~trans].tolist()) & set(rows[first & trans].tolist())
+    length = {int(ep): int((trans & (rows == ep)).sum()) for ep in complete}
     n, gamma = 3, 0.5
     b = buf.sample(1024, 1, np.random.default_rng(0), n_step=n, gamma=gamma)
     ep, idx = b["obs"]["x"][:, 0].long(), b["obs"]["x"][:, 1].long()
@@ -113,6 +116,6 @@ def test_n_step_returns_sum_discounted_rewards_and_stop_at_the_episode_end():
         assert (b["terminated"][i].item(), b["truncated"][i].item()) == (float(ends and e % 2 == 0),
                                                                           float(ends and e % 2 == 1))
         checked += 1
-    assert checked > 500
+    assert checked > (500 if capacity > 1000 else 300)
     one = buf.sample(64, 1, np.random.default_rng(0))
     assert "discount" not in one and torch.equal(one["next_obs"]["x"][:, 1], one["obs"]["x"][:, 1] + 1)
