@@ -49,24 +49,26 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
     (ax_sr, ax_ret), (ax_train, ax_loss) = axes
-    for run in runs:
+    styles = ("-", "--", ":", "-.")  # losses of one run: one colour, one style per loss
+    for i, run in enumerate(runs):
         run = pathlib.Path(run)
-        label = run.name
+        label, colour = run.name, f"C{i % 10}"  # one colour per run in every panel
         ev, tr, lo = read_csv(run / "eval.csv"), read_csv(run / "train.csv"), read_csv(run / "losses.csv")
         if ev:
-            line, = ax_sr.plot(ev["step"], ev["sr"], "o-", label=label)
+            ax_sr.plot(ev["step"], ev["sr"], "o-", color=colour, label=label)
             n = _eval_episodes(run)
             if n:  # each point is a rate over n episodes: its 95% Wilson interval
                 sr_lo, sr_hi = np.array([wilson_interval(round(sr * n), n) for sr in ev["sr"]]).T
-                ax_sr.fill_between(ev["step"], sr_lo, sr_hi, color=line.get_color(), alpha=0.15, lw=0)
-            ax_ret.plot(ev["step"], ev["reward"], "o-", label=label)
+                ax_sr.fill_between(ev["step"], sr_lo, sr_hi, color=colour, alpha=0.15, lw=0)
+            ax_ret.plot(ev["step"], ev["reward"], "o-", color=colour, label=label)
         if tr:
-            ax_train.plot(tr["step"], rolling(tr["success"], 100), label=f"{label} success")
-            ax_train.plot(tr["step"], rolling(tr["collision"], 100), "--", label=f"{label} collision")
+            ax_train.plot(tr["step"], rolling(tr["success"], 100), color=colour, label=f"{label} success")
+            ax_train.plot(tr["step"], rolling(tr["collision"], 100), "--", color=colour, label=f"{label} collision")
         if lo:
-            for k in ("critic_loss", "scl_loss", "tcl_loss", "curl_loss", "mlr_loss"):
-                if k in lo and np.isfinite(lo[k]).any():
-                    ax_loss.plot(lo["step"], lo[k], label=f"{label} {k}")
+            losses = [k for k in ("critic_loss", "scl_loss", "tcl_loss", "curl_loss", "mlr_loss")
+                      if k in lo and np.isfinite(lo[k]).any()]
+            for k, style in zip(losses, styles * 2):
+                ax_loss.plot(lo["step"], lo[k], style, color=colour, label=f"{label} {k}")
     ax_sr.set(title="evaluation success rate (deterministic policy; band: 95% Wilson)", xlabel="env steps", ylabel="SR", ylim=(-0.02, 1.02))
     ax_ret.set(title="evaluation mean episode return", xlabel="env steps")
     ax_train.set(title="training episodes (rolling 100)", xlabel="env steps", ylim=(-0.02, 1.02))
