@@ -58,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
             cfg.steps = args.steps  # extend (or shorten) the run
         metrics = train(cfg, resume=True, progress=not args.no_progress)
     else:
-        sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift), ("pool", args.pool), ("n_step", args.n_step),
+        sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift),
+                                      ("pool", args.pool), ("n_step", args.n_step),
                                       ("lr_decay_every", args.lr_decay_every)) if v is not None}
         out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
         cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians,

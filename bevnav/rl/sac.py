@@ -53,6 +53,10 @@ class SACConfig:
     n_step: int = 1  # n-step returns for the critic target (1: the paper's one-step SAC)
     pool: str = "max"  # BEV latent pooling: "max" (paper eq. 2) or "flatten" (see BEVConfig.pool)
 
+    def __post_init__(self):
+        if self.n_step < 1:
+            raise ValueError(f"n_step: must be >= 1, got {self.n_step}")
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["alpha_betas"] = list(self.alpha_betas)
