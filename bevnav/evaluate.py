@@ -18,6 +18,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from bevnav.deploy.policy import GoalSeeker
+
 
 @dataclass
 class EpisodeResult:
@@ -260,6 +262,9 @@ def json_safe(v):
     return v
 
 
+SCRIPTED = GoalSeeker.name  # "goal-seeker": what evaluate_policy takes (and reports as the method) for ScriptedAgent
+
+
 class ScriptedAgent:
     """:class:`bevnav.deploy.policy.GoalSeeker` (turns to the goal, ignores the cloud) behind the
     agent interface, as a floor for the learned policies: whatever SR it gets comes from goals
@@ -268,8 +273,6 @@ class ScriptedAgent:
     step = 0
 
     def __init__(self):
-        from bevnav.deploy.policy import GoalSeeker
-
         self.seeker = GoalSeeker()
 
     def act(self, obs: dict, deterministic: bool = True):
@@ -283,7 +286,7 @@ def scripted_config(world: str = "square"):
     """A minimal stand-in for a run's config: what evaluation reads from it."""
     from types import SimpleNamespace
 
-    return SimpleNamespace(method="goal-seeker", world=world,
+    return SimpleNamespace(method=SCRIPTED, world=world,
                            sac=SimpleNamespace(encoder="scripted", frame_stack=1))
 
 
@@ -293,7 +296,7 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     """Run a trained policy on the fixed episode set ``(world, pedestrians, episodes, seed,
     num_envs)`` and return ``(report, episodes, agent, cfg)``.
 
-    ``checkpoint="goal-seeker"`` evaluates :class:`ScriptedAgent` instead of a trained policy.
+    ``checkpoint=SCRIPTED`` (``"goal-seeker"``) evaluates :class:`ScriptedAgent` instead of a trained policy.
     ``report`` is JSON-ready: checkpoint, method, world, training step, the set's definition,
     ``metrics`` (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode).
     ``world=None`` evaluates in the training world.
@@ -302,7 +305,7 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
 
     from bevnav.train import load_policy
 
-    if str(checkpoint) == "goal-seeker":
+    if str(checkpoint) == SCRIPTED:
         agent, cfg = ScriptedAgent(), scripted_config(world or "square")
     else:
         agent, cfg = load_policy(checkpoint, device=device)

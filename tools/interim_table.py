@@ -64,9 +64,11 @@ def main() -> None:
         for world in WORLDS:
             lines.append(line(run.name, world, evaluate(run.name, str(run / "policy.pt"), world, args.episodes, out),
                               paper_row(method, world)))
+    from bevnav.evaluate import SCRIPTED
+
     for world in WORLDS:
-        lines.append(line("goal-seeker (scripted floor)", world,
-                          evaluate("goal-seeker", "goal-seeker", world, args.episodes, out), "–"))
+        lines.append(line(f"{SCRIPTED} (scripted floor)", world,
+                          evaluate(SCRIPTED, SCRIPTED, world, args.episodes, out), "–"))
     print("\n".join(lines))
 
 

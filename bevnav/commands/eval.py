@@ -30,13 +30,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from bevnav.cli import UserError
-    from bevnav.evaluate import evaluate_policy, plot_trajectories
+    from bevnav.evaluate import SCRIPTED, evaluate_policy, plot_trajectories
 
     if args.episodes < 1:
         raise UserError(f"--episodes: must be >= 1, got {args.episodes}")
     if sum([args.checkpoint is not None, args.pretrained, args.scripted]) != 1:
         raise UserError("give exactly one of CHECKPOINT, --pretrained and --scripted")
-    checkpoint = "goal-seeker" if args.scripted else args.checkpoint
+    checkpoint = SCRIPTED if args.scripted else args.checkpoint
     if args.pretrained:
         from bevnav.pretrained import pretrained_path
 

@@ -18,6 +18,9 @@ from bevnav.perception.sparse import (SparseLayer, SparseStage, channel_post, de
                                       rulebook_forward)
 
 
+POOLS = ("max", "flatten")  # BEVConfig.pool
+
+
 @dataclasses.dataclass(frozen=True)
 class BEVConfig(DictConfig):
     """Sizes of a :class:`SparseDenseBEV`.
@@ -40,12 +43,14 @@ class BEVConfig(DictConfig):
     norm: str = "layer"
     pool: str = "max"
 
+    def __post_init__(self):
+        if self.pool not in POOLS:
+            raise ValueError(f"BEVConfig.pool: must be one of {', '.join(POOLS)}, got {self.pool!r}")
+
 
 #: ``paper``: section III-F's sizes. ``cpu``: the same shape (pillars, 4 sparse blocks from full
 #: resolution, dense blocks, max pool, same grid range) at about a tenth of the compute, so
 #: a SAC update at batch 64 fits 100 ms on 2 cores (see docs/perception.md for the figures).
-POOLS = ("max", "flatten")
-
 PRESETS: dict[str, BEVConfig] = {
     "paper": BEVConfig(),
     "cpu": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32, 32), subm_per_block=0,
@@ -83,8 +88,6 @@ class SparseDenseBEV(nn.Module):
             dense.append(SparseLayer(c, c_out, stride=1, norm=cfg.norm))  # used densely
             c = c_out
         self.dense = nn.ModuleList(dense)
-        if cfg.pool not in POOLS:
-            raise ValueError(f"BEVConfig.pool: must be one of {', '.join(POOLS)}, got {cfg.pool!r}")
         self.bev_shape = self.sparse.output_shape(cfg.grid.shape)
         self.out_dim = c if cfg.pool == "max" else c * self.bev_shape[0] * self.bev_shape[1]
 

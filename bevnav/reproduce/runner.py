@@ -105,9 +105,6 @@ def check_run_dir(cfg) -> str:
     return "resume" if (out / "checkpoint.pt").exists() else "new"
 
 
-FLOOR = "goal-seeker"  # the scripted floor's name (bevnav.evaluate.ScriptedAgent)
-
-
 def eval_paths(run_dir: pathlib.Path, world: str, pedestrians: int) -> tuple[pathlib.Path, pathlib.Path]:
     stem = f"{world}-p{pedestrians}"
     return run_dir / "eval" / f"{stem}.json", run_dir / "eval" / f"{stem}.png"
@@ -123,9 +120,13 @@ def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: Reproduce
         r = json.loads(path.read_text())
     except json.JSONDecodeError:
         return False
-    return (r.get("policy_step") == json.loads(done.read_text()).get("step") and r.get("num_episodes") == rc.episodes
-            and r.get("episodes_seed") == rc.episode_seed and r.get("num_envs") == rc.eval_envs
-            and r.get("max_steps") == rc.eval_max_steps)
+    return r.get("policy_step") == json.loads(done.read_text()).get("step") and same_episode_set(r, rc)
+
+
+def same_episode_set(report: dict, rc: ReproduceConfig) -> bool:
+    """Whether an evaluation report was played on ``rc``'s fixed episode set."""
+    return (report.get("num_episodes"), report.get("episodes_seed"), report.get("num_envs"),
+            report.get("max_steps")) == (rc.episodes, rc.episode_seed, rc.eval_envs, rc.eval_max_steps)
 
 
 # ------------------------------------------------------------------------------------------
@@ -177,16 +178,15 @@ def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
     """The scripted goal-seeker (turns to the goal, ignores obstacles) on the table's episode set
     for ``(world, pedestrians)``: the SR any learned policy should beat. Cached as JSON under
     ``rc.out/goal-seeker/eval``; no training, so it runs here and not as a Ray task."""
-    from bevnav.evaluate import evaluate_policy
+    from bevnav.evaluate import SCRIPTED, evaluate_policy
     from bevnav.train import atomic_write_text
 
-    path, _ = eval_paths(pathlib.Path(rc.out) / FLOOR, world, pedestrians)
+    path, _ = eval_paths(pathlib.Path(rc.out) / SCRIPTED, world, pedestrians)
     if path.exists():
         r = json.loads(path.read_text())
-        if (r.get("num_episodes"), r.get("episodes_seed"), r.get("num_envs"), r.get("max_steps")) == (
-                rc.episodes, rc.episode_seed, rc.eval_envs, rc.eval_max_steps):
+        if same_episode_set(r, rc):
             return r
-    report, *_ = evaluate_policy(FLOOR, world=world, pedestrians=pedestrians, episodes=rc.episodes,
+    report, *_ = evaluate_policy(SCRIPTED, world=world, pedestrians=pedestrians, episodes=rc.episodes,
                                  seed=rc.episode_seed, num_envs=rc.eval_envs, max_steps=rc.eval_max_steps)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(report, indent=1) + "\n")
