@@ -16,6 +16,8 @@ def test_quick_learner_bench_times_every_method_and_reports_targets():
 
     rows = {r["method"]: r for r in result["methods"] if r["preset"] == "cpu"}
     assert set(rows) == set(learner.METHODS)
+    assert rows["sac-b"]["pool"] == rows["bevnav"]["pool"] == "flatten"  # the training recipe's pooling
+    assert rows["sac-p"]["pool"] is None
     for r in rows.values():
         assert r["update_ms"] > 0 and r["sample_ms"] > 0 and r["act1_ms"] > 0
     assert result["targets"]["cpu.bevnav_over_sac_b"] > 0

@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--no-sb3", action="store_true", help="skip the Stable-Baselines3 comparison")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--pool", choices=("max", "flatten"), default="flatten",
+                        help="BEV latent pooling of the bev methods (default flatten, the training recipe; "
+                             "max is the paper's eq. 2)")
 
 
 # ------------------------------------------------------------------------------------------
@@ -141,6 +144,7 @@ class _Case:
         med = lambda k: round(statistics.median(self.times[k]), 2)
         return {"method": self.method, "preset": self.preset, "overrides": self.overrides, "encoder": self.cfg.encoder,
                 "aux": list(self.cfg.aux), "augment_critic": self.cfg.augment_critic,
+                "pool": self.cfg.pool if self.cfg.encoder == "bev" else None,
                 "params": sum(p.numel() for p in self.agent.parameters() if p.requires_grad),
                 "update_ms": med("update"), "update_ms_actor": med("actor"), "update_ms_critic": med("critic"),
                 "sample_ms": med("sample"), "step_ms": round(med("update") + med("sample"), 2),
@@ -174,9 +178,9 @@ def sb3_extractor_class():
     from bevnav.rl.networks import STATE_DIM, state_vector
 
     class BEVExtractor(BaseFeaturesExtractor):
-        def __init__(self, observation_space, preset: str = "cpu", feature_dim: int = 50):
+        def __init__(self, observation_space, preset: str = "cpu", feature_dim: int = 50, pool: str = "max"):
             super().__init__(observation_space, features_dim=feature_dim + STATE_DIM)
-            self.bev = SparseDenseBEV(preset=preset)
+            self.bev = SparseDenseBEV(preset=preset, pool=pool)
             self.head = nn.Sequential(nn.Linear(self.bev.out_dim, feature_dim), nn.LayerNorm(feature_dim))
 
         def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -188,7 +192,8 @@ def sb3_extractor_class():
 class _SB3Case:
     """SB3's SAC (MultiInputPolicy) on one Square-World env, buffer filled by ``learn``."""
 
-    def __init__(self, fill_steps: int, batch: int, seed: int, device, share: bool | None = None):
+    def __init__(self, fill_steps: int, batch: int, seed: int, device, share: bool | None = None,
+                 pool: str = "max"):
         from stable_baselines3 import SAC
         from stable_baselines3.sac.policies import SACPolicy
 
@@ -198,7 +203,7 @@ class _SB3Case:
         self.share = default_share if share is None else share
         self.default_share = default_share
         policy_kwargs = {"features_extractor_class": sb3_extractor_class(),
-                         "features_extractor_kwargs": {"preset": "cpu"},
+                         "features_extractor_kwargs": {"preset": "cpu", "pool": pool},
                          "net_arch": [256, 256], "share_features_extractor": self.share}
         self.model = SAC("MultiInputPolicy", make_env("square", seed=seed), batch_size=batch,
                          buffer_size=fill_steps + 10, learning_starts=fill_steps + 10, policy_kwargs=policy_kwargs,
@@ -291,16 +296,18 @@ def _run(args: argparse.Namespace) -> dict:
     fill_s = time.perf_counter() - t0
     _log(f"replay filled: {env_steps} x {args.num_envs} steps, {episodes} episodes ended", t0)
 
-    cases = {(m, p): _Case(m, p, buffers, args.batch, args.seed, device) for p in presets for m in methods}
+    pool = {"pool": args.pool}  # SACConfig.pool; only the bev encoder reads it
+    cases = {(m, p): _Case(m, p, buffers, args.batch, args.seed, device, **pool) for p in presets for m in methods}
     if "bevnav" in methods:  # bevnav with its auxiliary losses on half the batch (--aux-rows 32)
         for p in presets:
-            cases["bevnav-aux32", p] = _Case("bevnav", p, buffers, args.batch, args.seed, device, aux_rows=args.batch // 2)
+            cases["bevnav-aux32", p] = _Case("bevnav", p, buffers, args.batch, args.seed, device,
+                                             aux_rows=args.batch // 2, **pool)
     sb3 = {}
     if with_sb3:
-        sb3["default"] = _SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device)
+        sb3["default"] = _SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device, pool=args.pool)
         if not args.quick:  # the other setting of share_features_extractor, for reference
             sb3["shared"] = _SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device,
-                                     share=not sb3["default"].share)
+                                     share=not sb3["default"].share, pool=args.pool)
     torch.set_num_threads(threads)
     _log(f"{len(cases)} agents and {len(sb3)} SB3 models built, {threads} torch threads", t0)
 
@@ -365,7 +372,7 @@ def _run(args: argparse.Namespace) -> dict:
                      "warmup_updates": {p: 2 * n for p, n in warm_pairs.items()}, "rounds": rounds, "world": "square",
                      "num_envs": args.num_envs, "env_steps": env_steps, "episodes_in_replay": episodes,
                      "fill_s": round(fill_s, 1), "bev_backend": resolve_backend("auto", device),
-                     "act_threads": 1, "seed": args.seed,
+                     "act_threads": 1, "seed": args.seed, "pool": args.pool,
                      "update_ms": "median over pairs of consecutive updates, per update (actor/targets every 2nd)"},
         "methods": rows,
         "sb3": sb3_out,
