@@ -6,8 +6,10 @@ same agent, optimiser, replay buffer and RNG state as the uninterrupted run woul
 
 Files in ``--out``: ``config.toml`` (everything needed to rerun), ``checkpoint.pt`` (latest,
 atomic), ``replay.npz`` (with ``--save-buffer``), ``policy.pt`` (encoder + actor for
-evaluation and deployment), ``train.csv`` / ``eval.csv`` / ``losses.csv`` and TensorBoard
-events under ``tb/``.
+evaluation and deployment), ``policies/step_NNNNNNN.pt`` (the same, kept at every evaluation
+unless ``keep_policies`` is off: ~2 MB each with the cpu preset, so a later 100-episode
+evaluation can compare runs at equal steps or re-check the step a 20-episode evaluation
+liked), ``train.csv`` / ``eval.csv`` / ``losses.csv`` and TensorBoard events under ``tb/``.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ class TrainConfig:
     eval_episodes: int = 20
     checkpoint_every: int = 5_000
     save_buffer: bool = True
+    keep_policies: bool = True  # policies/step_NNNNNNN.pt at every evaluation
     log_every: int = 1_000
     threads: int = 0  # torch threads (0: all cores)
     velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
@@ -98,6 +101,7 @@ def resolve_device(device: str) -> torch.device:
 # Checkpoints: plain tensors, dicts and numbers only, so torch.load(weights_only=True) works
 # ------------------------------------------------------------------------------------------
 def _atomic_torch_save(obj, path: pathlib.Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     os.close(fd)
     torch.save(obj, tmp)
@@ -166,6 +170,11 @@ def export_policy(path, agent: SACAgent, cfg: TrainConfig, step: int, metrics: d
     model = {k: v for k, v in agent.state_dict().items() if k.startswith(("encoder.", "actor."))}
     _atomic_torch_save({"format": "bevnav-policy-1", "config": cfg.to_dict(), "step": step, "model": model,
                         "metrics": metrics or {}}, pathlib.Path(path))
+
+
+def policy_snapshot_path(out, step: int) -> pathlib.Path:
+    """Where the policy evaluated at env step ``step`` is kept: ``OUT/policies/step_NNNNNNN.pt``."""
+    return pathlib.Path(out) / "policies" / f"step_{step:07d}.pt"
 
 
 def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
@@ -392,6 +401,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 last_eval = evaluate_agent(agent, cfg, device)
                 last_eval["wall_time"] = round(time.time() - t_start, 1)
                 eval_log.write({"step": step, **{k: _round(v) for k, v in last_eval.items()}})
+                if cfg.keep_policies:
+                    export_policy(policy_snapshot_path(out, step), agent, cfg, step, last_eval)
                 if writer:
                     for k, v in last_eval.items():
                         writer.add_scalar(f"eval/{k}", v, step)

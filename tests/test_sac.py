@@ -133,6 +133,26 @@ def test_smoke_run_per_method_writes_a_checkpoint(method, tmp_path, open_world):
     assert (tmp_path / method / "config.toml").exists() and (tmp_path / method / "train.csv").exists()
 
 
+@pytest.mark.parametrize("keep", [True, False])
+def test_every_evaluation_keeps_its_policy_unless_told_not_to(keep, tmp_path, open_world):
+    out = tmp_path / "run"
+    cfg = make_config("sac-b", "cpu", world=str(open_world), steps=120, warmup=40, num_envs=2, updates_per_step=0.25,
+                      eval_every=40, eval_episodes=2, checkpoint_every=10**9, buffer_size=2000, out=str(out),
+                      max_steps=30, keep_policies=keep, sac_overrides={"hidden_dim": 32, "batch_size": 8})
+    train(cfg, progress=False)
+    kept = sorted(p.name for p in (out / "policies").glob("*.pt")) if (out / "policies").exists() else []
+    if not keep:
+        assert kept == []
+        return
+    assert kept == ["step_0000040.pt", "step_0000080.pt", "step_0000120.pt"]
+    agent, _ = load_policy(out / "policies" / "step_0000080.pt")
+    assert agent.step == 80
+    final, _ = load_policy(out / "policy.pt")  # the last kept policy is the final one
+    last, _ = load_policy(out / "policies" / "step_0000120.pt")
+    for (k, a), b in zip(final.actor.state_dict().items(), last.actor.state_dict().values()):
+        assert torch.equal(a, b), k
+
+
 def test_resume_gives_the_same_next_losses_as_an_uninterrupted_run(tmp_path, open_world):
     common = dict(world=str(open_world), warmup=40, num_envs=2, updates_per_step=0.5, eval_every=10**9,
                   checkpoint_every=100, buffer_size=2000, max_steps=30, log_every=2, seed=3,

@@ -29,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-every", type=int, default=5_000, help="env steps between checkpoints")
     p.add_argument("--log-every", type=int, default=1_000, help="env steps between loss/throughput log rows")
     p.add_argument("--no-save-buffer", action="store_true", help="do not save the replay buffer with checkpoints")
+    p.add_argument("--no-keep-policies", action="store_true",
+                   help="do not keep a policy per evaluation under RUN/policies/ (~2 MB each, cpu preset)")
     p.add_argument("--buffer-size", type=int, default=100_000, help="replay capacity in rows (default 100000)")
     p.add_argument("--max-episode-steps", type=int, default=500, help="episode limit in steps (default 500)")
     p.add_argument("--k", type=int, default=None, help="TCL prediction window K (bevnav; 0 disables TCL)")
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                           seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
                           updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
                           eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
-                          save_buffer=not args.no_save_buffer, buffer_size=args.buffer_size,
+                          save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies, buffer_size=args.buffer_size,
                           max_steps=args.max_episode_steps, threads=args.threads,
                           velocity_weight=args.velocity_weight, progress_weight=args.progress_weight,
                           sac_overrides=sac_over)
