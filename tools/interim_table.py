@@ -3,11 +3,15 @@ the fixed episode sets (square and lobby, no pedestrians), as a Markdown table f
 
     python tools/interim_table.py runs/bevnav-flat-square-s0 runs/sac-b-flat-square-s0 \
         --episodes 100 --out docs/results/interim
+    python tools/interim_table.py runs/bevnav-flat-square-s0@150000 --worlds square   # a kept policy
 
 Each evaluation is ``bevnav eval RUN/policy.pt --world W --episodes N --seed 0`` (deterministic,
-scored with the paper's eq. 1); its JSON and trajectory plot go to ``--out`` as
-``<run>-<world>.json/png``. The goal-seeker (``bevnav eval --scripted``) row is the SR of driving
-straight at the goal. This is not `bevnav reproduce` (one seed, unfinished runs); the table says so.
+scored with the paper's eq. 1); ``RUN@STEP`` evaluates ``RUN/policies/step_STEP.pt``, the policy
+kept at that training evaluation (so runs can be compared at equal steps). Its JSON and
+trajectory plot go to ``--out`` as ``<run>[@STEP]-<world>.json/png``. The goal-seeker (``bevnav
+eval --scripted``) row is the SR of driving straight at the goal; its JSON is reused when ``--out``
+already holds one of the same episode count. This is not `bevnav reproduce` (one seed,
+unfinished runs); the table says so.
 """
 
 from __future__ import annotations
@@ -20,9 +24,14 @@ import tomllib
 WORLDS = ("square", "lobby")
 
 
-def evaluate(name: str, checkpoint: str, world: str, episodes: int, out: pathlib.Path) -> dict:
+def evaluate(name: str, checkpoint: str, world: str, episodes: int, out: pathlib.Path, reuse: bool = False) -> dict:
     from bevnav.evaluate import evaluate_policy, plot_trajectories
 
+    cached = out / f"{name}-{world}.json"
+    if reuse and cached.exists():
+        report = json.loads(cached.read_text())
+        if report.get("num_episodes") == episodes and report.get("episodes_seed") == 0:
+            return report
     report, eps, _, cfg = evaluate_policy(checkpoint, world=world, episodes=episodes, seed=0, progress=True)
     (out / f"{name}-{world}.json").write_text(json.dumps(report, indent=1) + "\n")
     plot_trajectories(eps, world, out / f"{name}-{world}.png",
@@ -49,26 +58,45 @@ def line(name: str, world: str, report: dict, paper: str) -> str:
             f"{m['reward']:.1f} | {m['collision_rate']:.2f} | {paper} |")
 
 
+def resolve(spec: str) -> tuple[str, str, pathlib.Path]:
+    """``RUN`` or ``RUN@STEP`` -> (row name, checkpoint path, run directory); exits with one line if missing."""
+    from bevnav.train import policy_snapshot_path
+
+    run_s, _, step = spec.partition("@")
+    run = pathlib.Path(run_s)
+    if step and not step.isdigit():
+        raise SystemExit(f"interim_table: {spec}: STEP must be an env step, e.g. {run_s}@150000")
+    checkpoint = policy_snapshot_path(run, int(step)) if step else run / "policy.pt"
+    if not checkpoint.exists():
+        kept = sorted(int(p.stem.split("_")[1]) for p in (run / "policies").glob("step_*.pt"))
+        raise SystemExit(f"interim_table: {checkpoint} does not exist"
+                         + (f" (kept steps: {', '.join(map(str, kept))})" if step and kept else ""))
+    return (f"{run.name}@{int(step)}" if step else run.name), str(checkpoint), run
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("runs", nargs="+", help="run directories (their policy.pt is evaluated)")
+    ap.add_argument("runs", nargs="+", help="run directories (their policy.pt is evaluated), or RUN@STEP "
+                                            "for the policy kept at that step (RUN/policies/step_STEP.pt)")
     ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
     ap.add_argument("--out", default="docs/results/interim")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     lines = ["| policy | world | env steps | SR [95% CI] | velocity (m/s) | SPL | reward | collisions "
              "| paper SR / velocity / SPL / reward |", "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | --- |"]
-    for run in map(pathlib.Path, args.runs):
+    for spec in args.runs:
+        name, checkpoint, run = resolve(spec)
         method = tomllib.loads((run / "config.toml").read_text())["method"]
-        for world in WORLDS:
-            lines.append(line(run.name, world, evaluate(run.name, str(run / "policy.pt"), world, args.episodes, out),
+        for world in args.worlds:
+            lines.append(line(name, world, evaluate(name, checkpoint, world, args.episodes, out),
                               paper_row(method, world)))
     from bevnav.evaluate import SCRIPTED
 
-    for world in WORLDS:
+    for world in args.worlds:
         lines.append(line(f"{SCRIPTED} (scripted floor)", world,
-                          evaluate(SCRIPTED, SCRIPTED, world, args.episodes, out), "–"))
+                          evaluate(SCRIPTED, SCRIPTED, world, args.episodes, out, reuse=True), "–"))
     print("\n".join(lines))
 
 
