@@ -1,14 +1,17 @@
-"""Table 1's settings for unfinished runs: each run's current policy and the scripted floor on
-the fixed episode sets (square and lobby, no pedestrians), as a Markdown table for the README.
+"""A paper table's settings for unfinished runs: each run's current policy and the scripted floor
+on the fixed episode sets, as a Markdown table for the README. Table 1 (default): square and
+lobby, no pedestrians; ``--table table2``: lobby with 5, 10, 15 and 20 pedestrians.
 
     python tools/interim_table.py runs/bevnav-flat-square-s0 runs/sac-b-flat-square-s0 \
         --episodes 100 --out docs/results/interim
-    python tools/interim_table.py runs/bevnav-flat-square-s0@150000 --worlds square   # a kept policy
+    python tools/interim_table.py runs/bevnav-flat-square-s0@150000 --only square   # a kept policy
+    python tools/interim_table.py runs/sac-b-flat-square-s0 --table table2
 
 Each evaluation is ``bevnav eval RUN/policy.pt --world W --episodes N --seed 0`` (deterministic,
 scored with the paper's eq. 1); ``RUN@STEP`` evaluates ``RUN/policies/step_STEP.pt``, the policy
 kept at that training evaluation (so runs can be compared at equal steps). Its JSON and
-trajectory plot go to ``--out`` as ``<run>[@STEP]-<world>.json/png``. The goal-seeker (``bevnav
+trajectory plot go to ``--out`` as ``<run>[@STEP]-<setting>.json/png`` (setting: the world, with
+``-pN`` for N pedestrians). The goal-seeker (``bevnav
 eval --scripted``) row is the SR of driving straight at the goal; its JSON is reused when ``--out``
 already holds one of the same episode count. This is not `bevnav reproduce` (one seed,
 unfinished runs); the table says so.
@@ -21,29 +24,43 @@ import json
 import pathlib
 import tomllib
 
-WORLDS = ("square", "lobby")
+TABLES = ("table1", "table2")
 
 
-def evaluate(name: str, checkpoint: str, world: str, episodes: int, out: pathlib.Path, reuse: bool = False) -> dict:
+def settings(table: str) -> list[tuple[str, int]]:
+    """(world, pedestrians) of every row of the paper's table, in the table's order."""
+    from bevnav.reproduce import get_table
+
+    return list(dict.fromkeys((row.world, row.pedestrians) for row in get_table(table).rows))
+
+
+def stem(world: str, pedestrians: int) -> str:
+    return world if pedestrians == 0 else f"{world}-p{pedestrians}"
+
+
+def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes: int, out: pathlib.Path,
+             reuse: bool = False) -> dict:
     from bevnav.evaluate import evaluate_policy, plot_trajectories
 
-    cached = out / f"{name}-{world}.json"
-    if reuse and cached.exists():
-        report = json.loads(cached.read_text())
+    path = out / f"{name}-{stem(world, pedestrians)}.json"
+    if reuse and path.exists():
+        report = json.loads(path.read_text())
         if report.get("num_episodes") == episodes and report.get("episodes_seed") == 0:
             return report
-    report, eps, _, cfg = evaluate_policy(checkpoint, world=world, episodes=episodes, seed=0, progress=True)
-    (out / f"{name}-{world}.json").write_text(json.dumps(report, indent=1) + "\n")
-    plot_trajectories(eps, world, out / f"{name}-{world}.png",
-                      title=f"{name} in {world} (step {report['policy_step']}): SR {report['metrics']['sr']:.2f}")
+    report, eps, _, cfg = evaluate_policy(checkpoint, world=world, pedestrians=pedestrians, episodes=episodes,
+                                          seed=0, progress=True)
+    path.write_text(json.dumps(report, indent=1) + "\n")
+    where = f"{world}" + (f" with {pedestrians} pedestrians" if pedestrians else "")
+    plot_trajectories(eps, world, path.with_suffix(".png"),
+                      title=f"{name} in {where} (step {report['policy_step']}): SR {report['metrics']['sr']:.2f}")
     return report
 
 
-def paper_row(method: str, world: str) -> str:
+def paper_row(table: str, method: str, world: str, pedestrians: int) -> str:
     from bevnav.reproduce import get_table
 
-    for row in get_table("table1").rows:
-        if row.method == method and row.world == world:
+    for row in get_table(table).rows:
+        if row.method == method and row.world == world and row.pedestrians == pedestrians and row.k is None:
             p = row.paper
             return f"{p['sr']:.2f} / {p['velocity']:.2f} / {p['spl']:.2f} / {p['reward']:.1f}"
     return "–"
@@ -79,24 +96,29 @@ def main() -> None:
     ap.add_argument("runs", nargs="+", help="run directories (their policy.pt is evaluated), or RUN@STEP "
                                             "for the policy kept at that step (RUN/policies/step_STEP.pt)")
     ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
+    ap.add_argument("--table", default="table1", choices=TABLES)
+    ap.add_argument("--only", nargs="+", metavar="SETTING", help="only these settings, e.g. square or lobby-p10")
     ap.add_argument("--out", default="docs/results/interim")
     args = ap.parse_args()
+    todo = [s for s in settings(args.table) if not args.only or stem(*s) in args.only]
+    if not todo:
+        raise SystemExit(f"interim_table: --only {' '.join(args.only)} matches no setting of {args.table} "
+                         f"({', '.join(stem(*s) for s in settings(args.table))})")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["| policy | world | env steps | SR [95% CI] | velocity (m/s) | SPL | reward | collisions "
+    lines = ["| policy | setting | env steps | SR [95% CI] | velocity (m/s) | SPL | reward | collisions "
              "| paper SR / velocity / SPL / reward |", "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | --- |"]
     for spec in args.runs:
         name, checkpoint, run = resolve(spec)
         method = tomllib.loads((run / "config.toml").read_text())["method"]
-        for world in args.worlds:
-            lines.append(line(name, world, evaluate(name, checkpoint, world, args.episodes, out),
-                              paper_row(method, world)))
+        for world, peds in todo:
+            lines.append(line(name, stem(world, peds), evaluate(name, checkpoint, world, peds, args.episodes, out),
+                              paper_row(args.table, method, world, peds)))
     from bevnav.evaluate import SCRIPTED
 
-    for world in args.worlds:
-        lines.append(line(f"{SCRIPTED} (scripted floor)", world,
-                          evaluate(SCRIPTED, SCRIPTED, world, args.episodes, out, reuse=True), "–"))
+    for world, peds in todo:
+        lines.append(line(f"{SCRIPTED} (scripted floor)", stem(world, peds),
+                          evaluate(SCRIPTED, SCRIPTED, world, peds, args.episodes, out, reuse=True), "–"))
     print("\n".join(lines))
 
 
