@@ -198,6 +198,11 @@ def summarize_with_ci(episodes: list[EpisodeResult], seed: int = 0) -> dict:
     ped = [e.min_pedestrian_distance for e in episodes if np.isfinite(e.min_pedestrian_distance)]
     out["min_pedestrian_distance"] = float(np.min(ped)) if ped else float("nan")
     out["mean_min_pedestrian_distance"] = float(np.mean(ped)) if ped else float("nan")
+    # episodes that ended on a pedestrian: a collision with the footprint overlapping one
+    # (an overlap always ends the episode, so the episode's minimum is the final step's)
+    hit = sum(e.collision and e.min_pedestrian_distance < 0.0 for e in episodes)
+    out["pedestrian_collision_rate"] = hit / n if ped and n else float("nan")
+    out["pedestrian_collision_rate_ci"] = wilson_interval(hit, n) if ped else (float("nan"), float("nan"))
     return out
 
 
