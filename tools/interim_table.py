@@ -45,7 +45,9 @@ def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes:
     path = out / f"{name}-{stem(world, pedestrians)}.json"
     if reuse and path.exists():
         report = json.loads(path.read_text())
-        if report.get("num_episodes") == episodes and report.get("episodes_seed") == 0:
+        needs = {"sr", "sr_ci", "velocity", "spl", "reward", "collision_rate"} | (
+            {"pedestrian_collision_rate"} if pedestrians else set())  # what line() reads
+        if report.get("num_episodes") == episodes and report.get("episodes_seed") == 0 and needs <= set(report["metrics"]):
             return report
     report, eps, _, cfg = evaluate_policy(checkpoint, world=world, pedestrians=pedestrians, episodes=episodes,
                                           seed=0, progress=True)
@@ -71,8 +73,11 @@ def line(name: str, world: str, report: dict, paper: str) -> str:
     lo, hi = m["sr_ci"]
     vel = "–" if m["velocity"] is None else f"{m['velocity']:.2f}"
     step = report["policy_step"] or "–"
+    collisions = f"{m['collision_rate']:.2f}"
+    if report.get("pedestrians"):  # and how many of them were with a pedestrian
+        collisions += f" ({m['pedestrian_collision_rate']:.2f})"
     return (f"| {name} | {world} | {step} | {m['sr']:.2f} [{lo:.2f}, {hi:.2f}] | {vel} | {m['spl']:.2f} | "
-            f"{m['reward']:.1f} | {m['collision_rate']:.2f} | {paper} |")
+            f"{m['reward']:.1f} | {collisions} | {paper} |")
 
 
 def resolve(spec: str) -> tuple[str, str, pathlib.Path]:
@@ -106,7 +111,7 @@ def main() -> None:
                          f"({', '.join(stem(*s) for s in settings(args.table))})")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["| policy | setting | env steps | SR [95% CI] | velocity (m/s) | SPL | reward | collisions "
+    lines = ["| policy | setting | env steps | SR [95% CI] | velocity (m/s) | SPL | reward | collisions (with pedestrians) "
              "| paper SR / velocity / SPL / reward |", "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | --- |"]
     for spec in args.runs:
         name, checkpoint, run = resolve(spec)
