@@ -1,0 +1,67 @@
+"""The analysis scripts under tools/ that produce README figures still run (tiny inputs)."""
+
+import json
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TINY = ROOT / "tests" / "data" / "tiny_goal_ahead.pt"
+sys.path.insert(0, str(ROOT / "tools"))
+
+import latent_probe  # noqa: E402
+
+
+def _tool(*args, cwd):
+    return subprocess.run([sys.executable, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture
+def fake_run(tmp_path):
+    """A run directory holding the tiny policy as its policy.pt and as the one kept at step 100."""
+    run = tmp_path / "tiny-run"
+    (run / "policies").mkdir(parents=True)
+    (run / "config.toml").write_text('method = "sac-b"\n')
+    shutil.copy(TINY, run / "policy.pt")
+    shutil.copy(TINY, run / "policies" / "step_0000100.pt")
+    return run
+
+
+def test_interim_table_evaluates_a_kept_policy_beside_the_floor(fake_run, tmp_path):
+    out = tmp_path / "interim"
+    res = _tool(ROOT / "tools" / "interim_table.py", f"{fake_run}@100", "--only", "square", "--episodes", "2",
+                "--out", out, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = [line for line in res.stdout.splitlines() if line.startswith("| tiny-run") or line.startswith("| goal-seeker")]
+    assert len(rows) == 2 and rows[0].startswith("| tiny-run@100 | square |")
+    report = json.loads((out / "tiny-run@100-square.json").read_text())
+    assert report["num_episodes"] == 2 and (out / "tiny-run@100-square.png").exists()
+
+
+def test_interim_table_names_the_kept_steps_when_one_is_missing(fake_run, tmp_path):
+    res = _tool(ROOT / "tools" / "interim_table.py", f"{fake_run}@200", cwd=tmp_path)
+    assert res.returncode != 0
+    assert "step_0000200.pt does not exist (kept steps: 100)" in res.stderr
+
+
+def test_linear_probe_recovers_a_linear_map_and_not_noise():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(600, 10))
+    y = x @ rng.normal(size=(10, 5)) + 3.0
+    assert latent_probe.linear_probe(x[:500], y[:500], x[500:], y[500:]).min() > 0.99
+    noise = rng.normal(size=(600, 5))
+    assert latent_probe.linear_probe(x[:500], noise[:500], x[500:], noise[500:]).max() < 0.1
+
+
+def test_latent_probe_runs_on_a_policy_and_a_random_encoder(tmp_path):
+    out = tmp_path / "probe.json"
+    res = _tool(ROOT / "tools" / "latent_probe.py", f"tiny={TINY}", "random-max", "--steps", "30", "--json", out,
+                cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    results = json.loads(out.read_text())["results"]
+    assert [r["policy"] for r in results] == ["tiny", "random-max"]
+    assert all(np.isfinite(r["linear_r2_mean"]) and len(r["mlp_r2_per_sector"]) == 5 for r in results)
