@@ -86,6 +86,13 @@ def obs_to_torch(obs: dict, device, stack: FrameStack | None = None, new_episode
     return out
 
 
+#: Version of what an episode set ``(world, pedestrians, episodes, seed, num_envs)`` contains.
+#: 2: env i's k-th episode is fixed by the seed alone (sensor noise has its own stream), so
+#: every policy meets the same episodes. 1 (before 2026-12-14): episodes after each env's first
+#: depended on the policy's earlier episode lengths. Reports carry it; caches compare it.
+EPISODE_SET_VERSION = 2
+
+
 def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
                  num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
                  device="cpu", progress: bool = False, sensor="d435", reward=None) -> list[EpisodeResult]:
@@ -321,7 +328,7 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
                            depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
                            progress=progress)
     report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
-              "policy_step": agent.step, "episodes_seed": seed,
+              "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
               "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,
               "deterministic": deterministic, "metrics": json_safe(summarize_with_ci(eps, seed=seed)),
               "episodes": episode_dicts(eps)}

@@ -110,6 +110,35 @@ def test_same_seed_gives_same_trajectory():
     assert not np.array_equal(a[0], c[0])
 
 
+@pytest.mark.parametrize("peds", [0, 5])
+def test_episode_sequence_does_not_depend_on_the_policy(peds):
+    """Env i's k-th episode (start, goal, boxes, pedestrians) is fixed by the seed alone, so
+    two policies evaluated on one seed meet the same episodes (sensor noise has its own stream)."""
+    def episodes(policy, n=4, envs=3):
+        vec = make_vec_env("lobby" if peds else "square", pedestrians=peds, num_envs=envs, max_steps=30)
+        vec.reset(seed=7)
+        got = [[(vec.world.pose[e].copy(), vec.world.goal[e].copy(), vec.world.boxes[e].copy())] for e in range(envs)]
+        if peds:
+            for e in range(envs):
+                got[e][0] += (vec.world.crowd.pos[e].copy(),)
+        done = np.zeros(envs, bool)
+        while min(map(len, got)) < n:
+            _, _, term, trunc, _ = vec.step(policy(envs))
+            for e in np.flatnonzero(done):  # next_step autoreset: env e started a new episode
+                ep = (vec.world.pose[e].copy(), vec.world.goal[e].copy(), vec.world.boxes[e].copy())
+                got[e].append(ep + ((vec.world.crowd.pos[e].copy(),) if peds else ()))
+            done = term | trunc
+        return [g[:n] for g in got]
+
+    rng = np.random.default_rng(1)
+    a = episodes(lambda E: np.tile(FORWARD, (E, 1)))  # straight on: short episodes
+    b = episodes(lambda E: rng.uniform(-1, 1, (E, 2)))  # wandering: other lengths
+    for ea, eb in zip(a, b):
+        for x, y in zip(ea, eb):
+            for u, v in zip(x, y):
+                np.testing.assert_array_equal(u, v)
+
+
 @pytest.mark.parametrize("mode, world, peds, N", [("next_step", "square", 0, 3), ("same_step", "square", 0, 3),
                                                   ("next_step", "lobby", 10, 5)])  # N >= 4: threaded kernels
 def test_vector_env_equals_n_single_envs_under_the_same_seeds(mode, world, peds, N):

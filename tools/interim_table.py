@@ -47,7 +47,10 @@ def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes:
         report = json.loads(path.read_text())
         needs = {"sr", "sr_ci", "velocity", "spl", "reward", "collision_rate"} | (
             {"pedestrian_collision_rate"} if pedestrians else set())  # what line() reads
-        if report.get("num_episodes") == episodes and report.get("episodes_seed") == 0 and needs <= set(report["metrics"]):
+        from bevnav.evaluate import EPISODE_SET_VERSION
+
+        if (report.get("num_episodes"), report.get("episodes_seed"), report.get("episode_set_version")) == (
+                episodes, 0, EPISODE_SET_VERSION) and needs <= set(report["metrics"]):
             return report
     report, eps, _, cfg = evaluate_policy(checkpoint, world=world, pedestrians=pedestrians, episodes=episodes,
                                           seed=0, progress=True)

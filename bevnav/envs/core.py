@@ -77,6 +77,17 @@ def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig):
     return reward, success, collision
 
 
+def noise_streams(rngs: list[np.random.Generator]) -> list[np.random.Generator]:
+    """One sensor-noise generator per env, spawned from the env's episode generator.
+
+    Episodes and noise must not share a stream: noise is drawn every step, so with one stream
+    an env's next episode would depend on how long the policy took over the last one, and two
+    policies evaluated "on the same seed" would meet different episodes after the first of
+    each env. ``Generator.spawn`` leaves the parent's own draws untouched.
+    """
+    return [r.spawn(1)[0] for r in rngs]
+
+
 def check_actions(actions: np.ndarray, num_envs: int) -> np.ndarray:
     """(E, 2) float actions clipped to [-1, 1]; NaN/inf or a wrong shape raise ValueError."""
     a = np.asarray(actions, dtype=np.float64)

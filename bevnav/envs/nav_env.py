@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from bevnav.envs.core import NavCore, RewardConfig, check_actions
+from bevnav.envs.core import NavCore, RewardConfig, check_actions, noise_streams
 from bevnav.sim.world import BatchedWorld, RobotConfig
 
 
@@ -21,6 +21,8 @@ class NavEnv(gym.Env):
         depth_image: also return the ``depth`` image (H, W) for image methods.
         max_steps: steps of 0.1 s before the episode is truncated.
         seed: seeds the first ``reset()`` called without a seed (later resets continue the stream).
+            Episodes come from the env's ``np_random``, sensor noise from a child stream of it, so
+            the k-th episode after a seeded reset does not depend on the actions taken before it.
         render_mode: ``None`` or ``"rgb_array"`` (top-down view beside the cloud seen from above).
     """
 
@@ -41,6 +43,7 @@ class NavEnv(gym.Env):
         self._last_obs = None
         self._renderer = None
         self._first_seed = seed
+        self._noise = None  # the sensor-noise stream, spawned from np_random on a seeded reset
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode. ``options={"start": (x, y, yaw), "goal": (x, y)}`` fixes either part
@@ -49,13 +52,15 @@ class NavEnv(gym.Env):
             seed = self._first_seed
         self._first_seed = None
         super().reset(seed=seed)
+        if seed is not None or self._noise is None:
+            self._noise = noise_streams([self.np_random])
         self.core.reset_envs([0], [self.np_random], options)
         self._needs_reset = False
         obs = self._obs()
         return obs, _first(self.core.reset_info())
 
     def _obs(self):
-        obs = {k: v[0] for k, v in self.core.observe([self.np_random]).items()}
+        obs = {k: v[0] for k, v in self.core.observe(self._noise).items()}
         self._last_obs = obs
         return obs
 

@@ -9,7 +9,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from bevnav.envs.core import INFO_KEYS, NavCore, RewardConfig, check_actions
+from bevnav.envs.core import INFO_KEYS, NavCore, RewardConfig, check_actions, noise_streams
 from bevnav.sim.world import BatchedWorld, RobotConfig
 
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
@@ -20,6 +20,9 @@ class NavVecEnv(VectorEnv):
 
     Env ``i`` has its own generator, seeded with ``seed + i`` on ``reset(seed=seed)``, so the
     vector behaves exactly like N :class:`NavEnv` seeded ``seed + i`` given the same actions.
+    Episodes (start, goal, boxes, pedestrians) come from that generator, sensor noise from a
+    child of it (:func:`~bevnav.envs.core.noise_streams`), so env ``i``'s k-th episode is the
+    same whatever the policy did in the episodes before it.
     Autoreset follows Gymnasium: ``"next_step"`` (default; the step after an episode ends resets
     that env and returns its first observation, reward 0) or ``"same_step"`` (reset at once;
     the last observation is in ``info["final_obs"]`` and its info in ``info["final_info"]``).
@@ -47,6 +50,7 @@ class NavVecEnv(VectorEnv):
         self.metadata = dict(self.metadata, autoreset_mode=self.autoreset_mode)
         self.render_mode = render_mode
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._noise = noise_streams(self._rngs)
         self._first_seed = seed
         self._done = np.zeros(self.num_envs, bool)
         self._started = False
@@ -62,6 +66,7 @@ class NavVecEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            self._noise = noise_streams(self._rngs)
         ids = np.arange(self.num_envs)
         self.core.reset_envs(ids, self._rngs)
         self._done[:] = False
@@ -71,7 +76,7 @@ class NavVecEnv(VectorEnv):
         return obs, info
 
     def _observe(self):
-        obs = self.core.observe(self._rngs)
+        obs = self.core.observe(self._noise)
         self._last_obs = obs
         return obs
 
@@ -109,8 +114,8 @@ class NavVecEnv(VectorEnv):
             info["_final_obs"] = done.copy()
             info["_final_info"] = done.copy()
             self.core.reset_envs(ids, self._rngs)
-            # a fresh observation for the reset envs; every env draws its noise from its own rng
-            fresh = self.core.observe(self._rngs, ids)
+            # a fresh observation for the reset envs; every env draws its noise from its own stream
+            fresh = self.core.observe(self._noise, ids)
             for k in obs:
                 obs[k][ids] = fresh[k]
             self._last_obs = obs

@@ -124,9 +124,13 @@ def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: Reproduce
 
 
 def same_episode_set(report: dict, rc: ReproduceConfig) -> bool:
-    """Whether an evaluation report was played on ``rc``'s fixed episode set."""
+    """Whether an evaluation report was played on ``rc``'s fixed episode set (by this code's
+    definition of one: :data:`~bevnav.evaluate.EPISODE_SET_VERSION`)."""
+    from bevnav.evaluate import EPISODE_SET_VERSION
+
     return (report.get("num_episodes"), report.get("episodes_seed"), report.get("num_envs"),
-            report.get("max_steps")) == (rc.episodes, rc.episode_seed, rc.eval_envs, rc.eval_max_steps)
+            report.get("max_steps"), report.get("episode_set_version")) == (
+        rc.episodes, rc.episode_seed, rc.eval_envs, rc.eval_max_steps, EPISODE_SET_VERSION)
 
 
 # ------------------------------------------------------------------------------------------
