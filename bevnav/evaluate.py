@@ -88,24 +88,37 @@ def obs_to_torch(obs: dict, device, stack: FrameStack | None = None, new_episode
 
 #: Version of what an episode set ``(world, pedestrians, episodes, seed, num_envs)`` contains.
 #: 2: env i's k-th episode is fixed by the seed alone (sensor noise has its own stream), so
-#: every policy meets the same episodes. 1 (before 2026-12-14): episodes after each env's first
-#: depended on the policy's earlier episode lengths. Reports carry it; caches compare it.
+#: every policy meets the same episodes, and the envs' seeds are hashed from (seed, i) so no
+#: set repeats a training env's episodes (training seeds env i with ``seed + i``). 1 (before
+#: 2026-12-14): episodes after each env's first depended on the policy's earlier episode
+#: lengths. Reports carry it; caches compare it.
 EPISODE_SET_VERSION = 2
+_EVAL_STREAM = 0xE7A1  # namespaces evaluation env seeds away from training's small integers
+
+
+def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
+    """The seeds of the ``num_envs`` envs that play episode set ``seed`` (64-bit hashes of
+    ``(seed, i)``, disjoint from the ``seed + i`` a training run gives its envs)."""
+    return [int(np.random.SeedSequence((_EVAL_STREAM, seed, i)).generate_state(1, np.uint64)[0] >> 1)
+            for i in range(num_envs)]
 
 
 def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
                  num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
                  device="cpu", progress: bool = False, sensor="d435", reward=None) -> list[EpisodeResult]:
-    """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order."""
+    """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order.
+
+    The set is ``episodes`` split over ``num_envs`` envs seeded by :func:`episode_env_seeds`:
+    episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy."""
     from bevnav.envs import make_vec_env
 
     num_envs = max(1, min(num_envs, episodes))
     kw = {"reward": reward} if reward is not None else {}
-    env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, max_steps=max_steps, seed=seed,
+    env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, max_steps=max_steps,
                        depth_image=depth_image, sensor=sensor, **kw)
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
     done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
-    obs, info = env.reset()
+    obs, info = env.reset(seed=episode_env_seeds(seed, num_envs))
     stack = FrameStack(frame_stack) if frame_stack > 1 else None
     new_ep = np.ones(num_envs, bool)
     ret = np.zeros(num_envs)

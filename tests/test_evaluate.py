@@ -69,6 +69,25 @@ def test_pedestrian_collisions_are_the_collisions_overlapping_a_pedestrian():
     assert math.isnan(no_peds["pedestrian_collision_rate"])
 
 
+def test_every_policy_meets_the_same_episodes_and_none_of_training():
+    import torch
+
+    from bevnav.envs import make_vec_env
+    from bevnav.evaluate import run_episodes
+
+    forward = lambda obs: torch.tensor([[1.0, 0.0]]).repeat(len(obs["goal"]), 1)
+    g = torch.Generator().manual_seed(0)
+    wander = lambda obs: torch.rand(len(obs["goal"]), 2, generator=g) * 2 - 1
+    a = run_episodes(forward, episodes=6, num_envs=2, max_steps=30, seed=0)
+    b = run_episodes(wander, episodes=6, num_envs=2, max_steps=30, seed=0)
+    assert [e.steps for e in a] != [e.steps for e in b]  # the policies differ ...
+    assert [e.goal for e in a] == [e.goal for e in b]  # ... the episodes do not
+    assert [e.boxes for e in a] == [e.boxes for e in b]
+    train_env = make_vec_env("square", num_envs=2, seed=0)  # a training run with seed 0
+    train_env.reset()
+    assert train_env.world.goal.tolist() != [a[0].goal, a[1].goal]
+
+
 @pytest.fixture(scope="module")
 def tiny_policy(tmp_path_factory):
     from bevnav.train import make_config, train

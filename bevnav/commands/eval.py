@@ -61,17 +61,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def record_episode(agent, cfg, world, args, path) -> None:
-    """Episode 0 of the set again in a single env (env 0 of the set is seeded ``seed``, so it is
-    the same episode), rendered frame by frame."""
+    """Episode 0 of the set again in a single env (seeded as the set's env 0, so it is the same
+    episode), rendered frame by frame."""
     import imageio.v2 as imageio
     import torch
 
     from bevnav.envs import make_env
-    from bevnav.evaluate import FrameStack, obs_to_torch
+    from bevnav.evaluate import FrameStack, episode_env_seeds, obs_to_torch
 
     env = make_env(world, pedestrians=args.pedestrians, max_steps=args.max_steps, render_mode="rgb_array",
                    depth_image=cfg.sac.encoder == "depth")
-    obs, _ = env.reset(seed=args.seed)
+    obs, _ = env.reset(seed=episode_env_seeds(args.seed, 1)[0])
     stack = FrameStack(cfg.sac.frame_stack) if cfg.sac.frame_stack > 1 else None
     frames, first = [env.render()], True
     with torch.inference_mode():
