@@ -9,7 +9,9 @@ hundreds of MB) to artifacts/runs/<name>/. Resume with
 ``cp -r artifacts/runs/<name> runs/ && bevnav train --resume runs/<name>``: the replay buffer
 refills from the resumed policy. ``--pretrained RUN`` also makes RUN's policy the one shipped
 in the package (``bevnav/pretrained/``, what ``bevnav eval --pretrained`` runs), with a card
-saying which run, at which step, and its last evaluation.
+saying which run, at which step, its training evaluation there and a 100-episode evaluation;
+``--pretrained RUN@STEP`` ships the policy kept at that step (``RUN/policies/``), e.g. the one
+``tools/select_policy.py`` chose.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ def main() -> None:
     ap.add_argument("--dest", default="artifacts/runs")
     ap.add_argument("--curves", default=None, help="also write learning curves here (PNG)")
     ap.add_argument("--pretrained", default=None, metavar="RUN",
-                    help="ship RUN's policy.pt as the pretrained policy; 'best': the run whose last evaluation "
-                         "has the highest SR")
+                    help="ship RUN's policy.pt as the pretrained policy (RUN@STEP: the one kept at STEP); "
+                         "'best': the run whose last evaluation has the highest SR")
     ap.add_argument("--pretrained-episodes", type=int, default=100,
                     help="evaluate the shipped policy on this many episodes (seed 0) for its card (0: skip)")
     args = ap.parse_args()
@@ -45,8 +47,9 @@ def main() -> None:
 
         print("wrote", plot_curves(args.runs, args.curves, title="Square-World, cpu preset, seed 0"))
     if args.pretrained:
-        run = best_run(args.runs) if args.pretrained == "best" else pathlib.Path(args.pretrained)
-        ship_pretrained(run, args.pretrained_episodes)
+        spec = str(best_run(args.runs)) if args.pretrained == "best" else args.pretrained
+        run_s, _, step = spec.partition("@")
+        ship_pretrained(pathlib.Path(run_s), args.pretrained_episodes, int(step) if step else None)
     print(run_table(map(pathlib.Path, args.runs)))
 
 
@@ -80,37 +83,46 @@ def best_run(runs) -> pathlib.Path:
     return pathlib.Path(max(runs, key=key))
 
 
-def ship_pretrained(run: pathlib.Path, episodes: int) -> None:
-    """Copy RUN/policy.pt into bevnav/pretrained/ with a card.json describing it, including an
-    evaluation of exactly that file (`bevnav eval --pretrained --episodes N --seed 0`)."""
+def ship_pretrained(run: pathlib.Path, episodes: int, step: int | None = None) -> None:
+    """Copy RUN/policy.pt (or the policy kept at ``step``) into bevnav/pretrained/ with a
+    card.json describing it, including an evaluation of exactly that file (`bevnav eval
+    --pretrained --episodes N --seed 0`)."""
     import math
 
     import torch
 
-    from bevnav.evaluate import evaluate_policy, json_safe
+    from bevnav.evaluate import EPISODE_SET_VERSION, evaluate_policy, json_safe
     from bevnav.pretrained import CARD_FILE, POLICY_FILE
     from bevnav.report import read_csv
+    from bevnav.train import policy_snapshot_path
 
+    src = run / "policy.pt" if step is None else policy_snapshot_path(run, step)
+    if not src.exists():
+        raise SystemExit(f"snapshot_runs: {src} does not exist")
     dest = pathlib.Path(__file__).resolve().parents[1] / "bevnav" / "pretrained"
-    policy = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)
+    policy = torch.load(src, map_location="cpu", weights_only=True)
     cfg = policy["config"]
     ev = read_csv(run / "eval.csv")
-    last = {k: (float(v[-1]) if math.isfinite(v[-1]) else None) for k, v in ev.items()} if ev else {}
+    rows = [i for i, s in enumerate(ev["step"]) if int(s) == int(policy["step"])] if ev else []
+    at = rows[-1] if rows else -1  # the training evaluation of this policy (else the last one)
+    train_eval = {k: (float(v[at]) if math.isfinite(v[at]) else None) for k, v in ev.items()} if ev else {}
     card = {"run": run.name, "method": cfg["method"], "preset": cfg["preset"], "world": cfg["world"],
             "seed": cfg["seed"], "step": int(policy["step"]), "velocity_weight": cfg["velocity_weight"],
             "progress_weight": cfg.get("progress_weight", 1.0), "pool": cfg["sac"].get("pool", "max"),
             "n_step": cfg["sac"].get("n_step", 1),
-            "last_training_evaluation": {"note": f"{cfg['eval_episodes']} episodes, episode seed 10000, during training",
-                                         **last}}
+            "training_evaluation": {"note": f"{cfg['eval_episodes']} episodes, episode seed 10000, during training"
+                                            + ("" if rows else " (the run's last; none at this step)"),
+                                    **train_eval}}
     if episodes:
-        report = evaluate_policy(run / "policy.pt", world=cfg["world"], episodes=episodes, seed=0)[0]
+        report = evaluate_policy(src, world=cfg["world"], episodes=episodes, seed=0)[0]
         m = report["metrics"]
         card["evaluation"] = {"command": f"bevnav eval --pretrained --world {cfg['world']} --episodes {episodes} --seed 0",
+                              "episode_set_version": EPISODE_SET_VERSION,
                               **{k: m[k] for k in ("sr", "sr_ci", "velocity", "spl", "reward", "collision_rate",
                                                    "timeout_rate")}}
-    shutil.copy2(run / "policy.pt", dest / POLICY_FILE)
+    shutil.copy2(src, dest / POLICY_FILE)
     (dest / CARD_FILE).write_text(json.dumps(json_safe(card), indent=2) + "\n")
-    print(f"{run}/policy.pt -> {dest / POLICY_FILE} (step {card['step']})")
+    print(f"{src} -> {dest / POLICY_FILE} (step {card['step']})")
 
 
 if __name__ == "__main__":
