@@ -105,11 +105,14 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
 
 def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
                  num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
-                 device="cpu", progress: bool = False, sensor="d435", reward=None) -> list[EpisodeResult]:
+                 device="cpu", progress: bool = False, sensor="d435", reward=None,
+                 frames: list | None = None) -> list[EpisodeResult]:
     """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order.
 
     The set is ``episodes`` split over ``num_envs`` envs seeded by :func:`episode_env_seeds`:
-    episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy."""
+    episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy.
+    ``frames``: a list that receives the rendered frames of episode 0 as it is played (the
+    very rollout the results describe, batched with the other envs)."""
     from bevnav.envs import make_vec_env
 
     num_envs = max(1, min(num_envs, episodes))
@@ -119,6 +122,9 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
     done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
     obs, info = env.reset(seed=episode_env_seeds(seed, num_envs))
+    recording = frames is not None
+    if recording:
+        frames.append(env.render_env(0))
     stack = FrameStack(frame_stack) if frame_stack > 1 else None
     new_ep = np.ones(num_envs, bool)
     ret = np.zeros(num_envs)
@@ -151,6 +157,9 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     goal=env.world.goal[e].tolist()))
                 if bar:
                     bar.update(1)
+        if recording:
+            frames.append(env.render_env(0))
+            recording = not (term[0] or trunc[0])  # episode 0 is env 0's first
         resetting = term | trunc
     if bar:
         bar.close()
@@ -317,14 +326,14 @@ def scripted_config(world: str = "square"):
 
 def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int = 100, seed: int = 0,
                     num_envs: int = 10, max_steps: int = 500, deterministic: bool = True, device="cpu",
-                    progress: bool = False):
+                    progress: bool = False, frames: list | None = None):
     """Run a trained policy on the fixed episode set ``(world, pedestrians, episodes, seed,
     num_envs)`` and return ``(report, episodes, agent, cfg)``.
 
     ``checkpoint=SCRIPTED`` (``"goal-seeker"``) evaluates :class:`ScriptedAgent` instead of a trained policy.
     ``report`` is JSON-ready: checkpoint, method, world, training step, the set's definition,
     ``metrics`` (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode).
-    ``world=None`` evaluates in the training world.
+    ``world=None`` evaluates in the training world. ``frames``: see :func:`run_episodes`.
     """
     import torch
 
@@ -339,7 +348,7 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
         eps = run_episodes(agent_policy(agent, deterministic=deterministic), world=world, pedestrians=pedestrians,
                            episodes=episodes, seed=seed, num_envs=num_envs, max_steps=max_steps,
                            depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                           progress=progress)
+                           progress=progress, frames=frames)
     report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
               "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,

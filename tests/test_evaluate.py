@@ -88,6 +88,19 @@ def test_every_policy_meets_the_same_episodes_and_none_of_training():
     assert train_env.world.goal.tolist() != [a[0].goal, a[1].goal]
 
 
+def test_recorded_frames_are_episode_0_as_evaluated():
+    import torch
+
+    from bevnav.evaluate import run_episodes
+
+    frames = []
+    turn = lambda obs: torch.tensor([[0.6, 0.4]]).repeat(len(obs["goal"]), 1)  # arcs: a few dozen steps
+    eps = run_episodes(turn, episodes=4, num_envs=2, max_steps=40, seed=3, frames=frames)
+    assert len(frames) == eps[0].steps + 1  # the reset frame, then one per step of episode 0 only
+    assert frames[0].ndim == 3 and frames[0].shape[2] == 3 and frames[0].dtype == np.uint8
+    assert not np.array_equal(frames[0], frames[-1])
+
+
 @pytest.fixture(scope="module")
 def tiny_policy(tmp_path_factory):
     from bevnav.train import make_config, train

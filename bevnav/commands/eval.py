@@ -41,10 +41,11 @@ def run(args: argparse.Namespace) -> int:
         from bevnav.pretrained import pretrained_path
 
         checkpoint = pretrained_path()
+    frames = [] if args.video else None  # episode 0 as it is evaluated
     report, eps, agent, cfg = evaluate_policy(checkpoint, world=args.world, pedestrians=args.pedestrians,
                                               episodes=args.episodes, seed=args.seed, num_envs=args.num_envs,
                                               max_steps=args.max_steps, deterministic=not args.stochastic,
-                                              device=args.device, progress=True)
+                                              device=args.device, progress=True, frames=frames)
     print(json.dumps({k: v for k, v in report.items() if k != "episodes"}, indent=2))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
@@ -55,34 +56,8 @@ def run(args: argparse.Namespace) -> int:
                                                         f"{args.pedestrians} pedestrians: SR {report['metrics']['sr']:.2f}")
         print(f"wrote {args.plot}")
     if args.video:
-        record_episode(agent, cfg, world, args, args.video)
-        print(f"wrote {args.video}")
+        import imageio.v2 as imageio
+
+        imageio.mimsave(args.video, frames, **({"fps": 10} if str(args.video).endswith((".mp4", ".gif")) else {}))
+        print(f"wrote {args.video} (episode 0: {len(frames) - 1} steps)")
     return 0
-
-
-def record_episode(agent, cfg, world, args, path) -> None:
-    """Episode 0 of the set again in a single env (seeded as the set's env 0, so it is the same
-    episode), rendered frame by frame."""
-    import imageio.v2 as imageio
-    import torch
-
-    from bevnav.envs import make_env
-    from bevnav.evaluate import FrameStack, episode_env_seeds, obs_to_torch
-
-    env = make_env(world, pedestrians=args.pedestrians, max_steps=args.max_steps, render_mode="rgb_array",
-                   depth_image=cfg.sac.encoder == "depth")
-    obs, _ = env.reset(seed=episode_env_seeds(args.seed, 1)[0])
-    stack = FrameStack(cfg.sac.frame_stack) if cfg.sac.frame_stack > 1 else None
-    frames, first = [env.render()], True
-    with torch.inference_mode():
-        while True:
-            batch = {k: v[None] for k, v in obs.items()}
-            a = agent.act(obs_to_torch(batch, args.device, stack, [first]), deterministic=not args.stochastic)
-            obs, _, term, trunc, _ = env.step(a[0].cpu().numpy())
-            frames.append(env.render())
-            first = False
-            if term or trunc:
-                break
-    env.close()
-    kw = {"fps": 10} if str(path).endswith((".mp4", ".gif")) else {}
-    imageio.mimsave(path, frames, **kw)

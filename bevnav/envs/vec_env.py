@@ -124,12 +124,16 @@ class NavVecEnv(VectorEnv):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
+        return tuple(self.render_env(e) for e in range(self.num_envs))
+
+    def render_env(self, e: int):
+        """The frame of env ``e`` alone (top-down view beside its cloud), whatever the render mode."""
         from bevnav.sim.render import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(self.world)
-        pts = self._last_obs["points"] if self._last_obs is not None else [None] * self.num_envs
-        return tuple(self._renderer.draw(e, pts[e], self.core.trajectories[e]) for e in range(self.num_envs))
+        pts = self._last_obs["points"][e] if self._last_obs is not None else None
+        return self._renderer.draw(e, pts, self.core.trajectories[e])
 
     def close_extras(self, **kwargs):
         if self._renderer is not None:
