@@ -36,7 +36,7 @@ def test_interim_table_evaluates_a_kept_policy_beside_the_floor(fake_run, tmp_pa
     res = _tool(ROOT / "tools" / "interim_table.py", f"{fake_run}@100", "--only", "square", "--episodes", "2",
                 "--out", out, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
-    rows = [line for line in res.stdout.splitlines() if line.startswith("| tiny-run") or line.startswith("| goal-seeker")]
+    rows = [line for line in res.stdout.splitlines() if line.startswith(("| tiny-run", "| goal-seeker"))]
     assert len(rows) == 2 and rows[0].startswith("| tiny-run@100 | square |")
     report = json.loads((out / "tiny-run@100-square.json").read_text())
     assert report["num_episodes"] == 2 and (out / "tiny-run@100-square.png").exists()

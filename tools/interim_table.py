@@ -2,7 +2,7 @@
 on the fixed episode sets, as a Markdown table for the README. Table 1 (default): square and
 lobby, no pedestrians; ``--table table2``: lobby with 5, 10, 15 and 20 pedestrians.
 
-    python tools/interim_table.py runs/bevnav-flat-square-s0 runs/sac-b-flat-square-s0 \
+    python tools/interim_table.py runs/bevnav-flat-square-s0 runs/sac-b-flat-square-s0 \\
         --episodes 100 --out docs/results/interim
     python tools/interim_table.py runs/bevnav-flat-square-s0@150000 --only square   # a kept policy
     python tools/interim_table.py runs/sac-b-flat-square-s0 --table table2

@@ -90,7 +90,8 @@ def mlp_probe(x_tr, y_tr, x_te, y_te, steps: int = 2000, seed: int = 0) -> np.nd
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("policies", nargs="+", help="NAME=PATH or PATH of a policy.pt / checkpoint, or random-max, random-flatten")
+    p.add_argument("policies", nargs="+",
+                   help="NAME=PATH or PATH of a policy.pt / checkpoint, or random-max, random-flatten")
     p.add_argument("--steps", type=int, default=400, help="random-action vector steps of 8 envs (default 400)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="write the results here")

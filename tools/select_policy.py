@@ -7,7 +7,8 @@ on) is evaluated on a *validation* set (``--val-seed``, default 1), the best by 
 is chosen, and only that one is scored on the *test* set (episode seed 0, the set of
 ``bevnav eval`` and the README tables). Square-World, no pedestrians, deterministic.
 
-    python tools/select_policy.py runs/bevnav-flat-square-s0 --from 120000 --json docs/results/interim/select-bevnav.json
+    python tools/select_policy.py runs/bevnav-flat-square-s0 --from 120000 \\
+        --json docs/results/interim/select-bevnav.json
 
 About a minute per 100-episode evaluation on one core with the cpu preset.
 """
@@ -40,7 +41,8 @@ def main() -> None:
     ap.add_argument("--from", dest="start", type=int, default=0, help="only policies kept at this env step or later")
     ap.add_argument("--world", default="square")
     ap.add_argument("--episodes", type=int, default=100, help="episodes per evaluation, both sets (default 100)")
-    ap.add_argument("--val-seed", type=int, default=1, help="episode seed of the validation set (default 1; 0 is the test set)")
+    ap.add_argument("--val-seed", type=int, default=1,
+                    help="episode seed of the validation set (default 1; 0 is the test set)")
     ap.add_argument("--json", default=None, help="write every validation result and the test result here")
     args = ap.parse_args()
     if args.val_seed == 0:

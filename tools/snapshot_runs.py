@@ -1,7 +1,7 @@
 """Copy the small artifacts of training runs into the repo (so a later session, on a new
 machine, can look at them and resume) and plot their learning curves.
 
-    python tools/snapshot_runs.py runs/bevnav-square-s0 runs/sac-b-square-s0 --curves docs/curves_square.png \
+    python tools/snapshot_runs.py runs/bevnav-square-s0 runs/sac-b-square-s0 --curves docs/curves_square.png \\
         --pretrained best
 
 Copies config.toml, the CSV logs, checkpoint.pt and policy.pt (not the replay buffer, which is

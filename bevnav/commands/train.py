@@ -69,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
                           seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
                           updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
                           eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
-                          save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies, buffer_size=args.buffer_size,
+                          save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies,
+                          buffer_size=args.buffer_size,
                           max_steps=args.max_episode_steps, threads=args.threads,
                           velocity_weight=args.velocity_weight, progress_weight=args.progress_weight,
                           sac_overrides=sac_over)
