@@ -121,3 +121,15 @@ def test_seed_interval_and_cell_format_by_hand():
     assert _fmt(mean, half, 2) == "0.90 ± 0.25"
     assert _fmt(0.0, (0.0, 0.66), 2) == "0.00 [0.00, 0.66]"  # one seed: its episode interval
     assert _fmt(float("nan"), float("nan"), 2) == "–"
+
+
+def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
+    from bevnav.evaluate import EPISODE_SET_VERSION
+    from bevnav.reproduce.runner import ReproduceConfig, same_episode_set
+
+    rc = ReproduceConfig()
+    report = {"num_episodes": rc.episodes, "episodes_seed": rc.episode_seed, "num_envs": rc.eval_envs,
+              "max_steps": rc.eval_max_steps, "episode_set_version": EPISODE_SET_VERSION}
+    assert same_episode_set(report, rc)
+    assert not same_episode_set({k: v for k, v in report.items() if k != "episode_set_version"}, rc)  # version 1
+    assert not same_episode_set(dict(report, episodes_seed=rc.episode_seed + 1), rc)
