@@ -177,6 +177,29 @@ def policy_snapshot_path(out, step: int) -> pathlib.Path:
     return pathlib.Path(out) / "policies" / f"step_{step:07d}.pt"
 
 
+def kept_policies(out) -> list[tuple[int, pathlib.Path]]:
+    """(step, path) of every policy kept under ``OUT/policies/``, by step."""
+    found = pathlib.Path(out).glob("policies/step_*.pt")
+    return sorted((int(p.stem.split("_")[1]), p) for p in found)
+
+
+def resolve_policy(spec: str) -> tuple[pathlib.Path, int | None, pathlib.Path]:
+    """``RUN`` or ``RUN@STEP`` -> (run directory, step or None, policy file): ``RUN/policy.pt``
+    or the policy kept at STEP. A malformed STEP or a missing file is a one-line error naming
+    the kept steps."""
+    run_s, _, step_s = spec.partition("@")
+    run = pathlib.Path(run_s)
+    if step_s and not step_s.isdigit():
+        raise BevnavError(f"{spec}: STEP must be an env step, e.g. {run_s}@150000")
+    step = int(step_s) if step_s else None
+    path = run / "policy.pt" if step is None else policy_snapshot_path(run, step)
+    if not path.exists():
+        kept = [s for s, _ in kept_policies(run)]
+        raise BevnavError(f"{path} does not exist"
+                          + (f" (kept steps: {', '.join(map(str, kept))})" if step is not None and kept else ""))
+    return run, step, path
+
+
 def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
     """An agent ready to ``act`` from a policy or training checkpoint; ``agent.step`` is the
     env step the checkpoint was written at."""

@@ -44,13 +44,14 @@ def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes:
 
     path = out / f"{name}-{stem(world, pedestrians)}.json"
     if reuse and path.exists():
+        from bevnav.reproduce.runner import ReproduceConfig, same_episode_set
+
         report = json.loads(path.read_text())
         needs = {"sr", "sr_ci", "velocity", "spl", "reward", "collision_rate"} | (
             {"pedestrian_collision_rate"} if pedestrians else set())  # what line() reads
-        from bevnav.evaluate import EPISODE_SET_VERSION
-
-        if (report.get("num_episodes"), report.get("episodes_seed"), report.get("episode_set_version")) == (
-                episodes, 0, EPISODE_SET_VERSION) and needs <= set(report["metrics"]):
+        # evaluate_policy's defaults (10 envs, 500 steps) are ReproduceConfig's
+        same_set = same_episode_set(report, ReproduceConfig(episodes=episodes, episode_seed=0))
+        if same_set and needs <= set(report["metrics"]):
             return report
     report, eps, _, cfg = evaluate_policy(checkpoint, world=world, pedestrians=pedestrians, episodes=episodes,
                                           seed=0, progress=True)
@@ -85,18 +86,14 @@ def line(name: str, world: str, report: dict, paper: str) -> str:
 
 def resolve(spec: str) -> tuple[str, str, pathlib.Path]:
     """``RUN`` or ``RUN@STEP`` -> (row name, checkpoint path, run directory); exits with one line if missing."""
-    from bevnav.train import policy_snapshot_path
+    from bevnav.errors import BevnavError
+    from bevnav.train import resolve_policy
 
-    run_s, _, step = spec.partition("@")
-    run = pathlib.Path(run_s)
-    if step and not step.isdigit():
-        raise SystemExit(f"interim_table: {spec}: STEP must be an env step, e.g. {run_s}@150000")
-    checkpoint = policy_snapshot_path(run, int(step)) if step else run / "policy.pt"
-    if not checkpoint.exists():
-        kept = sorted(int(p.stem.split("_")[1]) for p in (run / "policies").glob("step_*.pt"))
-        raise SystemExit(f"interim_table: {checkpoint} does not exist"
-                         + (f" (kept steps: {', '.join(map(str, kept))})" if step and kept else ""))
-    return (f"{run.name}@{int(step)}" if step else run.name), str(checkpoint), run
+    try:
+        run, step, path = resolve_policy(spec)
+    except BevnavError as exc:
+        raise SystemExit(f"interim_table: {exc}") from None
+    return (run.name if step is None else f"{run.name}@{step}"), str(path), run
 
 
 def main() -> None:

@@ -21,12 +21,6 @@ import pathlib
 import sys
 
 
-def kept_policies(run: pathlib.Path, start: int = 0) -> list[tuple[int, pathlib.Path]]:
-    """(step, path) of the policies kept at or after ``start``, by step."""
-    found = [(int(p.stem.split("_")[1]), p) for p in (run / "policies").glob("step_*.pt")]
-    return sorted((s, p) for s, p in found if s >= start)
-
-
 def _summary(report: dict) -> dict:
     m = report["metrics"]
     return {"step": report["policy_step"], "sr": m["sr"], "sr_ci": m["sr_ci"], "spl": m["spl"],
@@ -35,6 +29,7 @@ def _summary(report: dict) -> dict:
 
 def main() -> None:
     from bevnav.evaluate import evaluate_policy
+    from bevnav.train import kept_policies
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", help="run directory with a policies/ folder")
@@ -48,7 +43,7 @@ def main() -> None:
     if args.val_seed == 0:
         raise SystemExit("select_policy: --val-seed 0 is the test set; choose another")
     run = pathlib.Path(args.run)
-    candidates = kept_policies(run, args.start)
+    candidates = [(s, path) for s, path in kept_policies(run) if s >= args.start]
     if not candidates:
         raise SystemExit(f"select_policy: no kept policies in {run / 'policies'} from step {args.start}")
     validation = []

@@ -47,9 +47,8 @@ def main() -> None:
 
         print("wrote", plot_curves(args.runs, args.curves, title="Square-World, cpu preset, seed 0"))
     if args.pretrained:
-        spec = str(best_run(args.runs)) if args.pretrained == "best" else args.pretrained
-        run_s, _, step = spec.partition("@")
-        ship_pretrained(pathlib.Path(run_s), args.pretrained_episodes, int(step) if step else None)
+        ship_pretrained(str(best_run(args.runs)) if args.pretrained == "best" else args.pretrained,
+                        args.pretrained_episodes)
     print(run_table(map(pathlib.Path, args.runs)))
 
 
@@ -83,10 +82,10 @@ def best_run(runs) -> pathlib.Path:
     return pathlib.Path(max(runs, key=key))
 
 
-def ship_pretrained(run: pathlib.Path, episodes: int, step: int | None = None) -> None:
-    """Copy RUN/policy.pt (or the policy kept at ``step``) into bevnav/pretrained/ with a
-    card.json describing it, including an evaluation of exactly that file (`bevnav eval
-    --pretrained --episodes N --seed 0`)."""
+def ship_pretrained(spec: str, episodes: int) -> None:
+    """Copy RUN/policy.pt (``spec`` = RUN) or the policy kept at STEP (RUN@STEP) into
+    bevnav/pretrained/ with a card.json describing it, including an evaluation of exactly that
+    file (`bevnav eval --pretrained --episodes N --seed 0`)."""
     import math
 
     import torch
@@ -94,11 +93,13 @@ def ship_pretrained(run: pathlib.Path, episodes: int, step: int | None = None) -
     from bevnav.evaluate import EPISODE_SET_VERSION, evaluate_policy, json_safe
     from bevnav.pretrained import CARD_FILE, POLICY_FILE
     from bevnav.report import read_csv
-    from bevnav.train import policy_snapshot_path
+    from bevnav.errors import BevnavError
+    from bevnav.train import resolve_policy
 
-    src = run / "policy.pt" if step is None else policy_snapshot_path(run, step)
-    if not src.exists():
-        raise SystemExit(f"snapshot_runs: {src} does not exist")
+    try:
+        run, _, src = resolve_policy(spec)
+    except BevnavError as exc:
+        raise SystemExit(f"snapshot_runs: {exc}") from None
     dest = pathlib.Path(__file__).resolve().parents[1] / "bevnav" / "pretrained"
     policy = torch.load(src, map_location="cpu", weights_only=True)
     cfg = policy["config"]
