@@ -119,3 +119,14 @@ def test_n_step_returns_sum_discounted_rewards_and_stop_at_the_episode_end(capac
     assert checked > (500 if capacity > 1000 else 300)
     one = buf.sample(64, 1, np.random.default_rng(0))
     assert "discount" not in one and torch.equal(one["next_obs"]["x"][:, 1], one["obs"]["x"][:, 1] + 1)
+
+
+@pytest.mark.parametrize("capacity", [10_000, 90])
+def test_with_n_step_equal_to_the_horizon_next_obs_is_the_future_obs_of_every_sequence_row(capacity):
+    # what lets TCL reuse the TD target's latent of next_obs as s_{t+K} (aux_losses.TemporalContrast)
+    buf = ReplayBuffer(capacity, 3, {"x": (2,)}, 2)
+    fill(buf, [[3, 7, 2], [5, 1, 9], [4, 4, 6]], 200)
+    b = buf.sample(512, 3, np.random.default_rng(1), n_step=3)
+    m = b["seq_mask"]
+    assert 50 < int(m.sum()) < len(m)  # some rows reach 3 steps ahead, some do not
+    assert torch.equal(b["next_obs"]["x"][m], b["future_obs"]["x"])

@@ -50,23 +50,29 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
     pytest.importorskip("ray")
     table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER), Row("sac-b", "lobby", 2, PAPER)])
     rc = tiny(tmp_path)
-    # an earlier, interrupted reproduce: seed 0 trained and evaluated, seed 1 stopped at step 60
+    # an earlier, interrupted reproduce: seed 0 trained and evaluated in the square only,
+    # seed 1 stopped at step 60
     train_job(run_config(RunSpec("sac-b", 0), rc).to_dict())
-    for _, world, peds in [e for e in table.evaluations(2) if e[0].seed == 0]:
-        eval_job(f"{rc.out}/sac-b-s0", world, peds, dataclasses.asdict(rc))
+    eval_job(f"{rc.out}/sac-b-s0", "square", 0, dataclasses.asdict(rc))
     train_job(run_config(RunSpec("sac-b", 1), tiny(tmp_path, steps=60)).to_dict())
 
     p = plan(table, rc)
     assert p.train == [(RunSpec("sac-b", 1), "resume")]
-    assert [(s.seed, w) for s, w, _ in p.evaluate] == [(1, "lobby"), (1, "square")]
-    assert p.done_runs == [RunSpec("sac-b", 0)] and len(p.done_evals) == 2
+    assert [(s.seed, w) for s, w, _ in p.evaluate] == [(0, "lobby"), (1, "lobby"), (1, "square")]
+    assert p.done_runs == [RunSpec("sac-b", 0)] and len(p.done_evals) == 1
     before = mtimes(tmp_path / "runs" / "sac-b-s0")
 
-    results = execute(p, rc, executor="ray", num_cpus=2, log=lambda *_: None)
+    results = execute(p, rc, executor="ray", num_cpus=1, log=lambda *_: None)
 
-    assert sorted(r["job"] for r in results) == ["eval", "eval", "train"]
-    assert {r["run"] for r in results} == {"sac-b-s1"}
-    assert mtimes(tmp_path / "runs" / "sac-b-s0") == before  # the finished run was not touched
+    jobs = [(r["job"], r["run"], r.get("setting")) for r in results]
+    assert sorted(jobs) == [("eval", "sac-b-s0", "lobby-p2"), ("eval", "sac-b-s1", "lobby-p2"),
+                            ("eval", "sac-b-s1", "square-p0"), ("train", "sac-b-s1", None)]
+    # a run's evaluations follow its training in the same task, never queued behind other jobs
+    i = jobs.index(("train", "sac-b-s1", None))
+    assert [j[1] for j in jobs[i:i + 3]] == ["sac-b-s1"] * 3
+    after = mtimes(tmp_path / "runs" / "sac-b-s0")
+    assert {k: after[k] for k in before} == before  # the finished run: nothing rewritten, the lobby added
+    assert set(after) - set(before) == {"lobby-p2.json", "lobby-p2.png"}
     done = json.loads((tmp_path / "runs" / "sac-b-s1" / "done.json").read_text())
     assert done["step"] >= 120
     for world, peds in (("square", 0), ("lobby", 2)):
@@ -133,3 +139,31 @@ def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
     assert same_episode_set(report, rc)
     assert not same_episode_set({k: v for k, v in report.items() if k != "episode_set_version"}, rc)  # version 1
     assert not same_episode_set(dict(report, episodes_seed=rc.episode_seed + 1), rc)
+
+
+def test_ctrl_c_during_a_ray_reproduce_leaves_each_running_training_checkpointed(tmp_path):
+    pytest.importorskip("ray")
+    import os
+    import signal
+    import threading
+    import time
+
+    from bevnav.train import load_checkpoint
+
+    table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
+    rc = dataclasses.replace(tiny(tmp_path, steps=10**6), seeds=1)
+    rc.train["checkpoint_every"] = 10**9  # the only checkpoint is the one Ctrl-C writes
+    run = tmp_path / "runs" / "sac-b-s0"
+
+    def ctrl_c_once_training_logs():
+        for _ in range(600):
+            if (run / "train.csv").exists() and len((run / "train.csv").read_text().splitlines()) > 2:
+                break
+            time.sleep(0.2)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=ctrl_c_once_training_logs, daemon=True).start()
+    with pytest.raises(KeyboardInterrupt):
+        execute(plan(table, rc), rc, executor="ray", num_cpus=1, log=lambda *_: None)
+    assert load_checkpoint(run / "checkpoint.pt")["step"] > 0 and not (run / "done.json").exists()
+    assert plan(table, rc).train == [(RunSpec("sac-b", 0), "resume")]

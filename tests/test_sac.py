@@ -197,3 +197,21 @@ def test_aux_rows_limits_the_rows_of_the_auxiliary_encoder_passes(aux_rows, expe
     agent.update(fake_batch(cfg, horizon=cfg.horizon), 1)
     # online: the critic's view (all B rows), then SCL's second view; target: TD target, then TCL's s_{t+K}
     assert seen["online"] == [B, expected] and seen["target"] == [B, expected]
+
+
+def test_tcl_with_n_step_equal_to_k_reuses_the_td_targets_latent_and_gives_the_same_loss():
+    cfg = small("bevnav", n_step=3)
+    assert cfg.k == 3
+    agent = SACAgent(cfg)
+    b = fake_batch(cfg, horizon=cfg.horizon)
+    b["seq_mask"][:4] = False  # rows that do not reach K steps ahead have no future_obs
+    m = b["seq_mask"]
+    b["future_obs"] = {k: v[m] for k, v in b["next_obs"].items()}  # as the replay gives them (test_replay)
+    tcl = agent.aux["tcl"]
+    ctx = {"feat": agent.encoder(b["obs"])}
+    agent.td_target(b, ctx)
+    assert torch.allclose(tcl.loss(agent, b, ctx), tcl.loss(agent, b, {"feat": ctx["feat"]}))
+    seen = []
+    agent.encoder_target.register_forward_hook(lambda mod, a, out: seen.append(len(out)))
+    agent.update(b, 1)
+    assert seen == [B]  # one target-encoder pass: the TD target's

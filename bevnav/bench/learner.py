@@ -10,6 +10,8 @@
   50-d head) as a features extractor, the same 256-256 MLPs, batch 64, SB3's defaults
   otherwise; ``model.train(gradient_steps=2, batch_size=64)`` per gradient step (sampling from
   its replay buffer included), beside our ``sac-b`` sample + update, same threads, same run.
+* ``bevnav-aux32``: ``bevnav`` with ``--aux-rows 32``; ``sac-b-n3`` / ``bevnav-n3``: both with
+  ``--n-step 3`` (= K, so TCL takes s_{t+K} from the TD target's target-encoder pass).
 * ``profile``: where a ``bevnav`` update spends its extra time over ``sac-b`` (the second SCL
   view through the encoder, the TCL target encoder), and what batching the two views / the two
   target-encoder inputs into one call would cost.
@@ -95,7 +97,8 @@ def fill_buffers(env_steps: int, num_envs: int, seed: int, depth: bool):
 def _sampler(cfg, buffers, batch: int, rng, device):
     buf = buffers["depth" if cfg.encoder == "depth" else "points"]
     fs = {"depth": cfg.frame_stack} if cfg.encoder == "depth" and cfg.frame_stack > 1 else None
-    return lambda: buf.sample(batch, cfg.horizon, rng, device, fs, sequence="mlr" in cfg.aux)
+    return lambda: buf.sample(batch, cfg.horizon, rng, device, fs, sequence="mlr" in cfg.aux,
+                              n_step=cfg.n_step, gamma=cfg.gamma)
 
 
 class _Case:
@@ -298,10 +301,14 @@ def _run(args: argparse.Namespace) -> dict:
 
     pool = {"pool": args.pool}  # SACConfig.pool; only the bev encoder reads it
     cases = {(m, p): _Case(m, p, buffers, args.batch, args.seed, device, **pool) for p in presets for m in methods}
-    if "bevnav" in methods:  # bevnav with its auxiliary losses on half the batch (--aux-rows 32)
-        for p in presets:
+    if "bevnav" in methods:
+        for p in presets:  # bevnav with its auxiliary losses on half the batch (--aux-rows 32)
             cases["bevnav-aux32", p] = _Case("bevnav", p, buffers, args.batch, args.seed, device,
                                              aux_rows=args.batch // 2, **pool)
+    if "bevnav" in methods and "sac-b" in methods:
+        for p in presets:  # both with 3-step returns (--n-step 3 = K: TCL reuses the TD target's pass)
+            for m in ("sac-b", "bevnav"):
+                cases[f"{m}-n3", p] = _Case(m, p, buffers, args.batch, args.seed, device, n_step=3, **pool)
     sb3 = {}
     if with_sb3:
         sb3["default"] = _SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device, pool=args.pool)
@@ -346,6 +353,9 @@ def _run(args: argparse.Namespace) -> dict:
         r = ratio(get("bevnav-aux32", p), get("sac-b", p))
         targets[f"{p}.bevnav_aux_rows_half_over_sac_b"] = r
         targets[f"{p}.bevnav_aux_rows_half_over_sac_b_ok"] = None if r is None else r <= TARGET_BEVNAV_OVER_SACB
+        r = ratio(get("bevnav-n3", p), get("sac-b-n3", p))
+        targets[f"{p}.bevnav_n3_over_sac_b_n3"] = r
+        targets[f"{p}.bevnav_n3_over_sac_b_n3_ok"] = None if r is None else r <= TARGET_BEVNAV_OVER_SACB
     sb3_out = None
     if sb3:
         d = sb3["default"].row()

@@ -12,8 +12,10 @@ a checkpoint but no ``done.json`` (an interrupted reproduce) resumes from that c
 evaluation is done when its JSON exists for the same policy step and episode set. So running
 the same ``bevnav reproduce`` again only does what is missing.
 
-Each training run is one Ray task (1 CPU, one torch and numba thread); each evaluation is a
-task that waits for its run's task. ``ray.init()`` starts a local Ray with the machine's CPUs,
+Each training run is one Ray task (1 CPU, one torch and numba thread) that goes on to evaluate
+its final policy in the table's settings, in the same CPU slot: an evaluation queued as a task
+of its own would wait until some other training freed a CPU (hours), not just for its own run.
+Evaluations of runs trained earlier are tasks of their own, submitted before the trainings. ``ray.init()`` starts a local Ray with the machine's CPUs,
 or joins a cluster at ``ray_address`` (every node needs bevnav installed and ``out`` on a
 shared filesystem). ``executor="serial"`` runs the same jobs one after another in this
 process (no Ray), for debugging.
@@ -153,9 +155,8 @@ def train_job(cfg_dict: dict) -> dict:
     return info
 
 
-def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict, _after=None) -> dict:
-    """Evaluate a run's final policy in ``(world, pedestrians)``; writes the JSON and the plot.
-    ``_after`` is the run's training result: passing it makes Ray wait for training."""
+def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
+    """Evaluate a run's final policy in ``(world, pedestrians)``; writes the JSON and the plot."""
     for k, v in WORKER_ENV.items():
         os.environ.setdefault(k, v)
     import torch
@@ -176,6 +177,14 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict, _after=N
     plot_trajectories(eps, world, png, title=f"{run.name} in {world}, {pedestrians} pedestrians: "
                                              f"SR {report['metrics']['sr']:.2f}")
     return {"run": run.name, "setting": f"{world}-p{pedestrians}", "sr": report["metrics"]["sr"]}
+
+
+def train_and_eval_job(cfg_dict: dict, settings: list[tuple[str, int]], rc_dict: dict) -> list[dict]:
+    """:func:`train_job`, then :func:`eval_job` of the run in each ``(world, pedestrians)``."""
+    results = [{"job": "train", **train_job(cfg_dict)}]
+    for world, peds in settings:
+        results.append({"job": "eval", **eval_job(cfg_dict["out"], world, peds, rc_dict)})
+    return results
 
 
 def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
@@ -247,20 +256,32 @@ def check_ray_address(address: str, timeout: float = 3.0) -> None:
 
 def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: str | None = None,
             num_cpus: int | None = None, log=print) -> list[dict]:
-    """Run the plan's jobs; returns one result dict per job, in completion order."""
+    """Run the plan's jobs; returns one result dict per training and per evaluation, in
+    completion order (a run's own evaluations right after its training)."""
     train_cfgs = {spec: run_config(spec, rc).to_dict() for spec, _ in p.train}
     rc_dict = dataclasses.asdict(rc)
     total = len(p.train) + len(p.evaluate)
     if total == 0:
         return []
+    # evaluations of runs trained here go into the run's own task; the rest stand alone
+    settings = {spec: [] for spec in train_cfgs}
+    alone = []
+    for spec, world, peds in p.evaluate:
+        (settings[spec].append((world, peds)) if spec in settings else alone.append((spec, world, peds)))
+    results = []
+
+    def report(rs: list[dict]) -> None:
+        for r in rs:
+            results.append(r)
+            what = (f"trained {r['run']} ({r['wall_s']:.0f} s)" if r["job"] == "train"
+                    else f"evaluated {r['run']} in {r['setting']}: SR {r['sr']:.2f}")
+            log(f"[{len(results)}/{total}] {what}")
+
     if executor == "serial":
-        results = []
-        for spec, _ in p.train:
-            results.append({"job": "train", **train_job(train_cfgs[spec])})
-            log(f"[{len(results)}/{total}] trained {results[-1]['run']} ({results[-1]['wall_s']:.0f} s)")
-        for spec, world, peds in p.evaluate:
-            results.append({"job": "eval", **eval_job(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)})
-            log(f"[{len(results)}/{total}] evaluated {spec.name} in {world}-p{peds}: SR {results[-1]['sr']:.2f}")
+        for spec, world, peds in alone:
+            report([{"job": "eval", **eval_job(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)}])
+        for spec, cfg in train_cfgs.items():
+            report(train_and_eval_job(cfg, settings[spec], rc_dict))
         return results
     if executor != "ray":
         raise BevnavError(f"executor: expected 'ray' or 'serial', got {executor!r}")
@@ -275,27 +296,34 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}") from None
     try:
-        train_task = ray.remote(num_cpus=1)(train_job)
         eval_task = ray.remote(num_cpus=1)(eval_job)
-        trained = {spec: train_task.remote(train_cfgs[spec]) for spec, _ in p.train}
-        pending = {ref: ("train", spec.name) for spec, ref in trained.items()}
-        for spec, world, peds in p.evaluate:
-            ref = eval_task.remote(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict, trained.get(spec))
-            pending[ref] = ("eval", f"{spec.name} in {world}-p{peds}")
-        results = []
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            kind, what = pending.pop(ready[0])
-            try:
-                r = ray.get(ready[0])
-            except ray.exceptions.RayError as exc:
-                cause = getattr(exc, "cause", None) or exc
-                for ref in pending:
-                    ray.cancel(ref)
-                raise BevnavError(f"{kind} job {what} failed: {str(cause).strip().splitlines()[-1]}") from None
-            results.append({"job": kind, **r})
-            note = f"({r['wall_s']:.0f} s)" if kind == "train" else f"SR {r['sr']:.2f}"
-            log(f"[{len(results)}/{total}] {'trained' if kind == 'train' else 'evaluated'} {what} {note}")
+        train_task = ray.remote(num_cpus=1)(train_and_eval_job)
+        pending = {}  # submitted in this order: Ray hands out free CPUs in submission order
+        for spec, world, peds in alone:
+            ref = eval_task.remote(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)
+            pending[ref] = f"eval job {spec.name} in {world}-p{peds}"
+        for spec, cfg in train_cfgs.items():
+            pending[train_task.remote(cfg, settings[spec], rc_dict)] = f"train job {spec.name}"
+        try:
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                what = pending.pop(ready[0])
+                try:
+                    r = ray.get(ready[0])
+                except ray.exceptions.RayError as exc:
+                    cause = getattr(exc, "cause", None) or exc
+                    for ref in pending:
+                        ray.cancel(ref)
+                    raise BevnavError(f"{what} failed: {str(cause).strip().splitlines()[-1]}") from None
+                report(r if isinstance(r, list) else [{"job": "eval", **r}])
+        except KeyboardInterrupt:
+            # Ctrl-C: cancelling raises KeyboardInterrupt inside each running task, and a training
+            # writes its checkpoint on the way out (train's finally); wait for that before Ray stops
+            log(f"interrupted: stopping {len(pending)} jobs; running trainings write their checkpoints first")
+            for ref in pending:
+                ray.cancel(ref)
+            ray.wait(list(pending), num_returns=len(pending), timeout=600)
+            raise
         return results
     finally:
         if started_here:

@@ -8,7 +8,8 @@
   latents with one attention layer, InfoNCE against the EMA encoder's latents.
 
 Each module's ``loss(agent, batch, ctx)`` returns a scalar; ``ctx`` carries what the SAC update
-already computed (``feat``: online latents of the critic's input view, with gradients).
+already computed (``feat``: online latents of the critic's input view, with gradients;
+``next_feat_target``: the target encoder's latents of ``next_obs``, when unshifted).
 SCL, TCL and CURL use the first ``agent.cfg.aux_rows`` rows of the (randomly sampled) batch
 when that is > 0: their extra encoder passes cost in proportion to the rows.
 """
@@ -78,6 +79,11 @@ class TemporalContrast(nn.Module):
     s_{t+K} from the target encoder (eq. 6), InfoNCE (eq. 7). The K actions a_t .. a_{t+K-1}
     are the ones that lead from o_t to o_{t+K} (the official code uses these K; the paper's
     a_{t+k} is taken after o_{t+k} and carries nothing about it).
+
+    With ``n_step == K`` the critic's bootstrap observation of every row that reaches K steps
+    ahead is o_{t+K} itself (the replay cuts neither at those rows), so s_{t+K} is taken from
+    the TD target's target-encoder pass instead of a second one: the same numbers, one
+    target-encoder pass fewer per update.
     """
 
     def __init__(self, feature_dim: int, hidden: int, k: int, action_dim: int = 2, code_dim: int = 16):
@@ -94,10 +100,16 @@ class TemporalContrast(nn.Module):
         rows = _rows(agent, int(m.sum()))  # actions and future_obs hold the masked rows, in order
         c = self.action_mlp(batch["actions"][rows].flatten(1))
         x_hat = self.predict(torch.cat([c, ctx["feat"][m][rows]], 1))
-        with torch.no_grad():
-            s_future = agent.encoder_target(_take(batch["future_obs"], rows))
-        x = self.target_mlp(s_future)
+        x = self.target_mlp(self.future_latent(agent, batch, ctx, m, rows))
         return info_nce(F.normalize(x_hat, dim=-1) / 0.1, F.normalize(x, dim=-1))
+
+
+    @torch.no_grad()
+    def future_latent(self, agent, batch, ctx, m: torch.Tensor, rows: slice) -> torch.Tensor:
+        """s_{t+K} from the target encoder for the masked rows (eq. 6's input)."""
+        if agent.cfg.n_step == self.k and "next_feat_target" in ctx:
+            return ctx["next_feat_target"][m][rows]  # next_obs is o_{t+K} at these rows
+        return agent.encoder_target(_take(batch["future_obs"], rows))
 
 
 class CURLContrast(nn.Module):

@@ -163,12 +163,14 @@ class SACAgent(nn.Module):
         return lr
 
     @torch.no_grad()
-    def td_target(self, batch: dict) -> torch.Tensor:
+    def td_target(self, batch: dict, ctx: dict | None = None) -> torch.Tensor:
         """y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ pi(s').
 
         Truncation (timeout) bootstraps; only termination (goal, collision) cuts the return.
         With n-step batches ``r`` is the discounted sum and ``gamma`` becomes ``discount = gamma^m``
-        (the usual uncorrected n-step SAC target, as DrQ-v2 uses).
+        (the usual uncorrected n-step SAC target, as DrQ-v2 uses). When ``ctx`` is given, the
+        target encoder's latent of ``next_obs`` is left in ``ctx["next_feat_target"]`` (TCL
+        reuses it when ``n_step == k``: see :class:`~bevnav.rl.aux_losses.TemporalContrast`).
         """
         cfg = self.cfg
         nxt = batch["next_obs"]
@@ -177,6 +179,8 @@ class SACAgent(nn.Module):
         # one encoder pass: the target encoder's latent feeds both a' ~ pi and Q' (the official
         # code also uses one trunk pass here; the online encoder would cost another forward)
         next_feat = self.encoder_target(nxt, shift=shift)
+        if ctx is not None and shift == 0.0:
+            ctx["next_feat_target"] = next_feat
         next_action, next_logp, _ = self.actor(next_feat, next_state)
         q1_t, q2_t = self.critic_target(next_feat, next_state, next_action)
         target_v = torch.min(q1_t, q2_t) - self.alpha * next_logp
@@ -188,13 +192,15 @@ class SACAgent(nn.Module):
         cfg = self.cfg
         obs = batch["obs"]
         state = state_vector(obs)
-        y = self.td_target(batch)
+        ctx: dict = {}  # what the auxiliary losses may reuse of this update
+        y = self.td_target(batch, ctx)
         view_shift = cfg.shift if (cfg.augment_critic or "scl" in cfg.aux) else 0.0
         feat = self.encoder(obs, shift=view_shift)  # trains the encoder through the critic
         q1, q2 = self.critic(feat, state, batch["action"])
         critic_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
         # auxiliary losses on the encoder: SCL (eq. 3), TCL (eq. 7), CURL, MLR
-        aux_losses = {name: module.loss(self, batch, {"feat": feat}) for name, module in self.aux.items()}
+        ctx["feat"] = feat
+        aux_losses = {name: module.loss(self, batch, ctx) for name, module in self.aux.items()}
         total = critic_loss + sum(cfg.aux_weight.get(n, 1.0) * l for n, l in aux_losses.items())
         self.critic_opt.zero_grad(set_to_none=True)
         if self.aux_opt is not None:
