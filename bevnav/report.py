@@ -65,8 +65,7 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
             ax_train.plot(tr["step"], rolling(tr["success"], 100), color=colour, label=f"{label} success")
             ax_train.plot(tr["step"], rolling(tr["collision"], 100), "--", color=colour, label=f"{label} collision")
         if lo:
-            losses = [k for k in ("critic_loss", "scl_loss", "tcl_loss", "curl_loss", "mlr_loss")
-                      if k in lo and np.isfinite(lo[k]).any()]
+            losses = [k for k in lo if k.endswith("_loss") and k != "actor_loss" and np.isfinite(lo[k]).any()]
             for k, style in zip(losses, styles * 2):
                 ax_loss.plot(lo["step"], lo[k], style, color=colour, label=f"{label} {k}")
     ax_sr.set(title="evaluation success rate (deterministic policy; band: 95% Wilson)", xlabel="env steps", ylabel="SR", ylim=(-0.02, 1.02))

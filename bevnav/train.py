@@ -251,8 +251,14 @@ class CSVLog:
         return len(rows) - len(keep)
 
 
-LOSS_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "alpha", "entropy", "q", "scl_loss", "tcl_loss",
-               "curl_loss", "mlr_loss", "env_steps_per_s", "updates_per_s", "lr"]
+def loss_fields() -> list[str]:
+    """Columns of losses.csv: one ``<name>_loss`` per registered auxiliary loss."""
+    from bevnav.rl.aux_losses import AUX_LOSSES
+
+    return (["step", "updates", "critic_loss", "actor_loss", "alpha", "entropy", "q"]
+            + [f"{name}_loss" for name in AUX_LOSSES] + ["env_steps_per_s", "updates_per_s", "lr"])
+
+
 EVAL_FIELDS = ["step", "sr", "velocity", "spl", "reward", "collision_rate", "timeout_rate", "time_to_goal",
                "wall_time"]
 TRAIN_FIELDS = ["step", "return", "length", "success", "collision", "timeout"]
@@ -326,7 +332,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
           f"{buffer.nbytes / 2**20:.0f} MiB; {sum(p.numel() for p in agent.parameters()) / 1e6:.2f} M parameters"
           + (f"; resuming at step {step}" if resume else ""), flush=True)
 
-    loss_log = CSVLog(out / "losses.csv", LOSS_FIELDS)
+    loss_log = CSVLog(out / "losses.csv", loss_fields())
     eval_log = CSVLog(out / "eval.csv", EVAL_FIELDS)
     train_log = CSVLog(out / "train.csv", TRAIN_FIELDS)
     if resume:  # rows logged after the checkpoint will be logged again

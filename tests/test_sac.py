@@ -215,3 +215,28 @@ def test_tcl_with_n_step_equal_to_k_reuses_the_td_targets_latent_and_gives_the_s
     agent.encoder_target.register_forward_hook(lambda mod, a, out: seen.append(len(out)))
     agent.update(b, 1)
     assert seen == [B]  # one target-encoder pass: the TD target's
+
+
+def test_a_new_auxiliary_loss_plugs_in_through_the_registry(monkeypatch):
+    from torch import nn
+
+    from bevnav.rl import aux_losses
+    from bevnav.train import loss_fields
+
+    class LatentNorm(nn.Module):  # a toy loss: keep the latents small
+        def __init__(self):
+            super().__init__()
+            self.scale = nn.Parameter(torch.ones(()))
+
+        def loss(self, agent, batch, ctx):
+            return (self.scale * ctx["feat"]).pow(2).mean()
+
+    monkeypatch.setitem(aux_losses.AUX_LOSSES, "norm", lambda cfg, action_dim: LatentNorm())
+    cfg = small("sac-b", aux=("norm",))
+    agent = SACAgent(cfg)
+    scale = agent.aux["norm"].scale.item()
+    info = agent.update(fake_batch(cfg), 1)
+    assert info["norm_loss"] > 0 and agent.aux["norm"].scale.item() != scale  # its own optimiser steps
+    assert "norm_loss" in loss_fields()
+    with pytest.raises(ValueError, match="unknown auxiliary loss 'nope'"):
+        small("sac-b", aux=("nope",))

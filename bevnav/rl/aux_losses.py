@@ -162,3 +162,15 @@ class MaskedLatentReconstruction(nn.Module):
         pred = self.projector(self.attention(x))[mask]
         keys = self.target_projector(target)[mask]
         return info_nce(F.normalize(pred, dim=-1) / 0.1, F.normalize(keys, dim=-1))
+
+
+#: name (``SACConfig.aux``) -> builder ``(cfg, action_dim) -> module`` (``None``: off for this
+#: config). A new auxiliary loss is a module with ``loss(agent, batch, ctx)`` plus an entry here;
+#: the agent builds them in this order (which fixes the aux optimiser's parameter order).
+AUX_LOSSES = {
+    "scl": lambda cfg, action_dim: SpatialContrast(cfg.feature_dim, cfg.hidden_dim, cfg.shift),
+    "tcl": lambda cfg, action_dim: (TemporalContrast(cfg.feature_dim, cfg.hidden_dim, cfg.k, action_dim)
+                                    if cfg.k > 0 else None),  # K = 0 disables TCL (Table 3)
+    "curl": lambda cfg, action_dim: CURLContrast(cfg.feature_dim, cfg.shift),
+    "mlr": lambda cfg, action_dim: MaskedLatentReconstruction(cfg.feature_dim, cfg.seq_len, action_dim=action_dim),
+}

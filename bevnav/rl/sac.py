@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from bevnav.rl.aux_losses import CURLContrast, MaskedLatentReconstruction, SpatialContrast, TemporalContrast
+from bevnav.rl.aux_losses import AUX_LOSSES
 from bevnav.rl.networks import Actor, Critic, Encoder, state_vector
 
 
@@ -56,6 +56,9 @@ class SACConfig:
     def __post_init__(self):
         if self.n_step < 1:
             raise ValueError(f"n_step: must be >= 1, got {self.n_step}")
+        unknown = [a for a in self.aux if a not in AUX_LOSSES]
+        if unknown:
+            raise ValueError(f"aux: unknown auxiliary loss {unknown[0]!r} (choose from {', '.join(AUX_LOSSES)})")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -105,16 +108,8 @@ class SACAgent(nn.Module):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.init_alpha)))
         self.target_entropy = -float(action_dim)
-        aux = {}
-        if "scl" in cfg.aux:
-            aux["scl"] = SpatialContrast(cfg.feature_dim, cfg.hidden_dim, cfg.shift)
-        if "tcl" in cfg.aux and cfg.k > 0:
-            aux["tcl"] = TemporalContrast(cfg.feature_dim, cfg.hidden_dim, cfg.k, action_dim)
-        if "curl" in cfg.aux:
-            aux["curl"] = CURLContrast(cfg.feature_dim, cfg.shift)
-        if "mlr" in cfg.aux:
-            aux["mlr"] = MaskedLatentReconstruction(cfg.feature_dim, cfg.seq_len, action_dim=action_dim)
-        self.aux = nn.ModuleDict(aux)
+        aux = {name: build(cfg, action_dim) for name, build in AUX_LOSSES.items() if name in cfg.aux}
+        self.aux = nn.ModuleDict({name: m for name, m in aux.items() if m is not None})
         self.to(device)
         self.device = torch.device(device)
 
