@@ -167,3 +167,18 @@ def test_ctrl_c_during_a_ray_reproduce_leaves_each_running_training_checkpointed
         execute(plan(table, rc), rc, executor="ray", num_cpus=1, log=lambda *_: None)
     assert load_checkpoint(run / "checkpoint.pt")["step"] > 0 and not (run / "done.json").exists()
     assert plan(table, rc).train == [(RunSpec("sac-b", 0), "resume")]
+
+
+def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
+    from bevnav.reproduce.runner import Progress, logged_step
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    (a / "losses.csv").write_text("step,updates\n1000,0\n2000,500\n")
+    (b / "losses.csv").write_text("step,updates\n")
+    assert logged_step(a) == 2000 and logged_step(b) is None and logged_step(tmp_path / "c") is None
+    prog = Progress({"a": (a, 10_000), "b": (b, 10_000)})
+    assert prog.line(["a", "b"], now=0.0) == "progress: a 2.0k/10k, b starting"
+    with (a / "losses.csv").open("a") as f:
+        f.write("4000,1500\n")
+    assert prog.line(["a"], now=3600.0) == "progress: a 4.0k/10k (ETA 3.0 h)"  # 2k steps an hour, 6k to go

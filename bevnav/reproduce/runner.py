@@ -254,10 +254,48 @@ def check_ray_address(address: str, timeout: float = 3.0) -> None:
         raise BevnavError(f"--ray-address: cannot reach a Ray cluster at {address} ({exc.strerror or exc})") from None
 
 
+def logged_step(run_dir: pathlib.Path) -> int | None:
+    """The last env step a run wrote to its ``losses.csv``; None before its first row."""
+    try:
+        with (run_dir / "losses.csv").open("rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 4096))
+            last = f.read().decode(errors="replace").strip().splitlines()[-1]
+        return int(float(last.split(",")[0]))
+    except (OSError, ValueError, IndexError):  # no file yet, or only the header
+        return None
+
+
+class Progress:
+    """A line on the trainings in flight: step, budget and ETA from the rate since the last line."""
+
+    def __init__(self, runs: dict[str, tuple[pathlib.Path, int]]):
+        self.runs = runs  # name -> (run directory, step budget)
+        self.last: dict[str, tuple[float, int]] = {}
+
+    def line(self, names, now: float | None = None) -> str:
+        now = time.time() if now is None else now
+        parts = []
+        for name in names:
+            run_dir, budget = self.runs[name]
+            step = logged_step(run_dir)
+            if step is None:
+                parts.append(f"{name} starting")
+                continue
+            part = f"{name} {step / 1000:.1f}k/{budget / 1000:g}k"
+            if name in self.last and step > self.last[name][1]:
+                t0, s0 = self.last[name]
+                part += f" (ETA {(budget - step) * (now - t0) / (step - s0) / 3600:.1f} h)"
+            self.last[name] = (now, step)
+            parts.append(part)
+        return "progress: " + ", ".join(parts)
+
+
 def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: str | None = None,
-            num_cpus: int | None = None, log=print) -> list[dict]:
+            num_cpus: int | None = None, log=print, progress_every: float = 600.0) -> list[dict]:
     """Run the plan's jobs; returns one result dict per training and per evaluation, in
-    completion order (a run's own evaluations right after its training)."""
+    completion order (a run's own evaluations right after its training). With Ray, a line on
+    the trainings' progress is logged every ``progress_every`` seconds."""
     train_cfgs = {spec: run_config(spec, rc).to_dict() for spec, _ in p.train}
     rc_dict = dataclasses.asdict(rc)
     total = len(p.train) + len(p.evaluate)
@@ -302,11 +340,19 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         for spec, world, peds in alone:
             ref = eval_task.remote(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)
             pending[ref] = f"eval job {spec.name} in {world}-p{peds}"
+        training = {}
         for spec, cfg in train_cfgs.items():
-            pending[train_task.remote(cfg, settings[spec], rc_dict)] = f"train job {spec.name}"
+            ref = train_task.remote(cfg, settings[spec], rc_dict)
+            pending[ref], training[ref] = f"train job {spec.name}", spec.name
+        progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
         try:
             while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
+                if not ready:
+                    names = [training[ref] for ref in pending if ref in training]
+                    if names:
+                        log(progress.line(names))
+                    continue
                 what = pending.pop(ready[0])
                 try:
                     r = ray.get(ready[0])
