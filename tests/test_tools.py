@@ -65,3 +65,15 @@ def test_latent_probe_runs_on_a_policy_and_a_random_encoder(tmp_path):
     results = json.loads(out.read_text())["results"]
     assert [r["policy"] for r in results] == ["tiny", "random-max"]
     assert all(np.isfinite(r["linear_r2_mean"]) and len(r["mlp_r2_per_sector"]) == 5 for r in results)
+
+
+def test_snapshot_runs_copies_what_a_resumed_reproduce_needs_and_not_the_replay(fake_run, tmp_path):
+    (fake_run / "done.json").write_text('{"step": 100}\n')
+    (fake_run / "eval").mkdir()
+    (fake_run / "eval" / "square-p0.json").write_text("{}\n")
+    (fake_run / "replay.npz").write_bytes(b"x" * 1000)
+    dest = tmp_path / "artifacts"
+    res = _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = {p.relative_to(dest / "tiny-run").as_posix() for p in (dest / "tiny-run").rglob("*") if p.is_file()}
+    assert got == {"config.toml", "policy.pt", "done.json", "eval/square-p0.json"}

@@ -4,8 +4,10 @@ machine, can look at them and resume) and plot their learning curves.
     python tools/snapshot_runs.py runs/bevnav-square-s0 runs/sac-b-square-s0 --curves docs/curves_square.png \\
         --pretrained best
 
-Copies config.toml, the CSV logs, checkpoint.pt and policy.pt (not the replay buffer, which is
-hundreds of MB) to artifacts/runs/<name>/. Resume with
+Copies config.toml, the CSV logs, checkpoint.pt, policy.pt and, for `bevnav reproduce` runs,
+done.json and eval/ (not the replay buffer, which is hundreds of MB) to artifacts/runs/<name>/
+(``--dest artifacts/runs/reproduce`` for reproduce runs: ``cp -r artifacts/runs/reproduce runs/``
+and the same ``bevnav reproduce`` command then resumes them). Resume with
 ``cp -r artifacts/runs/<name> runs/ && bevnav train --resume runs/<name>``: the replay buffer
 refills from the resumed policy. ``--pretrained RUN`` also makes RUN's policy the one shipped
 in the package (``bevnav/pretrained/``, what ``bevnav eval --pretrained`` runs), with a card
@@ -21,7 +23,8 @@ import json
 import pathlib
 import shutil
 
-FILES = ("config.toml", "eval.csv", "train.csv", "losses.csv", "checkpoint.pt", "policy.pt")
+FILES = ("config.toml", "eval.csv", "train.csv", "losses.csv", "checkpoint.pt", "policy.pt", "done.json")
+DIRS = ("eval",)  # bevnav reproduce's evaluations of the run (JSON + trajectory PNG per setting)
 
 
 def main() -> None:
@@ -41,6 +44,9 @@ def main() -> None:
         for f in FILES:
             if (run / f).exists():
                 shutil.copy2(run / f, dst / f)
+        for d in DIRS:
+            if (run / d).is_dir():
+                shutil.copytree(run / d, dst / d, dirs_exist_ok=True)
         print(f"{run} -> {dst}")
     if args.curves:
         from bevnav.report import plot_curves
