@@ -240,3 +240,11 @@ def test_a_new_auxiliary_loss_plugs_in_through_the_registry(monkeypatch):
     assert "norm_loss" in loss_fields()
     with pytest.raises(ValueError, match="unknown auxiliary loss 'nope'"):
         small("sac-b", aux=("nope",))
+
+
+def test_resume_refuses_options_it_would_not_apply_in_one_line(tmp_path, capsys):
+    from bevnav.cli import main
+
+    assert main(["train", "--resume", str(tmp_path / "run"), "--lr-decay-every", "5000", "--seed", "3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--seed, --lr-decay-every cannot change a run" in err[0], err

@@ -50,10 +50,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+#: what ``--resume`` may change; every other option is the run's, read from its config.toml
+RESUME_OPTIONS = ("resume", "steps", "no_progress")
+
+
+def ignored_on_resume(args: argparse.Namespace) -> list[str]:
+    """The options given beside ``--resume`` that it would not apply (those differing from their
+    defaults), as ``--flag`` names."""
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    defaults = vars(p.parse_args([]))
+    return [f"--{k.replace('_', '-')}" for k, v in vars(args).items()
+            if k in defaults and k not in RESUME_OPTIONS and v != defaults[k]]
+
+
 def run(args: argparse.Namespace) -> int:
+    from bevnav.errors import BevnavError
     from bevnav.train import make_config, read_config, train
 
     if args.resume:
+        ignored = ignored_on_resume(args)
+        if ignored:
+            raise BevnavError(f"--resume {args.resume}: {', '.join(ignored)} cannot change a run (its settings are "
+                              f"in {pathlib.Path(args.resume) / 'config.toml'}); only --steps and --no-progress can")
         cfg = read_config(pathlib.Path(args.resume))
         cfg.out = str(args.resume)  # the run may have been moved or copied
         if args.steps is not None:
