@@ -73,9 +73,7 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
     ax_train.set(title="training episodes (rolling 100)", xlabel="env steps", ylim=(-0.02, 1.02))
     ax_loss.set(title="losses", xlabel="env steps", yscale="log")
     for ax in axes.flat:
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
+        _style(ax)
     fig.suptitle(title or "bevnav training")
     fig.tight_layout()
     out = pathlib.Path(out)
@@ -83,3 +81,76 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return out
+
+
+def _style(ax) -> None:
+    """Grid, a legend when there are labels, env steps as 50k, 100k, ..."""
+    from matplotlib.ticker import FuncFormatter
+
+    ax.grid(alpha=0.3)
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+
+
+def seed_curve(runs: list[pathlib.Path], column: str = "sr"):
+    """An eval.csv column over runs (seeds) at every step any of them reached:
+    ``(steps, mean, lo, hi, count)``, the mean, min and max over the runs that reached each step
+    and how many did."""
+    evs = [ev for ev in (read_csv(pathlib.Path(r) / "eval.csv") for r in runs) if ev]
+    steps = np.array(sorted(set().union(*(ev["step"].tolist() for ev in evs))))
+    vals = np.full((len(evs), len(steps)), np.nan)
+    for i, ev in enumerate(evs):
+        vals[i, np.searchsorted(steps, ev["step"])] = ev[column]
+    count = np.isfinite(vals).sum(0)
+    if not len(steps):
+        return steps, steps, steps, steps, count
+    return steps, np.nanmean(vals, 0), np.nanmin(vals, 0), np.nanmax(vals, 0), count
+
+
+def plot_method_curves(groups: dict[str, list[str | pathlib.Path]], out: str | pathlib.Path,
+                       title: str | None = None) -> pathlib.Path:
+    """One line per method: the evaluation SR and the training success (rolling 100 episodes)
+    averaged over its seeds' runs, shaded from the lowest to the highest seed; the line is thin
+    and dashed where only some seeds have got that far."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_sr, ax_train) = plt.subplots(1, 2, figsize=(11, 4))
+    for i, (label, runs) in enumerate(groups.items()):
+        colour = f"C{i % 10}"
+        runs = [pathlib.Path(r) for r in runs]
+        steps, mean, lo, hi, count = seed_curve(runs)
+        if len(steps):
+            n = int(count.max())
+            _partial_line(ax_sr, steps, mean, count == n, colour, f"{label} ({n} seed{'s' * (n > 1)})", marker="o")
+            ax_sr.fill_between(steps, lo, hi, color=colour, alpha=0.15, lw=0)
+        trs = [tr for tr in (read_csv(r / "train.csv") for r in runs) if tr]
+        if trs:  # each seed's rolling success on a common grid of env steps (NaN past its end)
+            grid = np.linspace(0, max(tr["step"][-1] for tr in trs), 200)
+            ys = np.array([np.where(grid <= tr["step"][-1], np.interp(grid, tr["step"], rolling(tr["success"], 100)),
+                                    np.nan) for tr in trs])
+            every = np.isfinite(ys).all(0)
+            _partial_line(ax_train, grid, np.nanmean(ys, 0), every, colour, label)
+            ax_train.fill_between(grid, np.nanmin(ys, 0), np.nanmax(ys, 0), color=colour, alpha=0.15, lw=0)
+    ax_sr.set(title="evaluation SR during training (mean over seeds, band: min-max)", xlabel="env steps",
+              ylabel="SR", ylim=(-0.02, 1.02))
+    ax_train.set(title="training episodes: success (rolling 100, mean over seeds)", xlabel="env steps",
+                 ylim=(-0.02, 1.02))
+    for ax in (ax_sr, ax_train):
+        _style(ax)
+    fig.suptitle(title or "bevnav training, per method")
+    fig.tight_layout()
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def _partial_line(ax, x, y, full, colour, label, marker=None) -> None:
+    """``y`` solid where ``full`` (every seed there), thin and dashed elsewhere."""
+    ax.plot(x, y, "--", lw=0.8, color=colour)
+    ax.plot(x, np.where(full, y, np.nan), "-", marker=marker, ms=3, color=colour, label=label)

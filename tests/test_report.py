@@ -1,5 +1,7 @@
 """Learning-curve plots from run directories' CSV logs."""
 
+import numpy as np
+
 from bevnav.report import _eval_episodes, plot_curves
 
 
@@ -15,3 +17,14 @@ def test_plot_curves_draws_eval_sr_with_wilson_bands_and_skips_missing_logs(tmp_
     out = plot_curves([run, empty], tmp_path / "curves.png", title="t")
     assert out.stat().st_size > 10_000
     assert _eval_episodes(run) == 20 and _eval_episodes(empty) is None
+
+
+def test_seed_curve_averages_the_runs_that_reached_each_step(tmp_path):
+    from bevnav.report import seed_curve
+
+    for name, rows in (("a", "10,0.2\n20,0.4\n30,0.9\n"), ("b", "10,0.6\n20,0.8\n")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "eval.csv").write_text("step,sr\n" + rows)
+    steps, mean, lo, hi, count = seed_curve([tmp_path / "a", tmp_path / "b", tmp_path / "missing"])
+    assert steps.tolist() == [10, 20, 30] and count.tolist() == [2, 2, 1]
+    assert np.allclose(mean, [0.4, 0.6, 0.9]) and np.allclose(lo, [0.2, 0.4, 0.9]) and np.allclose(hi, [0.6, 0.8, 0.9])

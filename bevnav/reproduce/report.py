@@ -82,7 +82,7 @@ def _fmt(mean: float, spread, digits: int) -> str:
 
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
     """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots)."""
-    from bevnav.report import plot_curves
+    from bevnav.report import plot_curves, plot_method_curves
 
     results_dir = pathlib.Path(results_dir)
     fig_dir = results_dir / table.name
@@ -126,8 +126,19 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in table.runs(rc.seeds)]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
     if run_dirs:
+        groups: dict[str, list[pathlib.Path]] = {}
+        for spec in table.runs(rc.seeds):
+            d = pathlib.Path(rc.out) / spec.name
+            if d in run_dirs:
+                groups.setdefault(spec.method + ("" if spec.k is None else f" K={spec.k}"), []).append(d)
+        per_method = plot_method_curves(groups, fig_dir / "curves_by_method.png",
+                                        title=f"{table.name}: training, per method")
         curves = plot_curves(run_dirs, fig_dir / "curves.png", title=f"{table.name}: training runs")
-        lines += ["", "## Learning curves", "", f"![learning curves]({table.name}/{pathlib.Path(curves).name})"]
+        lines += ["", "## Learning curves", "",
+                  "The trainer's periodic evaluations (`eval_episodes` fixed episodes, training reward) and the "
+                  "training episodes' success, mean over seeds with the min-max band:", "",
+                  f"![learning curves per method]({table.name}/{per_method.name})", "",
+                  "Every run, with its losses:", "", f"![learning curves]({table.name}/{pathlib.Path(curves).name})"]
     shots = []
     for row, _ in rows:
         _, png = eval_paths(pathlib.Path(rc.out) / row.run(0).name, row.world, row.pedestrians)
