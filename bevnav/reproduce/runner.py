@@ -15,9 +15,9 @@ the same ``bevnav reproduce`` again only does what is missing.
 Each training run is one Ray task (1 CPU, one torch and numba thread) that goes on to evaluate
 its final policy in the table's settings, in the same CPU slot: an evaluation queued as a task
 of its own would wait until some other training freed a CPU (hours), not just for its own run.
-Evaluations of runs trained earlier are tasks of their own, submitted before the trainings. ``ray.init()`` starts a local Ray with the machine's CPUs,
-or joins a cluster at ``ray_address`` (every node needs bevnav installed and ``out`` on a
-shared filesystem). ``executor="serial"`` runs the same jobs one after another in this
+Evaluations of runs trained earlier are tasks of their own, submitted before the trainings.
+``ray.init()`` starts a local Ray with the machine's CPUs, or joins a cluster at
+``ray_address`` (every node needs bevnav installed and ``out`` on a shared filesystem). ``executor="serial"`` runs the same jobs one after another in this
 process (no Ray), for debugging.
 """
 
@@ -305,7 +305,10 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
     settings = {spec: [] for spec in train_cfgs}
     alone = []
     for spec, world, peds in p.evaluate:
-        (settings[spec].append((world, peds)) if spec in settings else alone.append((spec, world, peds)))
+        if spec in settings:
+            settings[spec].append((world, peds))
+        else:
+            alone.append((spec, world, peds))
     results = []
 
     def report(rs: list[dict]) -> None:
@@ -334,46 +337,52 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}") from None
     try:
-        eval_task = ray.remote(num_cpus=1)(eval_job)
-        train_task = ray.remote(num_cpus=1)(train_and_eval_job)
-        pending = {}  # submitted in this order: Ray hands out free CPUs in submission order
-        for spec, world, peds in alone:
-            ref = eval_task.remote(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)
-            pending[ref] = f"eval job {spec.name} in {world}-p{peds}"
-        training = {}
-        for spec, cfg in train_cfgs.items():
-            ref = train_task.remote(cfg, settings[spec], rc_dict)
-            pending[ref], training[ref] = f"train job {spec.name}", spec.name
-        progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
-        try:
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
-                if not ready:
-                    names = [training[ref] for ref in pending if ref in training]
-                    if names:
-                        log(progress.line(names))
-                    continue
-                what = pending.pop(ready[0])
-                try:
-                    r = ray.get(ready[0])
-                except ray.exceptions.RayError as exc:
-                    cause = getattr(exc, "cause", None) or exc
-                    for ref in pending:
-                        ray.cancel(ref)
-                    raise BevnavError(f"{what} failed: {str(cause).strip().splitlines()[-1]}") from None
-                report(r if isinstance(r, list) else [{"job": "eval", **r}])
-        except KeyboardInterrupt:
-            # Ctrl-C: cancelling raises KeyboardInterrupt inside each running task, and a training
-            # writes its checkpoint on the way out (train's finally); wait for that before Ray stops
-            log(f"interrupted: stopping {len(pending)} jobs; running trainings write their checkpoints first")
-            for ref in pending:
-                ray.cancel(ref)
-            ray.wait(list(pending), num_returns=len(pending), timeout=600)
-            raise
-        return results
+        _run_on_ray(ray, alone, train_cfgs, settings, rc, report, log, progress_every)
     finally:
         if started_here:
             ray.shutdown()
+    return results
+
+
+def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, log, progress_every: float) -> None:
+    """Submit the jobs as Ray tasks (stand-alone evaluations first: Ray hands out free CPUs in
+    submission order), ``report`` each result as it comes, log progress while none does."""
+    rc_dict = dataclasses.asdict(rc)
+    eval_task = ray.remote(num_cpus=1)(eval_job)
+    train_task = ray.remote(num_cpus=1)(train_and_eval_job)
+    pending, training = {}, {}  # ref -> what it is; ref -> run name, for the trainings
+    for spec, world, peds in alone:
+        ref = eval_task.remote(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)
+        pending[ref] = f"eval job {spec.name} in {world}-p{peds}"
+    for spec, cfg in train_cfgs.items():
+        ref = train_task.remote(cfg, settings[spec], rc_dict)
+        pending[ref], training[ref] = f"train job {spec.name}", spec.name
+    progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
+    try:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
+            if not ready:
+                names = [training[ref] for ref in pending if ref in training]
+                if names:
+                    log(progress.line(names))
+                continue
+            what = pending.pop(ready[0])
+            try:
+                r = ray.get(ready[0])
+            except ray.exceptions.RayError as exc:
+                cause = getattr(exc, "cause", None) or exc
+                for ref in pending:
+                    ray.cancel(ref)
+                raise BevnavError(f"{what} failed: {str(cause).strip().splitlines()[-1]}") from None
+            report(r if isinstance(r, list) else [{"job": "eval", **r}])
+    except KeyboardInterrupt:
+        # Ctrl-C: cancelling raises KeyboardInterrupt inside each running task, and a training
+        # writes its checkpoint on the way out (train's finally); wait for that before Ray stops
+        log(f"interrupted: stopping {len(pending)} jobs; running trainings write their checkpoints first")
+        for ref in pending:
+            ray.cancel(ref)
+        ray.wait(list(pending), num_returns=len(pending), timeout=600)
+        raise
 
 
 def _import_ray():
