@@ -72,9 +72,16 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
     ax_ret.set(title="evaluation mean episode return", xlabel="env steps")
     ax_train.set(title="training episodes (rolling 100)", xlabel="env steps", ylim=(-0.02, 1.02))
     ax_loss.set(title="losses", xlabel="env steps", yscale="log")
-    for ax in axes.flat:
+    return _save(fig, axes.flat, title or "bevnav training", out)
+
+
+def _save(fig, axes, title: str, out) -> pathlib.Path:
+    """Style the axes, title the figure and write it to ``out`` (PNG); returns the path."""
+    import matplotlib.pyplot as plt
+
+    for ax in axes:
         _style(ax)
-    fig.suptitle(title or "bevnav training")
+    fig.suptitle(title)
     fig.tight_layout()
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -139,15 +146,7 @@ def plot_method_curves(groups: dict[str, list[str | pathlib.Path]], out: str | p
               ylabel="SR", ylim=(-0.02, 1.02))
     ax_train.set(title="training episodes: success (rolling 100, mean over seeds)", xlabel="env steps",
                  ylim=(-0.02, 1.02))
-    for ax in (ax_sr, ax_train):
-        _style(ax)
-    fig.suptitle(title or "bevnav training, per method")
-    fig.tight_layout()
-    out = pathlib.Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return _save(fig, (ax_sr, ax_train), title or "bevnav training, per method", out)
 
 
 def _partial_line(ax, x, y, full, colour, label, marker=None) -> None:
