@@ -5,7 +5,9 @@ machine, can look at them and resume) and plot their learning curves.
         --pretrained best
 
 Copies config.toml, the CSV logs, checkpoint.pt, policy.pt and, for `bevnav reproduce` runs,
-done.json and eval/ (not the replay buffer, which is hundreds of MB) to artifacts/runs/<name>/
+done.json and eval/ (not the replay buffer, which is hundreds of MB) to artifacts/runs/<name>/;
+a finished run (done.json) goes without its checkpoint (12 MB, only needed to extend it) unless
+``--with-checkpoint``
 (``--dest artifacts/runs/reproduce`` for reproduce runs: ``cp -r artifacts/runs/reproduce runs/``
 and the same ``bevnav reproduce`` command then resumes them). Resume with
 ``cp -r artifacts/runs/<name> runs/ && bevnav train --resume runs/<name>``: the replay buffer
@@ -31,6 +33,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--dest", default="artifacts/runs")
+    ap.add_argument("--with-checkpoint", action="store_true",
+                    help="keep checkpoint.pt of finished runs too (done.json; default: only of unfinished ones)")
     ap.add_argument("--curves", default=None, help="also write learning curves here (PNG)")
     ap.add_argument("--pretrained", default=None, metavar="RUN",
                     help="ship RUN's policy.pt as the pretrained policy (RUN@STEP: the one kept at STEP); "
@@ -41,8 +45,9 @@ def main() -> None:
     for run in map(pathlib.Path, args.runs):
         dst = pathlib.Path(args.dest) / run.name
         dst.mkdir(parents=True, exist_ok=True)
+        done = (run / "done.json").exists() and not args.with_checkpoint
         for f in FILES:
-            if (run / f).exists():
+            if (run / f).exists() and not (done and f == "checkpoint.pt"):
                 shutil.copy2(run / f, dst / f)
         for d in DIRS:
             if (run / d).is_dir():
@@ -56,6 +61,9 @@ def main() -> None:
         ship_pretrained(str(best_run(args.runs)) if args.pretrained == "best" else args.pretrained,
                         args.pretrained_episodes)
     print(run_table(map(pathlib.Path, args.runs)))
+    size = sum(f.stat().st_size for f in pathlib.Path(args.dest).rglob("*") if f.is_file())
+    print(f"{args.dest}: {size / 1e6:.1f} MB" + (" (the device tool sends at most 64 MiB of working tree: "
+                                                  "drop checkpoints nobody will resume)" if size > 45e6 else ""))
 
 
 def run_table(runs) -> str:
