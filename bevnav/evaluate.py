@@ -36,6 +36,7 @@ class EpisodeResult:
     trajectory: list
     boxes: list | None = None  # the episode's random boxes (cx, cy, yaw, hx, hy, z0, z1)
     goal: list | None = None  # (x, y) in the world frame
+    collided_with: str | None = None  # "static", "box" or "pedestrian" (see _collided_with)
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -59,7 +60,18 @@ def summarize(episodes: list[EpisodeResult]) -> dict:
         "collision_rate": sum(e.collision for e in episodes) / n if n else float("nan"),
         "timeout_rate": sum(e.timeout for e in episodes) / n if n else float("nan"),
         "time_to_goal": float(np.mean([e.time for e in succ])) if succ else float("nan"),
+        # what the collisions hit, as fractions of all episodes (with pedestrian_collision_rate,
+        # from summarize_with_ci, they add up to collision_rate)
+        "collision_static_rate": sum(e.collided_with == "static" for e in episodes) / n if n else float("nan"),
+        "collision_box_rate": sum(e.collided_with == "box" for e in episodes) / n if n else float("nan"),
     }
+
+
+def _collided_with(world, e: int, min_pedestrian_distance: float) -> str:
+    """What env ``e``'s collision hit (the env is reset only at the next step, so its robot still
+    touches it): a pedestrian when the footprint overlaps one (``pedestrian_collision_rate``'s
+    rule), else the nearer of the scenario's static shapes and the random boxes."""
+    return "pedestrian" if min_pedestrian_distance < 0.0 else world.nearest_obstacle_kind(e)
 
 
 class FrameStack:
@@ -154,7 +166,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     min_obstacle_distance=float(min_obs[e]), min_pedestrian_distance=float(min_ped[e]),
                     trajectory=list(env.core.trajectories[e]),
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
-                    goal=env.world.goal[e].tolist()))
+                    goal=env.world.goal[e].tolist(),
+                    collided_with=_collided_with(env.world, e, min_ped[e]) if info["collision"][e] else None))
                 if bar:
                     bar.update(1)
         if recording:

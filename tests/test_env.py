@@ -204,3 +204,23 @@ def test_vlp16_sensor_option():
 
 def test_top_level_names():
     assert callable(bevnav.make_env) and callable(bevnav.make_vec_env)
+
+
+def test_nearest_obstacle_kind_tells_walls_random_boxes_and_pedestrians_apart():
+    from bevnav.sim.world import BatchedWorld
+
+    w = BatchedWorld("lobby", num_envs=1, pedestrians=5)
+    w.reset_env(0, np.random.default_rng(0))
+    nbs, ncs = w.num_static_boxes, w.num_static_cyls
+    at = lambda x, y: w.pose.__setitem__((0, slice(0, 2)), (x, y))
+    at(*w.boxes[0, 0, :2])  # inside the scenario's first static box
+    assert w.nearest_obstacle_kind(0) == "static"
+    at(*w.cyls[0, ncs, :2])  # on the first pedestrian
+    assert w.nearest_obstacle_kind(0) == "pedestrian"
+    sq = BatchedWorld("square", num_envs=1)
+    sq.reset_env(0, np.random.default_rng(0))
+    assert sq.nb[0] > sq.num_static_boxes  # Square-World has random boxes
+    sq.pose[0, :2] = sq.boxes[0, sq.num_static_boxes, :2]
+    assert sq.nearest_obstacle_kind(0) == "box"
+    sq.pose[0, :2] = sq.boxes[0, 0, :2]
+    assert sq.nearest_obstacle_kind(0) == "static"

@@ -10,10 +10,10 @@ from bevnav.cli import main
 from bevnav.evaluate import EpisodeResult, bootstrap_interval, spl, summarize, summarize_with_ci, wilson_interval
 
 
-def ep(success, path, optimal, time=10.0, ret=0.0, collision=False, ped=math.inf):
+def ep(success, path, optimal, time=10.0, ret=0.0, collision=False, ped=math.inf, hit=None):
     return EpisodeResult(success=success, collision=collision, timeout=not (success or collision), ret=ret, steps=int(time * 10),
                    time=time, path_length=path, optimal_path_length=optimal, min_obstacle_distance=1.0,
-                   min_pedestrian_distance=ped, trajectory=[])
+                   min_pedestrian_distance=ped, trajectory=[], collided_with=hit)
 
 
 def test_spl_failures_add_zero_and_short_paths_cap_at_one():
@@ -58,11 +58,12 @@ def test_summary_with_ci_has_an_interval_per_metric():
 
 
 def test_pedestrian_collisions_are_the_collisions_overlapping_a_pedestrian():
-    eps = [ep(False, 1.0, 5.0, collision=True, ped=-0.02),  # ran into a pedestrian
-           ep(False, 1.0, 5.0, collision=True, ped=0.8),  # hit a box, pedestrians 0.8 m away
+    eps = [ep(False, 1.0, 5.0, collision=True, ped=-0.02, hit="pedestrian"),  # ran into a pedestrian
+           ep(False, 1.0, 5.0, collision=True, ped=0.8, hit="box"),  # hit a box, pedestrians 0.8 m away
            ep(True, 5.0, 5.0, ped=0.05), ep(True, 5.0, 5.0, ped=2.0)]
     s = summarize_with_ci(eps)
     assert s["collision_rate"] == 0.5 and s["pedestrian_collision_rate"] == 0.25
+    assert (s["collision_box_rate"], s["collision_static_rate"]) == (0.25, 0.0)  # the three add up
     lo, hi = s["pedestrian_collision_rate_ci"]
     assert lo < 0.25 < hi
     no_peds = summarize_with_ci([ep(False, 1.0, 5.0, collision=True)])

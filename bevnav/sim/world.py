@@ -162,6 +162,19 @@ class BatchedWorld:
             dp = np.full(self.num_envs, np.inf)
         return d, dp
 
+    def nearest_obstacle_kind(self, e: int) -> str:
+        """What env ``e``'s robot is nearest to: ``"static"`` (the scenario's walls and objects),
+        ``"box"`` (one of the episode's random boxes) or ``"pedestrian"``; at a collision, what
+        it hit."""
+        p = self.pose[e:e + 1, None, :2].copy()
+        nbs, ncs, h = self.num_static_boxes, self.num_static_cyls, self.robot.height
+        boxes, cyls = self.boxes[e:e + 1], self.cyls[e:e + 1]
+        n = lambda k: np.array([k], np.int64)
+        d = {"static": clearance(p, boxes[:, :nbs], n(nbs), cyls[:, :ncs], n(ncs), h)[0, 0],
+             "box": clearance(p, boxes[:, nbs:], n(self.nb[e] - nbs), cyls[:, :0], n(0), h)[0, 0],
+             "pedestrian": clearance(p, boxes[:, :0], n(0), cyls[:, ncs:], n(self.nc[e] - ncs), h)[0, 0]}
+        return min(d, key=d.get)
+
     def goal_polar(self) -> np.ndarray:
         """(E, 2) goal distance (m) and heading error (rad, [-pi, pi]) in the robot frame."""
         return goal_polar(self.pose, self.goal)
