@@ -333,7 +333,7 @@ def scripted_config(world: str = "square"):
     """A minimal stand-in for a run's config: what evaluation reads from it."""
     from types import SimpleNamespace
 
-    return SimpleNamespace(method=SCRIPTED, world=world,
+    return SimpleNamespace(method=SCRIPTED, world=world, sensor="d435",
                            sac=SimpleNamespace(encoder="scripted", frame_stack=1))
 
 
@@ -361,8 +361,9 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
         eps = run_episodes(agent_policy(agent, deterministic=deterministic), world=world, pedestrians=pedestrians,
                            episodes=episodes, seed=seed, num_envs=num_envs, max_steps=max_steps,
                            depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                           progress=progress, frames=frames)
+                           progress=progress, frames=frames, sensor=cfg.sensor)
     report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
+              "sensor": cfg.sensor,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
               "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,
               "deterministic": deterministic, "metrics": json_safe(summarize_with_ci(eps, seed=seed)),

@@ -66,7 +66,14 @@ class TrainConfig:
     threads: int = 0  # torch threads (0: all cores)
     velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
     progress_weight: float = 1.0  # reward's d_prev - d weight (paper and official code 1.0)
+    sensor: str = "d435"  # the robot's sensor (bevnav.sim.sensors.SENSORS): the paper's D435 or a VLP-16
     sac: SACConfig = field(default_factory=SACConfig)
+
+    def __post_init__(self):
+        from bevnav.sim.sensors import SENSORS
+
+        if self.sensor not in SENSORS:
+            raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -304,6 +311,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     rng = np.random.default_rng(cfg.seed)
     depth = cfg.sac.encoder == "depth"
     envs = make_vec_env(cfg.world, pedestrians=cfg.pedestrians, num_envs=cfg.num_envs, max_steps=cfg.max_steps,
+                        sensor=cfg.sensor,
                         seed=cfg.seed, depth_image=depth, reward=reward_config(cfg))
     agent = SACAgent(cfg.sac, device=device)
     obs, _ = envs.reset()
@@ -461,7 +469,7 @@ def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | No
     eps = run_episodes(agent_policy(agent), world=cfg.world, pedestrians=cfg.pedestrians,
                        episodes=episodes or cfg.eval_episodes, seed=seed, num_envs=10, max_steps=cfg.max_steps,
                        depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                       reward=reward_config(cfg))
+                       reward=reward_config(cfg), sensor=cfg.sensor)
     agent.train()
     return summarize(eps)
 

@@ -248,3 +248,22 @@ def test_resume_refuses_options_it_would_not_apply_in_one_line(tmp_path, capsys)
     assert main(["train", "--resume", str(tmp_path / "run"), "--lr-decay-every", "5000", "--seed", "3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--seed, --lr-decay-every cannot change a run" in err[0], err
+
+
+def test_the_sensor_is_part_of_a_run_and_its_evaluations(tmp_path, open_world):
+    from bevnav.errors import BevnavError
+    from bevnav.evaluate import evaluate_policy
+
+    out = tmp_path / "lidar"
+    cfg = make_config("sac-b", "cpu", world=str(open_world), steps=80, warmup=40, num_envs=2, updates_per_step=0.25,
+                      eval_every=10**9, checkpoint_every=10**9, buffer_size=2000, out=str(out), max_steps=30,
+                      sensor="vlp16", sac_overrides={"hidden_dim": 32, "batch_size": 8})
+    train(cfg, progress=False)
+    with np.load(out / "replay.npz") as z:  # what the agent saw: the lidar's 180 deg, not the camera's 85
+        pts = z["obs/points"].astype(np.float32).reshape(-1, 3)
+    pts = pts[np.abs(pts).sum(1) > 0]
+    assert np.degrees(np.abs(np.arctan2(pts[:, 1], pts[:, 0]))).max() > 60.0
+    report, *_ = evaluate_policy(out / "policy.pt", episodes=2, num_envs=2, max_steps=20)
+    assert load_policy(out / "policy.pt")[1].sensor == "vlp16" and report["sensor"] == "vlp16"
+    with pytest.raises(BevnavError, match="unknown sensor 'kinect'"):
+        make_config("sac-b", "cpu", sensor="kinect")

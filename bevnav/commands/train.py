@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="weight of the reward's v - |w| term (paper 1.0, official code 0.5)")
     p.add_argument("--progress-weight", type=float, default=1.0,
                    help="weight of the reward's d_prev - d term (paper 1.0; the long runs use 10, see README)")
+    p.add_argument("--sensor", default="d435", choices=["d435", "vlp16"],
+                   help="the robot's sensor: the paper's D435 depth camera (default, 85 deg) or a VLP-16 lidar "
+                        "(front 180 deg)")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -92,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
                           buffer_size=args.buffer_size,
                           max_steps=args.max_episode_steps, threads=args.threads,
                           velocity_weight=args.velocity_weight, progress_weight=args.progress_weight,
-                          sac_overrides=sac_over)
+                          sensor=args.sensor, sac_overrides=sac_over)
         metrics = train(cfg, progress=not args.no_progress)
     print(json.dumps({"final_eval": metrics}, default=float))
     return 0
