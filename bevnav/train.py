@@ -311,8 +311,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     rng = np.random.default_rng(cfg.seed)
     depth = cfg.sac.encoder == "depth"
     envs = make_vec_env(cfg.world, pedestrians=cfg.pedestrians, num_envs=cfg.num_envs, max_steps=cfg.max_steps,
-                        sensor=cfg.sensor,
-                        seed=cfg.seed, depth_image=depth, reward=reward_config(cfg))
+                        sensor=cfg.sensor, seed=cfg.seed, depth_image=depth, reward=reward_config(cfg))
     agent = SACAgent(cfg.sac, device=device)
     obs, _ = envs.reset()
     shapes = {k: v.shape[1:] for k, v in obs.items()}

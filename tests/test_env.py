@@ -211,11 +211,10 @@ def test_nearest_obstacle_kind_tells_walls_random_boxes_and_pedestrians_apart():
 
     w = BatchedWorld("lobby", num_envs=1, pedestrians=5)
     w.reset_env(0, np.random.default_rng(0))
-    nbs, ncs = w.num_static_boxes, w.num_static_cyls
-    at = lambda x, y: w.pose.__setitem__((0, slice(0, 2)), (x, y))
-    at(*w.boxes[0, 0, :2])  # inside the scenario's first static box
+    ncs = w.num_static_cyls
+    w.pose[0, :2] = w.boxes[0, 0, :2]  # inside the scenario's first static box
     assert w.nearest_obstacle_kind(0) == "static"
-    at(*w.cyls[0, ncs, :2])  # on the first pedestrian
+    w.pose[0, :2] = w.cyls[0, ncs, :2]  # on the first pedestrian
     assert w.nearest_obstacle_kind(0) == "pedestrian"
     sq = BatchedWorld("square", num_envs=1)
     sq.reset_env(0, np.random.default_rng(0))

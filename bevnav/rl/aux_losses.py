@@ -103,7 +103,6 @@ class TemporalContrast(nn.Module):
         x = self.target_mlp(self.future_latent(agent, batch, ctx, m, rows))
         return info_nce(F.normalize(x_hat, dim=-1) / 0.1, F.normalize(x, dim=-1))
 
-
     @torch.no_grad()
     def future_latent(self, agent, batch, ctx, m: torch.Tensor, rows: slice) -> torch.Tensor:
         """s_{t+K} from the target encoder for the masked rows (eq. 6's input)."""
