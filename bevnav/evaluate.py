@@ -19,6 +19,8 @@ import numpy as np
 import torch
 
 from bevnav.deploy.policy import GoalSeeker
+from bevnav.sim.sensors import get_sensor
+from bevnav.sim.world import robot_config
 
 
 @dataclass
@@ -37,6 +39,7 @@ class EpisodeResult:
     boxes: list | None = None  # the episode's random boxes (cx, cy, yaw, hx, hy, z0, z1)
     goal: list | None = None  # (x, y) in the world frame
     collided_with: str | None = None  # "static", "box" or "pedestrian" (see _collided_with)
+    collision_bearing: float | None = None  # degrees from the heading to the contact (BatchedWorld.contact_bearing)
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -118,7 +121,7 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
 def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
                  num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
                  device="cpu", progress: bool = False, sensor="d435", reward=None,
-                 frames: list | None = None) -> list[EpisodeResult]:
+                 frames: list | None = None, robot=None) -> list[EpisodeResult]:
     """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order.
 
     The set is ``episodes`` split over ``num_envs`` envs seeded by :func:`episode_env_seeds`:
@@ -129,6 +132,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
 
     num_envs = max(1, min(num_envs, episodes))
     kw = {"reward": reward} if reward is not None else {}
+    if robot is not None:  # a bevnav.sim.world.RobotConfig (the collision model)
+        kw["robot"] = robot
     env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, max_steps=max_steps,
                        depth_image=depth_image, sensor=sensor, **kw)
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
@@ -167,7 +172,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     trajectory=list(env.core.trajectories[e]),
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
                     goal=env.world.goal[e].tolist(),
-                    collided_with=_collided_with(env.world, e, min_ped[e]) if info["collision"][e] else None))
+                    collided_with=_collided_with(env.world, e, min_ped[e]) if info["collision"][e] else None,
+                    collision_bearing=env.world.contact_bearing(e) if info["collision"][e] else None))
                 if bar:
                     bar.update(1)
         if recording:
@@ -339,14 +345,16 @@ def scripted_config(world: str = "square"):
 
 def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int = 100, seed: int = 0,
                     num_envs: int = 10, max_steps: int = 500, deterministic: bool = True, device="cpu",
-                    progress: bool = False, frames: list | None = None):
+                    progress: bool = False, frames: list | None = None, collision: str | None = None):
     """Run a trained policy on the fixed episode set ``(world, pedestrians, episodes, seed,
     num_envs)`` and return ``(report, episodes, agent, cfg)``.
 
     ``checkpoint=SCRIPTED`` (``"goal-seeker"``) evaluates :class:`ScriptedAgent` instead of a trained policy.
     ``report`` is JSON-ready: checkpoint, method, world, training step, the set's definition,
     ``metrics`` (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode).
-    ``world=None`` evaluates in the training world. ``frames``: see :func:`run_episodes`.
+    ``world=None`` evaluates in the training world, ``collision=None`` with the training
+    collision model (``"disc"`` or ``"footprint"``, :data:`bevnav.sim.world.COLLISION_MODELS`).
+    ``frames``: see :func:`run_episodes`.
     """
     import torch
 
@@ -357,15 +365,21 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     else:
         agent, cfg = load_policy(checkpoint, device=device)
     world = world or cfg.world
+    collision = collision or getattr(cfg, "collision", "disc")  # default: the model it was trained with
     with torch.inference_mode():
         eps = run_episodes(agent_policy(agent, deterministic=deterministic), world=world, pedestrians=pedestrians,
                            episodes=episodes, seed=seed, num_envs=num_envs, max_steps=max_steps,
                            depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                           progress=progress, frames=frames, sensor=cfg.sensor)
+                           progress=progress, frames=frames, sensor=cfg.sensor, robot=robot_config(collision))
+    metrics = summarize_with_ci(eps, seed=seed)
+    # collisions whose contact lay outside the sensor's horizontal field of view at that step
+    half_fov = math.degrees(get_sensor(cfg.sensor).hfov) / 2
+    blind = sum(e.collision_bearing is not None and abs(e.collision_bearing) > half_fov for e in eps)
+    metrics["collision_outside_fov_rate"] = blind / len(eps) if eps else float("nan")
     report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
-              "sensor": cfg.sensor,
+              "sensor": cfg.sensor, "collision_model": collision,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
               "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,
-              "deterministic": deterministic, "metrics": json_safe(summarize_with_ci(eps, seed=seed)),
+              "deterministic": deterministic, "metrics": json_safe(metrics),
               "episodes": episode_dicts(eps)}
     return report, eps, agent, cfg

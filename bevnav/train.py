@@ -36,6 +36,7 @@ from bevnav.evaluate import FrameStack, agent_policy, obs_to_torch, run_episodes
 from bevnav.rl.methods import method_config
 from bevnav.rl.replay import ReplayBuffer
 from bevnav.rl.sac import SACAgent, SACConfig
+from bevnav.sim.world import COLLISION_MODELS, robot_config
 
 
 class CheckpointError(BevnavError):
@@ -67,6 +68,7 @@ class TrainConfig:
     velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
     progress_weight: float = 1.0  # reward's d_prev - d weight (paper and official code 1.0)
     sensor: str = "d435"  # the robot's sensor (bevnav.sim.sensors.SENSORS): the paper's D435 or a VLP-16
+    collision: str = "disc"  # collision model (bevnav.sim.world.COLLISION_MODELS): the 0.3 m disc or the P3-DX rectangle
     sac: SACConfig = field(default_factory=SACConfig)
 
     def __post_init__(self):
@@ -74,6 +76,9 @@ class TrainConfig:
 
         if self.sensor not in SENSORS:
             raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
+        if self.collision not in COLLISION_MODELS:
+            raise BevnavError(f"collision: unknown collision model {self.collision!r} "
+                              f"(choose from {', '.join(COLLISION_MODELS)})")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -311,7 +316,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     rng = np.random.default_rng(cfg.seed)
     depth = cfg.sac.encoder == "depth"
     envs = make_vec_env(cfg.world, pedestrians=cfg.pedestrians, num_envs=cfg.num_envs, max_steps=cfg.max_steps,
-                        sensor=cfg.sensor, seed=cfg.seed, depth_image=depth, reward=reward_config(cfg))
+                        sensor=cfg.sensor, robot=robot_config(cfg.collision), seed=cfg.seed, depth_image=depth,
+                        reward=reward_config(cfg))
     agent = SACAgent(cfg.sac, device=device)
     obs, _ = envs.reset()
     shapes = {k: v.shape[1:] for k, v in obs.items()}
@@ -468,7 +474,7 @@ def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | No
     eps = run_episodes(agent_policy(agent), world=cfg.world, pedestrians=cfg.pedestrians,
                        episodes=episodes or cfg.eval_episodes, seed=seed, num_envs=10, max_steps=cfg.max_steps,
                        depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                       reward=reward_config(cfg), sensor=cfg.sensor)
+                       reward=reward_config(cfg), sensor=cfg.sensor, robot=robot_config(cfg.collision))
     agent.train()
     return summarize(eps)
 

@@ -223,3 +223,32 @@ def test_nearest_obstacle_kind_tells_walls_random_boxes_and_pedestrians_apart():
     assert sq.nearest_obstacle_kind(0) == "box"
     sq.pose[0, :2] = sq.boxes[0, 0, :2]
     assert sq.nearest_obstacle_kind(0) == "static"
+
+
+def test_contact_bearing_is_the_direction_of_the_nearest_obstacle_point_from_the_heading():
+    from bevnav.sim.world import BatchedWorld
+
+    w = BatchedWorld("square", num_envs=1)
+    w.boxes[0, 0] = (0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0)  # one 2 x 2 m box at the origin, nothing else
+    w.nb[0], w.nc[0] = 1, 0
+    w.pose[0] = (3.0, 0.0, 0.0)  # 2 m east of the box's east face
+    for heading, bearing in ((np.pi, 0.0), (np.pi / 2, 90.0), (-np.pi / 2, -90.0), (0.0, 180.0)):
+        w.pose[0, 2] = heading  # facing it, box on the left, box on the right, box behind
+        assert abs(w.contact_bearing(0)) == pytest.approx(abs(bearing), abs=1e-6)
+        assert np.sign(w.contact_bearing(0)) == np.sign(bearing) or bearing in (0.0, 180.0)
+
+
+@pytest.mark.parametrize("footprint, collides", [(None, True), ("p3dx", False)])
+def test_driving_along_a_wall_collides_with_the_disc_but_not_with_the_p3dx_footprint(open_world, footprint, collides):
+    from bevnav.sim.world import P3DX_FOOTPRINT, RobotConfig
+
+    robot = RobotConfig(footprint=P3DX_FOOTPRINT if footprint else None)
+    env = make_env(open_world, robot=robot)
+    # heading east, base_link 0.25 m below the wall's face (y = 4.9): inside the 0.3 m disc, but
+    # 0.06 m clear of the 0.19 m half-width of the real robot
+    env.reset(seed=0, options={"start": (0.0, 3.0, 0.0), "goal": (3.0, 0.0)})
+    env.unwrapped.world.pose[0] = (0.0, 4.65, 0.0)  # (a start there has no planner path: spawns use the disc)
+    obs, r, term, trunc, info = env.step(np.array([-1.0, 0.0]))  # v = 0: stand still
+    assert bool(info["collision"]) == collides
+    if not collides:
+        assert info["min_obstacle_distance"] == pytest.approx(4.9 - 4.65 - 0.1906, abs=1e-6)

@@ -146,3 +146,30 @@ def test_scripted_goal_seeker_reaches_an_unobstructed_goal_and_is_refused_beside
     assert main(["eval", str(tiny_policy), "--scripted"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "exactly one of" in err[0]
+
+
+def test_each_collision_says_what_it_hit_and_where_and_the_report_counts_the_unseen_ones():
+    from bevnav.evaluate import SCRIPTED, evaluate_policy
+
+    report, eps, *_ = evaluate_policy(SCRIPTED, world="square", episodes=10, num_envs=5, max_steps=200)
+    hits = [e for e in eps if e.collision]
+    assert hits, "the goal-seeker ignores obstacles: some of its episodes end on one"
+    assert all(e.collided_with in ("static", "box") and -180 <= e.collision_bearing <= 180 for e in hits)
+    assert all(e.collided_with is None and e.collision_bearing is None for e in eps if not e.collision)
+    m = report["metrics"]
+    assert m["collision_static_rate"] + m["collision_box_rate"] == pytest.approx(m["collision_rate"])
+    blind = sum(abs(e.collision_bearing) > 85.2 / 2 for e in hits) / len(eps)  # the D435's field of view
+    assert m["collision_outside_fov_rate"] == pytest.approx(blind)
+
+
+def test_eval_reports_its_collision_model_and_the_footprint_counts_fewer_collisions():
+    from bevnav.evaluate import SCRIPTED, evaluate_policy
+
+    disc, *_ = evaluate_policy(SCRIPTED, world="square", episodes=10, num_envs=5, max_steps=200)
+    rect, *_ = evaluate_policy(SCRIPTED, world="square", episodes=10, num_envs=5, max_steps=200, collision="footprint")
+    assert (disc["collision_model"], rect["collision_model"]) == ("disc", "footprint")
+    # the P3-DX rectangle lies inside the 0.3 m disc, except 0.02 m of its rear corners: the same
+    # episodes collide no more often with it (the goal-seeker drives straight into things)
+    assert rect["metrics"]["collision_rate"] <= disc["metrics"]["collision_rate"]
+    with pytest.raises(ValueError, match="unknown collision model 'sphere'"):
+        evaluate_policy(SCRIPTED, world="square", episodes=1, num_envs=1, collision="sphere")

@@ -64,3 +64,45 @@ def test_clearance_ignores_prisms_above_the_robot():
     boxes = np.array([[[1.0, 0.0, 0.0, 0.2, 0.2, 1.0, 1.1], [3.0, 0.0, 0.0, 0.2, 0.2, 0.0, 1.0]]])
     d = clearance(np.zeros((1, 1, 2)), boxes, np.array([2]), np.zeros((1, 0, 5)), np.array([0]), 0.4)
     assert d[0, 0] == pytest.approx(2.8)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rectangular robot footprint against prisms
+# ---------------------------------------------------------------------------------------------
+P3DX = np.array([-0.2661, 0.1761, -0.1906, 0.1906])
+
+
+def _fp(pose, boxes=(), cyls=()):
+    from bevnav.sim.geometry import footprint_clearance
+
+    b = np.array(boxes, np.float64).reshape(1, -1, 7)
+    c = np.array(cyls, np.float64).reshape(1, -1, 5)
+    return footprint_clearance(np.array([pose], np.float64), P3DX, b, np.array([b.shape[1]]), c,
+                               np.array([c.shape[1]]), 0.4)[0]
+
+
+def test_footprint_clearance_by_hand():
+    assert _fp((0, 0, 0), boxes=[(1.0, 0.0, 0.0, 0.1, 0.1, 0.0, 1.0)]) == pytest.approx(0.9 - 0.1761)  # ahead
+    assert _fp((0, 0, math.pi / 2), boxes=[(0.0, 1.0, 0.0, 0.1, 0.1, 0.0, 1.0)]) == pytest.approx(0.9 - 0.1761)
+    assert _fp((0, 0, 0), cyls=[(-0.045, 0.4, 0.05, 0.0, 1.0)]) == pytest.approx(0.4 - 0.1906 - 0.05)  # beside
+    # a thin wall through the middle of the robot, no corner of either inside the other: overlap
+    assert _fp((0, 0, 0), boxes=[(-0.045, 0.0, math.pi / 2, 1.0, 0.02, 0.0, 1.0)]) < 0
+    assert _fp((0, 0, 0), boxes=[(0.0, 0.0, 0.0, 0.1, 0.1, 1.0, 2.0)]) == math.inf  # above the robot
+
+
+def test_footprint_clearance_matches_dense_sampling():
+    from bevnav.sim.geometry import box_sdf
+
+    rng = np.random.default_rng(0)
+    gx, gy = np.meshgrid(np.linspace(P3DX[0], P3DX[1], 45), np.linspace(P3DX[2], P3DX[3], 40))
+    for _ in range(300):
+        pose = (*rng.uniform(-1, 1, 2), rng.uniform(-math.pi, math.pi))
+        box = (*rng.uniform(-1.5, 1.5, 2), rng.uniform(-math.pi, math.pi), *rng.uniform(0.02, 0.6, 2), 0.0, 1.0)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        px, py = pose[0] + gx * c - gy * s, pose[1] + gx * s + gy * c  # robot points in the world
+        sd = np.vectorize(lambda x, y: box_sdf(x, y, *box[:5]))(px, py)
+        got = _fp(pose, boxes=[box])
+        if sd.min() < 0:  # part of the robot inside the box
+            assert got < 0
+        else:  # the nearest robot point's distance, to the sampling's resolution (1 cm)
+            assert got == pytest.approx(sd.min(), abs=0.011) and got >= 0 or (got < 0 and sd.min() < 0.011)

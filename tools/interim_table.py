@@ -6,6 +6,7 @@ lobby, no pedestrians; ``--table table2``: lobby with 5, 10, 15 and 20 pedestria
         --episodes 100 --out docs/results/interim
     python tools/interim_table.py runs/bevnav-flat-square-s0@150000 --only square   # a kept policy
     python tools/interim_table.py runs/sac-b-flat-square-s0 --table table2
+    python tools/interim_table.py runs/bevnav-flat-square-s0@150000 --collision footprint   # the P3-DX rectangle
 
 Each evaluation is ``bevnav eval RUN/policy.pt --world W --episodes N --seed 0`` (deterministic,
 scored with the paper's eq. 1); ``RUN@STEP`` evaluates ``RUN/policies/step_STEP.pt``, the policy
@@ -39,10 +40,10 @@ def stem(world: str, pedestrians: int) -> str:
 
 
 def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes: int, out: pathlib.Path,
-             reuse: bool = False) -> dict:
+             reuse: bool = False, collision: str = "disc") -> dict:
     from bevnav.evaluate import evaluate_policy, plot_trajectories
 
-    path = out / f"{name}-{stem(world, pedestrians)}.json"
+    path = out / f"{name}-{stem(world, pedestrians)}{'' if collision == 'disc' else '-' + collision}.json"
     if reuse and path.exists():
         from bevnav.reproduce.runner import ReproduceConfig, same_episode_set
 
@@ -51,10 +52,10 @@ def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes:
             {"pedestrian_collision_rate"} if pedestrians else set())  # what line() reads
         # evaluate_policy's defaults (10 envs, 500 steps) are ReproduceConfig's
         same_set = same_episode_set(report, ReproduceConfig(episodes=episodes, episode_seed=0))
-        if same_set and needs <= set(report["metrics"]):
+        if same_set and needs <= set(report["metrics"]) and report.get("collision_model", "disc") == collision:
             return report
     report, eps, _, cfg = evaluate_policy(checkpoint, world=world, pedestrians=pedestrians, episodes=episodes,
-                                          seed=0, progress=True)
+                                          seed=0, progress=True, collision=collision)
     path.write_text(json.dumps(report, indent=1) + "\n")
     where = f"{world}" + (f" with {pedestrians} pedestrians" if pedestrians else "")
     plot_trajectories(eps, world, path.with_suffix(".png"),
@@ -104,6 +105,9 @@ def main() -> None:
     ap.add_argument("--table", default="table1", choices=TABLES)
     ap.add_argument("--only", nargs="+", metavar="SETTING", help="only these settings, e.g. square or lobby-p10")
     ap.add_argument("--out", default="docs/results/interim")
+    ap.add_argument("--collision", default="disc", choices=("disc", "footprint"),
+                    help="collision model of every evaluation (default: the 0.3 m disc the runs trained with; "
+                         "footprint: the P3-DX rectangle); files get a -footprint suffix")
     args = ap.parse_args()
     todo = [s for s in settings(args.table) if not args.only or stem(*s) in args.only]
     if not todo:
@@ -117,13 +121,15 @@ def main() -> None:
         name, checkpoint, run = resolve(spec)
         method = tomllib.loads((run / "config.toml").read_text())["method"]
         for world, peds in todo:
-            lines.append(line(name, stem(world, peds), evaluate(name, checkpoint, world, peds, args.episodes, out),
+            lines.append(line(name, stem(world, peds),
+                              evaluate(name, checkpoint, world, peds, args.episodes, out, collision=args.collision),
                               paper_row(args.table, method, world, peds)))
     from bevnav.evaluate import SCRIPTED
 
     for world, peds in todo:
         lines.append(line(f"{SCRIPTED} (scripted floor)", stem(world, peds),
-                          evaluate(SCRIPTED, SCRIPTED, world, peds, args.episodes, out, reuse=True), "–"))
+                          evaluate(SCRIPTED, SCRIPTED, world, peds, args.episodes, out, reuse=True,
+                                   collision=args.collision), "–"))
     print("\n".join(lines))
 
 

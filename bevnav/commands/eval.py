@@ -26,6 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", default=None, help="top-down PNG of all trajectories, coloured by outcome")
     p.add_argument("--video", default=None, help="MP4/GIF of the set's first episode (top-down + cloud)")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--collision", default=None, choices=["disc", "footprint"],
+                   help="collision model: the 0.3 m disc about base_link or the P3-DX rectangle (default: the "
+                        "policy's training model)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     report, eps, agent, cfg = evaluate_policy(checkpoint, world=args.world, pedestrians=args.pedestrians,
                                               episodes=args.episodes, seed=args.seed, num_envs=args.num_envs,
                                               max_steps=args.max_steps, deterministic=not args.stochastic,
-                                              device=args.device, progress=True, frames=frames)
+                                              device=args.device, progress=True, frames=frames,
+                                              collision=args.collision)
     print(json.dumps({k: v for k, v in report.items() if k != "episodes"}, indent=2))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")

@@ -49,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor", default="d435", choices=["d435", "vlp16"],
                    help="the robot's sensor: the paper's D435 depth camera (default, 85 deg) or a VLP-16 lidar "
                         "(front 180 deg)")
+    p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
+                   help="collision model: a 0.3 m disc about base_link (default) or the P3-DX's 0.44 x 0.38 m "
+                        "rectangle")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -95,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
                           buffer_size=args.buffer_size,
                           max_steps=args.max_episode_steps, threads=args.threads,
                           velocity_weight=args.velocity_weight, progress_weight=args.progress_weight,
-                          sensor=args.sensor, sac_overrides=sac_over)
+                          sensor=args.sensor, collision=args.collision, sac_overrides=sac_over)
         metrics = train(cfg, progress=not args.no_progress)
     print(json.dumps({"final_eval": metrics}, default=float))
     return 0

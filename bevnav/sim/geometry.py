@@ -79,6 +79,68 @@ def clearance(points, boxes, nb, cyls, nc, max_z0):
     return out
 
 
+@njit(cache=True, inline="always")
+def _rect_rect_sdf(ax, ay, ayaw, ahx, ahy, bx, by, byaw, bhx, bhy):
+    """Signed distance between two oriented rectangles: their gap when apart (the nearest of
+    each one's corners to the other: exact for convex polygons), minus the smallest separating-
+    axis overlap when they intersect."""
+    pen = INF
+    for yaw in (ayaw, ayaw + 0.5 * math.pi, byaw, byaw + 0.5 * math.pi):  # the 4 SAT axes
+        ux, uy = math.cos(yaw), math.sin(yaw)
+        ra = ahx * abs(ux * math.cos(ayaw) + uy * math.sin(ayaw)) + ahy * abs(-ux * math.sin(ayaw) + uy * math.cos(ayaw))
+        rb = bhx * abs(ux * math.cos(byaw) + uy * math.sin(byaw)) + bhy * abs(-ux * math.sin(byaw) + uy * math.cos(byaw))
+        overlap = ra + rb - abs((bx - ax) * ux + (by - ay) * uy)
+        if overlap < pen:
+            pen = overlap
+    if pen > 0.0:  # no separating axis: they intersect
+        return -pen
+    best = INF
+    for sx in (-1.0, 1.0):
+        for sy in (-1.0, 1.0):
+            c, s = math.cos(ayaw), math.sin(ayaw)
+            d = box_sdf(ax + sx * ahx * c - sy * ahy * s, ay + sx * ahx * s + sy * ahy * c, bx, by, byaw, bhx, bhy)
+            c, s = math.cos(byaw), math.sin(byaw)
+            d = min(d, box_sdf(bx + sx * bhx * c - sy * bhy * s, by + sx * bhx * s + sy * bhy * c, ax, ay, ayaw, ahx, ahy))
+            if d < best:
+                best = d
+    return best
+
+
+@njit(cache=True)
+def footprint_clearance(poses, footprint, boxes, nb, cyls, nc, max_z0):
+    """Signed distance from each robot's rectangular footprint to the nearest prism whose bottom
+    is below ``max_z0`` (negative: overlap).
+
+    poses (E, 3) = x, y, yaw of base_link; footprint = (x_min, x_max, y_min, y_max) in base_link;
+    boxes, nb, cyls, nc as in :func:`clearance`. Returns (E,); inf with no prism.
+    """
+    E = poses.shape[0]
+    out = np.full(E, INF)
+    fcx, fcy = 0.5 * (footprint[0] + footprint[1]), 0.5 * (footprint[2] + footprint[3])
+    fhx, fhy = 0.5 * (footprint[1] - footprint[0]), 0.5 * (footprint[3] - footprint[2])
+    for e in range(E):
+        x, y, yaw = poses[e, 0], poses[e, 1], poses[e, 2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        rx, ry = x + fcx * c - fcy * s, y + fcx * s + fcy * c  # footprint centre in the world
+        best = INF
+        for i in range(nb[e]):
+            b = boxes[e, i]
+            if b[5] >= max_z0:
+                continue
+            d = _rect_rect_sdf(rx, ry, yaw, fhx, fhy, b[0], b[1], b[2], b[3], b[4])
+            if d < best:
+                best = d
+        for i in range(nc[e]):
+            cy = cyls[e, i]
+            if cy[3] >= max_z0:
+                continue
+            d = box_sdf(cy[0], cy[1], rx, ry, yaw, fhx, fhy) - cy[2]  # circle centre to the rectangle
+            if d < best:
+                best = d
+        out[e] = best
+    return out
+
+
 # --------------------------------------------------------------------------------------
 # 2D ray vs footprint intervals
 # --------------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bevnav.sim.geometry import PARALLEL_MIN_ENVS, clearance
+from bevnav.sim.geometry import PARALLEL_MIN_ENVS, clearance, footprint_clearance
 from bevnav.sim.scenario import Scenario, load_scenario, pedestrian_routes, select_pedestrians
 from bevnav.sim.sensors import Sensor, SensorConfig
 from bevnav.sim.spawn import Episode, Spawner
@@ -23,16 +23,34 @@ from bevnav.sim.spawn import Episode, Spawner
 class RobotConfig:
     """Pioneer 3-DX-sized unicycle. The footprint is a disc about base_link (the wheel axle):
     0.3 m ~ the P3-DX's circumscribed radius about its footprint centre (0.29 m; DRL-VO also
-    uses 0.3). Prisms whose bottom lies above ``height`` pass over the robot."""
+    uses 0.3). Prisms whose bottom lies above ``height`` pass over the robot.
+
+    ``footprint = (x_min, x_max, y_min, y_max)`` in base_link makes collisions (and the
+    clearances in the env's info) use that rectangle instead of the disc: :data:`P3DX_FOOTPRINT`
+    is the P3-DX's own (shared/worlds/square_world.toml [robot]), 0.38 m wide where the disc is
+    0.6. Spawning, the planner and the crowd's view of the robot keep the disc."""
 
     radius: float = 0.3
     height: float = 0.4
+    footprint: tuple[float, float, float, float] | None = None
     dt: float = 0.1  # control period, s
     max_v: float = 1.0  # m/s
     max_w: float = 1.0  # rad/s
 
 
 PEDESTRIAN_HEIGHT = 1.7  # the camera sees pedestrians as 1.7 m cylinders
+P3DX_FOOTPRINT = (-0.2661, 0.1761, -0.1906, 0.1906)  # chassis + top plate, base_link (x forward)
+
+
+#: collision models by name: the 0.3 m disc about base_link (the default) or the P3-DX rectangle
+COLLISION_MODELS = {"disc": RobotConfig(), "footprint": RobotConfig(footprint=P3DX_FOOTPRINT)}
+
+
+def robot_config(collision: str = "disc") -> RobotConfig:
+    """The :class:`RobotConfig` of a collision model in :data:`COLLISION_MODELS`."""
+    if collision not in COLLISION_MODELS:
+        raise ValueError(f"collision: unknown collision model {collision!r} (choose from {', '.join(COLLISION_MODELS)})")
+    return COLLISION_MODELS[collision]
 
 
 def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
@@ -153,6 +171,15 @@ class BatchedWorld:
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """(E,) free distance from the footprint to the nearest obstacle (pedestrians included),
         and (E,) to the nearest pedestrian (inf without pedestrians). Negative = overlap."""
+        fp = self.robot.footprint
+        if fp is not None:  # the rectangle: pedestrians are among the cylinders, after the static ones
+            fp, ncs = np.asarray(fp, np.float64), self.num_static_cyls
+            d = footprint_clearance(self.pose, fp, self.boxes, self.nb, self.cyls, self.nc, self.robot.height)
+            if not self.num_pedestrians:
+                return d, np.full(self.num_envs, np.inf)
+            dp = footprint_clearance(self.pose, fp, self.boxes[:, :0], np.zeros(self.num_envs, np.int64),
+                                     self.cyls[:, ncs:], self.nc - ncs, self.robot.height)
+            return d, dp
         pts = self.pose[:, None, :2].copy()
         d = clearance(pts, self.boxes, self.nb, self.cyls, self.nc, self.robot.height)[:, 0] - self.robot.radius
         if self.num_pedestrians:
@@ -174,6 +201,31 @@ class BatchedWorld:
              "box": clearance(p, boxes[:, nbs:], n(self.nb[e] - nbs), cyls[:, :0], n(0), h)[0, 0],
              "pedestrian": clearance(p, boxes[:, :0], n(0), cyls[:, ncs:], n(self.nc[e] - ncs), h)[0, 0]}
         return min(d, key=d.get)
+
+    def contact_bearing(self, e: int) -> float:
+        """Bearing (degrees, robot frame, counter-clockwise from the heading) of the point of the
+        nearest obstacle (pedestrians included) to env ``e``'s robot: at a collision, where it
+        was hit. Compare with the sensor's field of view (``self.sensor.cfg.hfov``)."""
+        x, y, yaw = self.pose[e]
+        best, point = np.inf, (x, y)
+        for cx, cy, byaw, hx, hy, z0, _ in self.boxes[e, :self.nb[e]]:
+            if z0 >= self.robot.height:
+                continue
+            c, s = math.cos(byaw), math.sin(byaw)
+            lx = np.clip((x - cx) * c + (y - cy) * s, -hx, hx)  # nearest point, in the box frame
+            ly = np.clip(-(x - cx) * s + (y - cy) * c, -hy, hy)
+            q = (cx + lx * c - ly * s, cy + lx * s + ly * c)
+            d = math.hypot(q[0] - x, q[1] - y)
+            if d < best:
+                best, point = d, q
+        for cx, cy, r, z0, _ in self.cyls[e, :self.nc[e]]:
+            if z0 >= self.robot.height:
+                continue
+            d = math.hypot(cx - x, cy - y)
+            if d - r < best:
+                best, point = d - r, (cx + (x - cx) * r / max(d, 1e-9), cy + (y - cy) * r / max(d, 1e-9))
+        rel = math.atan2(point[1] - y, point[0] - x) - yaw
+        return math.degrees((rel + math.pi) % (2 * math.pi) - math.pi)
 
     def goal_polar(self) -> np.ndarray:
         """(E, 2) goal distance (m) and heading error (rad, [-pi, pi]) in the robot frame."""
