@@ -183,3 +183,21 @@ def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
     with (a / "losses.csv").open("a") as f:
         f.write("4000,1500\n")
     assert prog.line(["a"], now=3600.0) == "progress: a 4.0k/10k (ETA 3.0 h)"  # 2k steps an hour, 6k to go
+
+
+def test_footprint_evaluations_sit_beside_the_disc_ones_and_reuse_the_trained_runs(tmp_path):
+    table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
+    rc = dataclasses.replace(tiny(tmp_path), seeds=1)
+    execute(plan(table, rc), rc, executor="serial", log=lambda *_: None)
+    fp = dataclasses.replace(rc, collision="footprint")
+    p = plan(table, fp)
+    assert not p.train and [(s.name, w) for s, w, _ in p.evaluate] == [("sac-b-s0", "square")]  # only the eval
+    results = execute(p, fp, executor="serial", log=lambda *_: None)
+    assert [r["job"] for r in results] == ["eval"]
+    disc_js, _ = eval_paths(tmp_path / "runs" / "sac-b-s0", "square", 0)
+    fp_js, _ = eval_paths(tmp_path / "runs" / "sac-b-s0", "square", 0, "footprint")
+    assert fp_js.name == "square-p0-footprint.json" and disc_js.exists()
+    assert json.loads(fp_js.read_text())["collision_model"] == "footprint"
+    assert not plan(table, fp).evaluate and not plan(table, rc).evaluate  # both cached, neither redone
+    md = write_table(table, fp, tmp_path / "results", "bevnav reproduce tiny --collision footprint")
+    assert md.name == "tiny-footprint.md" and "P3-DX's own" in md.read_text()

@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling of the runs (default flatten; max is the paper's, see docs/perception.md)")
+    p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
+                   help="collision model of the evaluations: the env's 0.3 m disc (default) or the P3-DX "
+                        "footprint (writes <table>-footprint.md; the runs train with the disc either way)")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: start Ray locally)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
     p.add_argument("--serial", action="store_true", help="no Ray: run the jobs one after another here")
@@ -50,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
         if not table.rows:
             raise UserError(f"--methods: {args.table} has no rows for {', '.join(wanted)}")
     rc = ReproduceConfig(out=args.out, seeds=args.seeds, preset=args.preset, steps=args.steps,
-                         episodes=args.episodes, episode_seed=args.episode_seed, device=args.device)
+                         episodes=args.episodes, episode_seed=args.episode_seed, device=args.device,
+                         collision=args.collision)
     rc.train["num_envs"] = args.num_envs
     if args.pool:
         rc.sac["pool"] = args.pool

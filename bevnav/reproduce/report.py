@@ -19,6 +19,8 @@ from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval
 from bevnav.reproduce.tables import METRICS, Row, Table
 
 DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
+COLLISIONS = {"disc": "collisions within the env's 0.3 m disc about base_link",
+              "footprint": "collisions of the P3-DX's own 0.44 x 0.38 m footprint (`--collision footprint`)"}
 
 
 def seed_interval(values: list[float], level: float = 0.95) -> tuple[float, float]:
@@ -38,7 +40,7 @@ def row_results(row: Row, rc: ReproduceConfig) -> dict:
     """Per-seed metrics of one row from the evaluation JSONs that exist; ``seeds`` counts them."""
     reports = []
     for s in range(rc.seeds):
-        path, _ = eval_paths(pathlib.Path(rc.out) / row.run(s).name, row.world, row.pedestrians)
+        path, _ = eval_paths(pathlib.Path(rc.out) / row.run(s).name, row.world, row.pedestrians, rc.collision)
         if path.exists():
             reports.append(json.loads(path.read_text()))
     out = {"seeds": len(reports), "steps": sorted({r["policy_step"] for r in reports})}
@@ -81,11 +83,13 @@ def _fmt(mean: float, spread, digits: int) -> str:
 
 
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
-    """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots)."""
+    """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots);
+    ``<table>-footprint.md`` for evaluations with the footprint collision model."""
     from bevnav.report import plot_curves, plot_method_curves
 
     results_dir = pathlib.Path(results_dir)
-    fig_dir = results_dir / table.name
+    stem = table.name + ("" if rc.collision == "disc" else f"-{rc.collision}")
+    fig_dir = results_dir / stem
     fig_dir.mkdir(parents=True, exist_ok=True)
     rows = [(row, row_results(row, rc)) for row in table.rows]
     seeds_seen = max((r["seeds"] for _, r in rows), default=0)
@@ -95,7 +99,8 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
              f"Ours: bevnav's embedded simulator (not Gazebo), `{rc.preset}` preset, trained in Square-World "
              f"(steps: the evaluated policies' env steps), seeds per row as listed (of {rc.seeds} asked), "
              f"{rc.episodes} evaluation "
-             f"episodes per setting (episode set seed {rc.episode_seed}), scored with the paper's eq. 1 reward; "
+             f"episodes per setting (episode set seed {rc.episode_seed}), scored with the paper's eq. 1 reward "
+             f"and {COLLISIONS[rc.collision]}; "
              f"trained with {_recipe(rc)}; "
              f"{ci_note}. Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful "
              "episodes.", "",
@@ -137,17 +142,17 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         lines += ["", "## Learning curves", "",
                   "The trainer's periodic evaluations (`eval_episodes` fixed episodes, training reward) and the "
                   "training episodes' success, mean over seeds with the min-max band:", "",
-                  f"![learning curves per method]({table.name}/{per_method.name})", "",
-                  "Every run, with its losses:", "", f"![learning curves]({table.name}/{pathlib.Path(curves).name})"]
+                  f"![learning curves per method]({stem}/{per_method.name})", "",
+                  "Every run, with its losses:", "", f"![learning curves]({stem}/{pathlib.Path(curves).name})"]
     shots = []
     for row, _ in rows:
-        _, png = eval_paths(pathlib.Path(rc.out) / row.run(0).name, row.world, row.pedestrians)
+        _, png = eval_paths(pathlib.Path(rc.out) / row.run(0).name, row.world, row.pedestrians, rc.collision)
         if png.exists():
             dst = fig_dir / f"{row.run(0).name}_{row.setting}.png"
             shutil.copy2(png, dst)
-            shots.append(f"![{row.run(0).name} in {row.setting}]({table.name}/{dst.name})")
+            shots.append(f"![{row.run(0).name} in {row.setting}]({stem}/{dst.name})")
     if shots:
         lines += ["", "## Trajectories (seed 0)", "", *shots]
-    path = results_dir / f"{table.name}.md"
+    path = results_dir / f"{stem}.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -59,6 +59,7 @@ class ReproduceConfig:
     eval_envs: int = 10
     eval_max_steps: int = 500  # evaluation episode limit (the training one: train["max_steps"], 500)
     device: str = "cpu"
+    collision: str = "disc"  # the evaluations' collision model (bevnav.sim.world.COLLISION_MODELS)
     train: dict = field(default_factory=lambda: {"num_envs": 4, "updates_per_step": 0.5, "threads": 1,
                                                  "velocity_weight": 0.5, "progress_weight": 10.0})
     sac: dict = field(default_factory=lambda: {"pool": "flatten"})
@@ -107,14 +108,17 @@ def check_run_dir(cfg) -> str:
     return "resume" if (out / "checkpoint.pt").exists() else "new"
 
 
-def eval_paths(run_dir: pathlib.Path, world: str, pedestrians: int) -> tuple[pathlib.Path, pathlib.Path]:
-    stem = f"{world}-p{pedestrians}"
+def eval_paths(run_dir: pathlib.Path, world: str, pedestrians: int,
+               collision: str = "disc") -> tuple[pathlib.Path, pathlib.Path]:
+    """``eval/<world>-p<N>.json`` and its ``.png`` (``-footprint`` before the suffix for that
+    collision model, so evaluations under both models sit side by side)."""
+    stem = f"{world}-p{pedestrians}" + ("" if collision == "disc" else f"-{collision}")
     return run_dir / "eval" / f"{stem}.json", run_dir / "eval" / f"{stem}.png"
 
 
 def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: ReproduceConfig) -> bool:
     """True when the evaluation's JSON exists for the run's final policy and this episode set."""
-    path, _ = eval_paths(run_dir, world, pedestrians)
+    path, _ = eval_paths(run_dir, world, pedestrians, rc.collision)
     done = run_dir / "done.json"
     if not (path.exists() and done.exists()):
         return False
@@ -131,8 +135,8 @@ def same_episode_set(report: dict, rc: ReproduceConfig) -> bool:
     from bevnav.evaluate import EPISODE_SET_VERSION
 
     return (report.get("num_episodes"), report.get("episodes_seed"), report.get("num_envs"),
-            report.get("max_steps"), report.get("episode_set_version")) == (
-        rc.episodes, rc.episode_seed, rc.eval_envs, rc.eval_max_steps, EPISODE_SET_VERSION)
+            report.get("max_steps"), report.get("episode_set_version"), report.get("collision_model", "disc")) == (
+        rc.episodes, rc.episode_seed, rc.eval_envs, rc.eval_max_steps, EPISODE_SET_VERSION, rc.collision)
 
 
 # ------------------------------------------------------------------------------------------
@@ -169,9 +173,9 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
     run = pathlib.Path(run_dir)
     report, eps, _, cfg = evaluate_policy(run / "policy.pt", world=world, pedestrians=pedestrians,
                                           episodes=rc.episodes, seed=rc.episode_seed, num_envs=rc.eval_envs,
-                                          max_steps=rc.eval_max_steps, device=rc.device)
+                                          max_steps=rc.eval_max_steps, device=rc.device, collision=rc.collision)
     report["run"] = run.name
-    js, png = eval_paths(run, world, pedestrians)
+    js, png = eval_paths(run, world, pedestrians, rc.collision)
     js.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(js, json.dumps(report, indent=1) + "\n")
     plot_trajectories(eps, world, png, title=f"{run.name} in {world}, {pedestrians} pedestrians: "
@@ -194,13 +198,14 @@ def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
     from bevnav.evaluate import SCRIPTED, evaluate_policy
     from bevnav.train import atomic_write_text
 
-    path, _ = eval_paths(pathlib.Path(rc.out) / SCRIPTED, world, pedestrians)
+    path, _ = eval_paths(pathlib.Path(rc.out) / SCRIPTED, world, pedestrians, rc.collision)
     if path.exists():
         r = json.loads(path.read_text())
         if same_episode_set(r, rc):
             return r
     report, *_ = evaluate_policy(SCRIPTED, world=world, pedestrians=pedestrians, episodes=rc.episodes,
-                                 seed=rc.episode_seed, num_envs=rc.eval_envs, max_steps=rc.eval_max_steps)
+                                 seed=rc.episode_seed, num_envs=rc.eval_envs, max_steps=rc.eval_max_steps,
+                                 collision=rc.collision)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(report, indent=1) + "\n")
     return report
