@@ -7,6 +7,8 @@ Action, observation and reward follow DESIGN.md:
   ``prev_action`` = last (v, w), optional ``depth`` (H, W) metres (0 = no return);
 * reward (paper eq. 1): ``+80`` when the goal distance < 0.2 m, else ``-100`` on collision,
   else ``v - |w| + (d_prev - d)``; goal and collision terminate, the step limit truncates.
+  A collision is a negative clearance of the robot (:meth:`BatchedWorld.clearances`): its
+  0.3 m disc, or its rectangle with ``RobotConfig.footprint``.
 """
 
 from __future__ import annotations
