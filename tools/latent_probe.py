@@ -14,7 +14,7 @@ convolutional encoder already carries some geometry. Clouds: Square-World with u
 actions (``--steps`` x 8 envs), so no policy's own state distribution is favoured.
 
     python tools/latent_probe.py sac-b=artifacts/runs/sac-b-flat-square-s0/policy.pt \\
-        bevnav=artifacts/runs/bevnav-flat-square-s0/policy.pt random-flatten --json docs/latent_probe.json
+        bevnav=artifacts/runs/reproduce/bevnav-s0/policy.pt random-flatten --json docs/latent_probe.json
 
 About 10 s per policy on one core after a 30 s data collection.
 """

@@ -26,7 +26,7 @@ import pathlib
 import shutil
 
 FILES = ("config.toml", "eval.csv", "train.csv", "losses.csv", "checkpoint.pt", "policy.pt", "done.json")
-DIRS = ("eval",)  # bevnav reproduce's evaluations of the run (JSON + trajectory PNG per setting)
+DIRS = ("eval",)  # bevnav reproduce's evaluations of the run: their JSONs (the PNGs are in docs/results)
 
 
 def main() -> None:
@@ -50,8 +50,9 @@ def main() -> None:
             if (run / f).exists() and not (done and f == "checkpoint.pt"):
                 shutil.copy2(run / f, dst / f)
         for d in DIRS:
-            if (run / d).is_dir():
-                shutil.copytree(run / d, dst / d, dirs_exist_ok=True)
+            for f in sorted((run / d).glob("*.json")):
+                (dst / d).mkdir(exist_ok=True)
+                shutil.copy2(f, dst / d / f.name)
         print(f"{run} -> {dst}")
     if args.curves:
         from bevnav.report import plot_curves
@@ -128,13 +129,16 @@ def ship_pretrained(spec: str, episodes: int) -> None:
             "training_evaluation": {"note": f"{cfg['eval_episodes']} episodes, episode seed 10000, during training"
                                             + ("" if rows else " (the run's last; none at this step)"),
                                     **train_eval}}
-    if episodes:
-        report = evaluate_policy(src, world=cfg["world"], episodes=episodes, seed=0)[0]
-        m = report["metrics"]
-        card["evaluation"] = {"command": f"bevnav eval --pretrained --world {cfg['world']} --episodes {episodes} --seed 0",
-                              "episode_set_version": EPISODE_SET_VERSION,
-                              **{k: m[k] for k in ("sr", "sr_ci", "velocity", "spl", "reward", "collision_rate",
-                                                   "timeout_rate")}}
+    if episodes:  # with the collision model it trained with, and with the robot's footprint
+        for key, collision in (("evaluation", None), ("evaluation_footprint", "footprint")):
+            report = evaluate_policy(src, world=cfg["world"], episodes=episodes, seed=0, collision=collision)[0]
+            m = report["metrics"]
+            flag = f" --collision {collision}" if collision else ""
+            card[key] = {"command": f"bevnav eval --pretrained --world {cfg['world']} --episodes {episodes} --seed 0"
+                                    + flag,
+                         "episode_set_version": EPISODE_SET_VERSION, "collision_model": report["collision_model"],
+                         **{k: m[k] for k in ("sr", "sr_ci", "velocity", "spl", "reward", "collision_rate",
+                                              "timeout_rate")}}
     shutil.copy2(src, dest / POLICY_FILE)
     (dest / CARD_FILE).write_text(json.dumps(json_safe(card), indent=2) + "\n")
     print(f"{src} -> {dest / POLICY_FILE} (step {card['step']})")
