@@ -40,6 +40,7 @@ class EpisodeResult:
     goal: list | None = None  # (x, y) in the world frame
     collided_with: str | None = None  # "static", "box" or "pedestrian" (see _collided_with)
     collision_bearing: float | None = None  # degrees from the heading to the contact (BatchedWorld.contact_bearing)
+    collision_body_clearance: float | None = None  # the P3-DX rectangle's clearance then (m; < 0: it touched)
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -173,7 +174,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
                     goal=env.world.goal[e].tolist(),
                     collided_with=_collided_with(env.world, e, min_ped[e]) if info["collision"][e] else None,
-                    collision_bearing=env.world.contact_bearing(e) if info["collision"][e] else None))
+                    collision_bearing=env.world.contact_bearing(e) if info["collision"][e] else None,
+                    collision_body_clearance=env.world.rectangle_clearance(e) if info["collision"][e] else None))
                 if bar:
                     bar.update(1)
         if recording:
@@ -376,6 +378,9 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     half_fov = math.degrees(get_sensor(cfg.sensor).hfov) / 2
     blind = sum(e.collision_bearing is not None and abs(e.collision_bearing) > half_fov for e in eps)
     metrics["collision_outside_fov_rate"] = blind / len(eps) if eps else float("nan")
+    # collisions in which the robot's own rectangle touched (the rest: inside the disc only)
+    body = sum(e.collision_body_clearance is not None and e.collision_body_clearance <= 0.0 for e in eps)
+    metrics["collision_body_contact_rate"] = body / len(eps) if eps else float("nan")
     report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
               "sensor": cfg.sensor, "collision_model": collision,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,

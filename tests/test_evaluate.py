@@ -160,6 +160,8 @@ def test_each_collision_says_what_it_hit_and_where_and_the_report_counts_the_uns
     assert m["collision_static_rate"] + m["collision_box_rate"] == pytest.approx(m["collision_rate"])
     blind = sum(abs(e.collision_bearing) > 85.2 / 2 for e in hits) / len(eps)  # the D435's field of view
     assert m["collision_outside_fov_rate"] == pytest.approx(blind)
+    body = sum(e.collision_body_clearance <= 0 for e in hits) / len(eps)  # the P3-DX rectangle touched
+    assert m["collision_body_contact_rate"] == pytest.approx(body) and body <= m["collision_rate"]
 
 
 def test_eval_reports_its_collision_model_and_the_footprint_counts_fewer_collisions():

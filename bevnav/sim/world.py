@@ -202,6 +202,13 @@ class BatchedWorld:
              "pedestrian": clearance(p, boxes[:, :0], n(0), cyls[:, ncs:], n(self.nc[e] - ncs), h)[0, 0]}
         return min(d, key=d.get)
 
+    def rectangle_clearance(self, e: int, footprint=P3DX_FOOTPRINT) -> float:
+        """Env ``e``'s clearance measured with a rectangular ``footprint`` (the P3-DX's by default)
+        whatever the collision model: at a disc collision, whether the body itself touched
+        (negative) or how far it was."""
+        return float(footprint_clearance(self.pose[e:e + 1], np.asarray(footprint, np.float64), self.boxes[e:e + 1],
+                                         self.nb[e:e + 1], self.cyls[e:e + 1], self.nc[e:e + 1], self.robot.height)[0])
+
     def contact_bearing(self, e: int) -> float:
         """Bearing (degrees, robot frame, counter-clockwise from the heading) of the point of the
         nearest obstacle (pedestrians included) to env ``e``'s robot: at a collision, where it
