@@ -68,6 +68,10 @@ def summarize(episodes: list[EpisodeResult]) -> dict:
         # from summarize_with_ci, they add up to collision_rate)
         "collision_static_rate": sum(e.collided_with == "static" for e in episodes) / n if n else float("nan"),
         "collision_box_rate": sum(e.collided_with == "box" for e in episodes) / n if n else float("nan"),
+        # collisions in which the P3-DX rectangle itself touched (with the disc: the rest came
+        # only within the disc)
+        "collision_body_contact_rate": sum(e.collision_body_clearance is not None and e.collision_body_clearance <= 0
+                                           for e in episodes) / n if n else float("nan"),
     }
 
 
@@ -378,9 +382,6 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     half_fov = math.degrees(get_sensor(cfg.sensor).hfov) / 2
     blind = sum(e.collision_bearing is not None and abs(e.collision_bearing) > half_fov for e in eps)
     metrics["collision_outside_fov_rate"] = blind / len(eps) if eps else float("nan")
-    # collisions in which the robot's own rectangle touched (the rest: inside the disc only)
-    body = sum(e.collision_body_clearance is not None and e.collision_body_clearance <= 0.0 for e in eps)
-    metrics["collision_body_contact_rate"] = body / len(eps) if eps else float("nan")
     report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
               "sensor": cfg.sensor, "collision_model": collision,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
