@@ -51,8 +51,8 @@ def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes:
         needs = {"sr", "sr_ci", "velocity", "spl", "reward", "collision_rate"} | (
             {"pedestrian_collision_rate"} if pedestrians else set())  # what line() reads
         # evaluate_policy's defaults (10 envs, 500 steps) are ReproduceConfig's
-        same_set = same_episode_set(report, ReproduceConfig(episodes=episodes, episode_seed=0))
-        if same_set and needs <= set(report["metrics"]) and report.get("collision_model", "disc") == collision:
+        same_set = same_episode_set(report, ReproduceConfig(episodes=episodes, episode_seed=0, collision=collision))
+        if same_set and needs <= set(report["metrics"]):
             return report
     report, eps, _, cfg = evaluate_policy(checkpoint, world=world, pedestrians=pedestrians, episodes=episodes,
                                           seed=0, progress=True, collision=collision)
