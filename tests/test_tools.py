@@ -83,3 +83,17 @@ def test_snapshot_runs_copies_what_a_resumed_reproduce_needs_and_not_the_replay(
     assert _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, "--with-checkpoint",
                  cwd=tmp_path).returncode == 0
     assert (dest / "tiny-run" / "checkpoint.pt").exists()
+
+
+def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports():
+    import paired_test
+
+    ep = lambda goal, ok: {"goal": goal, "success": ok}
+    a = {"episodes": [ep([0, 1], True), ep([1, 1], True), ep([2, 1], False), ep([3, 1], False)]}
+    b = {"episodes": [ep([0, 1], True), ep([1, 1], False), ep([2, 1], True), ep([3, 1], False)]}
+    assert paired_test.paired_counts([a, a], [b, b]) == {"both": 2, "a_only": 2, "b_only": 2, "neither": 2}
+    assert paired_test.mcnemar_exact(10, 0) == pytest.approx(2 * 0.5 ** 10)
+    assert paired_test.mcnemar_exact(0, 0) == 1.0
+    other = {"episodes": [ep([9, 9], True)] + b["episodes"][1:]}
+    with pytest.raises(SystemExit, match="not played on the same episodes"):
+        paired_test.paired_counts([a], [other])
