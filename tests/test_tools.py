@@ -97,3 +97,14 @@ def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports():
     other = {"episodes": [ep([9, 9], True)] + b["episodes"][1:]}
     with pytest.raises(SystemExit, match="not played on the same episodes"):
         paired_test.paired_counts([a], [other])
+
+
+def test_select_policy_chooses_on_validation_and_scores_only_the_choice_on_the_test_set(fake_run, tmp_path):
+    out = tmp_path / "select.json"
+    res = _tool(ROOT / "tools" / "select_policy.py", fake_run, "--episodes", "2", "--collision", "footprint",
+                "--json", out, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    r = json.loads(out.read_text())
+    assert len(r["validation"]) == 1 and r["chosen"].endswith("step_0000100.pt")  # the one kept policy
+    assert r["validation_seed"] == 1 and r["test_seed"] == 0 and r["collision"] == "footprint"
+    assert _tool(ROOT / "tools" / "select_policy.py", fake_run, "--val-seed", "0", cwd=tmp_path).returncode != 0

@@ -38,6 +38,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100, help="episodes per evaluation, both sets (default 100)")
     ap.add_argument("--val-seed", type=int, default=1,
                     help="episode seed of the validation set (default 1; 0 is the test set)")
+    ap.add_argument("--collision", default=None, choices=("disc", "footprint"),
+                    help="collision model of both sets (default: the run's own)")
     ap.add_argument("--json", default=None, help="write every validation result and the test result here")
     args = ap.parse_args()
     if args.val_seed == 0:
@@ -48,13 +50,16 @@ def main() -> None:
         raise SystemExit(f"select_policy: no kept policies in {run / 'policies'} from step {args.start}")
     validation = []
     for step, path in candidates:
-        report = evaluate_policy(str(path), world=args.world, episodes=args.episodes, seed=args.val_seed)[0]
+        report = evaluate_policy(str(path), world=args.world, episodes=args.episodes, seed=args.val_seed,
+                                 collision=args.collision)[0]
         validation.append(dict(_summary(report), checkpoint=str(path)))
         print(f"select_policy: step {step}: validation SR {validation[-1]['sr']:.2f}, SPL {validation[-1]['spl']:.2f}",
               file=sys.stderr, flush=True)
     best = max(validation, key=lambda v: (v["sr"], v["spl"]))
-    test = _summary(evaluate_policy(best["checkpoint"], world=args.world, episodes=args.episodes, seed=0)[0])
+    test = _summary(evaluate_policy(best["checkpoint"], world=args.world, episodes=args.episodes, seed=0,
+                                    collision=args.collision)[0])
     out = {"run": str(run), "world": args.world, "episodes": args.episodes, "validation_seed": args.val_seed,
+           "collision": args.collision or "the run's own",
            "test_seed": 0, "validation": validation, "chosen": best["checkpoint"], "test": test}
     print(json.dumps({"chosen": best["checkpoint"], "validation_sr": best["sr"], "test": test}))
     if args.json:
