@@ -38,7 +38,7 @@ class EpisodeResult:
     trajectory: list
     boxes: list | None = None  # the episode's random boxes (cx, cy, yaw, hx, hy, z0, z1)
     goal: list | None = None  # (x, y) in the world frame
-    collided_with: str | None = None  # "static", "box" or "pedestrian" (see _collided_with)
+    collided_with: str | None = None  # "static", "box" or "pedestrian" (see _collision)
     collision_bearing: float | None = None  # degrees from the heading to the contact (BatchedWorld.contact_bearing)
     collision_body_clearance: float | None = None  # the P3-DX rectangle's clearance then (m; < 0: it touched)
 
@@ -75,11 +75,13 @@ def summarize(episodes: list[EpisodeResult]) -> dict:
     }
 
 
-def _collided_with(world, e: int, min_pedestrian_distance: float) -> str:
-    """What env ``e``'s collision hit (the env is reset only at the next step, so its robot still
-    touches it): a pedestrian when the footprint overlaps one (``pedestrian_collision_rate``'s
-    rule), else the nearer of the scenario's static shapes and the random boxes."""
-    return "pedestrian" if min_pedestrian_distance < 0.0 else world.nearest_obstacle_kind(e)
+def _collision(world, e: int, min_pedestrian_distance: float) -> tuple[str, float, float]:
+    """What env ``e``'s collision hit, at which bearing, and the P3-DX rectangle's clearance then
+    (the env is reset only at the next step, so its robot still touches it). A pedestrian when
+    the footprint overlaps one (``pedestrian_collision_rate``'s rule), else the nearest obstacle's
+    kind (:meth:`BatchedWorld.nearest_obstacle`)."""
+    kind, bearing = world.nearest_obstacle(e)
+    return ("pedestrian" if min_pedestrian_distance < 0.0 else kind), bearing, world.rectangle_clearance(e)
 
 
 class FrameStack:
@@ -177,9 +179,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     trajectory=list(env.core.trajectories[e]),
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
                     goal=env.world.goal[e].tolist(),
-                    collided_with=_collided_with(env.world, e, min_ped[e]) if info["collision"][e] else None,
-                    collision_bearing=env.world.contact_bearing(e) if info["collision"][e] else None,
-                    collision_body_clearance=env.world.rectangle_clearance(e) if info["collision"][e] else None))
+                    **(dict(zip(("collided_with", "collision_bearing", "collision_body_clearance"),
+                                _collision(env.world, e, min_ped[e]))) if info["collision"][e] else {})))
                 if bar:
                     bar.update(1)
         if recording:

@@ -84,12 +84,13 @@ def _rect_rect_sdf(ax, ay, ayaw, ahx, ahy, bx, by, byaw, bhx, bhy):
     """Signed distance between two oriented rectangles: their gap when apart (the nearest of
     each one's corners to the other: exact for convex polygons), minus the smallest separating-
     axis overlap when they intersect."""
+    ca, sa, cb, sb = math.cos(ayaw), math.sin(ayaw), math.cos(byaw), math.sin(byaw)
+    dx, dy = bx - ax, by - ay
     pen = INF
-    for yaw in (ayaw, ayaw + 0.5 * math.pi, byaw, byaw + 0.5 * math.pi):  # the 4 SAT axes
-        ux, uy = math.cos(yaw), math.sin(yaw)
-        ra = ahx * abs(ux * math.cos(ayaw) + uy * math.sin(ayaw)) + ahy * abs(-ux * math.sin(ayaw) + uy * math.cos(ayaw))
-        rb = bhx * abs(ux * math.cos(byaw) + uy * math.sin(byaw)) + bhy * abs(-ux * math.sin(byaw) + uy * math.cos(byaw))
-        overlap = ra + rb - abs((bx - ax) * ux + (by - ay) * uy)
+    for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):  # the 4 SAT axes: both rectangles' sides
+        ra = ahx * abs(ux * ca + uy * sa) + ahy * abs(-ux * sa + uy * ca)
+        rb = bhx * abs(ux * cb + uy * sb) + bhy * abs(-ux * sb + uy * cb)
+        overlap = ra + rb - abs(dx * ux + dy * uy)
         if overlap < pen:
             pen = overlap
     if pen > 0.0:  # no separating axis: they intersect
@@ -97,10 +98,8 @@ def _rect_rect_sdf(ax, ay, ayaw, ahx, ahy, bx, by, byaw, bhx, bhy):
     best = INF
     for sx in (-1.0, 1.0):
         for sy in (-1.0, 1.0):
-            c, s = math.cos(ayaw), math.sin(ayaw)
-            d = box_sdf(ax + sx * ahx * c - sy * ahy * s, ay + sx * ahx * s + sy * ahy * c, bx, by, byaw, bhx, bhy)
-            c, s = math.cos(byaw), math.sin(byaw)
-            d = min(d, box_sdf(bx + sx * bhx * c - sy * bhy * s, by + sx * bhx * s + sy * bhy * c, ax, ay, ayaw, ahx, ahy))
+            d = min(box_sdf(ax + sx * ahx * ca - sy * ahy * sa, ay + sx * ahx * sa + sy * ahy * ca, bx, by, byaw, bhx, bhy),
+                    box_sdf(bx + sx * bhx * cb - sy * bhy * sb, by + sx * bhx * sb + sy * bhy * cb, ax, ay, ayaw, ahx, ahy))
             if d < best:
                 best = d
     return best

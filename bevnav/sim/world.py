@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bevnav.sim.geometry import PARALLEL_MIN_ENVS, clearance, footprint_clearance
+from bevnav.sim.geometry import PARALLEL_MIN_ENVS, box_sdf, clearance, footprint_clearance
 from bevnav.sim.scenario import Scenario, load_scenario, pedestrian_routes, select_pedestrians
 from bevnav.sim.sensors import Sensor, SensorConfig
 from bevnav.sim.spawn import Episode, Spawner
@@ -120,6 +120,8 @@ class BatchedWorld:
         self._n_static_caps = len(static_caps)
         self.n_caps = np.full(E, len(static_caps) + n_rb, np.int64)
 
+        # the collision rectangle as the numba kernel takes it (None: the disc)
+        self._footprint = None if robot.footprint is None else np.asarray(robot.footprint, np.float64)
         self.pose = np.zeros((E, 3))
         self.vel = np.zeros((E, 2))  # last commanded (v, w)
         self.goal = np.zeros((E, 2))
@@ -171,9 +173,9 @@ class BatchedWorld:
     def clearances(self) -> tuple[np.ndarray, np.ndarray]:
         """(E,) free distance from the footprint to the nearest obstacle (pedestrians included),
         and (E,) to the nearest pedestrian (inf without pedestrians). Negative = overlap."""
-        fp = self.robot.footprint
+        fp = self._footprint
         if fp is not None:  # the rectangle: pedestrians are among the cylinders, after the static ones
-            fp, ncs = np.asarray(fp, np.float64), self.num_static_cyls
+            ncs = self.num_static_cyls
             d = footprint_clearance(self.pose, fp, self.boxes, self.nb, self.cyls, self.nc, self.robot.height)
             if not self.num_pedestrians:
                 return d, np.full(self.num_envs, np.inf)
@@ -189,18 +191,42 @@ class BatchedWorld:
             dp = np.full(self.num_envs, np.inf)
         return d, dp
 
+    def nearest_obstacle(self, e: int) -> tuple[str, float]:
+        """The obstacle nearest to env ``e``'s base_link (signed distances: the deepest overlap
+        wins) as ``(kind, bearing)``: ``kind`` is ``"static"`` (the scenario's walls and objects),
+        ``"box"`` (one of the episode's random boxes) or ``"pedestrian"``; ``bearing`` (degrees,
+        counter-clockwise from the heading) points at its nearest point. At a collision: what was
+        hit and where; compare the bearing with the sensor's field of view (``self.sensor.cfg.hfov``)."""
+        x, y, yaw = self.pose[e]
+        best, kind, point = np.inf, "static", (x, y)
+        for i, (cx, cy, byaw, hx, hy, z0, _) in enumerate(self.boxes[e, :self.nb[e]]):
+            if z0 >= self.robot.height:
+                continue
+            d = box_sdf(x, y, cx, cy, byaw, hx, hy)
+            if d < best:
+                c, s = math.cos(byaw), math.sin(byaw)
+                lx = np.clip((x - cx) * c + (y - cy) * s, -hx, hx)  # nearest point, in the box frame
+                ly = np.clip(-(x - cx) * s + (y - cy) * c, -hy, hy)
+                best, kind, point = d, "static" if i < self.num_static_boxes else "box", (cx + lx * c - ly * s,
+                                                                                         cy + lx * s + ly * c)
+        for i, (cx, cy, r, z0, _) in enumerate(self.cyls[e, :self.nc[e]]):
+            if z0 >= self.robot.height:
+                continue
+            d = math.hypot(cx - x, cy - y)
+            if d - r < best:
+                k = r / max(d, 1e-9)
+                best, kind, point = d - r, "static" if i < self.num_static_cyls else "pedestrian", (cx + (x - cx) * k,
+                                                                                                 cy + (y - cy) * k)
+        rel = math.atan2(point[1] - y, point[0] - x) - yaw
+        return kind, math.degrees((rel + math.pi) % (2 * math.pi) - math.pi)
+
     def nearest_obstacle_kind(self, e: int) -> str:
-        """What env ``e``'s robot is nearest to: ``"static"`` (the scenario's walls and objects),
-        ``"box"`` (one of the episode's random boxes) or ``"pedestrian"``; at a collision, what
-        it hit."""
-        p = self.pose[e:e + 1, None, :2].copy()
-        nbs, ncs, h = self.num_static_boxes, self.num_static_cyls, self.robot.height
-        boxes, cyls = self.boxes[e:e + 1], self.cyls[e:e + 1]
-        n = lambda k: np.array([k], np.int64)
-        d = {"static": clearance(p, boxes[:, :nbs], n(nbs), cyls[:, :ncs], n(ncs), h)[0, 0],
-             "box": clearance(p, boxes[:, nbs:], n(self.nb[e] - nbs), cyls[:, :0], n(0), h)[0, 0],
-             "pedestrian": clearance(p, boxes[:, :0], n(0), cyls[:, ncs:], n(self.nc[e] - ncs), h)[0, 0]}
-        return min(d, key=d.get)
+        """:meth:`nearest_obstacle`'s kind."""
+        return self.nearest_obstacle(e)[0]
+
+    def contact_bearing(self, e: int) -> float:
+        """:meth:`nearest_obstacle`'s bearing (degrees from the heading)."""
+        return self.nearest_obstacle(e)[1]
 
     def rectangle_clearance(self, e: int, footprint=P3DX_FOOTPRINT) -> float:
         """Env ``e``'s clearance measured with a rectangular ``footprint`` (the P3-DX's by default)
@@ -208,31 +234,6 @@ class BatchedWorld:
         (negative) or how far it was."""
         return float(footprint_clearance(self.pose[e:e + 1], np.asarray(footprint, np.float64), self.boxes[e:e + 1],
                                          self.nb[e:e + 1], self.cyls[e:e + 1], self.nc[e:e + 1], self.robot.height)[0])
-
-    def contact_bearing(self, e: int) -> float:
-        """Bearing (degrees, robot frame, counter-clockwise from the heading) of the point of the
-        nearest obstacle (pedestrians included) to env ``e``'s robot: at a collision, where it
-        was hit. Compare with the sensor's field of view (``self.sensor.cfg.hfov``)."""
-        x, y, yaw = self.pose[e]
-        best, point = np.inf, (x, y)
-        for cx, cy, byaw, hx, hy, z0, _ in self.boxes[e, :self.nb[e]]:
-            if z0 >= self.robot.height:
-                continue
-            c, s = math.cos(byaw), math.sin(byaw)
-            lx = np.clip((x - cx) * c + (y - cy) * s, -hx, hx)  # nearest point, in the box frame
-            ly = np.clip(-(x - cx) * s + (y - cy) * c, -hy, hy)
-            q = (cx + lx * c - ly * s, cy + lx * s + ly * c)
-            d = math.hypot(q[0] - x, q[1] - y)
-            if d < best:
-                best, point = d, q
-        for cx, cy, r, z0, _ in self.cyls[e, :self.nc[e]]:
-            if z0 >= self.robot.height:
-                continue
-            d = math.hypot(cx - x, cy - y)
-            if d - r < best:
-                best, point = d - r, (cx + (x - cx) * r / max(d, 1e-9), cy + (y - cy) * r / max(d, 1e-9))
-        rel = math.atan2(point[1] - y, point[0] - x) - yaw
-        return math.degrees((rel + math.pi) % (2 * math.pi) - math.pi)
 
     def goal_polar(self) -> np.ndarray:
         """(E, 2) goal distance (m) and heading error (rad, [-pi, pi]) in the robot frame."""
