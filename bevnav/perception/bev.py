@@ -134,7 +134,7 @@ class SparseDenseBEV(nn.Module):
             # clouds (the rulebook is per cloud) and its output is dropped
             coords = torch.cat([coords, torch.tensor([[B, 0, 0]], dtype=coords.dtype, device=coords.device)])
             f = torch.cat([f, f.new_zeros((1, f.shape[1]))])
-            x = rulebook_forward(self.sparse.layers, f, coords, B + 1, self.grid.shape)[:B]
+            x = rulebook_forward(self.sparse.layers, f, coords, B + 1, self.grid.shape, traceable=True)[:B]
         else:
             raise ValueError(f"forward_traceable: backend must be 'rulebook' or 'dense', got {backend!r}")
         return self._pool(self._dense_blocks(x))

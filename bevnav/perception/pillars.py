@@ -2,9 +2,11 @@
 
 A cloud becomes a set of active pillars: every point is binned into its vertical pillar,
 decorated with 8 features, passed through a shared Linear-LayerNorm-ReLU, and max-pooled over
-the points of its pillar (``torch.scatter_reduce``; no cap on points per pillar and no pillar
-sampling, unlike PointPillars' fixed (P, N) tensor). Only active pillars are stored, so the
-pooling and its backward cost O(points), not O(canvas).
+the points of its pillar (no cap on points per pillar and no pillar sampling, unlike
+PointPillars' fixed (P, N) tensor). Only active pillars are stored, so the pooling and its
+backward cost O(points), not O(canvas). On CPU the decoration and the max run as numba kernels
+(:mod:`bevnav.perception.pillar_kernels`, 5-17x faster than the torch ops); on other devices
+as torch ops (``scatter_reduce``); both give the same pillars and features.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import dataclasses
 import torch
 from torch import nn
 
+from bevnav.perception.pillar_kernels import decorate_cpu, segment_max_cpu
 from bevnav.perception.pointcloud import BEVGrid, pillar_index
 
 #: per-point features: x, y, z; offsets to the pillar's mean (3); offsets to its centre (x, y).
@@ -45,9 +48,17 @@ class Pillars:
 def decorate(points: torch.Tensor, grid: BEVGrid):
     """Decorate the in-grid points of a ``(B, N, 3)`` cloud.
 
-    Returns ``features (P, 8)`` of the P valid points (all clouds together), each point's slot
-    ``(P,)`` among the M active pillars, and the active pillars' ``coords (M, 3)``.
+    Returns ``features (P, 8)`` of the P valid points (all clouds together, in point order),
+    each point's slot ``(P,)`` among the M active pillars (numbered in flat order), and the
+    active pillars' ``coords (M, 3)``. CPU clouds go through the numba kernel.
     """
+    if points.device.type == "cpu":
+        return decorate_cpu(points, grid)
+    return decorate_torch(points, grid)
+
+
+def decorate_torch(points: torch.Tensor, grid: BEVGrid):
+    """:func:`decorate` in torch ops (any device; the reference for the CPU kernel)."""
     B = points.shape[0]
     H, W = grid.shape
     ix, iy, valid = pillar_index(points, grid)
@@ -88,8 +99,11 @@ class PillarFeatureNet(nn.Module):
         features, slot, coords = decorate(points, self.grid)
         x = torch.relu(self.norm(self.linear(features)))
         # max over each pillar's points (every slot has at least one point)
-        pooled = x.new_zeros((coords.shape[0], self.channels)).scatter_reduce(
-            0, slot.unsqueeze(1).expand_as(x), x, "amax", include_self=False)
+        if x.device.type == "cpu":
+            pooled = segment_max_cpu(x, slot, coords.shape[0])
+        else:
+            pooled = x.new_zeros((coords.shape[0], self.channels)).scatter_reduce(
+                0, slot.unsqueeze(1).expand_as(x), x, "amax", include_self=False)
         return Pillars(pooled, coords, points.shape[0], self.grid.shape)
 
 

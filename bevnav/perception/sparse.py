@@ -30,6 +30,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from bevnav.perception.rulebook_kernels import rulebook_cpu
+
 BACKENDS = ("auto", "dense", "rulebook", "spconv")
 
 
@@ -140,20 +142,34 @@ def _mask(coords: torch.Tensor, batch: int, shape) -> torch.Tensor:
     return m.view(batch, 1, H, W)
 
 
+def rulebook_torch(in_coords: torch.Tensor, shape, batch: int, stride: int):
+    """A layer's output sites ``(M', 3)`` and rulebook ``(M', 9)`` in torch ops (any device,
+    traceable to ONNX): a strided layer's output sites are the max-pool of the input mask."""
+    if stride == 1:
+        return in_coords, _neighbours(in_coords, in_coords, shape, batch, 1)
+    out_coords = F.max_pool2d(_mask(in_coords, batch, shape), 3, stride, 1)[:, 0].nonzero()
+    return out_coords, _neighbours(out_coords, in_coords, shape, batch, stride)
+
+
+def rulebook(in_coords: torch.Tensor, shape, batch: int, stride: int):
+    """:func:`rulebook_torch`; on CPU by the numba kernel (the same result, ~5x faster)."""
+    if in_coords.device.type == "cpu":
+        return rulebook_cpu(in_coords, shape, batch, stride)
+    return rulebook_torch(in_coords, shape, batch, stride)
+
+
 def rulebook_forward(layers, f: torch.Tensor, coords: torch.Tensor, batch: int,
-                     shape) -> torch.Tensor:
+                     shape, traceable: bool = False) -> torch.Tensor:
     """Sparse forward of site features ``f (M, C)`` at ``coords (M, 3)``; returns the dense
-    ``(B, C, H', W')`` canvas."""
+    ``(B, C, H', W')`` canvas. ``traceable``: build the rulebooks in torch ops (ONNX export)."""
+    build = rulebook_torch if traceable else rulebook
     nbr = None  # SubM layers at one resolution share their rulebook
     for layer in layers:
-        if layer.subm:
-            if nbr is None:
-                nbr = _neighbours(coords, coords, shape, batch, 1)
-        else:
-            out_mask = F.max_pool2d(_mask(coords, batch, shape), 3, layer.stride, 1)
-            out_coords = out_mask[:, 0].nonzero()
-            nbr = _neighbours(out_coords, coords, shape, batch, layer.stride)
-            coords, shape = out_coords, out_shape(shape, layer.stride)
+        if not layer.subm:
+            coords, nbr = build(coords, shape, batch, layer.stride)
+            shape = out_shape(shape, layer.stride)
+        elif nbr is None:
+            _, nbr = build(coords, shape, batch, 1)
         f = rulebook_conv(layer, f, nbr)
         if not layer.subm:
             nbr = None
