@@ -303,8 +303,13 @@ def make_config(method="bevnav", preset="cpu", **kw) -> TrainConfig:
 
 
 # ------------------------------------------------------------------------------------------
-def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
-    """Run (or continue) a training run; returns the last evaluation metrics."""
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise_interrupt: bool = False) -> dict:
+    """Run (or continue) a training run; returns the last evaluation metrics.
+
+    Ctrl-C (SIGINT, main thread) ends the run cleanly: the current iteration finishes and the
+    checkpoint is written. Then it returns, or with ``reraise_interrupt`` raises
+    ``KeyboardInterrupt`` (for callers that must stop too, as ``bevnav reproduce --serial``).
+    """
     from bevnav.envs import make_vec_env
 
     out = pathlib.Path(cfg.out)
@@ -463,6 +468,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     if stop["now"]:
         print(f"bevnav train: interrupted at step {step}; checkpoint written to {ckpt_path} "
               f"(continue with --resume {out})")
+        if reraise_interrupt:
+            raise KeyboardInterrupt
     elif step >= cfg.steps:  # the step budget is spent: mark the run finished (bevnav reproduce reads it)
         atomic_write_text(out / "done.json", json.dumps({"step": step, "updates": updates}) + "\n")
     return last_eval

@@ -252,3 +252,21 @@ def test_driving_along_a_wall_collides_with_the_disc_but_not_with_the_p3dx_footp
     assert bool(info["collision"]) == collides
     if not collides:
         assert info["min_obstacle_distance"] == pytest.approx(4.9 - 4.65 - 0.1906, abs=1e-6)
+
+
+@pytest.mark.parametrize("footprint, kind, bearing", [(None, "box", 90.0), ("p3dx", "static", 180.0)])
+def test_nearest_obstacle_is_measured_from_the_collision_model(footprint, kind, bearing):
+    from bevnav.sim.world import P3DX_FOOTPRINT, BatchedWorld, RobotConfig
+
+    w = BatchedWorld("square", num_envs=1, robot=RobotConfig(footprint=P3DX_FOOTPRINT if footprint else None))
+    nsb = w.num_static_boxes
+    w.boxes[0, :nsb] = (100.0, 100.0, 0.0, 0.5, 0.5, 0.0, 1.0)  # every static box far away, but:
+    # a static box 0.26 m behind base_link, overlapping the P3-DX's rear (x = -0.266) by 6 mm
+    w.boxes[0, 0] = (-0.76, 0.0, 0.0, 0.5, 0.5, 0.0, 1.0)
+    # a random box 0.22 m to the left: nearer to base_link, 3 cm clear of the body's side (0.19 m)
+    w.boxes[0, nsb] = (0.0, 0.72, 0.0, 0.5, 0.5, 0.0, 1.0)
+    w.nb[0], w.nc[0] = nsb + 1, 0
+    w.pose[0] = (0.0, 0.0, 0.0)
+    got_kind, got_bearing = w.nearest_obstacle(0)
+    assert got_kind == kind and abs(got_bearing) == pytest.approx(bearing, abs=1e-6)  # +-180: behind
+    assert w.clearances()[0][0] < 0  # both models collide here, each with a different obstacle

@@ -142,8 +142,10 @@ def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
     assert not same_episode_set(dict(report, episodes_seed=rc.episode_seed + 1), rc)
 
 
-def test_ctrl_c_during_a_ray_reproduce_leaves_each_running_training_checkpointed(tmp_path):
-    pytest.importorskip("ray")
+@pytest.mark.parametrize("executor", ["ray", "serial"])
+def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp_path, executor):
+    if executor == "ray":
+        pytest.importorskip("ray")
     import os
     import signal
     import threading
@@ -165,7 +167,7 @@ def test_ctrl_c_during_a_ray_reproduce_leaves_each_running_training_checkpointed
 
     threading.Thread(target=ctrl_c_once_training_logs, daemon=True).start()
     with pytest.raises(KeyboardInterrupt):
-        execute(plan(table, rc), rc, executor="ray", num_cpus=1, log=lambda *_: None)
+        execute(plan(table, rc), rc, executor=executor, num_cpus=1, log=lambda *_: None)
     assert load_checkpoint(run / "checkpoint.pt")["step"] > 0 and not (run / "done.json").exists()
     assert plan(table, rc).train == [(RunSpec("sac-b", 0), "resume")]
 

@@ -151,7 +151,9 @@ def train_job(cfg_dict: dict) -> dict:
     cfg = TrainConfig.from_dict(cfg_dict)
     out = pathlib.Path(cfg.out)
     t0 = time.time()
-    train(cfg, resume=(out / "checkpoint.pt").exists(), progress=False)
+    # Ctrl-C (serial executor; a cancelled Ray task) checkpoints, then stops the reproduce as
+    # interrupted rather than as a failed run
+    train(cfg, resume=(out / "checkpoint.pt").exists(), progress=False, reraise_interrupt=True)
     step = int(load_checkpoint(out / "checkpoint.pt")["step"])
     if not (out / "done.json").exists() or step < cfg.steps:  # interrupted: leave it resumable, not done
         raise BevnavError(f"{out}: training stopped at step {step} of {cfg.steps}")

@@ -192,17 +192,28 @@ class BatchedWorld:
         return d, dp
 
     def nearest_obstacle(self, e: int) -> tuple[str, float]:
-        """The obstacle nearest to env ``e``'s base_link (signed distances: the deepest overlap
+        """The obstacle nearest to env ``e``'s robot (signed distances: the deepest overlap
         wins) as ``(kind, bearing)``: ``kind`` is ``"static"`` (the scenario's walls and objects),
         ``"box"`` (one of the episode's random boxes) or ``"pedestrian"``; ``bearing`` (degrees,
-        counter-clockwise from the heading) points at its nearest point. At a collision: what was
-        hit and where; compare the bearing with the sensor's field of view (``self.sensor.cfg.hfov``)."""
+        counter-clockwise from the heading) points from base_link at its nearest point. "Nearest"
+        is measured as collisions are: from the disc's centre, or from the rectangle with a
+        ``footprint`` (so at a collision it names what the body touched, not what is nearest to
+        base_link). At a collision: what was hit and where; compare the bearing with the
+        sensor's field of view (``self.sensor.cfg.hfov``)."""
         x, y, yaw = self.pose[e]
+        fp = self._footprint
+        no_boxes, no_cyls = self.boxes[e, :0], self.cyls[e, :0]
+
+        def body(boxes, cyls) -> float:  # the footprint's clearance to these obstacles alone
+            return float(footprint_clearance(self.pose[e:e + 1], fp, np.ascontiguousarray(boxes[None]),
+                                             np.array([len(boxes)]), np.ascontiguousarray(cyls[None]),
+                                             np.array([len(cyls)]), self.robot.height)[0])
+
         best, kind, point = np.inf, "static", (x, y)
         for i, (cx, cy, byaw, hx, hy, z0, _) in enumerate(self.boxes[e, :self.nb[e]]):
             if z0 >= self.robot.height:
                 continue
-            d = box_sdf(x, y, cx, cy, byaw, hx, hy)
+            d = box_sdf(x, y, cx, cy, byaw, hx, hy) if fp is None else body(self.boxes[e, i:i + 1], no_cyls)
             if d < best:
                 c, s = math.cos(byaw), math.sin(byaw)
                 lx = np.clip((x - cx) * c + (y - cy) * s, -hx, hx)  # nearest point, in the box frame
@@ -212,11 +223,12 @@ class BatchedWorld:
         for i, (cx, cy, r, z0, _) in enumerate(self.cyls[e, :self.nc[e]]):
             if z0 >= self.robot.height:
                 continue
-            d = math.hypot(cx - x, cy - y)
-            if d - r < best:
-                k = r / max(d, 1e-9)
-                best, kind, point = d - r, "static" if i < self.num_static_cyls else "pedestrian", (cx + (x - cx) * k,
-                                                                                                 cy + (y - cy) * k)
+            dc = math.hypot(cx - x, cy - y)
+            d = dc - r if fp is None else body(no_boxes, self.cyls[e, i:i + 1])
+            if d < best:
+                k = r / max(dc, 1e-9)
+                best, kind, point = d, "static" if i < self.num_static_cyls else "pedestrian", (cx + (x - cx) * k,
+                                                                                             cy + (y - cy) * k)
         rel = math.atan2(point[1] - y, point[0] - x) - yaw
         return kind, math.degrees((rel + math.pi) % (2 * math.pi) - math.pi)
 
