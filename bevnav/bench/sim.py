@@ -4,7 +4,8 @@ step beside PySocialForce on the same scene (a ratio in the same run).
 Two drivers: ``random`` (uniform random actions: episodes end often in collisions, so the
 figure includes the cost of resets, i.e. spawn sampling and path planning) and ``spin``
 (turning in place: no collisions, resets only at the step limit, i.e. the steady cost of a
-step: robot, crowd, ray cast, point sampling). Medians over repeats.
+step: robot, crowd, ray cast, point sampling). Medians over repeats. Each case runs with each
+collision model asked for (``--collision``: the 0.3 m disc, the P3-DX rectangle).
 Run: ``bevnav bench sim --json benchmarks/results/sim.json`` or ``python benchmarks/bench_sim.py``.
 """
 
@@ -22,8 +23,11 @@ CASES = (("square", 0), ("lobby", 20))
 
 
 def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: int, seed: int,
-              driver: str = "random") -> dict:
+              driver: str = "random", collision: str = "disc") -> dict:
     from bevnav.envs import make_env, make_vec_env
+    from bevnav.sim.world import robot_config
+
+    robot = robot_config(collision)
 
     rng = np.random.default_rng(seed)
 
@@ -33,7 +37,7 @@ def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: 
         return rng.uniform(-1, 1, (n, 2))
 
     if num_envs == 1:
-        env = make_env(world, pedestrians=pedestrians, seed=seed)
+        env = make_env(world, pedestrians=pedestrians, seed=seed, robot=robot)
         env.reset()
 
         def run():
@@ -42,7 +46,7 @@ def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: 
                 if term or trunc:
                     env.reset()
     else:
-        env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, seed=seed)
+        env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, seed=seed, robot=robot)
         env.reset()
 
         def run():
@@ -55,7 +59,7 @@ def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: 
         t0 = time.perf_counter()
         run()
         rates.append(steps * num_envs / (time.perf_counter() - t0))
-    return {"world": world, "pedestrians": pedestrians, "num_envs": num_envs, "driver": driver,
+    return {"world": world, "pedestrians": pedestrians, "num_envs": num_envs, "driver": driver, "collision": collision,
             "steps_per_s": round(statistics.median(rates), 1), "steps_per_s_all": [round(r, 1) for r in rates]}
 
 
@@ -64,6 +68,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed runs, median reported (default 5)")
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 16], help="env counts (default 1 16)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--collision", nargs="+", default=["disc", "footprint"], choices=("disc", "footprint"),
+                        help="collision models to time (default both)")
     parser.add_argument("--no-crowd", action="store_true", help="skip the PySocialForce comparison")
     parser.add_argument("--quick", action="store_true", help="few steps and repeats (a smoke run)")
 
@@ -79,8 +85,8 @@ def run(args: argparse.Namespace) -> dict:
         "sensor": "d435 (80 x 60 rays, 1024 points)",
         "drivers": {"random": "uniform random actions, autoreset (resets included)",
                     "spin": "turn in place (steady stepping cost, few resets)"},
-        "env": [_time_env(w, p, n, steps, repeats, args.seed, d) for d in ("random", "spin") for w, p in CASES
-                for n in args.envs],
+        "env": [_time_env(w, p, n, steps, repeats, args.seed, d, c) for c in args.collision for d in ("random", "spin")
+                for w, p in CASES for n in args.envs],
     }
     if not args.no_crowd:
         from bevnav.bench.crowd import crowd_vs_pysocialforce
