@@ -30,7 +30,7 @@ HELPS = {
     "eval": "evaluate a policy: SR, velocity, SPL, reward (+ CIs) on a fixed episode set; JSON, plot, video",
     "plot": "plot learning curves (eval SR and return, training success, losses) of run directories",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
-    "bench": "run a benchmark (sim, encoders, learner) and print JSON",
+    "bench": "run a benchmark (sim, crowd, encoders, learner, train) and print JSON",
     "reproduce": "re-run one of the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)",
     "export": "export a trained policy to ONNX (runs with onnxruntime, no torch)",
     "ros-node": "drive a ROS robot with a trained policy (PointCloud2 + Odometry + goal -> Twist)",

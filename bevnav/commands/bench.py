@@ -11,8 +11,8 @@ import importlib
 import json
 import sys
 
-HELP = "run a benchmark (sim, crowd, encoders, learner) and print its JSON"
-BENCHMARKS = ("sim", "crowd", "encoders", "learner")
+HELP = "run a benchmark (sim, crowd, encoders, learner, train) and print its JSON"
+BENCHMARKS = ("sim", "crowd", "encoders", "learner", "train")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

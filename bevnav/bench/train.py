@@ -1,0 +1,88 @@
+"""Training throughput: env steps/s and updates/s of each method with `bevnav reproduce`'s recipe.
+
+Each method trains a short run in a temporary directory with the configuration
+``bevnav reproduce`` gives its runs (Square-World, 4 envs, 0.5 updates per env step, one torch
+thread, ``--pool flatten`` for the BEV methods; :func:`bevnav.reproduce.runner.run_config`),
+no evaluations and no checkpoints on the way. The rates are the medians over the logging
+intervals that start after the first update (the first interval pays for the random warm-up
+and numba's first calls), read from the run's ``losses.csv``. One method at a time, in this
+process: set ``NUMBA_NUM_THREADS=1`` as training does.
+Run: ``bevnav bench train --json benchmarks/results/train.json`` or ``python benchmarks/bench_train.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+
+METHODS = ("sac-b", "drq-b", "curl-b", "bevnav", "sac-p", "dmcl")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--steps", type=int, default=1400, help="env steps per run (default 1400)")
+    parser.add_argument("--warmup", type=int, default=400, help="random-action env steps first (default 400)")
+    parser.add_argument("--log-every", type=int, default=200, help="env steps per logging interval (default 200)")
+    parser.add_argument("--preset", choices=("cpu", "paper"), default="cpu")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true", help="tiny runs (a smoke run, not a measurement)")
+
+
+def time_method(method: str, args: argparse.Namespace, out_dir: str) -> dict:
+    """Train ``method`` for ``args.steps`` env steps; its median rates after the warm-up."""
+    from bevnav.reproduce.runner import ReproduceConfig, RunSpec, run_config
+    from bevnav.train import TrainConfig, train
+
+    rc = ReproduceConfig(out=out_dir, preset=args.preset, steps=args.steps, device=args.device)
+    rc.train.update(warmup=args.warmup, log_every=args.log_every, eval_every=10**9, checkpoint_every=10**9,
+                    save_buffer=False, keep_policies=False)
+    cfg = run_config(RunSpec(method, args.seed), rc)
+    cfg = TrainConfig.from_dict(cfg.to_dict())  # as a run reads it back
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(sys.stderr):  # the run's own lines; stdout is the JSON
+        train(cfg, progress=False)
+    wall = time.perf_counter() - t0
+    with open(os.path.join(cfg.out, "losses.csv")) as f:
+        rows = [r for r in csv.DictReader(f) if int(r["step"]) > args.warmup + args.log_every]
+    if not rows:
+        raise SystemExit(f"bench train: {method}: no logging interval after the warm-up "
+                         f"(steps {args.steps}, warmup {args.warmup}, log every {args.log_every})")
+    med = lambda k: round(statistics.median(float(r[k]) for r in rows), 2)
+    return {"method": method, "preset": args.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
+            "env_steps_per_s": med("env_steps_per_s"), "updates_per_s": med("updates_per_s"),
+            "intervals": len(rows), "wall_s": round(wall, 1)}
+
+
+def run(args: argparse.Namespace) -> dict:
+    import numba
+    import torch
+
+    if args.quick:
+        args.steps, args.warmup, args.log_every = 120, 40, 20
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bevnav-bench-train-") as tmp:
+        for m in args.methods:
+            rows.append(time_method(m, args, tmp))
+            print(f"bench train: {m}: {rows[-1]['env_steps_per_s']} env steps/s, "
+                  f"{rows[-1]['updates_per_s']} updates/s", file=sys.stderr, flush=True)
+    return {
+        "benchmark": "train",
+        "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+                    "torch": torch.__version__, "torch_threads": 1, "numba_threads": numba.get_num_threads(),
+                    "loadavg_1min_before_after": [round(load, 2) if load is not None else None,
+                                                  round(os.getloadavg()[0], 2) if load is not None else None]},
+        "settings": {"world": "square", "steps": args.steps, "warmup": args.warmup, "log_every": args.log_every,
+                     "recipe": "bevnav reproduce's (run_config): 4 envs, 0.5 updates per env step, 1 thread, "
+                               "pool flatten for BEV methods",
+                     "rate": "median over the logging intervals after the first one that follows the warm-up"},
+        "methods": rows,
+    }

@@ -1,0 +1,18 @@
+"""``bevnav bench train --quick``: a smoke run of the training-throughput benchmark (not a measurement)."""
+
+import argparse
+import json
+
+from bevnav.bench import train as bench_train
+
+
+def test_quick_train_bench_reports_rates_after_the_warmup_with_the_reproduce_recipe():
+    parser = argparse.ArgumentParser()
+    bench_train.add_arguments(parser)
+    result = json.loads(json.dumps(bench_train.run(parser.parse_args(["--quick", "--methods", "sac-b", "bevnav"]))))
+    rows = {r["method"]: r for r in result["methods"]}
+    assert set(rows) == {"sac-b", "bevnav"} and rows["bevnav"]["aux"] == ["scl", "tcl"]
+    for r in rows.values():
+        assert r["env_steps_per_s"] > 0 and r["intervals"] >= 1
+        # 0.5 updates per env step, once the warm-up is over
+        assert abs(r["updates_per_s"] / r["env_steps_per_s"] - 0.5) < 0.05
