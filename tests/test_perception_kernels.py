@@ -29,8 +29,7 @@ def test_decorate_kernel_matches_torch(dtype):
     f_ref, slot_ref, coords_ref = decorate_torch(pts, grid)
     f, slot, coords = decorate_cpu(pts, grid)
     assert torch.equal(coords, coords_ref) and torch.equal(slot, slot_ref)
-    assert f.dtype == dtype and torch.equal(f[:, :6], f_ref[:, :6])  # points and offsets to the mean
-    assert torch.allclose(f[:, 6:], f_ref[:, 6:], atol=2e-6)  # offsets to the centre: rounding order
+    assert f.dtype == dtype and torch.equal(f, f_ref)  # bit for bit: a policy acts the same on CPU
 
 
 def test_decorate_kernel_with_no_valid_point():

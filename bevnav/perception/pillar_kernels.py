@@ -12,7 +12,7 @@ points and its backward still sweeps ``(P, C)``); torch-scatter is not a depende
 The results are those of the torch path (:func:`bevnav.perception.pillars.decorate_torch` and
 ``scatter_reduce``): the same binning (float64, half-open cells, bounds rounded to the points'
 dtype), the same pillar numbering (flat order ``(b * H + ix) * W + iy``), the same sums in the
-same point order. The one difference: where several points of a pillar tie for a channel's
+same point order, the same pillar centres: the same features, bit for bit. The one difference: where several points of a pillar tie for a channel's
 max, the gradient goes to the first of them instead of being split among them (both are
 subgradients of the max; ties of ReLU outputs are zeros, whose gradient the ReLU stops anyway).
 """
@@ -25,11 +25,11 @@ from numba import njit
 
 
 @njit(cache=True)
-def _decorate(points, x0, y0, z0, z1, cell, nx, ny, cx0, cy0):
+def _decorate(points, x0, y0, z0, z1, cell, nx, ny, centre_x, centre_y):
     """points ``(B, N, 3)`` -> features ``(P, 8)``, slot ``(P,)``, coords ``(M, 3)`` (int64).
 
-    ``x0, y0, z0, z1``: the grid's bounds in the points' dtype (binning); ``cx0, cy0``: its
-    origin as given (pillar centres, as the torch path computes them)."""
+    ``x0, y0, z0, z1``: the grid's bounds in the points' dtype (binning); ``centre_x (nx,)``,
+    ``centre_y (ny,)``: the pillar centres along each axis, in the points' dtype."""
     B, N = points.shape[0], points.shape[1]
     flat = np.full(B * N, -1, np.int64)
     slot_of = np.full(B * nx * ny, -1, np.int64)
@@ -78,10 +78,8 @@ def _decorate(points, x0, y0, z0, z1, cell, nx, ny, cx0, cy0):
         s = slot[j]
         for d in range(3):
             features[j, 3 + d] = features[j, d] - total[s, d] / count[s]
-        cx = cx0 + (coords[s, 1] + 0.5) * cell  # the pillar's centre
-        cy = cy0 + (coords[s, 2] + 0.5) * cell
-        features[j, 6] = features[j, 0] - cx
-        features[j, 7] = features[j, 1] - cy
+        features[j, 6] = features[j, 0] - centre_x[coords[s, 1]]
+        features[j, 7] = features[j, 1] - centre_y[coords[s, 2]]
     return features, slot, coords
 
 
@@ -119,10 +117,12 @@ def decorate_cpu(points: torch.Tensor, grid):
     dt = points.dtype
     bound = lambda v: float(torch.tensor(v, dtype=dt))  # as pillar_index: bounds in the points' dtype
     pts = np.ascontiguousarray(points.detach().numpy())
+    # pillar centres with the torch path's own ops, so that the offsets to them match it bit for bit
+    centre = lambda lo, n: (lo + (torch.arange(n).to(dt) + 0.5) * grid.cell).numpy()
     features, slot, coords = _decorate(pts, bound(grid.x_range[0]), bound(grid.y_range[0]),
                                        bound(grid.z_range[0]), bound(grid.z_range[1]),
                                        float(grid.cell), grid.nx, grid.ny,
-                                       float(grid.x_range[0]), float(grid.y_range[0]))
+                                       centre(grid.x_range[0], grid.nx), centre(grid.y_range[0], grid.ny))
     return torch.from_numpy(features), torch.from_numpy(slot), torch.from_numpy(coords)
 
 
