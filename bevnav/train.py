@@ -330,6 +330,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise
         shapes.pop("depth", None)
     buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, shapes, 2)
     step, updates = 0, 0
+    refill_until = 0  # no updates before this step (the warm-up; a refill after resuming without replay)
     ckpt_path = out / "checkpoint.pt"
     if resume:
         ckpt = load_checkpoint(ckpt_path)
@@ -342,6 +343,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise
         step, updates = int(ckpt["step"]), int(ckpt["updates"])
         if (out / "replay.npz").exists():
             buffer.load(out / "replay.npz")
+        else:  # e.g. a checkpoint copied to a new machine without its (large) replay buffer
+            refill_until = step + cfg.warmup
+            print(f"bevnav train: {out}: no replay.npz; refilling the replay with {cfg.warmup} env steps "
+                  f"of the current policy before updating again", flush=True)
         # fresh episodes for the envs, seeded from the run's seed and step
         obs, _ = envs.reset(seed=cfg.seed + 1000 * (step // max(1, cfg.num_envs) + 1))
     write_config(cfg, out)  # on resume too: --steps may have been extended
@@ -393,7 +398,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise
     try:
         while step < cfg.steps and not stop["now"]:
             # ---- 1. gradient updates due (the checkpoint boundary is just before these) ----
-            if step >= cfg.warmup and len(buffer) > cfg.sac.batch_size:
+            if step >= max(cfg.warmup, refill_until) and len(buffer) > cfg.sac.batch_size:
                 update_debt += cfg.updates_per_step * E
                 while update_debt >= 1.0:
                     batch = buffer.sample(cfg.sac.batch_size, cfg.sac.horizon, rng, device, fs,

@@ -175,6 +175,22 @@ def test_resume_gives_the_same_next_losses_as_an_uninterrupted_run(tmp_path, ope
     assert rows_full["102"]["scl_loss"] == rows_part["102"]["scl_loss"]
 
 
+def test_resume_without_the_replay_buffer_refills_it_before_updating(tmp_path, open_world, capsys):
+    import csv
+
+    cfg = make_config("sac-b", "cpu", world=str(open_world), steps=80, warmup=40, num_envs=2, updates_per_step=0.5,
+                      eval_every=10**9, checkpoint_every=10**9, buffer_size=2000, max_steps=30, log_every=10,
+                      out=str(tmp_path / "run"), sac_overrides={"hidden_dim": 32, "batch_size": 8})
+    train(cfg, progress=False)
+    (tmp_path / "run" / "replay.npz").unlink()  # the checkpoint travelled without it
+    cfg.steps = 160
+    train(cfg, resume=True, progress=False)
+    assert "no replay.npz; refilling the replay with 40 env steps" in capsys.readouterr().out
+    updates = {int(r["step"]): int(r["updates"]) for r in csv.DictReader(open(tmp_path / "run" / "losses.csv"))}
+    assert updates[120] == updates[80] > 0  # no update while the 40 refill steps run
+    assert updates[160] > updates[120]
+
+
 def test_corrupt_or_foreign_checkpoint_gives_a_clear_error(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
