@@ -326,8 +326,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise
     agent = SACAgent(cfg.sac, device=device)
     obs, _ = envs.reset()
     shapes = {k: v.shape[1:] for k, v in obs.items()}
-    if not depth:
-        shapes.pop("depth", None)
+    shapes.pop("points" if depth else "depth", None)  # store what the encoder reads (and the state)
     buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, shapes, 2)
     step, updates = 0, 0
     refill_until = 0  # no updates before this step (the warm-up; a refill after resuming without replay)

@@ -67,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 # ------------------------------------------------------------------------------------------
 def fill_buffers(env_steps: int, num_envs: int, seed: int, depth: bool):
-    """Replay buffers (points only; points + depth) filled with random-action Square-World steps,
+    """Replay buffers (points; depth, for the depth encoder) filled with random-action Square-World steps,
     exactly as :func:`bevnav.train.train` stores them."""
     from bevnav.envs import make_vec_env
     from bevnav.rl.replay import ReplayBuffer
@@ -79,7 +79,7 @@ def fill_buffers(env_steps: int, num_envs: int, seed: int, depth: bool):
     capacity = max(env_steps, 2) * num_envs
     buffers = {"points": ReplayBuffer(capacity, num_envs, {k: s for k, s in shapes.items() if k != "depth"}, 2)}
     if depth:
-        buffers["depth"] = ReplayBuffer(capacity, num_envs, shapes, 2)
+        buffers["depth"] = ReplayBuffer(capacity, num_envs, {k: s for k, s in shapes.items() if k != "points"}, 2)
     resetting = np.zeros(num_envs, bool)
     episodes = 0
     for _ in range(env_steps):

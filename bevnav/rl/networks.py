@@ -59,9 +59,9 @@ class Encoder(nn.Module):
         if self.modality == "points":
             pts = obs["points"]
             return random_shift(pts, shift) if shift > 0 else pts
-        cfg = self.trunk.config
-        img = normalize_depth(obs["depth"], cfg.max_depth)
-        return random_crop(img, cfg.image_size) if shift > 0 else center_crop(img, cfg.image_size)
+        cfg = self.trunk.config  # crop first: the normalisation is per pixel, so only the crop needs it
+        img = random_crop(obs["depth"], cfg.image_size) if shift > 0 else center_crop(obs["depth"], cfg.image_size)
+        return normalize_depth(img, cfg.max_depth)
 
     def forward(self, obs: dict[str, torch.Tensor] | torch.Tensor, shift: float = 0.0) -> torch.Tensor:
         x = obs if isinstance(obs, torch.Tensor) else self.prepare(obs, shift)
