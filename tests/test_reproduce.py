@@ -126,6 +126,8 @@ def test_seed_interval_and_cell_format_by_hand():
     mean, half = seed_interval([0.8, 0.9, 1.0])
     assert mean == pytest.approx(0.9) and half == pytest.approx(4.302653 * 0.1 / 3 ** 0.5, rel=1e-5)
     assert _fmt(mean, half, 2) == "0.90 ± 0.25"
+    assert _fmt(mean, half, 2, [0.8, 0.9, 1.0]) == "0.90 ± 0.25 (0.80, 0.90, 1.00)"  # few seeds: each one's value
+    assert _fmt(mean, half, 2, [0.9] * 6) == "0.90 ± 0.25"
     assert _fmt(0.0, (0.0, 0.66), 2) == "0.00 [0.00, 0.66]"  # one seed: its episode interval
     assert _fmt(float("nan"), float("nan"), 2) == "–"
 

@@ -51,6 +51,7 @@ def row_results(row: Row, rc: ReproduceConfig) -> dict:
         if len(reports) == 1:  # the episode-level interval, which need not be symmetric
             half = _episode_interval(reports[0]["metrics"], m)
         out[m] = (mean, half)
+        out[f"{m}_per_seed"] = vals
     return out
 
 
@@ -72,14 +73,22 @@ def _recipe(rc: ReproduceConfig) -> str:
             f"(paper 1 / 1) and BEV pooling {pool}{' (paper)' if pool == 'max' else ' (paper: max)'}")
 
 
-def _fmt(mean: float, spread, digits: int) -> str:
-    """``mean ± half`` (seeds) or ``mean [lo, hi]`` (one seed's episode interval)."""
+#: up to this many seeds a cell also lists each seed's value (a t-interval over 2 or 3 values is wide)
+LIST_SEEDS_UP_TO = 5
+
+
+def _fmt(mean: float, spread, digits: int, per_seed: list[float] | None = None) -> str:
+    """``mean ± half`` (seeds; with each seed's value in brackets for a few seeds) or
+    ``mean [lo, hi]`` (one seed's episode interval)."""
     if not math.isfinite(mean):
         return "–"
     s = f"{mean:.{digits}f}"
     if isinstance(spread, tuple):
         return s + f" [{spread[0]:.{digits}f}, {spread[1]:.{digits}f}]"
-    return s + (f" ± {spread:.{digits}f}" if math.isfinite(spread) else "")
+    s += f" ± {spread:.{digits}f}" if math.isfinite(spread) else ""
+    if per_seed and 2 <= len(per_seed) <= LIST_SEEDS_UP_TO:
+        s += " (" + ", ".join(f"{v:.{digits}f}" for v in per_seed) + ")"
+    return s
 
 
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
@@ -93,7 +102,8 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     fig_dir.mkdir(parents=True, exist_ok=True)
     rows = [(row, row_results(row, rc)) for row in table.rows]
     seeds_seen = max((r["seeds"] for _, r in rows), default=0)
-    ci_note = ("mean ± 95% t-interval over seeds" if seeds_seen > 1
+    ci_note = (f"mean ± 95% t-interval over seeds (each seed's value in brackets, in seed order, up to "
+               f"{LIST_SEEDS_UP_TO} seeds)" if seeds_seen > 1
                else "one seed: [lo, hi] is the 95% interval over its episodes (Wilson for SR, bootstrap otherwise)")
     lines = [f"# {table.title}", "",
              f"Ours: bevnav's embedded simulator (not Gazebo), `{rc.preset}` preset, trained in Square-World "
@@ -113,7 +123,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         k = f"| {3 if row.k is None else row.k} " if extra else ""
         cells = []
         for m in METRICS:
-            cells += [_fmt(*res[m], DIGITS[m]), f"{row.paper[m]:.{DIGITS[m]}f}"]
+            cells += [_fmt(*res[m], DIGITS[m], res[f"{m}_per_seed"]), f"{row.paper[m]:.{DIGITS[m]}f}"]
         steps = "/".join(f"{n / 1000:g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
         lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
                      + " | ".join(cells) + " |")
