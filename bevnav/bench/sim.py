@@ -68,7 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed runs, median reported (default 5)")
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 16], help="env counts (default 1 16)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--collision", nargs="+", default=["disc", "footprint"], choices=("disc", "footprint"),
+    from bevnav.sim.world import COLLISION_MODELS
+
+    parser.add_argument("--collision", nargs="+", default=list(COLLISION_MODELS), choices=COLLISION_MODELS,
                         help="collision models to time (default both)")
     parser.add_argument("--no-crowd", action="store_true", help="skip the PySocialForce comparison")
     parser.add_argument("--quick", action="store_true", help="few steps and repeats (a smoke run)")
