@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> dict:
     import torch
 
     if args.quick:
-        args.steps, args.warmup, args.log_every = 120, 40, 20
+        args.steps, args.warmup, args.log_every = 160, 80, 20  # warm-up > a batch of rows: updates from its end
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     rows = []
     with tempfile.TemporaryDirectory(prefix="bevnav-bench-train-") as tmp:
