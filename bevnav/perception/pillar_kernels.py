@@ -1,7 +1,7 @@
 """CPU kernels (numba) for the pillar stage: point decoration and the max over each pillar.
 
 Why our own kernels: on CPU the pillar stage was half of a BEV method's SAC update (cpu preset,
-batch 64 x 1024 points, docs/learner_bench.md "Pillar kernels"). Its torch ops each sweep the
+batch 64 x 1024 points; docs/learner_bench.md, "The encoder's CPU kernels"). Its torch ops each sweep the
 whole ``(P, C)`` point-feature tensor or the ``B x H x W`` canvas: the decoration took 8.8 ms
 (a cumulative sum over the 524k-cell canvas to number the pillars, float64 binning, gathers of
 the per-pillar means), and ``scatter_reduce("amax")``'s backward 13 ms (it compares every point
@@ -12,9 +12,10 @@ points and its backward still sweeps ``(P, C)``); torch-scatter is not a depende
 The results are those of the torch path (:func:`bevnav.perception.pillars.decorate_torch` and
 ``scatter_reduce``): the same binning (float64, half-open cells, bounds rounded to the points'
 dtype), the same pillar numbering (flat order ``(b * H + ix) * W + iy``), the same sums in the
-same point order, the same pillar centres: the same features, bit for bit. The one difference: where several points of a pillar tie for a channel's
-max, the gradient goes to the first of them instead of being split among them (both are
-subgradients of the max; ties of ReLU outputs are zeros, whose gradient the ReLU stops anyway).
+same point order, the same pillar centres: the same features, bit for bit. The one difference:
+where several points of a pillar tie for a channel's max, the gradient goes to the first of
+them instead of being split among them (both are subgradients of the max; ties of ReLU outputs
+are zeros, whose gradient the ReLU stops anyway).
 """
 
 from __future__ import annotations
