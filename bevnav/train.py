@@ -34,7 +34,7 @@ import torch
 from bevnav.errors import BevnavError
 from bevnav.evaluate import FrameStack, agent_policy, obs_to_torch, run_episodes, summarize
 from bevnav.rl.methods import method_config
-from bevnav.rl.replay import ReplayBuffer
+from bevnav.rl.replay import ReplayBuffer, stored_shapes
 from bevnav.rl.sac import SACAgent, SACConfig
 from bevnav.sim.world import COLLISION_MODELS, robot_config
 
@@ -325,8 +325,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise
                         reward=reward_config(cfg))
     agent = SACAgent(cfg.sac, device=device)
     obs, _ = envs.reset()
-    shapes = {k: v.shape[1:] for k, v in obs.items()}
-    shapes.pop("points" if depth else "depth", None)  # store what the encoder reads (and the state)
+    shapes = stored_shapes({k: v.shape[1:] for k, v in obs.items()}, depth)
     buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, shapes, 2)
     step, updates = 0, 0
     refill_until = 0  # no updates before this step (the warm-up; a refill after resuming without replay)

@@ -29,6 +29,7 @@ def _summary(report: dict) -> dict:
 
 def main() -> None:
     from bevnav.evaluate import evaluate_policy
+    from bevnav.sim.world import COLLISION_MODELS
     from bevnav.train import kept_policies
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -38,7 +39,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100, help="episodes per evaluation, both sets (default 100)")
     ap.add_argument("--val-seed", type=int, default=1,
                     help="episode seed of the validation set (default 1; 0 is the test set)")
-    ap.add_argument("--collision", default=None, choices=("disc", "footprint"),
+    ap.add_argument("--collision", default=None, choices=list(COLLISION_MODELS),
                     help="collision model of both sets (default: the run's own)")
     ap.add_argument("--json", default=None, help="write every validation result and the test result here")
     args = ap.parse_args()

@@ -70,16 +70,16 @@ def fill_buffers(env_steps: int, num_envs: int, seed: int, depth: bool):
     """Replay buffers (points; depth, for the depth encoder) filled with random-action Square-World steps,
     exactly as :func:`bevnav.train.train` stores them."""
     from bevnav.envs import make_vec_env
-    from bevnav.rl.replay import ReplayBuffer
+    from bevnav.rl.replay import ReplayBuffer, stored_shapes
 
     rng = np.random.default_rng(seed)
     envs = make_vec_env("square", num_envs=num_envs, seed=seed, depth_image=depth)
     obs, _ = envs.reset()
     shapes = {k: v.shape[1:] for k, v in obs.items()}
     capacity = max(env_steps, 2) * num_envs
-    buffers = {"points": ReplayBuffer(capacity, num_envs, {k: s for k, s in shapes.items() if k != "depth"}, 2)}
+    buffers = {"points": ReplayBuffer(capacity, num_envs, stored_shapes(shapes, False), 2)}
     if depth:
-        buffers["depth"] = ReplayBuffer(capacity, num_envs, {k: s for k, s in shapes.items() if k != "points"}, 2)
+        buffers["depth"] = ReplayBuffer(capacity, num_envs, stored_shapes(shapes, True), 2)
     resetting = np.zeros(num_envs, bool)
     episodes = 0
     for _ in range(env_steps):

@@ -39,13 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def time_method(method: str, args: argparse.Namespace, out_dir: str) -> dict:
     """Train ``method`` for ``args.steps`` env steps; its median rates after the warm-up."""
     from bevnav.reproduce.runner import ReproduceConfig, RunSpec, run_config
-    from bevnav.train import TrainConfig, train
+    from bevnav.train import train
 
     rc = ReproduceConfig(out=out_dir, preset=args.preset, steps=args.steps, device=args.device)
     rc.train.update(warmup=args.warmup, log_every=args.log_every, eval_every=10**9, checkpoint_every=10**9,
                     save_buffer=False, keep_policies=False)
     cfg = run_config(RunSpec(method, args.seed), rc)
-    cfg = TrainConfig.from_dict(cfg.to_dict())  # as a run reads it back
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(sys.stderr):  # the run's own lines; stdout is the JSON
         train(cfg, progress=False)

@@ -30,7 +30,7 @@ def _rulebook(in_coords, H, W, batch, stride):
     for i in range(m_in):
         lookup[in_coords[i, 0], in_coords[i, 1] + 1, in_coords[i, 2] + 1] = i
     if stride == 1:
-        out_coords = in_coords.copy()
+        out_coords = in_coords  # read only, as the torch path returns its input
     else:
         Ho, Wo = (H - 1) // stride + 1, (W - 1) // stride + 1
         active = np.zeros((batch, Ho, Wo), np.bool_)

@@ -25,6 +25,13 @@ import numpy as np
 import torch
 
 
+def stored_shapes(obs_shapes: dict, depth_encoder: bool) -> dict:
+    """The observation entries (name -> shape) a method's replay keeps: the state entries and the
+    encoder's input, the cloud or (``depth_encoder``) the depth image, never both."""
+    drop = "points" if depth_encoder else "depth"
+    return {k: s for k, s in obs_shapes.items() if k != drop}
+
+
 class ReplayBuffer:
     """Ring buffer of ``capacity`` rows in all, split evenly over ``num_envs`` streams.
 
