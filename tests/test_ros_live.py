@@ -113,12 +113,20 @@ def _log(proc) -> str:
     return proc.log_path.read_text()
 
 
+RECORDERS = []  # open recorders: _wait_for keeps their subscriptions connected
+
+
 class Recorder:
-    """Keeps (receive time, message) of a topic."""
+    """Keeps (receive time, message) of a topic. Its subscription goes through ros-node's
+    SubscriptionKeeper (rospy drops a subscriber's connection for good when the handshake is
+    reset, which loaded CI cores make happen now and then)."""
 
     def __init__(self, topic, cls):
+        from bevnav.ros.keeper import keep_subscribed
+
         self.items, self.lock = [], threading.Lock()
-        self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=50)
+        self.keeper = keep_subscribed(rospy, topic, cls, self._cb, grace=2.0, queue_size=50)
+        RECORDERS.append(self)
 
     def _cb(self, msg):
         with self.lock:
@@ -133,14 +141,20 @@ class Recorder:
             return [(tt, m) for tt, m in self.items if tt >= t]
 
     def close(self):
-        self.sub.unregister()
+        self.keeper.close()
+        RECORDERS.remove(self)
 
 
 def _wait_for(cond, timeout, what, proc=None):
-    end = time.monotonic() + timeout
+    checked = time.monotonic()
+    end = checked + timeout
     while time.monotonic() < end:
         if cond():
             return
+        if time.monotonic() - checked >= 0.5:
+            for r in RECORDERS:
+                r.keeper.check()
+            checked = time.monotonic()
         if proc is not None and proc.poll() is not None:
             pytest.fail(f"{what}: process exited ({proc.returncode}):\n{_log(proc)[-3000:]}")
         time.sleep(0.02)
@@ -375,3 +389,32 @@ def test_ros_node_bad_parameters_are_one_line_errors(args, message, capsys):
     assert main(["ros-node", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+
+
+def test_subscription_keeper_reconnects_a_subscriber_that_rospy_dropped(master):
+    """rospy gives up on a publisher when its connection fails in ways it does not retry; the
+    keeper re-subscribes. Closing the subscriber's side of the connection leaves rospy in the
+    same state (registered, publisher up, no connection, no retry)."""
+    from bevnav.ros.keeper import keep_subscribed
+
+    topic = f"{_ns()}/chatter"
+    pub = rospy.Publisher(topic, M.std.String, queue_size=10)
+    got = []
+    keeper = keep_subscribed(rospy, topic, M.std.String, got.append, grace=0.3)
+    try:
+        _wait_for(lambda: keeper.sub.get_num_connections() > 0, 10, "the first connection")
+        for conn in list(keeper.sub.impl.connections):
+            conn.close()
+        _wait_for(lambda: keeper.sub.get_num_connections() == 0, 5, "the connection to drop")
+        time.sleep(1.0)
+        assert keeper.sub.get_num_connections() == 0  # rospy does not reconnect by itself
+        end = time.monotonic() + 10
+        while keeper.sub.get_num_connections() == 0 and time.monotonic() < end:
+            keeper.check()
+            time.sleep(0.1)
+        assert keeper.resubscribed == 1 and keeper.sub.get_num_connections() == 1
+        n = len(got)
+        _wait_for(lambda: (pub.publish(M.std.String("hello")), len(got) > n)[1], 5, "a message after reconnecting")
+    finally:
+        keeper.close()
+        pub.unregister()

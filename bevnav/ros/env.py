@@ -41,6 +41,7 @@ from gymnasium import spaces
 from bevnav.deploy.cloud import CloudConfig, camera_to_base, parse_pose, prepare_cloud
 from bevnav.envs.core import RewardConfig, action_to_velocity, check_actions, eq1_reward, goal_polar
 from bevnav.errors import BevnavError
+from bevnav.ros.keeper import check_subscriptions, keep_subscribed
 from bevnav.sim.world import RobotConfig
 
 
@@ -118,11 +119,13 @@ class RosNavEnv(gym.Env):
         self._cloud, self._odom = _Latest(self._cond), _Latest(self._cond)
         self._goal_msg = _Latest(self._cond)
         self._collision = _Latest(self._cond) if collision_topic else None
-        self._subs = [rospy.Subscriber(cloud_topic, m.sensor.PointCloud2, self._cloud, queue_size=1, buff_size=2**24),
-                      rospy.Subscriber(odom_topic, m.nav.Odometry, self._odom, queue_size=1),
-                      rospy.Subscriber(goal_topic, m.geometry.PoseStamped, self._goal_msg, queue_size=1)]
+        self._subs = [keep_subscribed(rospy, cloud_topic, m.sensor.PointCloud2, self._cloud, queue_size=1,
+                                      buff_size=2**24),
+                      keep_subscribed(rospy, odom_topic, m.nav.Odometry, self._odom, queue_size=1),
+                      keep_subscribed(rospy, goal_topic, m.geometry.PoseStamped, self._goal_msg, queue_size=1)]
         if self._collision is not None:
-            self._subs.append(rospy.Subscriber(collision_topic, m.std.Bool, self._collision, queue_size=1))
+            self._subs.append(keep_subscribed(rospy, collision_topic, m.std.Bool, self._collision, queue_size=1))
+        self._keeper_timer = rospy.Timer(rospy.Duration(1.0), lambda _event: check_subscriptions(rospy, self._subs))
         self._cmd = rospy.Publisher(cmd_topic, m.geometry.Twist, queue_size=1)
         self._goal_pub = rospy.Publisher(goal_topic, m.geometry.PoseStamped, queue_size=1, latch=True)
         self._needs_reset = True
@@ -136,7 +139,7 @@ class RosNavEnv(gym.Env):
         so the first reset's messages are not lost to a connection still being set up."""
         end = time.monotonic() + self.timeout
         while time.monotonic() < end:
-            if self._cmd.get_num_connections() > 0 and self._subs[1].get_num_connections() > 0:
+            if self._cmd.get_num_connections() > 0 and self._subs[1].sub.get_num_connections() > 0:
                 return
             time.sleep(0.02)
 
@@ -259,8 +262,9 @@ class RosNavEnv(gym.Env):
         if getattr(self, "_subs", None):
             if not self.lockstep:
                 self._publish_twist(0.0, 0.0)
+            self._keeper_timer.shutdown()
             for s in self._subs:
-                s.unregister()
+                s.close()
             self._cmd.unregister()
             self._goal_pub.unregister()
             self._subs = []

@@ -164,6 +164,7 @@ def run_node(args) -> int:
     from bevnav.deploy.cloud import camera_to_base, parse_pose
     from bevnav.deploy.policy import load_runner
     from bevnav.errors import BevnavError
+    from bevnav.ros.keeper import check_subscriptions, keep_subscribed
     from bevnav.ros.messages import CloudError, decode_pointcloud2, pose2d
     from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
     from bevnav.ros.tf import TransformTree
@@ -251,9 +252,10 @@ def run_node(args) -> int:
         core.on_goal((x, y))
         rospy.loginfo(f"new goal ({x:.2f}, {y:.2f}) in {odom_frame['id'] or frame or 'the odometry frame'}")
 
-    rospy.Subscriber(topics["cloud_topic"], m.sensor.PointCloud2, on_cloud, queue_size=1, buff_size=2**24)
-    rospy.Subscriber(topics["odom_topic"], m.nav.Odometry, on_odom, queue_size=1)
-    rospy.Subscriber(topics["goal_topic"], m.geometry.PoseStamped, on_goal, queue_size=1)
+    keepers = [keep_subscribed(rospy, topics["cloud_topic"], m.sensor.PointCloud2, on_cloud, queue_size=1,
+                               buff_size=2**24),
+               keep_subscribed(rospy, topics["odom_topic"], m.nav.Odometry, on_odom, queue_size=1),
+               keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, on_goal, queue_size=1)]
     last = {"reason": None, "log": time.monotonic()}
 
     def tick(_event) -> None:
@@ -284,6 +286,7 @@ def run_node(args) -> int:
     rospy.loginfo(f"bevnav ros-node: {policy.name} policy; {topics['cloud_topic']} + {topics['odom_topic']} + "
                   f"{topics['goal_topic']} -> {topics['cmd_topic']} at {cfg.rate:g} Hz; watchdog {cfg.watchdog:g} s")
     rospy.Timer(rospy.Duration(1.0 / WATCHDOG_HZ), watchdog)
+    rospy.Timer(rospy.Duration(1.0), lambda _event: check_subscriptions(rospy, keepers))
     rospy.Timer(rospy.Duration(1.0 / cfg.rate), tick)
     rospy.spin()
     return 0
