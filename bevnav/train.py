@@ -36,6 +36,7 @@ from bevnav.evaluate import FrameStack, agent_policy, obs_to_torch, run_episodes
 from bevnav.rl.methods import method_config
 from bevnav.rl.replay import ReplayBuffer, stored_shapes
 from bevnav.rl.sac import SACAgent, SACConfig
+from bevnav.runlock import run_lock
 from bevnav.sim.world import COLLISION_MODELS, robot_config
 
 
@@ -309,11 +310,18 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise
     Ctrl-C (SIGINT, main thread) ends the run cleanly: the current iteration finishes and the
     checkpoint is written. Then it returns, or with ``reraise_interrupt`` raises
     ``KeyboardInterrupt`` (for callers that must stop too, as ``bevnav reproduce --serial``).
+    Another process training ``cfg.out`` at the same time is a :class:`~bevnav.runlock.RunLocked`
+    error (:func:`bevnav.runlock.run_lock`).
     """
-    from bevnav.envs import make_vec_env
-
     out = pathlib.Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
+    with run_lock(out):
+        return _train(cfg, out, resume, progress, reraise_interrupt)
+
+
+def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, reraise_interrupt: bool) -> dict:
+    from bevnav.envs import make_vec_env
+
     device = resolve_device(cfg.device)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)

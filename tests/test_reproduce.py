@@ -205,3 +205,60 @@ def test_footprint_evaluations_sit_beside_the_disc_ones_and_reuse_the_trained_ru
     assert not plan(table, fp).evaluate and not plan(table, rc).evaluate  # both cached, neither redone
     md = write_table(table, fp, tmp_path / "results", "bevnav reproduce tiny --collision footprint")
     assert md.name == "tiny-footprint.md" and "P3-DX's own" in md.read_text()
+
+
+@pytest.fixture
+def lock_from_another_process():
+    """Hold run_lock(dir) in a child process; yields (start(dir) -> pid, crash())."""
+    import signal
+    import subprocess
+    import sys
+
+    procs = []
+
+    def start(run_dir):
+        code = ("import sys, time\nfrom bevnav.runlock import run_lock\n"
+                "with run_lock(sys.argv[1]):\n    print('locked', flush=True)\n    time.sleep(120)\n")
+        proc = subprocess.Popen([sys.executable, "-c", code, str(run_dir)], stdout=subprocess.PIPE, text=True)
+        procs.append(proc)
+        assert proc.stdout.readline().strip() == "locked"
+        return proc.pid
+
+    def crash():
+        for proc in procs:
+            proc.send_signal(signal.SIGKILL)  # no cleanup: the kernel releases the flock
+            proc.wait()
+
+    yield start, crash
+    crash()
+
+
+def test_a_run_another_process_trains_is_refused_by_train_and_skipped_by_reproduce(
+        tmp_path, lock_from_another_process, capsys):
+    from bevnav.cli import main
+    from bevnav.runlock import lock_holder
+    from bevnav.train import train
+
+    start, crash = lock_from_another_process
+    table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
+    rc = tiny(tmp_path, steps=40)
+    train_job(run_config(RunSpec("sac-b", 0), tiny(tmp_path, steps=20)).to_dict())  # seed 0: started, unfinished
+    run = tmp_path / "runs" / "sac-b-s0"
+    assert lock_holder(run) is None
+    pid = start(run)
+    assert lock_holder(run) == pid
+
+    with pytest.raises(BevnavError, match=f"pid {pid}.*is training this run"):
+        train(run_config(RunSpec("sac-b", 0), rc), resume=True)
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"another process (pid {pid}) is training this run" in err[0]
+
+    p = plan(table, rc)
+    assert p.busy == [(RunSpec("sac-b", 0), pid)] and [s.seed for s, _ in p.train] == [1]
+    assert [s.seed for s, _, _ in p.evaluate] == [1]  # seed 0's evaluation waits for its training
+    assert "1 busy" in p.summary()
+
+    crash()  # a holder that dies without cleaning up leaves the file, not the lock
+    assert (run / ".lock").exists() and lock_holder(run) is None
+    assert plan(table, rc).train[0] == (RunSpec("sac-b", 0), "resume")

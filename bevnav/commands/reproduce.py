@@ -4,6 +4,7 @@ the table's settings, and write ``docs/results/<table>.md`` beside the paper's n
 from __future__ import annotations
 
 import argparse
+import pathlib
 import shlex
 import sys
 
@@ -39,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     from bevnav.cli import UserError
     from bevnav.reproduce import ReproduceConfig, execute, get_table, plan, write_table
+    from bevnav.reproduce.runner import logged_step
     from bevnav.rl.methods import METHODS
 
     table = get_table(args.table)
@@ -62,13 +64,19 @@ def run(args: argparse.Namespace) -> int:
     print(f"bevnav reproduce {table.name}: {p.summary()}")
     if args.dry_run:
         for spec, state in p.train:
-            print(f"  train {spec.name} ({state})")
+            step = logged_step(pathlib.Path(rc.out) / spec.name) if state == "resume" else None
+            print(f"  train {spec.name} ({state}" + (f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k)" if step else ")"))
+        for spec, pid in p.busy:
+            print(f"  busy  {spec.name} (trained by pid {pid or '?'}; its evaluations wait for a rerun)")
         for spec, world, peds in p.evaluate:
             print(f"  eval  {spec.name} in {world}-p{peds}")
         return 0
     if not args.report_only:
         execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
                 num_cpus=args.num_cpus)
+    if p.busy and not args.report_only:
+        print(f"bevnav reproduce: {', '.join(spec.name for spec, _ in p.busy)} trained by another process: "
+              "run the same command again when it is done, for their evaluations")
     command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:] if a != "--report-only")
     print(f"wrote {write_table(table, rc, args.results, command)}")
     return 0

@@ -10,7 +10,8 @@ Layout under ``out`` (default ``runs/reproduce``)::
 A run is *done* when ``done.json`` exists and its config equals the one asked for; a run with
 a checkpoint but no ``done.json`` (an interrupted reproduce) resumes from that checkpoint. An
 evaluation is done when its JSON exists for the same policy step and episode set. So running
-the same ``bevnav reproduce`` again only does what is missing.
+the same ``bevnav reproduce`` again only does what is missing. A run another process is
+training (its ``.lock``, :mod:`bevnav.runlock`) is *busy*: skipped, evaluations included.
 
 Each training run is one Ray task (1 CPU, one torch and numba thread) that goes on to evaluate
 its final policy in the table's settings, in the same CPU slot: an evaluation queued as a task
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field
 
 from bevnav.errors import BevnavError
 from bevnav.reproduce.tables import RunSpec, Table
+from bevnav.runlock import lock_holder
 
 #: what each job sets before its first numba/torch import: one thread per task, so the cores go
 #: to parallel tasks (set in the job, not as a Ray runtime_env, which costs seconds per worker)
@@ -225,25 +227,35 @@ class Plan:
     evaluate: list[tuple[RunSpec, str, int]]
     done_runs: list[RunSpec]
     done_evals: list[tuple[RunSpec, str, int]]
+    busy: list[tuple[RunSpec, int]] = field(default_factory=list)  # (run, pid): trained by another process
 
     def summary(self) -> str:
         new = sum(1 for _, s in self.train if s == "new")
+        busy = f", {len(self.busy)} busy (trained by another process: skipped)" if self.busy else ""
         return (f"{len(self.train)} runs to train ({new} new, {len(self.train) - new} resumed), "
-                f"{len(self.done_runs)} done; {len(self.evaluate)} evaluations to run, {len(self.done_evals)} done")
+                f"{len(self.done_runs)} done{busy}; {len(self.evaluate)} evaluations to run, "
+                f"{len(self.done_evals)} done")
 
 
 def plan(table: Table, rc: ReproduceConfig) -> Plan:
     """Compare what ``table`` needs with what is under ``rc.out``."""
-    train, done_runs, todo_ev, done_ev = [], [], [], []
+    train, done_runs, busy, todo_ev, done_ev = [], [], [], [], []
     runs = table.runs(rc.seeds)
     states = {spec: check_run_dir(run_config(spec, rc)) for spec in runs}
     for spec in runs:
-        (done_runs.append(spec) if states[spec] == "done" else train.append((spec, states[spec])))
+        pid = lock_holder(pathlib.Path(rc.out) / spec.name) if states[spec] != "done" else None
+        if pid is not None:  # another reproduce (or bevnav train) has it: its evaluations wait for a rerun
+            states[spec] = "busy"
+            busy.append((spec, pid))
+        else:
+            (done_runs.append(spec) if states[spec] == "done" else train.append((spec, states[spec])))
     for spec, world, peds in table.evaluations(rc.seeds):
+        if states[spec] == "busy":
+            continue
         run_dir = pathlib.Path(rc.out) / spec.name
         ok = states[spec] == "done" and eval_done(run_dir, world, peds, rc)
         (done_ev if ok else todo_ev).append((spec, world, peds))
-    return Plan(train, todo_ev, done_runs, done_ev)
+    return Plan(train, todo_ev, done_runs, done_ev, busy)
 
 
 def check_ray_address(address: str, timeout: float = 3.0) -> None:
