@@ -153,3 +153,68 @@ def _partial_line(ax, x, y, full, colour, label, marker=None) -> None:
     """``y`` solid where ``full`` (every seed there), thin and dashed elsewhere."""
     ax.plot(x, y, "--", lw=0.8, color=colour)
     ax.plot(x, np.where(full, y, np.nan), "-", marker=marker, ms=3, color=colour, label=label)
+
+
+def plot_results(groups: dict[str, list[dict]], floors: dict[str, dict], out: str | pathlib.Path,
+                 metrics: tuple[str, ...] = ("sr", "spl"), title: str | None = None) -> pathlib.Path:
+    """A table at a glance: one panel per metric, a group of bars per setting.
+
+    ``groups``: setting label -> entries ``{"method": label, "values": {metric: [per-seed
+    values]}, "paper": {metric: value}}``; a bar is our mean over seeds, a dot each seed, a black
+    diamond the paper's number. ``floors``: setting label -> ``{metric: value}`` of the scripted
+    goal-seeker, drawn as a grey dashed line across its group.
+    """
+    import matplotlib.pyplot as plt
+
+    fig = results_figure(groups, floors, metrics, title)
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def results_figure(groups: dict[str, list[dict]], floors: dict[str, dict], metrics: tuple[str, ...] = ("sr", "spl"),
+                   title: str | None = None):
+    """The matplotlib figure of :func:`plot_results` (not saved)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(dict.fromkeys(e["method"] for entries in groups.values() for e in entries))
+    colour = {m: f"C{i % 10}" for i, m in enumerate(methods)}
+    width = 0.8 / max(1, max((len(e) for e in groups.values()), default=1))
+    fig, axes = plt.subplots(1, len(metrics), figsize=(max(6.0, 1.6 * len(groups)) * len(metrics) / 1.5, 4),
+                             squeeze=False)
+    rng = np.random.default_rng(0)  # the dots' jitter
+    for ax, metric in zip(axes[0], metrics):
+        seen = set()
+        for g, (setting, entries) in enumerate(groups.items()):
+            left = g - width * (len(entries) - 1) / 2
+            for j, e in enumerate(entries):
+                x = left + j * width
+                vals = np.array([v for v in e["values"].get(metric, []) if v is not None and np.isfinite(v)])
+                label = e["method"] if e["method"] not in seen else None
+                seen.add(e["method"])
+                if len(vals):
+                    ax.bar(x, vals.mean(), width * 0.9, color=colour[e["method"]], alpha=0.75, label=label)
+                    ax.scatter(x + rng.uniform(-0.15, 0.15, len(vals)) * width, vals, s=12, color="k", zorder=3)
+                paper = e.get("paper", {}).get(metric)
+                if paper is not None:
+                    ax.scatter([x], [paper], marker="D", s=30, facecolor="none", edgecolor="k", zorder=4,
+                               label="paper" if "paper" not in seen else None)
+                    seen.add("paper")
+            floor = floors.get(setting, {}).get(metric)
+            if floor is not None:
+                ax.hlines(floor, g - 0.45, g + 0.45, colors="0.4", linestyles="--", zorder=2,
+                          label="goal-seeker floor" if "floor" not in seen else None)
+                seen.add("floor")
+        ax.set_xticks(range(len(groups)), list(groups), fontsize=8)
+        ax.set(ylabel=metric.upper(), ylim=(0, 1.05), title=f"{metric.upper()}: ours (bar: mean, dots: seeds)")
+        ax.grid(alpha=0.3, axis="y")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.suptitle(title or "results")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    return fig

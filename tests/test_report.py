@@ -28,3 +28,30 @@ def test_seed_curve_averages_the_runs_that_reached_each_step(tmp_path):
     steps, mean, lo, hi, count = seed_curve([tmp_path / "a", tmp_path / "b", tmp_path / "missing"])
     assert steps.tolist() == [10, 20, 30] and count.tolist() == [2, 2, 1]
     assert np.allclose(mean, [0.4, 0.6, 0.9]) and np.allclose(lo, [0.2, 0.4, 0.9]) and np.allclose(hi, [0.6, 0.8, 0.9])
+
+
+def test_results_figure_bars_are_seed_means_with_seed_dots_paper_diamonds_and_floor_lines(tmp_path):
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection, PathCollection
+
+    from bevnav.report import plot_results, results_figure
+
+    nan = float("nan")
+    groups = {"square": [{"method": "sac-b", "values": {"sr": [0.7, 0.9]}, "paper": {"sr": 0.88}},
+                         {"method": "bevnav", "values": {"sr": [0.6, nan, 0.8]}, "paper": {"sr": 0.95}}],
+              "lobby": [{"method": "bevnav", "values": {"sr": [nan]}, "paper": {"sr": 0.94}}]}  # nothing yet
+    fig = results_figure(groups, {"square": {"sr": 0.4}}, metrics=("sr",))
+    ax = fig.axes[0]
+    bars = sorted((round(p.get_x() + p.get_width() / 2, 3), round(p.get_height(), 3)) for p in ax.patches)
+    assert [h for _, h in bars] == [0.8, 0.7]  # sac-b, bevnav (NaN seeds left out); the lobby has no bar
+    points = [c for c in ax.collections if isinstance(c, PathCollection)]
+    dots = [c.get_offsets() for c in points if c.get_sizes()[0] == 12]
+    assert sorted(float(y) for d in dots for y in d[:, 1]) == [0.6, 0.7, 0.8, 0.9]
+    diamonds = [c.get_offsets()[0, 1] for c in points if c.get_sizes()[0] == 30]
+    assert sorted(diamonds) == [0.88, 0.94, 0.95]  # the paper's numbers, the unmeasured lobby too
+    floor = [c for c in ax.collections if isinstance(c, LineCollection)]
+    assert len(floor) == 1 and floor[0].get_segments()[0][0][1] == 0.4
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["square", "lobby"]
+    plt.close(fig)
+    out = plot_results(groups, {}, tmp_path / "r.png")
+    assert out.stat().st_size > 10_000

@@ -91,10 +91,14 @@ def _fmt(mean: float, spread, digits: int, per_seed: list[float] | None = None) 
     return s
 
 
+def _setting_label(world: str, pedestrians: int) -> str:
+    return world if pedestrians == 0 else f"{world}\n{pedestrians} peds"
+
+
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
     """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots);
     ``<table>-footprint.md`` for evaluations with the footprint collision model."""
-    from bevnav.report import plot_curves, plot_method_curves
+    from bevnav.report import plot_curves, plot_method_curves, plot_results
 
     results_dir = pathlib.Path(results_dir)
     stem = table.name + ("" if rc.collision == "disc" else f"-{rc.collision}")
@@ -128,8 +132,9 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
                      + " | ".join(cells) + " |")
     # the floor: a scripted goal-seeker that ignores obstacles, on the same episode sets
+    floors = {}
     for world, peds in sorted({(row.world, row.pedestrians) for row in table.rows}):
-        m = floor_eval(world, peds, rc)["metrics"]
+        m = floors[_setting_label(world, peds)] = floor_eval(world, peds, rc)["metrics"]
         cells = []
         for name in METRICS:
             cells += [_fmt(_num(m.get(name)), _episode_interval(m, name), DIGITS[name]), "–"]
@@ -137,6 +142,13 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         lines.append(f"| {world} | {peds} | goal-seeker (scripted floor) {k}| – | – | " + " | ".join(cells) + " |")
     lines += ["", "goal-seeker: turns to the goal and drives, ignoring the cloud "
               "(`bevnav eval --scripted`); its SR is what reaching goals with nothing in the way gives."]
+    groups: dict[str, list[dict]] = {}
+    for row, res in rows:
+        label = row.method + (f" K={3 if row.k is None else row.k}" if extra else "")
+        groups.setdefault(_setting_label(row.world, row.pedestrians), []).append(
+            {"method": label, "values": {m: res[f"{m}_per_seed"] for m in METRICS}, "paper": row.paper})
+    glance = plot_results(groups, floors, fig_dir / "results.png", title=f"{table.name}: ours beside the paper")
+    lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
     # learning curves of every run the table uses, and seed 0's trajectories per row
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in table.runs(rc.seeds)]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
