@@ -262,3 +262,30 @@ def test_a_run_another_process_trains_is_refused_by_train_and_skipped_by_reprodu
     crash()  # a holder that dies without cleaning up leaves the file, not the lock
     assert (run / ".lock").exists() and lock_holder(run) is None
     assert plan(table, rc).train[0] == (RunSpec("sac-b", 0), "resume")
+
+
+def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
+    from bevnav.reproduce.report import paired_lines
+
+    rc = dataclasses.replace(tiny(tmp_path), seeds=3)
+    table = Table("tiny", "tiny", [Row("bevnav", "square", 0, PAPER), Row("sac-b", "square", 0, PAPER),
+                                   Row("bevnav", "lobby", 0, PAPER)])
+    goals = [[i, 0.0] for i in range(4)]
+
+    def report(run, successes):
+        js, _ = eval_paths(tmp_path / "runs" / run, "square", 0)
+        js.parent.mkdir(parents=True, exist_ok=True)
+        js.write_text(json.dumps({"episodes": [{"goal": g, "success": s} for g, s in zip(goals, successes)]}))
+
+    assert paired_lines(table, rc) == []  # nothing evaluated yet
+    report("bevnav-s0", [1, 1, 1, 0])
+    report("sac-b-s0", [1, 0, 0, 0])
+    report("bevnav-s1", [1, 1, 0, 0])
+    report("sac-b-s2", [1, 1, 1, 1])  # no bevnav seed 2: not paired
+    report("bevnav-s9", [0, 0, 0, 0])  # outside the seeds asked for: ignored
+    lines = paired_lines(table, rc)
+    rows = [line for line in lines if line.startswith("| square")]
+    assert rows == ["| square | 0 | bevnav vs sac-b | 0 | 4 | 2 | 0 | 0.75 | 0.25 | 0.5 |"]
+    report("sac-b-s1", [0, 0, 0, 0])
+    rows = [line for line in paired_lines(table, rc) if line.startswith("| square")]
+    assert rows == ["| square | 0 | bevnav vs sac-b | 0, 1 | 8 | 4 | 0 | 0.62 | 0.12 | 0.125 |"]

@@ -85,8 +85,10 @@ def test_snapshot_runs_copies_what_a_resumed_reproduce_needs_and_not_the_replay(
     assert (dest / "tiny-run" / "checkpoint.pt").exists()
 
 
-def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports():
-    import paired_test
+def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp_path):
+    import json
+
+    from bevnav.reproduce import paired as paired_test
 
     ep = lambda goal, ok: {"goal": goal, "success": ok}
     a = {"episodes": [ep([0, 1], True), ep([1, 1], True), ep([2, 1], False), ep([3, 1], False)]}
@@ -95,8 +97,15 @@ def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports():
     assert paired_test.mcnemar_exact(10, 0) == pytest.approx(2 * 0.5 ** 10)
     assert paired_test.mcnemar_exact(0, 0) == 1.0
     other = {"episodes": [ep([9, 9], True)] + b["episodes"][1:]}
-    with pytest.raises(SystemExit, match="not played on the same episodes"):
+    with pytest.raises(paired_test.UnpairedReports, match="not played on the same episodes"):
         paired_test.paired_counts([a], [other])
+    # the command line: counts and p, or a one-line refusal
+    for name, report in (("a", a), ("b", b), ("other", other)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(report))
+    res = _tool(ROOT / "tools" / "paired_test.py", "--a", "a.json", "--b", "b.json", cwd=tmp_path)
+    assert res.returncode == 0 and "4 paired episodes: both 1, A only 1, B only 1, neither 1" in res.stdout
+    res = _tool(ROOT / "tools" / "paired_test.py", "--a", "a.json", "--b", "other.json", cwd=tmp_path)
+    assert res.returncode == 1 and res.stderr.strip().startswith("paired_test: ") and len(res.stderr.splitlines()) == 1
 
 
 def test_select_policy_chooses_on_validation_and_scores_only_the_choice_on_the_test_set(fake_run, tmp_path):

@@ -18,30 +18,7 @@ import argparse
 import json
 import pathlib
 
-
-def paired_counts(a_reports: list[dict], b_reports: list[dict]) -> dict:
-    """Counts over paired episodes: both succeed, only a, only b, neither. Raises SystemExit when
-    the reports were not played on the same episodes."""
-    if len(a_reports) != len(b_reports):
-        raise SystemExit(f"paired_test: {len(a_reports)} reports for --a but {len(b_reports)} for --b")
-    counts = {"both": 0, "a_only": 0, "b_only": 0, "neither": 0}
-    for ra, rb in zip(a_reports, b_reports):
-        ea, eb = ra["episodes"], rb["episodes"]
-        if [e["goal"] for e in ea] != [e["goal"] for e in eb]:
-            raise SystemExit(f"paired_test: {ra.get('checkpoint')} and {rb.get('checkpoint')} were not played on "
-                             "the same episodes (seed, episode count and env count must match)")
-        for x, y in zip(ea, eb):
-            key = ("both" if y["success"] else "a_only") if x["success"] else ("b_only" if y["success"] else "neither")
-            counts[key] += 1
-    return counts
-
-
-def mcnemar_exact(a_only: int, b_only: int) -> float:
-    """Two-sided exact McNemar p-value (binomial test of the discordant pairs at 1/2)."""
-    from scipy.stats import binomtest
-
-    n = a_only + b_only
-    return 1.0 if n == 0 else float(binomtest(a_only, n, 0.5).pvalue)
+from bevnav.reproduce.paired import UnpairedReports, mcnemar_exact, paired_counts
 
 
 def main() -> None:
@@ -50,7 +27,10 @@ def main() -> None:
     ap.add_argument("--b", nargs="+", required=True, help="the JSONs of policy B, in the same order")
     args = ap.parse_args()
     load = lambda paths: [json.loads(pathlib.Path(p).read_text()) for p in paths]
-    c = paired_counts(load(args.a), load(args.b))
+    try:
+        c = paired_counts(load(args.a), load(args.b))
+    except UnpairedReports as exc:
+        raise SystemExit(f"paired_test: {exc}") from None
     n = sum(c.values())
     p = mcnemar_exact(c["a_only"], c["b_only"])
     print(f"{n} paired episodes: both {c['both']}, A only {c['a_only']}, B only {c['b_only']}, neither {c['neither']}; "

@@ -36,13 +36,19 @@ def seed_interval(values: list[float], level: float = 0.95) -> tuple[float, floa
     return float(x.mean()), float(half)
 
 
-def row_results(row: Row, rc: ReproduceConfig) -> dict:
-    """Per-seed metrics of one row from the evaluation JSONs that exist; ``seeds`` counts them."""
-    reports = []
+def row_reports(row: Row, rc: ReproduceConfig) -> dict[int, dict]:
+    """seed -> the evaluation report of that seed's run in the row's setting, for those that exist."""
+    reports = {}
     for s in range(rc.seeds):
         path, _ = eval_paths(pathlib.Path(rc.out) / row.run(s).name, row.world, row.pedestrians, rc.collision)
         if path.exists():
-            reports.append(json.loads(path.read_text()))
+            reports[s] = json.loads(path.read_text())
+    return reports
+
+
+def row_results(row: Row, rc: ReproduceConfig) -> dict:
+    """Per-seed metrics of one row from the evaluation JSONs that exist; ``seeds`` counts them."""
+    reports = list(row_reports(row, rc).values())
     out = {"seeds": len(reports), "steps": sorted({r["policy_step"] for r in reports})}
     for m in METRICS:
         vals = [r["metrics"].get(m) for r in reports]
@@ -89,6 +95,46 @@ def _fmt(mean: float, spread, digits: int, per_seed: list[float] | None = None) 
     if per_seed and 2 <= len(per_seed) <= LIST_SEEDS_UP_TO:
         s += " (" + ", ".join(f"{v:.{digits}f}" for v in per_seed) + ")"
     return s
+
+
+def paired_lines(table: Table, rc: ReproduceConfig) -> list[str]:
+    """Markdown rows comparing, per setting, bevnav (K = 3) with each other row on the same
+    episodes, the seeds both have pooled (:mod:`bevnav.reproduce.paired`); none when no setting
+    has two rows with evaluations."""
+    from bevnav.reproduce.paired import mcnemar_exact, paired_counts
+
+    lines = []
+    settings = list(dict.fromkeys((row.world, row.pedestrians) for row in table.rows))
+    for world, peds in settings:
+        rows = [row for row in table.rows if (row.world, row.pedestrians) == (world, peds)]
+        ref = next((row for row in rows if row.method == "bevnav" and row.k is None), None)
+        if ref is None:
+            continue
+        a_reports = row_reports(ref, rc)
+        for other in rows:
+            b_reports = row_reports(other, rc) if other is not ref else {}
+            seeds = sorted(set(a_reports) & set(b_reports))
+            if not seeds:
+                continue
+            c = paired_counts([a_reports[s] for s in seeds], [b_reports[s] for s in seeds])
+            n = sum(c.values())
+            lines.append(f"| {world} | {peds} | {_label(ref, table)} vs {_label(other, table)} | "
+                         f"{', '.join(map(str, seeds))} | {n} | {c['a_only']} | {c['b_only']} | "
+                         f"{(c['both'] + c['a_only']) / n:.2f} | {(c['both'] + c['b_only']) / n:.2f} | "
+                         f"{mcnemar_exact(c['a_only'], c['b_only']):.3g} |")
+    if not lines:
+        return []
+    return ["", "## Paired comparisons", "",
+            "Every method meets the same episodes, so per-episode outcomes pair up: seed i of one run is paired with "
+            "seed i of the other, the seeds both have are pooled, and only the episodes one policy solves and the "
+            "other does not count (exact McNemar test, two-sided). This asks whether these trained policies differ "
+            "on this episode distribution; the seed-to-seed spread of a method is in the intervals above, not here.",
+            "", "| world | pedestrians | A vs B | seeds | episodes | A only | B only | SR A | SR B | p |",
+            "|---|---|---|---|---|---|---|---|---|---|", *lines]
+
+
+def _label(row: Row, table: Table) -> str:
+    return row.method + (f" K={3 if row.k is None else row.k}" if table.name == "table3" else "")
 
 
 def _setting_label(world: str, pedestrians: int) -> str:
@@ -144,11 +190,12 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
               "(`bevnav eval --scripted`); its SR is what reaching goals with nothing in the way gives."]
     groups: dict[str, list[dict]] = {}
     for row, res in rows:
-        label = row.method + (f" K={3 if row.k is None else row.k}" if extra else "")
+        label = _label(row, table)
         groups.setdefault(_setting_label(row.world, row.pedestrians), []).append(
             {"method": label, "values": {m: res[f"{m}_per_seed"] for m in METRICS}, "paper": row.paper})
     glance = plot_results(groups, floors, fig_dir / "results.png", title=f"{table.name}: ours beside the paper")
     lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
+    lines += paired_lines(table, rc)
     # learning curves of every run the table uses, and seed 0's trajectories per row
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in table.runs(rc.seeds)]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
