@@ -289,3 +289,68 @@ def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
     report("sac-b-s1", [0, 0, 0, 0])
     rows = [line for line in paired_lines(table, rc) if line.startswith("| square")]
     assert rows == ["| square | 0 | bevnav vs sac-b | 0, 1 | 8 | 4 | 0 | 0.62 | 0.12 | 0.125 |"]
+
+
+def test_reproduce_joins_a_ray_cluster_started_with_token_authentication(tmp_path):
+    """A head from `ray start` that requires a token (Ray >= 2.59 turns that on once
+    ~/.ray/auth_token exists); the client has the token but no RAY_AUTH_MODE, as a user who
+    copied the token would. Then, beside that cluster, a reproduce without --ray-address starts
+    a Ray of its own. The client runs in a process of its own (Ray reads its auth mode once per
+    process)."""
+    pytest.importorskip("ray")
+    import os
+    import pathlib
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    def free_port():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    port = free_port()
+    token = "bevnav-test-token-0123456789abcdef0123456789abcdef"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env["HOME"] = str(tmp_path / "home")  # no ~/.ray/auth_token of this machine's
+    head_env = dict(env, RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=token)
+    ray_bin = pathlib.Path(sys.executable).with_name("ray")
+    head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", f"--port={port}", "--num-cpus=1",
+                             "--include-dashboard=false", "--disable-usage-stats",
+                             f"--dashboard-agent-listen-port={free_port()}", f"--ray-client-server-port={free_port()}"],
+                            env=head_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    client = f"""
+import dataclasses, json, sys
+sys.path.insert(0, {str(pathlib.Path(__file__).parent)!r})
+from test_reproduce import PAPER, tiny
+from bevnav.reproduce import Row, Table, execute, plan
+import pathlib
+rc = dataclasses.replace(tiny(pathlib.Path({str(tmp_path)!r}), steps=60), seeds=1)
+table = Table("tiny", "tiny", [Row("sac-b", "square", 0, PAPER)])
+res = execute(plan(table, rc), rc, executor="ray", ray_address="127.0.0.1:{port}", log=lambda *_: None)
+# without --ray-address: a Ray of its own beside the running cluster (ray.init() would join it)
+table = Table("tiny", "tiny", [Row("sac-b", "square", 0, PAPER), Row("sac-b", "lobby", 0, PAPER)])
+res += execute(plan(table, rc), rc, executor="ray", num_cpus=1, log=lambda *_: None)
+print(json.dumps([[r["job"], r["run"], r.get("setting")] for r in res]))
+"""
+    try:
+        for _ in range(300):  # the head's GCS port answers
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert head.poll() is None, "ray start --head exited"
+            time.sleep(0.2)
+        res = subprocess.run([sys.executable, "-c", client], env=dict(env, RAY_AUTH_TOKEN=token),
+                             capture_output=True, text=True, timeout=600)
+        assert res.returncode == 0, res.stderr[-3000:]
+        assert json.loads(res.stdout.strip().splitlines()[-1]) == [
+            ["train", "sac-b-s0", None], ["eval", "sac-b-s0", "square-p0"], ["eval", "sac-b-s0", "lobby-p0"]]
+        assert json.loads((tmp_path / "runs" / "sac-b-s0" / "done.json").read_text())["step"] >= 60
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)  # ray start --block stops the processes it started
+        try:
+            head.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)

@@ -345,16 +345,21 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         return results
     if executor != "ray":
         raise BevnavError(f"executor: expected 'ray' or 'serial', got {executor!r}")
-    ray = _import_ray()
     if ray_address:
         check_ray_address(ray_address)
+        use_ray_token()  # before Ray reads its environment
+    ray = _import_ray()
     started_here = not ray.is_initialized()
     if started_here:
-        kw = {"address": ray_address} if ray_address else {"num_cpus": num_cpus or os.cpu_count()}
+        # "local": a Ray of our own even when a cluster runs on this machine (ray.init() would
+        # join that one, and refuse num_cpus); --ray-address joins a cluster
+        kw = {"address": ray_address} if ray_address else {"address": "local", "num_cpus": num_cpus or os.cpu_count()}
         try:
             ray.init(**kw, log_to_driver=False, include_dashboard=False)
         except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}") from None
+            hint = (" (a cluster with token authentication needs its token here: ~/.ray/auth_token, "
+                    "RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH, and RAY_AUTH_MODE=token)") if ray_address else ""
+            raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}{hint}") from None
     try:
         _run_on_ray(ray, alone, train_cfgs, settings, rc, report, log, progress_every)
     finally:
@@ -402,6 +407,25 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, l
             ray.cancel(ref)
         ray.wait(list(pending), num_returns=len(pending), timeout=600)
         raise
+
+
+def use_ray_token() -> bool:
+    """Send Ray's auth token when joining a cluster, if one is at hand; True when turned on.
+
+    Ray >= 2.59 starts a cluster (``ray start --head``) with token authentication on, but a
+    client sends the token only with ``RAY_AUTH_MODE=token``, off by default: joining fails with
+    a bare "Failed to connect" (measured with Ray 2.60; even ``ray status`` fails). A client in
+    token mode joins clusters without authentication too, so when ``RAY_AUTH_MODE`` is unset and a
+    token is there (``RAY_AUTH_TOKEN``, ``RAY_AUTH_TOKEN_PATH`` or ``~/.ray/auth_token``, where
+    ``ray start`` keeps it), token mode is turned on for this process.
+    """
+    env = os.environ
+    if "RAY_AUTH_MODE" in env:
+        return False
+    if env.get("RAY_AUTH_TOKEN") or env.get("RAY_AUTH_TOKEN_PATH") or (pathlib.Path.home() / ".ray" / "auth_token").exists():
+        env["RAY_AUTH_MODE"] = "token"
+        return True
+    return False
 
 
 def _import_ray():
