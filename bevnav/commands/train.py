@@ -45,7 +45,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--velocity-weight", type=float, default=1.0,
                    help="weight of the reward's v - |w| term (paper 1.0, official code 0.5)")
     p.add_argument("--progress-weight", type=float, default=1.0,
-                   help="weight of the reward's d_prev - d term (paper 1.0; the long runs use 10, see README)")
+                   help="weight of the reward's d_prev - d term (paper 1.0; the long runs use 10: "
+                        "docs/experiments.md)")
     p.add_argument("--sensor", default="d435", choices=["d435", "vlp16"],
                    help="the robot's sensor: the paper's D435 depth camera (default, 85 deg) or a VLP-16 lidar "
                         "(front 180 deg)")

@@ -29,7 +29,7 @@ class RewardConfig:
     The defaults are the paper's (1, 1); the official code uses ``velocity_weight`` 0.5. Both
     make goal-seeking hard to learn: the speed term pays for driving in any direction and
     charges every turn, while progress pays at most 0.1 per step, so agents learn to drive
-    fast and straight (tools/reward_ablation.py, README "Does it learn?"). bevnav's training
+    fast and straight (tools/reward_ablation.py, docs/experiments.md "Does it learn?"). bevnav's training
     recipe uses (0.5, 10): ``10 (d_prev - d)`` is potential-based shaping with potential
     ``-10 d`` plus a ``10 (1 - gamma) d`` per-step distance penalty, so it rewards nothing the
     task does not want; evaluation always scores the defaults (the paper's reward).

@@ -46,7 +46,7 @@ class ReproduceConfig:
     """What `bevnav reproduce` trains and evaluates; shared by every run of a table.
 
     ``train`` holds :class:`bevnav.train.TrainConfig` fields and ``sac`` SACConfig fields that
-    override the defaults (tests use tiny ones). The defaults match the README's long runs:
+    override the defaults (tests use tiny ones). The defaults match the long runs (docs/experiments.md):
     4 envs, 0.5 updates per env step, one thread, the training reward weighting (0.5, 10) and
     flattened BEV pooling (``pool="flatten"``: with the paper's max pool the ``cpu`` preset
     learns no obstacle avoidance, docs/perception.md "Pooling"; ``--pool max`` restores it).
@@ -422,7 +422,8 @@ def use_ray_token() -> bool:
     env = os.environ
     if "RAY_AUTH_MODE" in env:
         return False
-    if env.get("RAY_AUTH_TOKEN") or env.get("RAY_AUTH_TOKEN_PATH") or (pathlib.Path.home() / ".ray" / "auth_token").exists():
+    token_file = pathlib.Path.home() / ".ray" / "auth_token"
+    if env.get("RAY_AUTH_TOKEN") or env.get("RAY_AUTH_TOKEN_PATH") or token_file.exists():
         env["RAY_AUTH_MODE"] = "token"
         return True
     return False
