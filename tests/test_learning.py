@@ -1,6 +1,9 @@
-"""The learner learns: a tiny agent reaches a goal 2 m ahead in an open world."""
+"""The learner learns: a tiny agent reaches a goal 2 m ahead in an open world (sac-b in CI;
+every other method under ``-m slow``)."""
 
 import time
+
+import pytest
 
 from tests.tiny import tiny_goal_ahead_config
 
@@ -11,6 +14,19 @@ def test_tiny_agent_learns_to_reach_a_goal_2m_ahead_in_4000_steps(tmp_path):
     # 4,000 env steps: about 80 s on this 2-core machine when idle (the issue's 3-minute
     # budget); wall-clock is not asserted (timings belong in benchmarks/, and CI may be loaded)
     cfg = tiny_goal_ahead_config(tmp_path / "run")
+    t0 = time.time()
+    train(cfg, progress=False)
+    agent, _ = load_policy(tmp_path / "run" / "policy.pt")
+    metrics = evaluate_agent(agent, cfg, "cpu", episodes=10)
+    assert metrics["sr"] >= 0.9, {**metrics, "wall_s": round(time.time() - t0, 1)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["drq-b", "curl-b", "bevnav", "sac-p", "dmcl"])
+def test_every_method_learns_to_reach_a_goal_2m_ahead(tmp_path, method):
+    # the CI test's recipe with another encoder / auxiliary loss: a baseline that cannot learn
+    # the easiest task is broken, whatever its long run would say hours later
+    cfg = tiny_goal_ahead_config(tmp_path / "run", method=method)
     t0 = time.time()
     train(cfg, progress=False)
     agent, _ = load_policy(tmp_path / "run" / "policy.pt")

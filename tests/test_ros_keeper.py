@@ -67,3 +67,18 @@ def test_closed_keeper_does_nothing():
     keeper.close()
     state["t"] = 5.0
     assert not keeper.check() and len(state["subs"]) == 1 and state["subs"][0].unregistered
+
+
+def test_the_wait_doubles_while_resubscribing_does_not_help_and_resets_once_connected():
+    keeper, state = make(grace=1.0)
+    times = []
+    for i in range(400):  # checks every 0.5 s for 200 s, never a connection
+        state["t"] = 0.5 * i
+        if keeper.check():
+            times.append(state["t"])
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    # each wait is the grace (1, 2, 4, ... capped at 60 s) after the first check that saw the state
+    assert gaps[:5] == [2.5, 4.5, 8.5, 16.5, 32.5] and all(g == 60.5 for g in gaps[6:])
+    keeper.sub.connections = 1
+    keeper.check()
+    assert keeper.grace == 1.0

@@ -357,8 +357,8 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         try:
             ray.init(**kw, log_to_driver=False, include_dashboard=False)
         except (ConnectionError, RuntimeError, ValueError) as exc:
-            hint = (" (a cluster with token authentication needs its token here: ~/.ray/auth_token, "
-                    "RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH, and RAY_AUTH_MODE=token)") if ray_address else ""
+            hint = (" (if the cluster uses token authentication, give this machine its token: "
+                    "~/.ray/auth_token, RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH)") if ray_address else ""
             raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}{hint}") from None
     try:
         _run_on_ray(ray, alone, train_cfgs, settings, rc, report, log, progress_every)

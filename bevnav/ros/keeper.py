@@ -24,7 +24,10 @@ class SubscriptionKeeper:
     ``subscribe()`` creates the subscriber (anything with ``get_num_connections()`` and
     ``unregister()``, e.g. a ``rospy.Subscriber``); ``publishers()`` says how many publishers
     the master lists for the topic. Call :meth:`check` periodically (``ros-node`` does every
-    second); it returns True when it re-subscribed.
+    second); it returns True when it re-subscribed. The wait doubles after each re-subscription
+    that did not bring a connection, up to ``max_grace`` (a publisher the master lists but this
+    machine cannot reach is then retried every minute, not every few seconds), and is back to
+    ``grace`` once connected.
 
     Only the subscription of this process on this topic may be made through the keeper:
     rospy shares one connection set among a process's subscribers of a topic, so a second
@@ -32,9 +35,9 @@ class SubscriptionKeeper:
     """
 
     def __init__(self, topic: str, subscribe: Callable[[], object], publishers: Callable[[], int],
-                 grace: float = 3.0, clock: Callable[[], float] = time.monotonic):
+                 grace: float = 3.0, clock: Callable[[], float] = time.monotonic, max_grace: float = 60.0):
         self.topic, self._subscribe, self._publishers = topic, subscribe, publishers
-        self.grace, self.clock = grace, clock
+        self.base_grace, self.grace, self.max_grace, self.clock = grace, grace, max_grace, clock
         self.sub = subscribe()
         self.resubscribed, self.closed = 0, False
         self._since = None  # when the subscriber was first seen with publishers and no connection
@@ -43,7 +46,7 @@ class SubscriptionKeeper:
         if self.closed:  # a timer's last call may come after close()
             return False
         if self.sub.get_num_connections() > 0:
-            self._since = None
+            self._since, self.grace = None, self.base_grace
             return False
         try:
             if self._publishers() == 0:  # nobody to connect to: nothing is wrong
@@ -60,7 +63,7 @@ class SubscriptionKeeper:
         self.sub.unregister()
         self.sub = self._subscribe()
         self.resubscribed += 1
-        self._since = None
+        self._since, self.grace = None, min(2 * self.grace, self.max_grace)
         return True
 
     def close(self) -> None:
