@@ -83,6 +83,13 @@ def _save(fig, axes, title: str, out) -> pathlib.Path:
         _style(ax)
     fig.suptitle(title)
     fig.tight_layout()
+    return _write(fig, out)
+
+
+def _write(fig, out) -> pathlib.Path:
+    """Write ``fig`` to ``out`` (PNG, folders made) and close it; returns the path."""
+    import matplotlib.pyplot as plt
+
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
@@ -164,14 +171,7 @@ def plot_results(groups: dict[str, list[dict]], floors: dict[str, dict], out: st
     diamond the paper's number. ``floors``: setting label -> ``{metric: value}`` of the scripted
     goal-seeker, drawn as a grey dashed line across its group.
     """
-    import matplotlib.pyplot as plt
-
-    fig = results_figure(groups, floors, metrics, title)
-    out = pathlib.Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return _write(results_figure(groups, floors, metrics, title), out)
 
 
 def results_figure(groups: dict[str, list[dict]], floors: dict[str, dict], metrics: tuple[str, ...] = ("sr", "spl"),

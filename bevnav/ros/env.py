@@ -41,7 +41,7 @@ from gymnasium import spaces
 from bevnav.deploy.cloud import CloudConfig, camera_to_base, parse_pose, prepare_cloud
 from bevnav.envs.core import RewardConfig, action_to_velocity, check_actions, eq1_reward, goal_polar
 from bevnav.errors import BevnavError
-from bevnav.ros.keeper import check_subscriptions, keep_subscribed
+from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
 from bevnav.sim.world import RobotConfig
 
 
@@ -125,7 +125,7 @@ class RosNavEnv(gym.Env):
                       keep_subscribed(rospy, goal_topic, m.geometry.PoseStamped, self._goal_msg, queue_size=1)]
         if self._collision is not None:
             self._subs.append(keep_subscribed(rospy, collision_topic, m.std.Bool, self._collision, queue_size=1))
-        self._keeper_timer = rospy.Timer(rospy.Duration(1.0), lambda _event: check_subscriptions(rospy, self._subs))
+        self._keeper_timer = watch_subscriptions(rospy, self._subs)
         self._cmd = rospy.Publisher(cmd_topic, m.geometry.Twist, queue_size=1)
         self._goal_pub = rospy.Publisher(goal_topic, m.geometry.PoseStamped, queue_size=1, latch=True)
         self._needs_reset = True

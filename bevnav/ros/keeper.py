@@ -93,8 +93,13 @@ def keep_subscribed(rospy, topic: str, msg_class, callback, grace: float = 3.0, 
                               lambda: count(resolved), grace)
 
 
-def check_subscriptions(rospy, keepers: list[SubscriptionKeeper]) -> None:
-    """:meth:`SubscriptionKeeper.check` each keeper; a warning for each re-subscription."""
-    for keeper in keepers:
-        if not rospy.is_shutdown() and keeper.check():
-            rospy.logwarn(f"{keeper.topic}: publishers up but no connection (rospy dropped it): re-subscribed")
+def watch_subscriptions(rospy, keepers: list[SubscriptionKeeper], period: float = 1.0):
+    """A ``rospy.Timer`` that checks each keeper every ``period`` s and warns at each
+    re-subscription; returns the timer (``.shutdown()`` stops it)."""
+
+    def check(_event) -> None:
+        for keeper in keepers:
+            if not rospy.is_shutdown() and keeper.check():
+                rospy.logwarn(f"{keeper.topic}: publishers up but no connection (rospy dropped it): re-subscribed")
+
+    return rospy.Timer(rospy.Duration(period), check)

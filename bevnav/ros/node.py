@@ -164,7 +164,7 @@ def run_node(args) -> int:
     from bevnav.deploy.cloud import camera_to_base, parse_pose
     from bevnav.deploy.policy import load_runner
     from bevnav.errors import BevnavError
-    from bevnav.ros.keeper import check_subscriptions, keep_subscribed
+    from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
     from bevnav.ros.messages import CloudError, decode_pointcloud2, pose2d
     from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
     from bevnav.ros.tf import TransformTree
@@ -286,7 +286,7 @@ def run_node(args) -> int:
     rospy.loginfo(f"bevnav ros-node: {policy.name} policy; {topics['cloud_topic']} + {topics['odom_topic']} + "
                   f"{topics['goal_topic']} -> {topics['cmd_topic']} at {cfg.rate:g} Hz; watchdog {cfg.watchdog:g} s")
     rospy.Timer(rospy.Duration(1.0 / WATCHDOG_HZ), watchdog)
-    rospy.Timer(rospy.Duration(1.0), lambda _event: check_subscriptions(rospy, keepers))
+    watch_subscriptions(rospy, keepers)
     rospy.Timer(rospy.Duration(1.0 / cfg.rate), tick)
     rospy.spin()
     return 0

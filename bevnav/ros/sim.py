@@ -157,7 +157,7 @@ def _markers(m, sim: SimCore, frame: str, stamp, static: bool):
 
 def run_sim(args) -> int:
     """Run the simulator node until shutdown (``args``: see :mod:`bevnav.commands.ros_sim`)."""
-    from bevnav.ros.keeper import check_subscriptions, keep_subscribed
+    from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
     from bevnav.ros.messages import fill_pointcloud2, set_pose2d, set_transform
     from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
 
@@ -263,7 +263,7 @@ def run_sim(args) -> int:
 
     keepers = [keep_subscribed(rospy, topics["cmd_topic"], m.geometry.Twist, on_cmd, queue_size=1),
                keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, on_goal, queue_size=1)]
-    rospy.Timer(rospy.Duration(1.0), lambda _event: check_subscriptions(rospy, keepers))
+    watch_subscriptions(rospy, keepers)
     rospy.Service("~reset", m.srv.Empty, on_reset)
     rospy.loginfo(f"bevnav ros-sim: {sim.world.scenario.name}, {sim.world.num_pedestrians} pedestrians, "
                   f"{'lockstep' if args.lockstep else f'{args.rate:g} steps/s'}; cloud on {topics['cloud_topic']} "
