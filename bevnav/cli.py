@@ -31,7 +31,7 @@ HELPS = {
     "plot": "plot learning curves (eval SR and return, training success, losses) of run directories",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
     "bench": "run a benchmark (sim, crowd, encoders, learner, train) and print JSON",
-    "reproduce": "re-run one of the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)",
+    "reproduce": "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)",
     "export": "export a trained policy to ONNX (runs with onnxruntime, no torch)",
     "ros-node": "drive a ROS robot with a trained policy (PointCloud2 + Odometry + goal -> Twist)",
     "ros-sim": "the embedded simulator as a ROS node (PointCloud2, Odometry, markers; takes Twist)",
@@ -69,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     cmd_parser = argparse.ArgumentParser(prog=f"bevnav {name}", description=module.HELP)
     module.add_arguments(cmd_parser)
     args = cmd_parser.parse_args(argv[1:])
+    args.argv = argv[1:]  # as typed, for commands that record how they were called (reproduce)
     from bevnav.errors import BevnavError
 
     try:

@@ -26,6 +26,38 @@ def test_tables_share_runs_and_cover_the_paper():
         get_table("table4")
 
 
+def test_all_tables_are_one_plan_with_shared_runs_once_and_seed_zero_of_everything_first():
+    from bevnav.reproduce import merge_tables, select_tables
+
+    tables = select_tables("all")
+    assert [t.name for t in tables] == ["table1", "table2", "table3"]
+    assert [t.name for t in select_tables("table3, table1")] == ["table1", "table3"]  # the paper's order
+    both = merge_tables(tables)
+    runs = both.runs(3)
+    names = [r.name for r in runs]
+    assert len(names) == len(set(names)) == 3 * 8  # 5 methods + K = 0, 1, 2; bevnav-s<i> once for 3 tables
+    assert names[:8] == ["bevnav-s0", "bevnav-k0-s0", "bevnav-k1-s0", "bevnav-k2-s0",
+                         "curl-b-s0", "dmcl-s0", "sac-b-s0", "sac-p-s0"]  # seed 0 of everything first
+    assert [r.seed for r in runs] == sorted(r.seed for r in runs)
+    evals = both.evaluations(1)
+    t2_methods = {r.method for r in tables[1].rows}
+    # table 1's 8 rows, table 2's 4 crowds per method, table 3's K = 0, 1, 2 (its K = 3 is table 1's)
+    assert len(evals) == len(set(evals)) == 8 + 4 * len(t2_methods) + 3
+    with pytest.raises(BevnavError, match="unknown table 'table9'"):
+        select_tables("table1,table9")
+    with pytest.raises(BevnavError, match="expected table1"):
+        select_tables(" , ")
+
+
+def test_a_plan_resumes_half_done_runs_before_starting_new_ones(tmp_path):
+    rc = tiny(tmp_path, steps=120)
+    train_job(run_config(RunSpec("sac-b", 1), tiny(tmp_path, steps=60)).to_dict())  # seed 1 stopped at 60
+    table = Table("t", "t", [Row("drq-b", "square", 0, PAPER), Row("sac-b", "square", 0, PAPER)])
+    p = plan(table, rc)
+    assert [(s.name, state) for s, state in p.train] == [
+        ("sac-b-s1", "resume"), ("drq-b-s0", "new"), ("sac-b-s0", "new"), ("drq-b-s1", "new")]
+
+
 def test_ray_address_errors_are_one_line():
     with pytest.raises(BevnavError, match="expected HOST:PORT"):
         check_ray_address("nonsense")
@@ -109,6 +141,8 @@ def test_a_run_trained_with_another_config_is_refused(tmp_path):
 
 @pytest.mark.parametrize("argv, message", [
     (["reproduce", "table7"], "unknown table 'table7'"),
+    (["reproduce", "table1,table7"], "unknown table 'table7'"),
+    (["reproduce", "all", "--methods", "drq-b"], "all has no rows for drq-b"),
     (["reproduce", "table1", "--methods", "sac-x"], "unknown method 'sac-x'"),
     (["reproduce", "table1", "--seeds", "1", "--ray-address", "127.0.0.1:1"], "cannot reach a Ray cluster"),
 ])
@@ -354,3 +388,19 @@ print(json.dumps([[r["job"], r["run"], r.get("setting")] for r in res]))
             head.wait(30)
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
+
+
+def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
+    from bevnav.cli import main
+
+    argv = ["reproduce", "all", "--report-only", "--seeds", "1", "--episodes", "2", "--methods", "bevnav",
+            "--out", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("bevnav reproduce table1+table2+table3: 4 runs to train")  # bevnav, K = 0, 1, 2
+    for name in ("table1", "table2", "table3"):
+        md = (tmp_path / "results" / f"{name}.md").read_text()
+        assert f"wrote {tmp_path / 'results' / name}.md" in out and "bevnav reproduce all" in md
+    k_rows = [line.split("|")[4].strip() for line in (tmp_path / "results" / "table3.md").read_text().splitlines()
+              if line.startswith("| square | 0 | bevnav")]
+    assert k_rows == ["0", "1", "2", "3"]

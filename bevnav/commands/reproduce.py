@@ -1,18 +1,20 @@
-"""``bevnav reproduce table1|table2|table3``: train every (method, seed) a table needs, evaluate
-the table's settings, and write ``docs/results/<table>.md`` beside the paper's numbers."""
+"""``bevnav reproduce table1|table2|table3|all``: train every (method, seed) a table needs,
+evaluate the table's settings, and write ``docs/results/<table>.md`` beside the paper's numbers.
+Several tables (``all``, or ``table1,table3``) are one plan: a run they share is trained once."""
 
 from __future__ import annotations
 
 import argparse
 import pathlib
 import shlex
-import sys
 
-HELP = "re-run one of the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
+HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians) or table3 (K = 0..3)")
+    p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians), table3 (K = 0..3), "
+                                 "a comma-separated list of them, or all (the three in one plan: shared runs "
+                                 "trained once, seed 0 of everything before seed 1 of anything)")
     p.add_argument("--seeds", type=int, default=3, help="training seeds per method (default 3)")
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="network sizes (default cpu)")
     p.add_argument("--steps", type=int, default=200_000, help="env steps per training run (default 200000)")
@@ -39,11 +41,11 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from bevnav.cli import UserError
-    from bevnav.reproduce import ReproduceConfig, execute, get_table, plan, write_table
+    from bevnav.reproduce import ReproduceConfig, execute, merge_tables, plan, select_tables, write_table
     from bevnav.reproduce.runner import logged_step
     from bevnav.rl.methods import METHODS
 
-    table = get_table(args.table)
+    tables = select_tables(args.table)
     if args.seeds < 1:
         raise UserError(f"--seeds: must be >= 1, got {args.seeds}")
     if args.methods:
@@ -51,9 +53,11 @@ def run(args: argparse.Namespace) -> int:
         bad = [m for m in wanted if m not in METHODS]
         if bad:
             raise UserError(f"--methods: unknown method {bad[0]!r} (choose from {', '.join(METHODS)})")
-        table = dataclasses.replace(table, rows=[r for r in table.rows if r.method in wanted])
-        if not table.rows:
+        tables = [dataclasses.replace(t, rows=[r for r in t.rows if r.method in wanted]) for t in tables]
+        tables = [t for t in tables if t.rows]
+        if not tables:
             raise UserError(f"--methods: {args.table} has no rows for {', '.join(wanted)}")
+    table = merge_tables(tables)
     rc = ReproduceConfig(out=args.out, seeds=args.seeds, preset=args.preset, steps=args.steps,
                          episodes=args.episodes, episode_seed=args.episode_seed, device=args.device,
                          collision=args.collision)
@@ -77,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if p.busy and not args.report_only:
         print(f"bevnav reproduce: {', '.join(spec.name for spec, _ in p.busy)} trained by another process: "
               "run the same command again when it is done, for their evaluations")
-    command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:] if a != "--report-only")
-    print(f"wrote {write_table(table, rc, args.results, command)}")
+    command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in args.argv if a != "--report-only")
+    for t in tables:
+        print(f"wrote {write_table(t, rc, args.results, command)}")
     return 0

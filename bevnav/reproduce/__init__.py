@@ -3,7 +3,7 @@ and evaluates what is missing (:mod:`.runner`), and the Markdown report (:mod:`.
 
 from bevnav.reproduce.report import write_table
 from bevnav.reproduce.runner import Plan, ReproduceConfig, execute, plan, run_config
-from bevnav.reproduce.tables import Row, RunSpec, Table, get_table, load_tables
+from bevnav.reproduce.tables import Row, RunSpec, Table, get_table, load_tables, merge_tables, select_tables
 
-__all__ = ["Plan", "ReproduceConfig", "Row", "RunSpec", "Table", "execute", "get_table", "load_tables", "plan",
-           "run_config", "write_table"]
+__all__ = ["Plan", "ReproduceConfig", "Row", "RunSpec", "Table", "execute", "get_table", "load_tables", "merge_tables",
+           "plan", "run_config", "select_tables", "write_table"]

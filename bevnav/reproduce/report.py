@@ -16,7 +16,7 @@ import shutil
 import numpy as np
 
 from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval
-from bevnav.reproduce.tables import METRICS, Row, Table
+from bevnav.reproduce.tables import METRICS, Row, RunSpec, Table
 
 DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
 COLLISIONS = {"disc": "collisions within the env's 0.3 m disc about base_link",
@@ -197,11 +197,12 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
     lines += paired_lines(table, rc)
     # learning curves of every run the table uses, and seed 0's trajectories per row
-    run_dirs = [pathlib.Path(rc.out) / spec.name for spec in table.runs(rc.seeds)]
+    specs = sorted(table.runs(rc.seeds), key=RunSpec.method_key)
+    run_dirs = [pathlib.Path(rc.out) / spec.name for spec in specs]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
     if run_dirs:
         groups: dict[str, list[pathlib.Path]] = {}
-        for spec in table.runs(rc.seeds):
+        for spec in specs:
             d = pathlib.Path(rc.out) / spec.name
             if d in run_dirs:
                 groups.setdefault(spec.method + ("" if spec.k is None else f" K={spec.k}"), []).append(d)

@@ -255,6 +255,7 @@ def plan(table: Table, rc: ReproduceConfig) -> Plan:
         run_dir = pathlib.Path(rc.out) / spec.name
         ok = states[spec] == "done" and eval_done(run_dir, world, peds, rc)
         (done_ev if ok else todo_ev).append((spec, world, peds))
+    train.sort(key=lambda t: t[1] != "resume")  # runs half done first, then seed-major (RunSpec.sort_key)
     return Plan(train, todo_ev, done_runs, done_ev, busy)
 
 

@@ -36,6 +36,12 @@ class RunSpec:
         return f"{self.method}{'' if self.k is None else f'-k{self.k}'}-s{self.seed}"
 
     def sort_key(self) -> tuple:
+        """Seed first: a reproduce cut short has one seed of every configuration before a
+        second seed of any (Ray starts the trainings in this order)."""
+        return (self.seed, self.method, -1 if self.k is None else self.k)
+
+    def method_key(self) -> tuple:
+        """Method first, for reports: a method's seeds side by side."""
         return (self.method, -1 if self.k is None else self.k, self.seed)
 
 
@@ -101,3 +107,24 @@ def get_table(name: str) -> Table:
     if name not in tables:
         raise BevnavError(f"table: unknown table {name!r} (choose from {', '.join(tables)})")
     return tables[name]
+
+
+def select_tables(names: str) -> list[Table]:
+    """``"table1"``, a comma-separated list (``"table1,table3"``) or ``"all"``: the tables, in
+    the paper's order, each once."""
+    if names.strip() == "all":
+        return list(load_tables().values())
+    wanted = [n.strip() for n in names.split(",") if n.strip()]
+    if not wanted:
+        raise BevnavError(f"table: expected table1, table2, table3, a comma-separated list or all, got {names!r}")
+    chosen = {n: get_table(n) for n in wanted}
+    return [t for n, t in load_tables().items() if n in chosen]
+
+
+def merge_tables(tables: list[Table]) -> Table:
+    """One table with every row of ``tables``: its runs and evaluations are the union, each once
+    (bevnav's K = 3 runs serve Tables 1, 2 and 3), so one plan trains them all."""
+    if len(tables) == 1:
+        return tables[0]
+    return Table("+".join(t.name for t in tables), "; ".join(t.title for t in tables),
+                 [row for t in tables for row in t.rows])
