@@ -400,7 +400,11 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
     assert out.startswith("bevnav reproduce table1+table2+table3: 4 runs to train")  # bevnav, K = 0, 1, 2
     for name in ("table1", "table2", "table3"):
         md = (tmp_path / "results" / f"{name}.md").read_text()
-        assert f"wrote {tmp_path / 'results' / name}.md" in out and "bevnav reproduce all" in md
+        assert f"wrote {tmp_path / 'results' / name}.md" in out
+        # the whole table's command, and every row: --methods chose what to train, not what to report
+        assert f"`bevnav reproduce all --seeds 1 --episodes 2 --out {tmp_path / 'runs'}" in md and "--methods" not in md
+    table1 = (tmp_path / "results" / "table1.md").read_text()
+    assert "| square | 0 | sac-b | 0 | – |" in table1 and "| lobby | 0 | dmcl | 0 | – |" in table1
     k_rows = [line.split("|")[4].strip() for line in (tmp_path / "results" / "table3.md").read_text().splitlines()
               if line.startswith("| square | 0 | bevnav")]
     assert k_rows == ["0", "1", "2", "3"]

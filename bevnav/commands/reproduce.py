@@ -22,7 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episode-seed", type=int, default=0, help="seed of the fixed evaluation episode set")
     p.add_argument("--out", default="runs/reproduce", help="where the runs go (default runs/reproduce)")
     p.add_argument("--results", default="docs/results", help="where the Markdown tables go (default docs/results)")
-    p.add_argument("--methods", default=None, help="only these methods' rows, comma-separated (default: all)")
+    p.add_argument("--methods", default=None, help="train and evaluate only these methods, comma-separated (default: all); "
+                        "the reports keep every row of their table")
     p.add_argument("--num-envs", type=int, default=4, help="envs per training run (default 4)")
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
@@ -81,7 +82,23 @@ def run(args: argparse.Namespace) -> int:
     if p.busy and not args.report_only:
         print(f"bevnav reproduce: {', '.join(spec.name for spec, _ in p.busy)} trained by another process: "
               "run the same command again when it is done, for their evaluations")
-    command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in args.argv if a != "--report-only")
-    for t in tables:
+    # every row of each table goes into its report, whatever --methods trained this time (rows
+    # without runs show "–"), so a partial reproduce never drops the other methods' results
+    command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
+    for t in select_tables(args.table):
         print(f"wrote {write_table(t, rc, args.results, command)}")
     return 0
+
+
+def table_command(argv: list[str]) -> list[str]:
+    """``argv`` as the command that reproduces the whole table: without ``--methods`` (the report
+    has every row), ``--report-only`` and ``--dry-run``."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--methods":
+            skip = True
+        elif not a.startswith("--methods=") and a not in ("--report-only", "--dry-run"):
+            out.append(a)
+    return out
