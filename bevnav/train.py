@@ -44,6 +44,17 @@ class CheckpointError(BevnavError):
     """A checkpoint that cannot be loaded (missing, corrupt or from another configuration)."""
 
 
+#: named recipes for ``bevnav train --recipe``: reward weights (TrainConfig) and BEV pooling
+#: (SACConfig.pool). ``paper``: eq. 1's reward and eq. 2's max pool as printed (the dataclasses'
+#: defaults). ``tuned``: what learns at the ``cpu`` preset here (docs/experiments.md, "Does it
+#: learn?": with the paper's weighting the agent does not learn to turn to the goal, with the max
+#: pool not to drive around obstacles); the long runs and ``bevnav reproduce`` use it.
+RECIPES: dict[str, dict] = {
+    "paper": {"velocity_weight": 1.0, "progress_weight": 1.0, "pool": "max"},
+    "tuned": {"velocity_weight": 0.5, "progress_weight": 10.0, "pool": "flatten"},
+}
+
+
 @dataclass
 class TrainConfig:
     method: str = "bevnav"

@@ -408,3 +408,13 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
     k_rows = [line.split("|")[4].strip() for line in (tmp_path / "results" / "table3.md").read_text().splitlines()
               if line.startswith("| square | 0 | bevnav")]
     assert k_rows == ["0", "1", "2", "3"]
+
+
+def test_reproduce_trains_with_bevnav_trains_default_recipe():
+    from bevnav.train import RECIPES
+
+    rc = ReproduceConfig()
+    tuned = RECIPES["tuned"]
+    assert {k: rc.train[k] for k in ("velocity_weight", "progress_weight")} == \
+        {k: tuned[k] for k in ("velocity_weight", "progress_weight")}
+    assert rc.sac["pool"] == tuned["pool"]

@@ -264,6 +264,25 @@ def test_resume_refuses_options_it_would_not_apply_in_one_line(tmp_path, capsys)
     assert main(["train", "--resume", str(tmp_path / "run"), "--lr-decay-every", "5000", "--seed", "3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--seed, --lr-decay-every cannot change a run" in err[0], err
+    assert main(["train", "--resume", str(tmp_path / "run"), "--recipe", "paper"]) == 2
+    assert "--recipe cannot change a run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    ([], (0.5, 10.0, "flatten")),  # the default recipe is the one that learns here
+    (["--recipe", "paper"], (1.0, 1.0, "max")),  # eq. 1 and eq. 2 as printed
+    (["--recipe", "paper", "--pool", "flatten", "--progress-weight", "3"], (1.0, 3.0, "flatten")),  # flags win
+])
+def test_train_recipe_sets_the_reward_weights_and_pooling_that_flags_do_not(argv, expected):
+    import argparse
+
+    from bevnav.commands.train import add_arguments, config_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    cfg = config_from_args(parser.parse_args(["--method", "curl-b", *argv]))
+    assert (cfg.velocity_weight, cfg.progress_weight, cfg.sac.pool) == expected
+    assert cfg.sac.aux == ("curl",)  # the method's own settings untouched
 
 
 def test_the_sensor_is_part_of_a_run_and_its_evaluations(tmp_path, open_world):

@@ -37,16 +37,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--aux-rows", type=int, default=None,
                    help="batch rows the SCL/TCL/CURL losses use (default 0: all; 32 at batch 64 halves their cost)")
     p.add_argument("--n-step", type=int, default=None, help="n-step returns for the critic (default 1, the paper's)")
+    p.add_argument("--recipe", default="tuned", choices=["tuned", "paper"],
+                   help="defaults of --velocity-weight, --progress-weight and --pool: tuned (0.5, 10, flatten; "
+                        "what learns here, the default) or paper (1, 1, max: eq. 1 and eq. 2 as printed); "
+                        "see docs/experiments.md")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
-                   help="BEV latent pooling: max (the paper's, default) or flatten (keeps where obstacles are)")
+                   help="BEV latent pooling: max (the paper's eq. 2) or flatten (keeps where obstacles are); "
+                        "default from --recipe")
     p.add_argument("--shift", type=float, default=None, help="random-shift magnitude in metres (default 0.01)")
     p.add_argument("--lr-decay-every", type=int, default=None, help="updates between lr halvings (default: none)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: all cores)")
-    p.add_argument("--velocity-weight", type=float, default=1.0,
-                   help="weight of the reward's v - |w| term (paper 1.0, official code 0.5)")
-    p.add_argument("--progress-weight", type=float, default=1.0,
-                   help="weight of the reward's d_prev - d term (paper 1.0; the long runs use 10: "
-                        "docs/experiments.md)")
+    p.add_argument("--velocity-weight", type=float, default=None,
+                   help="weight of the reward's v - |w| term (paper 1.0, official code 0.5; default from --recipe)")
+    p.add_argument("--progress-weight", type=float, default=None,
+                   help="weight of the reward's d_prev - d term (paper 1.0; default from --recipe)")
     p.add_argument("--sensor", default="d435", choices=["d435", "vlp16"],
                    help="the robot's sensor: the paper's D435 depth camera (default, 85 deg) or a VLP-16 lidar "
                         "(front 180 deg)")
@@ -73,7 +77,7 @@ def ignored_on_resume(args: argparse.Namespace) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     from bevnav.errors import BevnavError
-    from bevnav.train import make_config, read_config, train
+    from bevnav.train import read_config, train
 
     if args.resume:
         ignored = ignored_on_resume(args)
@@ -86,20 +90,30 @@ def run(args: argparse.Namespace) -> int:
             cfg.steps = args.steps  # extend (or shorten) the run
         metrics = train(cfg, resume=True, progress=not args.no_progress)
     else:
-        sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift),
-                                      ("pool", args.pool), ("n_step", args.n_step),
-                                      ("lr_decay_every", args.lr_decay_every)) if v is not None}
-        out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
-        cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians,
-                          steps=args.steps if args.steps is not None else 200_000,
-                          seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
-                          updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
-                          eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
-                          save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies,
-                          buffer_size=args.buffer_size,
-                          max_steps=args.max_episode_steps, threads=args.threads,
-                          velocity_weight=args.velocity_weight, progress_weight=args.progress_weight,
-                          sensor=args.sensor, collision=args.collision, sac_overrides=sac_over)
+        cfg = config_from_args(args)
         metrics = train(cfg, progress=not args.no_progress)
     print(json.dumps({"final_eval": metrics}, default=float))
     return 0
+
+
+def config_from_args(args: argparse.Namespace):
+    """The :class:`~bevnav.train.TrainConfig` of a new run: the options, with ``--recipe``'s
+    values where ``--velocity-weight``, ``--progress-weight`` or ``--pool`` is not given."""
+    from bevnav.train import RECIPES, make_config
+
+    recipe = {k: v if getattr(args, k) is None else getattr(args, k) for k, v in RECIPES[args.recipe].items()}
+    sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift),
+                                  ("pool", recipe["pool"]), ("n_step", args.n_step),
+                                  ("lr_decay_every", args.lr_decay_every)) if v is not None}
+    out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
+    cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians,
+                      steps=args.steps if args.steps is not None else 200_000,
+                      seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
+                      updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
+                      eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
+                      save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies,
+                      buffer_size=args.buffer_size,
+                      max_steps=args.max_episode_steps, threads=args.threads,
+                      velocity_weight=recipe["velocity_weight"], progress_weight=recipe["progress_weight"],
+                      sensor=args.sensor, collision=args.collision, sac_overrides=sac_over)
+    return cfg

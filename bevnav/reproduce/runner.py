@@ -47,9 +47,11 @@ class ReproduceConfig:
 
     ``train`` holds :class:`bevnav.train.TrainConfig` fields and ``sac`` SACConfig fields that
     override the defaults (tests use tiny ones). The defaults match the long runs (docs/experiments.md):
-    4 envs, 0.5 updates per env step, one thread, the training reward weighting (0.5, 10) and
-    flattened BEV pooling (``pool="flatten"``: with the paper's max pool the ``cpu`` preset
-    learns no obstacle avoidance, docs/perception.md "Pooling"; ``--pool max`` restores it).
+    4 envs, 0.5 updates per env step, one thread, and ``bevnav train``'s ``tuned`` recipe
+    (:data:`bevnav.train.RECIPES`): the training reward weighting (0.5, 10) and flattened BEV
+    pooling (``pool="flatten"``: with the paper's max pool the ``cpu`` preset learns no obstacle
+    avoidance, docs/perception.md "Pooling"; ``--pool max`` restores it). Written out here, not
+    read from there: a finished run is reused only while its config matches these values.
     """
 
     out: str = "runs/reproduce"
