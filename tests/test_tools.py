@@ -117,3 +117,26 @@ def test_select_policy_chooses_on_validation_and_scores_only_the_choice_on_the_t
     assert len(r["validation"]) == 1 and r["chosen"].endswith("step_0000100.pt")  # the one kept policy
     assert r["validation_seed"] == 1 and r["test_seed"] == 0 and r["collision"] == "footprint"
     assert _tool(ROOT / "tools" / "select_policy.py", fake_run, "--val-seed", "0", cwd=tmp_path).returncode != 0
+
+
+def test_aux_difficulty_reports_each_aux_loss_against_its_chance_level(tmp_path):
+    import math
+
+    import aux_difficulty
+
+    from bevnav.train import make_config, write_config
+
+    run = tmp_path / "bevnav-run"
+    run.mkdir()
+    write_config(make_config("bevnav", "cpu", out=str(run)), run)
+    lines = ["step,scl_loss,tcl_loss,critic_loss"]
+    lines += [f"{s},{0.5 if s <= 50 else 0.01},{4.0 if s <= 50 else 1.0},3.0" for s in range(10, 101, 10)]
+    (run / "losses.csv").write_text("\n".join(lines) + "\n")
+    out = aux_difficulty.summarize(run)  # the second half: steps 50-100
+    assert out["steps"] == [50.0, 100.0] and out["method"] == "bevnav"
+    assert out["losses"]["scl"] == {"median": 0.01, "chance": 1.0, "solved": 0.99}
+    tcl = out["losses"]["tcl"]
+    assert tcl["median"] == 1.0 and tcl["chance"] == round(math.log(64), 3)  # batch 64: ln 64 = 4.159
+    assert tcl["solved"] == round(1 - 1.0 / math.log(64), 3)
+    early = aux_difficulty.summarize(run, 0.0, 0.3)
+    assert early["losses"]["scl"]["median"] == 0.5
