@@ -83,6 +83,9 @@ def test_snapshot_runs_copies_what_a_resumed_reproduce_needs_and_not_the_replay(
     assert _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, "--with-checkpoint",
                  cwd=tmp_path).returncode == 0
     assert (dest / "tiny-run" / "checkpoint.pt").exists()
+    # a snapshot taken mid-run kept the checkpoint; once the run is done, the next snapshot drops it
+    assert _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path).returncode == 0
+    assert not (dest / "tiny-run" / "checkpoint.pt").exists()
 
 
 def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp_path):

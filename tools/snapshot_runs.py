@@ -7,7 +7,7 @@ machine, can look at them and resume) and plot their learning curves.
 Copies config.toml, the CSV logs, checkpoint.pt, policy.pt and, for `bevnav reproduce` runs,
 done.json and eval/ (not the replay buffer, which is hundreds of MB) to artifacts/runs/<name>/;
 a finished run (done.json) goes without its checkpoint (12 MB, only needed to extend it) unless
-``--with-checkpoint``
+``--with-checkpoint``, and the checkpoint an earlier snapshot left in ``--dest`` is removed
 (``--dest artifacts/runs/reproduce`` for reproduce runs: ``cp -r artifacts/runs/reproduce runs/``
 and the same ``bevnav reproduce`` command then resumes them). Resume with
 ``cp -r artifacts/runs/<name> runs/ && bevnav train --resume runs/<name>``: the replay buffer
@@ -49,6 +49,9 @@ def main() -> None:
         for f in FILES:
             if (run / f).exists() and not (done and f == "checkpoint.pt"):
                 shutil.copy2(run / f, dst / f)
+        if done and (dst / "checkpoint.pt").exists():  # an earlier snapshot's, from before the run finished
+            (dst / "checkpoint.pt").unlink()
+            print(f"{dst / 'checkpoint.pt'}: removed (the run is finished)")
         for d in DIRS:
             for f in sorted((run / d).glob("*.json")):
                 (dst / d).mkdir(exist_ok=True)
