@@ -418,3 +418,17 @@ def test_reproduce_trains_with_bevnav_trains_default_recipe():
     assert {k: rc.train[k] for k in ("velocity_weight", "progress_weight")} == \
         {k: tuned[k] for k in ("velocity_weight", "progress_weight")}
     assert rc.sac["pool"] == tuned["pool"]
+
+
+def test_reproduce_time_limit_stops_the_training_with_its_checkpoint_and_exit_code_124(tmp_path, capsys):
+    from bevnav.cli import main
+
+    argv = ["reproduce", "table1", "--methods", "sac-b", "--seeds", "1", "--steps", "100000", "--num-envs", "2",
+            "--serial", "--out", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
+    assert main([*argv, "--time-limit", str(10 / 3600)]) == 124
+    assert "bevnav reproduce: time limit of" in capsys.readouterr().out
+    run = tmp_path / "runs" / "sac-b-s0"
+    assert (run / "checkpoint.pt").exists() and not (run / "done.json").exists()
+    assert not (tmp_path / "results").exists()  # no report from a stopped reproduce
+    assert main([*argv, "--dry-run"]) == 0
+    assert "train sac-b-s0 (resume" in capsys.readouterr().out

@@ -1,6 +1,7 @@
 """SAC + auxiliary losses: targets, gradient flow, loss behaviour, per-method smoke runs, resume."""
 
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -302,3 +303,37 @@ def test_the_sensor_is_part_of_a_run_and_its_evaluations(tmp_path, open_world):
     assert load_policy(out / "policy.pt")[1].sensor == "vlp16" and report["sensor"] == "vlp16"
     with pytest.raises(BevnavError, match="unknown sensor 'kinect'"):
         make_config("sac-b", "cpu", sensor="kinect")
+
+
+def test_interrupt_after_sends_sigint_at_the_limit_and_never_without_one():
+    import time
+
+    from bevnav.deadline import interrupt_after
+
+    with interrupt_after(0.2 / 3600) as deadline:
+        with pytest.raises(KeyboardInterrupt):
+            time.sleep(5)
+    assert deadline.expired
+    with interrupt_after(None) as deadline:
+        time.sleep(0.3)
+    assert not deadline.expired
+
+
+def test_train_time_limit_checkpoints_exits_124_and_resumes(tmp_path, open_world, capsys):
+    import torch
+
+    from bevnav.cli import main
+
+    run = tmp_path / "run"
+    argv = ["train", "--method", "sac-b", "--world", str(open_world), "--steps", "100000", "--warmup", "40",
+            "--num-envs", "2", "--buffer-size", "2000", "--max-episode-steps", "30", "--eval-every", "1000000000",
+            "--checkpoint-every", "1000000000", "--threads", "1", "--no-progress", "--out", str(run)]
+    assert main([*argv, "--time-limit", str(8 / 3600)]) == 124
+    out = capsys.readouterr().out
+    assert "bevnav train: time limit of 0.00222222 h reached" in out and "interrupted at step" in out
+    step = torch.load(run / "checkpoint.pt", weights_only=True)["step"]
+    assert 0 < step < 100_000 and not (run / "done.json").exists()
+    assert main(["train", "--resume", str(run), "--steps", str(step + 20), "--no-progress", "--time-limit", "1"]) == 0
+    assert json.loads((run / "done.json").read_text())["step"] >= step + 20
+    assert main([*argv, "--time-limit", "-1"]) == 2
+    assert "--time-limit: must be > 0 hours, got -1" in capsys.readouterr().err

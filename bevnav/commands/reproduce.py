@@ -34,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: start Ray locally)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
     p.add_argument("--serial", action="store_true", help="no Ray: run the jobs one after another here")
+    p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
+                   help="stop as Ctrl-C would after this many hours (running trainings write their checkpoints; "
+                        "exit code 124; the same command continues), e.g. inside a cluster job's limit")
     p.add_argument("--dry-run", action="store_true", help="print what would be trained and evaluated, then stop")
     p.add_argument("--report-only", action="store_true", help="write the Markdown from what is done, train nothing")
 
@@ -42,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from bevnav.cli import UserError
+    from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
     from bevnav.reproduce import ReproduceConfig, execute, merge_tables, plan, select_tables, write_table
     from bevnav.reproduce.runner import logged_step
     from bevnav.rl.methods import METHODS
@@ -77,8 +81,17 @@ def run(args: argparse.Namespace) -> int:
             print(f"  eval  {spec.name} in {world}-p{peds}")
         return 0
     if not args.report_only:
-        execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
-                num_cpus=args.num_cpus)
+        if args.time_limit is not None and args.time_limit <= 0:
+            raise UserError(f"--time-limit: must be > 0 hours, got {args.time_limit:g}")
+        with interrupt_after(args.time_limit) as deadline:
+            try:
+                execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
+                        num_cpus=args.num_cpus)
+            except KeyboardInterrupt:
+                if not deadline.expired:
+                    raise
+                print(deadline.message("bevnav reproduce"))
+                return EXIT_TIME_LIMIT
     if p.busy and not args.report_only:
         print(f"bevnav reproduce: {', '.join(spec.name for spec, _ in p.busy)} trained by another process: "
               "run the same command again when it is done, for their evaluations")

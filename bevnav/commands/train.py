@@ -58,11 +58,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="collision model: a 0.3 m disc about base_link (default) or the P3-DX's 0.44 x 0.38 m "
                         "rectangle")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
+    p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
+                   help="stop as Ctrl-C would after this many hours (checkpoint written; exit code 124; "
+                        "--resume continues), e.g. inside a cluster job's wall-clock limit")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 #: what ``--resume`` may change; every other option is the run's, read from its config.toml
-RESUME_OPTIONS = ("resume", "steps", "no_progress")
+RESUME_OPTIONS = ("resume", "steps", "no_progress", "time_limit")
 
 
 def ignored_on_resume(args: argparse.Namespace) -> list[str]:
@@ -76,6 +79,26 @@ def ignored_on_resume(args: argparse.Namespace) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
+    from bevnav.errors import BevnavError
+
+    if args.time_limit is not None and args.time_limit <= 0:
+        raise BevnavError(f"--time-limit: must be > 0 hours, got {args.time_limit:g}")
+    with interrupt_after(args.time_limit) as deadline:
+        try:
+            metrics = _run(args)
+        except KeyboardInterrupt:
+            if not deadline.expired:
+                raise
+            metrics = None  # the limit came outside the training loop (setting up): nothing to save
+    if deadline.expired:
+        print(deadline.message("bevnav train"))
+        return EXIT_TIME_LIMIT
+    print(json.dumps({"final_eval": metrics}, default=float))
+    return 0
+
+
+def _run(args: argparse.Namespace) -> dict:
     from bevnav.errors import BevnavError
     from bevnav.train import read_config, train
 
@@ -83,17 +106,13 @@ def run(args: argparse.Namespace) -> int:
         ignored = ignored_on_resume(args)
         if ignored:
             raise BevnavError(f"--resume {args.resume}: {', '.join(ignored)} cannot change a run (its settings are "
-                              f"in {pathlib.Path(args.resume) / 'config.toml'}); only --steps and --no-progress can")
+                              f"in {pathlib.Path(args.resume) / 'config.toml'}); only --steps, --no-progress and --time-limit can")
         cfg = read_config(pathlib.Path(args.resume))
         cfg.out = str(args.resume)  # the run may have been moved or copied
         if args.steps is not None:
             cfg.steps = args.steps  # extend (or shorten) the run
-        metrics = train(cfg, resume=True, progress=not args.no_progress)
-    else:
-        cfg = config_from_args(args)
-        metrics = train(cfg, progress=not args.no_progress)
-    print(json.dumps({"final_eval": metrics}, default=float))
-    return 0
+        return train(cfg, resume=True, progress=not args.no_progress)
+    return train(config_from_args(args), progress=not args.no_progress)
 
 
 def config_from_args(args: argparse.Namespace):
