@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # name -> module under bevnav.commands; add a line here to add a command.
@@ -80,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"bevnav {name}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # stdout closed early (`bevnav reproduce all --dry-run | head`): no traceback
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - the interpreter's exit flush must not fail again
+        return 141
 
 
 if __name__ == "__main__":

@@ -210,6 +210,7 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
 
 def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
     from bevnav.reproduce.runner import Progress, logged_step
+    from bevnav.runlock import run_lock
 
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir(), b.mkdir()
@@ -217,7 +218,9 @@ def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
     (b / "losses.csv").write_text("step,updates\n")
     assert logged_step(a) == 2000 and logged_step(b) is None and logged_step(tmp_path / "c") is None
     prog = Progress({"a": (a, 10_000), "b": (b, 10_000)})
-    assert prog.line(["a", "b"], now=0.0) == "progress: a 2.0k/10k, b starting"
+    assert prog.line(["a", "b"], now=0.0) == "progress: a 2.0k/10k, b queued"  # Ray has not started b
+    with run_lock(b):  # b's training has begun, before its first log row
+        assert prog.line(["b"], now=0.0) == "progress: b starting"
     with (a / "losses.csv").open("a") as f:
         f.write("4000,1500\n")
     assert prog.line(["a"], now=3600.0) == "progress: a 4.0k/10k (ETA 3.0 h)"  # 2k steps an hour, 6k to go
@@ -432,3 +435,14 @@ def test_reproduce_time_limit_stops_the_training_with_its_checkpoint_and_exit_co
     assert not (tmp_path / "results").exists()  # no report from a stopped reproduce
     assert main([*argv, "--dry-run"]) == 0
     assert "train sac-b-s0 (resume" in capsys.readouterr().out
+
+
+def test_a_closed_stdout_ends_the_command_without_a_traceback(tmp_path):
+    import subprocess
+    import sys
+
+    cmd = (f"{sys.executable} -m bevnav.cli reproduce all --seeds 3 --dry-run --out {tmp_path / 'runs'} | head -1; "
+           "exit ${PIPESTATUS[0]}")
+    res = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
+    assert res.stdout.startswith("bevnav reproduce table1+table2+table3: 24 runs to train")
+    assert res.returncode == 141 and "Traceback" not in res.stderr, res.stderr[-1000:]

@@ -301,8 +301,8 @@ class Progress:
         for name in names:
             run_dir, budget = self.runs[name]
             step = logged_step(run_dir)
-            if step is None:
-                parts.append(f"{name} starting")
+            if step is None:  # a task Ray has not started yet holds no lock on its run
+                parts.append(f"{name} {'starting' if lock_holder(run_dir) is not None else 'queued'}")
                 continue
             part = f"{name} {step / 1000:.1f}k/{budget / 1000:g}k"
             if name in self.last and step > self.last[name][1]:
