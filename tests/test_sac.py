@@ -216,6 +216,19 @@ def test_aux_rows_limits_the_rows_of_the_auxiliary_encoder_passes(aux_rows, expe
     assert seen["online"] == [B, expected] and seen["target"] == [B, expected]
 
 
+@pytest.mark.parametrize("aux_rows, sequences", [(0, B), (5, 5)])
+def test_aux_rows_limits_the_sequences_of_dmcls_masked_reconstruction(aux_rows, sequences):
+    cfg = small("dmcl", aux_rows=aux_rows, seq_len=3)
+    agent = SACAgent(cfg)
+    seen = {"online": [], "target": []}
+    agent.encoder.register_forward_hook(lambda m, a, out: seen["online"].append(len(out)))
+    agent.encoder_target.register_forward_hook(lambda m, a, out: seen["target"].append(len(out)))
+    info = agent.update(fake_batch(cfg, horizon=cfg.horizon), 1)
+    # the critic's view and the TD target (B rows each), then MLR's T steps of each sequence
+    assert seen["online"] == [B, sequences * 3] and seen["target"] == [B, sequences * 3]
+    assert np.isfinite(info["mlr_loss"])
+
+
 def test_tcl_with_n_step_equal_to_k_reuses_the_td_targets_latent_and_gives_the_same_loss():
     cfg = small("bevnav", n_step=3)
     assert cfg.k == 3

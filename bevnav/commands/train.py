@@ -35,7 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-episode-steps", type=int, default=500, help="episode limit in steps (default 500)")
     p.add_argument("--k", type=int, default=None, help="TCL prediction window K (bevnav; 0 disables TCL)")
     p.add_argument("--aux-rows", type=int, default=None,
-                   help="batch rows the SCL/TCL/CURL losses use (default 0: all; 32 at batch 64 halves their cost)")
+                   help="batch rows the SCL/TCL/CURL losses use, sequences for MLR (default 0: all; "
+                        "32 at batch 64 halves their cost)")
     p.add_argument("--n-step", type=int, default=None, help="n-step returns for the critic (default 1, the paper's)")
     p.add_argument("--recipe", default="tuned", choices=["tuned", "paper"],
                    help="defaults of --velocity-weight, --progress-weight and --pool: tuned (0.5, 10, flatten; "

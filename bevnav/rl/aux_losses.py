@@ -11,7 +11,8 @@ Each module's ``loss(agent, batch, ctx)`` returns a scalar; ``ctx`` carries what
 already computed (``feat``: online latents of the critic's input view, with gradients;
 ``next_feat_target``: the target encoder's latents of ``next_obs``, when unshifted).
 SCL, TCL and CURL use the first ``agent.cfg.aux_rows`` rows of the (randomly sampled) batch
-when that is > 0: their extra encoder passes cost in proportion to the rows.
+when that is > 0, MLR its first ``aux_rows`` sequences: their extra encoder passes cost in
+proportion to the rows.
 """
 
 from __future__ import annotations
@@ -146,8 +147,10 @@ class MaskedLatentReconstruction(nn.Module):
         self.target_projector = nn.Linear(feature_dim, feature_dim)
 
     def loss(self, agent, batch, ctx) -> torch.Tensor:
-        seq = batch["sequence_obs"]  # dict of (M, T, ...) tensors, the rows of batch["seq_mask"]
-        B, T = batch["actions"].shape[:2]
+        rows = _rows(agent, len(batch["actions"]))  # the first aux_rows sequences (all when 0)
+        seq = _take(batch["sequence_obs"], rows)  # dict of (M, T, ...) tensors, the rows of batch["seq_mask"]
+        actions = batch["actions"][rows]
+        B, T = actions.shape[:2]
         if B < 2:
             return ctx["feat"].sum() * 0.0
         flat = {k: v.flatten(0, 1) for k, v in seq.items()}
@@ -157,7 +160,7 @@ class MaskedLatentReconstruction(nn.Module):
         mask = torch.rand(B, T, device=z.device) < self.mask_ratio
         mask[:, 0] |= ~mask.any(1)  # at least one masked step per sequence
         x = torch.where(mask[..., None], self.mask_token.expand_as(z), z)
-        x = x + self.action_embed(batch["actions"]) + self.pos_embed[:T]
+        x = x + self.action_embed(actions) + self.pos_embed[:T]
         pred = self.projector(self.attention(x))[mask]
         keys = self.target_projector(target)[mask]
         return info_nce(F.normalize(pred, dim=-1) / 0.1, F.normalize(keys, dim=-1))

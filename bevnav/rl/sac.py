@@ -46,7 +46,7 @@ class SACConfig:
     aux: tuple[str, ...] = ()  # any of "scl", "tcl", "curl", "mlr"
     aux_weight: dict = field(default_factory=lambda: {"scl": 1.0, "tcl": 1.0, "curl": 1.0, "mlr": 1.0})
     k: int = 3  # TCL prediction window (0 disables TCL)
-    aux_rows: int = 0  # batch rows the SCL / TCL / CURL losses use (0: all; 32 halves their extra encoder passes)
+    aux_rows: int = 0  # batch rows the SCL / TCL / CURL losses use, sequences for MLR (0: all; 32 halves their cost)
     seq_len: int = 8  # MLR sequence length
     frame_stack: int = 1  # depth frames stacked (DMCL: 3)
     backend: str = "auto"
