@@ -22,7 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episode-seed", type=int, default=0, help="seed of the fixed evaluation episode set")
     p.add_argument("--out", default="runs/reproduce", help="where the runs go (default runs/reproduce)")
     p.add_argument("--results", default="docs/results", help="where the Markdown tables go (default docs/results)")
-    p.add_argument("--methods", default=None, help="train and evaluate only these methods, comma-separated (default: all); "
+    p.add_argument("--methods", default=None,
+                   help="train and evaluate only these methods, comma-separated (default: all); "
                         "the reports keep every row of their table")
     p.add_argument("--num-envs", type=int, default=4, help="envs per training run (default 4)")
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")

@@ -107,7 +107,8 @@ def _run(args: argparse.Namespace) -> dict:
         ignored = ignored_on_resume(args)
         if ignored:
             raise BevnavError(f"--resume {args.resume}: {', '.join(ignored)} cannot change a run (its settings are "
-                              f"in {pathlib.Path(args.resume) / 'config.toml'}); only --steps, --no-progress and --time-limit can")
+                              f"in {pathlib.Path(args.resume) / 'config.toml'}); "
+                              "only --steps, --no-progress and --time-limit can")
         cfg = read_config(pathlib.Path(args.resume))
         cfg.out = str(args.resume)  # the run may have been moved or copied
         if args.steps is not None:
