@@ -218,7 +218,7 @@ def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
     (b / "losses.csv").write_text("step,updates\n")
     assert logged_step(a) == 2000 and logged_step(b) is None and logged_step(tmp_path / "c") is None
     prog = Progress({"a": (a, 10_000), "b": (b, 10_000)})
-    assert prog.line(["a", "b"], now=0.0) == "progress: a 2.0k/10k, b queued"  # Ray has not started b
+    assert prog.line(["a", "b"], now=0.0) == "progress: a 2.0k/10k, 1 queued"  # Ray has not started b
     with run_lock(b):  # b's training has begun, before its first log row
         assert prog.line(["b"], now=0.0) == "progress: b starting"
     with (a / "losses.csv").open("a") as f:

@@ -297,12 +297,15 @@ class Progress:
 
     def line(self, names, now: float | None = None) -> str:
         now = time.time() if now is None else now
-        parts = []
+        parts, queued = [], 0
         for name in names:
             run_dir, budget = self.runs[name]
             step = logged_step(run_dir)
             if step is None:  # a task Ray has not started yet holds no lock on its run
-                parts.append(f"{name} {'starting' if lock_holder(run_dir) is not None else 'queued'}")
+                if lock_holder(run_dir) is None:
+                    queued += 1
+                else:
+                    parts.append(f"{name} starting")
                 continue
             part = f"{name} {step / 1000:.1f}k/{budget / 1000:g}k"
             if name in self.last and step > self.last[name][1]:
@@ -310,6 +313,8 @@ class Progress:
                 part += f" (ETA {(budget - step) * (now - t0) / (step - s0) / 3600:.1f} h)"
             self.last[name] = (now, step)
             parts.append(part)
+        if queued:
+            parts.append(f"{queued} queued")
         return "progress: " + ", ".join(parts)
 
 
