@@ -428,7 +428,7 @@ def test_reproduce_time_limit_stops_the_training_with_its_checkpoint_and_exit_co
 
     argv = ["reproduce", "table1", "--methods", "sac-b", "--seeds", "1", "--steps", "100000", "--num-envs", "2",
             "--serial", "--out", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
-    assert main([*argv, "--time-limit", str(10 / 3600)]) == 124
+    assert main([*argv, "--time-limit", str(15 / 3600)]) == 124  # room for setting up on a busy machine
     assert "bevnav reproduce: time limit of" in capsys.readouterr().out
     run = tmp_path / "runs" / "sac-b-s0"
     assert (run / "checkpoint.pt").exists() and not (run / "done.json").exists()

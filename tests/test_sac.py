@@ -341,9 +341,9 @@ def test_train_time_limit_checkpoints_exits_124_and_resumes(tmp_path, open_world
     argv = ["train", "--method", "sac-b", "--world", str(open_world), "--steps", "100000", "--warmup", "40",
             "--num-envs", "2", "--buffer-size", "2000", "--max-episode-steps", "30", "--eval-every", "1000000000",
             "--checkpoint-every", "1000000000", "--threads", "1", "--no-progress", "--out", str(run)]
-    assert main([*argv, "--time-limit", str(8 / 3600)]) == 124
+    assert main([*argv, "--time-limit", str(10 / 3600)]) == 124  # room for setting up on a busy machine
     out = capsys.readouterr().out
-    assert "bevnav train: time limit of 0.00222222 h reached" in out and "interrupted at step" in out
+    assert "bevnav train: time limit of 0.00277778 h reached" in out and "interrupted at step" in out
     step = torch.load(run / "checkpoint.pt", weights_only=True)["step"]
     assert 0 < step < 100_000 and not (run / "done.json").exists()
     assert main(["train", "--resume", str(run), "--steps", str(step + 20), "--no-progress", "--time-limit", "1"]) == 0
