@@ -115,6 +115,7 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
     assert not again.train and not again.evaluate
 
     md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
+    assert "- `sac-b-s0`: finished at 0.12k steps" in md and "- `sac-b-s1`: finished at 0.12k steps" in md
     lines = [line for line in md.splitlines() if line.startswith(("| square", "| lobby"))]
     rows = [line for line in lines if "goal-seeker" not in line]
     assert len(rows) == 2 and all("| 2 | 120 |" in r for r in rows)  # both seeds found, at 120 steps
@@ -408,6 +409,8 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
         assert f"`bevnav reproduce all --seeds 1 --episodes 2 --out {tmp_path / 'runs'}" in md and "--methods" not in md
     table1 = (tmp_path / "results" / "table1.md").read_text()
     assert "| square | 0 | sac-b | 0 | – |" in table1 and "| lobby | 0 | dmcl | 0 | – |" in table1
+    runs = table1[table1.index("## Runs"):]
+    assert "- `bevnav-s0`: not started" in runs and "- `sac-p-s0`: not started" in runs
     k_rows = [line.split("|")[4].strip() for line in (tmp_path / "results" / "table3.md").read_text().splitlines()
               if line.startswith("| square | 0 | bevnav")]
     assert k_rows == ["0", "1", "2", "3"]
@@ -446,3 +449,17 @@ def test_a_closed_stdout_ends_the_command_without_a_traceback(tmp_path):
     res = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
     assert res.stdout.startswith("bevnav reproduce table1+table2+table3: 24 runs to train")
     assert res.returncode == 141 and "Traceback" not in res.stderr, res.stderr[-1000:]
+
+
+def test_report_lists_each_runs_state(tmp_path):
+    from bevnav.reproduce.report import run_states
+
+    rc = ReproduceConfig(out=str(tmp_path), seeds=2, steps=200_000)
+    (tmp_path / "sac-b-s0").mkdir()
+    (tmp_path / "sac-b-s0" / "done.json").write_text('{"step": 201500}\n')
+    (tmp_path / "sac-b-s1").mkdir()
+    (tmp_path / "sac-b-s1" / "losses.csv").write_text("step,updates\n1000,0\n76000,37500\n")
+    lines = run_states(Table("t", "t", [Row("sac-b", "square", 0, PAPER)]), rc)
+    assert lines == ["- `sac-b-s0`: finished at 201.5k steps", "- `sac-b-s1`: trained to 76k of 200k steps so far"]
+    lines = run_states(Table("t", "t", [Row("dmcl", "square", 0, PAPER)]), dataclasses.replace(rc, seeds=1))
+    assert lines == ["- `dmcl-s0`: not started"]

@@ -15,7 +15,7 @@ import shutil
 
 import numpy as np
 
-from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval
+from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval, logged_step
 from bevnav.reproduce.tables import METRICS, Row, RunSpec, Table
 
 DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
@@ -59,6 +59,23 @@ def row_results(row: Row, rc: ReproduceConfig) -> dict:
         out[m] = (mean, half)
         out[f"{m}_per_seed"] = vals
     return out
+
+
+def run_states(table: Table, rc: ReproduceConfig) -> list[str]:
+    """One Markdown line per run the table needs: finished, training (to which step) or not started."""
+    lines = []
+    for spec in sorted(table.runs(rc.seeds), key=RunSpec.method_key):
+        run_dir = pathlib.Path(rc.out) / spec.name
+        done = run_dir / "done.json"
+        step = logged_step(run_dir)
+        if done.exists():
+            state = f"finished at {json.loads(done.read_text())['step'] / 1000:g}k steps"
+        elif step is not None:
+            state = f"trained to {step / 1000:g}k of {rc.steps / 1000:g}k steps so far"
+        else:
+            state = "not started"
+        lines.append(f"- `{spec.name}`: {state}")
+    return lines
 
 
 def _num(v) -> float:
@@ -196,6 +213,8 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     glance = plot_results(groups, floors, fig_dir / "results.png", title=f"{table.name}: ours beside the paper")
     lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
     lines += paired_lines(table, rc)
+    lines += ["", "## Runs", "", f"What the table's {rc.seeds} seeds need, and how far each is:", "",
+              *run_states(table, rc)]
     # learning curves of every run the table uses, and seed 0's trajectories per row
     specs = sorted(table.runs(rc.seeds), key=RunSpec.method_key)
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in specs]
