@@ -69,9 +69,9 @@ def run_states(table: Table, rc: ReproduceConfig) -> list[str]:
         done = run_dir / "done.json"
         step = logged_step(run_dir)
         if done.exists():
-            state = f"finished at {json.loads(done.read_text())['step'] / 1000:g}k steps"
+            state = f"finished at {json.loads(done.read_text())['step'] / 1000:.4g}k steps"
         elif step is not None:
-            state = f"trained to {step / 1000:g}k of {rc.steps / 1000:g}k steps so far"
+            state = f"trained to {step / 1000:.4g}k of {rc.steps / 1000:.4g}k steps so far"
         else:
             state = "not started"
         lines.append(f"- `{spec.name}`: {state}")
