@@ -191,7 +191,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         cells = []
         for m in METRICS:
             cells += [_fmt(*res[m], DIGITS[m], res[f"{m}_per_seed"]), f"{row.paper[m]:.{DIGITS[m]}f}"]
-        steps = "/".join(f"{n / 1000:g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
+        steps = "/".join(f"{n / 1000:.4g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
         lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
                      + " | ".join(cells) + " |")
     # the floor: a scripted goal-seeker that ignores obstacles, on the same episode sets
