@@ -13,6 +13,8 @@ import contextlib
 import signal
 import threading
 
+from bevnav.errors import BevnavError
+
 #: the exit code of a command stopped by its time limit (as coreutils' ``timeout``)
 EXIT_TIME_LIMIT = 124
 
@@ -31,18 +33,19 @@ class Deadline:
 
 @contextlib.contextmanager
 def interrupt_after(hours: float | None):
-    """Within the block, deliver SIGINT to this process ``hours`` from now (``None`` or 0: never).
+    """Within the block, deliver SIGINT to this process ``hours`` from now (``None``: never).
 
     Main thread only (Python's signal handlers run there). The SIGINT goes to whatever handler
-    is installed when the time comes: ``train``'s (checkpoint, stop) or the default one
-    (``KeyboardInterrupt``).
+    is installed when the time comes: ``train``'s (checkpoint, stop) or the default one, whose
+    ``KeyboardInterrupt`` the block then ends with quietly (a Ctrl-C before the limit still
+    propagates). Check ``expired`` after the block. ``hours <= 0`` is a one-line error.
     """
     deadline = Deadline(hours)
-    if not hours:
+    if hours is None:
         yield deadline
         return
-    if hours < 0:
-        raise ValueError(f"time limit: must be > 0 hours, got {hours}")
+    if hours <= 0:
+        raise BevnavError(f"--time-limit: must be > 0 hours, got {hours:g}")
     if threading.current_thread() is not threading.main_thread():
         raise RuntimeError("interrupt_after: signals can be set only from the main thread")
 
@@ -54,6 +57,9 @@ def interrupt_after(hours: float | None):
     signal.setitimer(signal.ITIMER_REAL, hours * 3600.0)
     try:
         yield deadline
+    except KeyboardInterrupt:
+        if not deadline.expired:
+            raise
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         signal.signal(signal.SIGALRM, old)

@@ -204,14 +204,19 @@ def test_corrupt_or_foreign_checkpoint_gives_a_clear_error(tmp_path):
         load_checkpoint(tmp_path / "missing.pt")
 
 
-@pytest.mark.parametrize("aux_rows, expected", [(0, B), (6, 6)])
-def test_aux_rows_limits_the_rows_of_the_auxiliary_encoder_passes(aux_rows, expected):
-    cfg = small("bevnav", aux_rows=aux_rows)
+def encoder_rows_of_one_update(cfg):
+    """The rows of each online / target encoder pass in one update of a fresh agent, and its info."""
     agent = SACAgent(cfg)
     seen = {"online": [], "target": []}
     agent.encoder.register_forward_hook(lambda m, a, out: seen["online"].append(len(out)))
     agent.encoder_target.register_forward_hook(lambda m, a, out: seen["target"].append(len(out)))
-    agent.update(fake_batch(cfg, horizon=cfg.horizon), 1)
+    return seen, agent.update(fake_batch(cfg, horizon=cfg.horizon), 1)
+
+
+@pytest.mark.parametrize("aux_rows, expected", [(0, B), (6, 6)])
+def test_aux_rows_limits_the_rows_of_the_auxiliary_encoder_passes(aux_rows, expected):
+    cfg = small("bevnav", aux_rows=aux_rows)
+    seen, _ = encoder_rows_of_one_update(cfg)
     # online: the critic's view (all B rows), then SCL's second view; target: TD target, then TCL's s_{t+K}
     assert seen["online"] == [B, expected] and seen["target"] == [B, expected]
 
@@ -219,11 +224,7 @@ def test_aux_rows_limits_the_rows_of_the_auxiliary_encoder_passes(aux_rows, expe
 @pytest.mark.parametrize("aux_rows, sequences", [(0, B), (5, 5)])
 def test_aux_rows_limits_the_sequences_of_dmcls_masked_reconstruction(aux_rows, sequences):
     cfg = small("dmcl", aux_rows=aux_rows, seq_len=3)
-    agent = SACAgent(cfg)
-    seen = {"online": [], "target": []}
-    agent.encoder.register_forward_hook(lambda m, a, out: seen["online"].append(len(out)))
-    agent.encoder_target.register_forward_hook(lambda m, a, out: seen["target"].append(len(out)))
-    info = agent.update(fake_batch(cfg, horizon=cfg.horizon), 1)
+    seen, info = encoder_rows_of_one_update(cfg)
     # the critic's view and the TD target (B rows each), then MLR's T steps of each sequence
     assert seen["online"] == [B, sequences * 3] and seen["target"] == [B, sequences * 3]
     assert np.isfinite(info["mlr_loss"])

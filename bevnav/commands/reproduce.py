@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.reproduce.runner import logged_step
     from bevnav.rl.methods import METHODS
 
-    tables = select_tables(args.table)
+    tables = full_tables = select_tables(args.table)  # the reports keep every row
     if args.seeds < 1:
         raise UserError(f"--seeds: must be >= 1, got {args.seeds}")
     if args.methods:
@@ -82,24 +82,19 @@ def run(args: argparse.Namespace) -> int:
             print(f"  eval  {spec.name} in {world}-p{peds}")
         return 0
     if not args.report_only:
-        if args.time_limit is not None and args.time_limit <= 0:
-            raise UserError(f"--time-limit: must be > 0 hours, got {args.time_limit:g}")
         with interrupt_after(args.time_limit) as deadline:
-            try:
-                execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
-                        num_cpus=args.num_cpus)
-            except KeyboardInterrupt:
-                if not deadline.expired:
-                    raise
-                print(deadline.message("bevnav reproduce"))
-                return EXIT_TIME_LIMIT
+            execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
+                    num_cpus=args.num_cpus)
+        if deadline.expired:
+            print(deadline.message("bevnav reproduce"))
+            return EXIT_TIME_LIMIT
     if p.busy and not args.report_only:
         print(f"bevnav reproduce: {', '.join(spec.name for spec, _ in p.busy)} trained by another process: "
               "run the same command again when it is done, for their evaluations")
     # every row of each table goes into its report, whatever --methods trained this time (rows
     # without runs show "–"), so a partial reproduce never drops the other methods' results
     command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
-    for t in select_tables(args.table):
+    for t in full_tables:
         print(f"wrote {write_table(t, rc, args.results, command)}")
     return 0
 

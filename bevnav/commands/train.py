@@ -81,17 +81,10 @@ def ignored_on_resume(args: argparse.Namespace) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
-    from bevnav.errors import BevnavError
 
-    if args.time_limit is not None and args.time_limit <= 0:
-        raise BevnavError(f"--time-limit: must be > 0 hours, got {args.time_limit:g}")
+    metrics = None  # stays None when the limit came outside the training loop (setting up): nothing to save
     with interrupt_after(args.time_limit) as deadline:
-        try:
-            metrics = _run(args)
-        except KeyboardInterrupt:
-            if not deadline.expired:
-                raise
-            metrics = None  # the limit came outside the training loop (setting up): nothing to save
+        metrics = _run(args)
     if deadline.expired:
         print(deadline.message("bevnav train"))
         return EXIT_TIME_LIMIT

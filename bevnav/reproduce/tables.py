@@ -102,23 +102,27 @@ def load_tables() -> dict[str, Table]:
     return {t.name: t for t in (t1, t2, t3)}
 
 
-def get_table(name: str) -> Table:
-    tables = load_tables()
+def _pick(tables: dict[str, Table], name: str) -> Table:
     if name not in tables:
         raise BevnavError(f"table: unknown table {name!r} (choose from {', '.join(tables)})")
     return tables[name]
 
 
+def get_table(name: str) -> Table:
+    return _pick(load_tables(), name)
+
+
 def select_tables(names: str) -> list[Table]:
     """``"table1"``, a comma-separated list (``"table1,table3"``) or ``"all"``: the tables, in
     the paper's order, each once."""
+    tables = load_tables()  # the paper's data, read once
     if names.strip() == "all":
-        return list(load_tables().values())
+        return list(tables.values())
     wanted = [n.strip() for n in names.split(",") if n.strip()]
     if not wanted:
         raise BevnavError(f"table: expected table1, table2, table3, a comma-separated list or all, got {names!r}")
-    chosen = {n: get_table(n) for n in wanted}
-    return [t for n, t in load_tables().items() if n in chosen]
+    chosen = {_pick(tables, n).name for n in wanted}
+    return [t for n, t in tables.items() if n in chosen]
 
 
 def merge_tables(tables: list[Table]) -> Table:
