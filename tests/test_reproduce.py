@@ -9,6 +9,7 @@ import pytest
 from bevnav.errors import BevnavError
 from bevnav.reproduce import ReproduceConfig, Row, RunSpec, Table, execute, get_table, plan, run_config, write_table
 from bevnav.reproduce.runner import check_ray_address, eval_job, eval_paths, train_job
+from tests.net import free_port
 
 PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
 
@@ -344,11 +345,6 @@ def test_reproduce_joins_a_ray_cluster_started_with_token_authentication(tmp_pat
     import sys
     import time
 
-    def free_port():
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            return s.getsockname()[1]
-
     port = free_port()
     token = "bevnav-test-token-0123456789abcdef0123456789abcdef"
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
@@ -361,8 +357,8 @@ def test_reproduce_joins_a_ray_cluster_started_with_token_authentication(tmp_pat
                             env=head_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     client = f"""
 import dataclasses, json, sys
-sys.path.insert(0, {str(pathlib.Path(__file__).parent)!r})
-from test_reproduce import PAPER, tiny
+sys.path.insert(0, {str(pathlib.Path(__file__).parents[1])!r})
+from tests.test_reproduce import PAPER, tiny
 from bevnav.reproduce import Row, Table, execute, plan
 import pathlib
 rc = dataclasses.replace(tiny(pathlib.Path({str(tmp_path)!r}), steps=60), seeds=1)

@@ -26,6 +26,7 @@ import pytest
 
 from bevnav.cli import main
 from bevnav.ros.rosimport import RosUnavailable, import_ros_messages, import_rospy
+from tests.net import free_port
 
 try:
     rospy = import_rospy()
@@ -34,12 +35,6 @@ except RosUnavailable as exc:
     pytest.skip(f"ROS 1 not installed: {exc}", allow_module_level=True)
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # rospy's threading calls
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _master_online(uri: str) -> bool:
@@ -63,7 +58,7 @@ def master(tmp_path_factory):
     if not (uri and _master_online(uri)):
         if shutil.which("roscore") is None:
             pytest.skip("no ROS master at $ROS_MASTER_URI and no roscore to start one")
-        port = _free_port()
+        port = free_port()
         uri = f"http://127.0.0.1:{port}"
         home = tmp_path_factory.mktemp("roscore")
         env = dict(os.environ, ROS_MASTER_URI=uri, ROS_HOME=str(home), ROS_LOG_DIR=str(home))
