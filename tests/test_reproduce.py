@@ -304,7 +304,7 @@ def test_a_run_another_process_trains_is_refused_by_train_and_skipped_by_reprodu
 
 
 def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
-    from bevnav.reproduce.report import paired_lines
+    from bevnav.reproduce.report import paired_lines, table_reports
 
     rc = dataclasses.replace(tiny(tmp_path), seeds=3)
     table = Table("tiny", "tiny", [Row("bevnav", "square", 0, PAPER), Row("sac-b", "square", 0, PAPER),
@@ -316,17 +316,17 @@ def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
         js.parent.mkdir(parents=True, exist_ok=True)
         js.write_text(json.dumps({"episodes": [{"goal": g, "success": s} for g, s in zip(goals, successes)]}))
 
-    assert paired_lines(table, rc) == []  # nothing evaluated yet
+    assert paired_lines(table, table_reports(table, rc)) == []  # nothing evaluated yet
     report("bevnav-s0", [1, 1, 1, 0])
     report("sac-b-s0", [1, 0, 0, 0])
     report("bevnav-s1", [1, 1, 0, 0])
     report("sac-b-s2", [1, 1, 1, 1])  # no bevnav seed 2: not paired
     report("bevnav-s9", [0, 0, 0, 0])  # outside the seeds asked for: ignored
-    lines = paired_lines(table, rc)
+    lines = paired_lines(table, table_reports(table, rc))
     rows = [line for line in lines if line.startswith("| square")]
     assert rows == ["| square | 0 | bevnav vs sac-b | 0 | 4 | 2 | 0 | 0.75 | 0.25 | 0.5 |"]
     report("sac-b-s1", [0, 0, 0, 0])
-    rows = [line for line in paired_lines(table, rc) if line.startswith("| square")]
+    rows = [line for line in paired_lines(table, table_reports(table, rc)) if line.startswith("| square")]
     assert rows == ["| square | 0 | bevnav vs sac-b | 0, 1 | 8 | 4 | 0 | 0.62 | 0.12 | 0.125 |"]
 
 

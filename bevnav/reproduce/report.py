@@ -46,9 +46,16 @@ def row_reports(row: Row, rc: ReproduceConfig) -> dict[int, dict]:
     return reports
 
 
-def row_results(row: Row, rc: ReproduceConfig) -> dict:
-    """Per-seed metrics of one row from the evaluation JSONs that exist; ``seeds`` counts them."""
-    reports = list(row_reports(row, rc).values())
+def table_reports(table: Table, rc: ReproduceConfig) -> list[dict[int, dict]]:
+    """:func:`row_reports` of each of ``table.rows``, in order: every evaluation JSON of the table
+    read once."""
+    return [row_reports(row, rc) for row in table.rows]
+
+
+def row_results(reports: dict[int, dict]) -> dict:
+    """Per-seed metrics of one row from its evaluation reports (seed -> report, as
+    :func:`row_reports` gives); ``seeds`` counts them."""
+    reports = list(reports.values())
     out = {"seeds": len(reports), "steps": sorted({r["policy_step"] for r in reports})}
     for m in METRICS:
         vals = [r["metrics"].get(m) for r in reports]
@@ -114,24 +121,23 @@ def _fmt(mean: float, spread, digits: int, per_seed: list[float] | None = None) 
     return s
 
 
-def paired_lines(table: Table, rc: ReproduceConfig) -> list[str]:
+def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
     """Markdown rows comparing, per setting, bevnav (K = 3) with each other row on the same
     episodes, the seeds both have pooled (:mod:`bevnav.reproduce.paired`); none when no setting
-    has two rows with evaluations."""
+    has two rows with evaluations. ``evals`` is :func:`table_reports`."""
     from bevnav.reproduce.paired import mcnemar_exact, paired_counts
 
     lines = []
     settings = list(dict.fromkeys((row.world, row.pedestrians) for row in table.rows))
     for world, peds in settings:
-        rows = [row for row in table.rows if (row.world, row.pedestrians) == (world, peds)]
-        ref = next((row for row in rows if row.method == "bevnav" and row.k is None), None)
+        rows = [(row, ev) for row, ev in zip(table.rows, evals) if (row.world, row.pedestrians) == (world, peds)]
+        ref, a_reports = next(((row, ev) for row, ev in rows if row.method == "bevnav" and row.k is None),
+                              (None, None))
         if ref is None:
             continue
-        a_reports = row_reports(ref, rc)
-        for other in rows:
-            b_reports = row_reports(other, rc) if other is not ref else {}
+        for other, b_reports in rows:
             seeds = sorted(set(a_reports) & set(b_reports))
-            if not seeds:
+            if other is ref or not seeds:
                 continue
             c = paired_counts([a_reports[s] for s in seeds], [b_reports[s] for s in seeds])
             n = sum(c.values())
@@ -167,7 +173,8 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     stem = table.name + ("" if rc.collision == "disc" else f"-{rc.collision}")
     fig_dir = results_dir / stem
     fig_dir.mkdir(parents=True, exist_ok=True)
-    rows = [(row, row_results(row, rc)) for row in table.rows]
+    evals = table_reports(table, rc)
+    rows = [(row, row_results(ev)) for row, ev in zip(table.rows, evals)]
     seeds_seen = max((r["seeds"] for _, r in rows), default=0)
     ci_note = (f"mean ± 95% t-interval over seeds (each seed's value in brackets, in seed order, up to "
                f"{LIST_SEEDS_UP_TO} seeds)" if seeds_seen > 1
@@ -212,7 +219,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
             {"method": label, "values": {m: res[f"{m}_per_seed"] for m in METRICS}, "paper": row.paper})
     glance = plot_results(groups, floors, fig_dir / "results.png", title=f"{table.name}: ours beside the paper")
     lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
-    lines += paired_lines(table, rc)
+    lines += paired_lines(table, evals)
     lines += ["", "## Runs", "", f"What the table's {rc.seeds} seeds need, and how far each is:", "",
               *run_states(table, rc)]
     # learning curves of every run the table uses, and seed 0's trajectories per row
