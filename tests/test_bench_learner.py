@@ -14,13 +14,14 @@ def test_quick_learner_bench_times_every_method_and_reports_targets():
     args = parser.parse_args(["--quick", "--threads", "1"] + ([] if have_sb3 else ["--no-sb3"]))
     result = json.loads(json.dumps(learner.run(args)))  # JSON-serialisable as written
 
-    rows = {r["method"]: r for r in result["methods"] if r["preset"] == "cpu"}
-    assert set(rows) == set(learner.METHODS)
+    rows = {r["case"]: r for r in result["methods"] if r["preset"] == "cpu"}
+    assert set(learner.METHODS) <= set(rows) and rows["sac-p-allpoints"]["method"] == "sac-p"
+    assert rows["bevnav-aux32"]["method"] == "bevnav" and rows["bevnav-aux32"]["overrides"]["aux_rows"] == 32
     assert rows["sac-b"]["pool"] == rows["bevnav"]["pool"] == "flatten"  # the training recipe's pooling
     assert rows["sac-p"]["pool"] is None
     for r in rows.values():
         assert r["update_ms"] > 0 and r["sample_ms"] > 0 and r["act1_ms"] > 0
-    assert result["targets"]["cpu.bevnav_over_sac_b"] > 0
+    assert result["targets"]["cpu.bevnav_over_sac_b"] > 0 and result["targets"]["cpu.sac_p_over_sac_p_allpoints"] > 0
     assert isinstance(result["targets"]["cpu.bevnav_over_sac_b_ok"], bool)
     if have_sb3:
         assert result["sb3"]["train_ms_per_step"] > 0

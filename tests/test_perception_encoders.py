@@ -227,3 +227,31 @@ def test_flatten_pool_matches_the_bev_map_and_the_traceable_forward(clouds):
 def test_unknown_pool_is_a_clear_error():
     with pytest.raises(ValueError, match="BEVConfig.pool"):
         SparseDenseBEV(**SMALL, pool="mean")
+
+
+def test_pointnet_autograd_on_its_max_points_only_gives_the_reference_gradients(clouds):
+    """The default CPU path runs the MLP with autograd on the points that hold a max only; the
+    output and every parameter's gradient must match autograd through every point."""
+    from bevnav.perception.pillar_kernels import segment_argmax_rows
+    from bevnav.perception.pointcloud import in_grid
+
+    enc = PointNetEncoder("cpu")
+    _randomize(enc)
+    ref = PointNetEncoder("cpu")
+    ref.load_state_dict(enc.state_dict())
+    ref.grad_max_points_only = False
+    batch = torch.cat([torch.zeros(1, 1024, 3), clouds])  # an empty cloud too
+    weights = torch.randn(batch.shape[0], enc.out_dim, generator=torch.Generator().manual_seed(0))
+    out, out_ref = enc(batch), ref(batch)
+    (out * weights).sum().backward()
+    (out_ref * weights).sum().backward()
+    assert torch.allclose(out, out_ref, atol=1e-6)
+    for (name, p), p_ref in zip(enc.named_parameters(), ref.parameters()):
+        assert p.grad.abs().sum() > 0, name
+        assert torch.allclose(p.grad, p_ref.grad, rtol=1e-4, atol=1e-6), name
+    # and it is a real subset: far fewer points than the valid ones go through autograd
+    valid = in_grid(batch, enc.config.grid)
+    cloud = torch.arange(batch.shape[0]).unsqueeze(1).expand_as(valid)[valid]
+    with torch.no_grad():
+        rows = segment_argmax_rows(enc.mlp(batch[valid]), cloud, batch.shape[0], empty=0.0)
+    assert 0 < len(rows) < 0.5 * int(valid.sum())

@@ -10,6 +10,8 @@
   50-d head) as a features extractor, the same 256-256 MLPs, batch 64, SB3's defaults
   otherwise; ``model.train(gradient_steps=2, batch_size=64)`` per gradient step (sampling from
   its replay buffer included), beside our ``sac-b`` sample + update, same threads, same run.
+* ``sac-p-allpoints``: ``sac-p`` with PointNet's autograd through every point instead of only
+  the points that hold a max (``PointNetEncoder.grad_max_points_only = False``, the reference).
 * ``bevnav-aux32``: ``bevnav`` with ``--aux-rows 32``; ``sac-b-n3`` / ``bevnav-n3``: both with
   ``--n-step 3`` (= K, so TCL takes s_{t+K} from the TD target's target-encoder pass).
 * ``profile``: where a ``bevnav`` update spends its extra time over ``sac-b`` (the second SCL
@@ -278,7 +280,7 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def _run(args: argparse.Namespace) -> dict:
-    from bevnav.perception import resolve_backend
+    from bevnav.perception import PointNetEncoder, resolve_backend
 
     load_before = os.getloadavg()
     device = torch.device(args.device)
@@ -305,6 +307,12 @@ def _run(args: argparse.Namespace) -> dict:
         for p in presets:  # bevnav with its auxiliary losses on half the batch (--aux-rows 32)
             cases["bevnav-aux32", p] = _Case("bevnav", p, buffers, args.batch, args.seed, device,
                                              aux_rows=args.batch // 2, **pool)
+    if "sac-p" in methods:
+        for p in presets:  # PointNet's autograd on every point, the reference for the max-points-only default
+            cases["sac-p-allpoints", p] = c = _Case("sac-p", p, buffers, args.batch, args.seed, device, **pool)
+            for module in c.agent.modules():
+                if isinstance(module, PointNetEncoder):
+                    module.grad_max_points_only = False
     if "bevnav" in methods and "sac-b" in methods:
         for p in presets:  # both with 3-step returns (--n-step 3 = K: TCL reuses the TD target's pass)
             for m in ("sac-b", "bevnav"):
@@ -331,7 +339,7 @@ def _run(args: argparse.Namespace) -> dict:
             total = max(1, reps["cpu"] // 2)
             c.run_pairs(total // rounds + (1 if r < total % rounds else 0))
         _log(f"round {r + 1}/{rounds} done", t0)
-    by_case = {key: c.row(act_reps) for key, c in cases.items()}
+    by_case = {key: {"case": key[0], **c.row(act_reps)} for key, c in cases.items()}
     rows = list(by_case.values())
     profile = {p: _profile(cases["bevnav", p], prof_reps if p == "cpu" else min(prof_reps, 3))
                for p in presets if ("bevnav", p) in cases}
@@ -356,6 +364,7 @@ def _run(args: argparse.Namespace) -> dict:
         r = ratio(get("bevnav-n3", p), get("sac-b-n3", p))
         targets[f"{p}.bevnav_n3_over_sac_b_n3"] = r
         targets[f"{p}.bevnav_n3_over_sac_b_n3_ok"] = None if r is None else r <= TARGET_BEVNAV_OVER_SACB
+        targets[f"{p}.sac_p_over_sac_p_allpoints"] = ratio(get("sac-p", p), get("sac-p-allpoints", p))
     sb3_out = None
     if sb3:
         d = sb3["default"].row()

@@ -127,6 +127,15 @@ def decorate_cpu(points: torch.Tensor, grid):
     return torch.from_numpy(features), torch.from_numpy(slot), torch.from_numpy(coords)
 
 
+def segment_argmax_rows(y: torch.Tensor, slot: torch.Tensor, num_segments: int,
+                        empty: float | None = None) -> torch.Tensor:
+    """The rows of ``y (P, C)`` that hold some segment's max in some channel (the rows
+    :func:`segment_max_cpu`'s gradient can reach), sorted; ``empty`` as there."""
+    _, arg = _segment_max(np.ascontiguousarray(y.detach().numpy()), slot.numpy(), num_segments,
+                          float("nan") if empty is None else float(empty))
+    return torch.from_numpy(np.unique(arg[arg >= 0]))
+
+
 class SegmentMax(torch.autograd.Function):
     """``out[m, c] = max over points p of pillar m of y[p, c]``; the gradient flows to the argmax."""
 

@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from bevnav.perception.config import DictConfig, resolve_config
-from bevnav.perception.pillar_kernels import segment_max_cpu
+from bevnav.perception.pillar_kernels import segment_argmax_rows, segment_max_cpu
 from bevnav.perception.pointcloud import BEVGrid, in_grid
 
 
@@ -43,18 +43,37 @@ class PointNetEncoder(nn.Module):
             c = c_out
         self.mlp = nn.Sequential(*layers)
         self.out_dim = c
+        #: on CPU with autograd, run the MLP with autograd on the points that hold a max only
+        #: (:meth:`_max_points`; the same output and gradients); False: on every point (the reference)
+        self.grad_max_points_only = True
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         if points.dim() == 2:
             points = points.unsqueeze(0)
         valid = in_grid(points, self.config.grid)
         batch = torch.arange(points.shape[0], device=points.device).unsqueeze(1).expand_as(valid)
-        x = self.mlp(points[valid])  # the MLP runs on the valid points only
+        p, cloud = points[valid], batch[valid]  # the MLP runs on the valid points only
         # max per cloud; starting from 0 is exact since x >= 0 (ReLU), and an empty cloud is 0
-        if x.device.type == "cpu":  # the numba kernel: its backward ~15x faster than scatter_reduce's
-            return segment_max_cpu(x, batch[valid], points.shape[0], empty=0.0)
+        if p.device.type == "cpu":  # the numba kernel: its backward ~15x faster than scatter_reduce's
+            if torch.is_grad_enabled() and self.grad_max_points_only:
+                p, cloud = self._max_points(p, cloud, points.shape[0])
+            return segment_max_cpu(self.mlp(p), cloud, points.shape[0], empty=0.0)
+        x = self.mlp(p)
         out = x.new_zeros((points.shape[0], self.out_dim))
-        return out.scatter_reduce(0, batch[valid].unsqueeze(1).expand_as(x), x, "amax")
+        return out.scatter_reduce(0, cloud.unsqueeze(1).expand_as(x), x, "amax")
+
+    def _max_points(self, p: torch.Tensor, cloud: torch.Tensor, num_clouds: int):
+        """The points that hold some channel's max of their cloud, found without autograd.
+
+        The max's gradient reaches only these points (at most ``out_dim`` per cloud, of ~1024),
+        and the MLP treats each point on its own (Linear, LayerNorm over channels, ReLU), so
+        running it with autograd on these alone gives the same output and the same gradients
+        (to float rounding) for a fraction of the backward: a sac-p update at batch 64 takes
+        0.61x (cpu preset) / 0.56x (paper) the time of autograd on every point
+        (benchmarks/results/learner_pointnet_grad.json, docs/learner_bench.md)."""
+        with torch.no_grad():
+            rows = segment_argmax_rows(self.mlp(p), cloud, num_clouds, empty=0.0)
+        return p[rows], cloud[rows]
 
     def forward_traceable(self, points: torch.Tensor, backend: str | None = None) -> torch.Tensor:
         """``forward`` with static shapes, for ONNX export: the MLP on every point, invalid
