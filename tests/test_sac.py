@@ -225,9 +225,55 @@ def test_aux_rows_limits_the_rows_of_the_auxiliary_encoder_passes(aux_rows, expe
 def test_aux_rows_limits_the_sequences_of_dmcls_masked_reconstruction(aux_rows, sequences):
     cfg = small("dmcl", aux_rows=aux_rows, seq_len=3)
     seen, info = encoder_rows_of_one_update(cfg)
-    # the critic's view and the TD target (B rows each), then MLR's T steps of each sequence
-    assert seen["online"] == [B, sequences * 3] and seen["target"] == [B, sequences * 3]
+    # the critic's view and the TD target (B rows each), then MLR's T steps of each sequence:
+    # the visible ones through the online encoder, the masked ones through the target encoder
+    assert seen["online"][0] == seen["target"][0] == B
+    assert seen["online"][1] + seen["target"][1] == sequences * 3 and seen["target"][1] >= sequences
     assert np.isfinite(info["mlr_loss"])
+
+
+def test_mlr_encoding_each_step_once_gives_the_loss_and_gradients_of_encoding_every_step_twice(monkeypatch):
+    """MLR sends the visible steps through the online encoder and the masked ones through the
+    target encoder only; the reference (the code before) encodes every step with both."""
+    import torch.nn.functional as F
+
+    from bevnav.perception.depth import center_crop
+    from bevnav.rl import networks
+    from bevnav.rl.aux_losses import info_nce
+
+    # centred crops, so that the two computations see the same pixels (the mask is their only randomness)
+    monkeypatch.setattr(networks, "random_crop", lambda images, size, generator=None: center_crop(images, size))
+    cfg = small("dmcl", seq_len=4)
+    agent = SACAgent(cfg)
+    mlr = agent.aux["mlr"]
+    b = fake_batch(cfg, horizon=cfg.horizon)
+
+    def reference():
+        actions = b["actions"]
+        Bs, T = actions.shape[:2]
+        mask = torch.rand(Bs, T) < mlr.mask_ratio
+        mask[:, 0] |= ~mask.any(1)
+        stacks = {k: v.flatten(0, 1) for k, v in b["sequence_obs"].items()}
+        z = agent.encoder(stacks, shift=1.0).view(Bs, T, -1)
+        with torch.no_grad():
+            target = agent.encoder_target(stacks, shift=1.0).view(Bs, T, -1)
+        x = torch.where(mask[..., None], mlr.mask_token.expand_as(z), z) + mlr.action_embed(actions) + mlr.pos_embed[:T]
+        pred = mlr.projector(mlr.attention(x))[mask]
+        keys = mlr.target_projector(target)[mask]
+        return info_nce(F.normalize(pred, dim=-1) / 0.1, F.normalize(keys, dim=-1))
+
+    params = list(agent.encoder.parameters()) + list(mlr.parameters())
+    results = []
+    for compute in (lambda: mlr.loss(agent, b, {"feat": torch.zeros(B, 1)}), reference):
+        torch.manual_seed(3)
+        loss = compute()
+        grads = torch.autograd.grad(loss, params, allow_unused=True)
+        results.append((loss, [torch.zeros_like(p) if g is None else g for p, g in zip(params, grads)]))
+    (loss, grads), (loss_ref, grads_ref) = results
+    assert torch.allclose(loss, loss_ref, atol=1e-6)
+    assert any(g.abs().sum() > 0 for g in grads)
+    for g, g_ref in zip(grads, grads_ref):
+        assert torch.allclose(g, g_ref, rtol=1e-4, atol=1e-7)
 
 
 def test_tcl_with_n_step_equal_to_k_reuses_the_td_targets_latent_and_gives_the_same_loss():

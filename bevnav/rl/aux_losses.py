@@ -30,7 +30,8 @@ def _rows(agent, n: int) -> slice:
     return slice(0, min(r, n) if r > 0 else n)
 
 
-def _take(obs: dict, rows: slice) -> dict:
+def _take(obs: dict, rows) -> dict:
+    """The rows (a slice, indices or a boolean mask) of every tensor of an observation dict."""
     return {k: v[rows] for k, v in obs.items()}
 
 
@@ -153,16 +154,22 @@ class MaskedLatentReconstruction(nn.Module):
         B, T = actions.shape[:2]
         if B < 2:
             return ctx["feat"].sum() * 0.0
-        flat = {k: v.flatten(0, 1) for k, v in seq.items()}
-        z = agent.encoder(flat, shift=1.0).view(B, T, -1)
-        with torch.no_grad():
-            target = agent.encoder_target(flat, shift=1.0).view(B, T, -1)
-        mask = torch.rand(B, T, device=z.device) < self.mask_ratio
+        mask = torch.rand(B, T, device=actions.device) < self.mask_ratio
         mask[:, 0] |= ~mask.any(1)  # at least one masked step per sequence
-        x = torch.where(mask[..., None], self.mask_token.expand_as(z), z)
+        # Each step goes through one encoder only: the online one for the visible steps (a masked
+        # step's latent is replaced by the token, so it is never used) and the target one for the
+        # masked steps (the only keys). Half the stacks of encoding every step with both; the
+        # encoders treat each stack on its own, so the loss and its gradients are the same.
+        flat = mask.flatten()
+        stacks = {k: v.flatten(0, 1) for k, v in seq.items()}
+        z_visible = agent.encoder(_take(stacks, ~flat), shift=1.0)
+        with torch.no_grad():
+            target = agent.encoder_target(_take(stacks, flat), shift=1.0)  # (masked steps, D), row-major
+        z = z_visible.new_zeros(B * T, z_visible.shape[1]).index_copy(0, (~flat).nonzero().squeeze(1), z_visible)
+        x = torch.where(mask[..., None], self.mask_token.expand(B, T, -1), z.view(B, T, -1))
         x = x + self.action_embed(actions) + self.pos_embed[:T]
         pred = self.projector(self.attention(x))[mask]
-        keys = self.target_projector(target)[mask]
+        keys = self.target_projector(target)
         return info_nce(F.normalize(pred, dim=-1) / 0.1, F.normalize(keys, dim=-1))
 
 
