@@ -39,19 +39,20 @@ def test_no_sample_crosses_an_episode_end(capacity):
     buf = ReplayBuffer(capacity, 3, {"x": (2,), "depth": (1, 1)}, 2)
     fill(buf, [[3, 7, 2], [5, 1, 9], [4, 4, 6]], 200)
     rng = np.random.default_rng(0)
-    for K in (1, 3):
+    for K in (0, 1, 3):
         b = buf.sample(256, K, rng)
         o, n = b["obs"]["x"], b["next_obs"]["x"]
         assert torch.all(o[:, 0] == n[:, 0]) and torch.all(n[:, 1] == o[:, 1] + 1)  # same episode, next index
         np.testing.assert_array_equal(b["action"].numpy(), o.numpy())  # the action stored with o_t
-        if K > 1:
+        assert ("seq_mask" in b) == (K > 0)
+        if K > 0:
             m = b["seq_mask"]
             f, om = b["future_obs"]["x"], o[m]
-            assert 0 < int(m.sum()) < 256
+            assert bool(m.all()) if K == 1 else 0 < int(m.sum()) < 256  # a transition always reaches 1 step on
             assert torch.all(f[:, 0] == om[:, 0]) and torch.all(f[:, 1] == om[:, 1] + K)
             assert torch.all(b["actions"][:, :, 1] == om[:, 1:2] + torch.arange(K))
     # terminal rows are sampled as transitions (their next row is the final obs)
-    b = buf.sample(2000, 1, rng)
+    b = buf.sample(2000, 0, rng)
     assert b["terminated"].sum() > 0 and b["truncated"].sum() > 0
 
 
@@ -69,7 +70,7 @@ def test_sequences_never_reach_past_the_episode_but_every_transition_is_sampled(
 def test_frame_stack_repeats_the_first_frame_of_an_episode():
     buf = ReplayBuffer(1000, 1, {"x": (2,), "depth": (1, 1)}, 2)
     fill(buf, [[5]], 40)
-    b = buf.sample(300, 1, np.random.default_rng(2), frame_stack={"depth": 3})
+    b = buf.sample(300, 0, np.random.default_rng(2), frame_stack={"depth": 3})
     d, x = b["obs"]["depth"][:, :, 0, 0], b["obs"]["x"]
     idx = x[:, 1]
     expect_prev = torch.clamp(idx - 1, min=0)
@@ -101,7 +102,7 @@ def test_n_step_returns_sum_discounted_rewards_and_stop_at_the_episode_end(capac
     complete = set(rows[~trans].tolist()) & set(rows[first & trans].tolist())
     length = {int(ep): int((trans & (rows == ep)).sum()) for ep in complete}
     n, gamma = 3, 0.5
-    b = buf.sample(1024, 1, np.random.default_rng(0), n_step=n, gamma=gamma)
+    b = buf.sample(1024, 0, np.random.default_rng(0), n_step=n, gamma=gamma)
     ep, idx = b["obs"]["x"][:, 0].long(), b["obs"]["x"][:, 1].long()
     checked = 0
     for i in range(len(ep)):
@@ -117,7 +118,7 @@ def test_n_step_returns_sum_discounted_rewards_and_stop_at_the_episode_end(capac
                                                                           float(ends and e % 2 == 1))
         checked += 1
     assert checked > (500 if capacity > 1000 else 300)
-    one = buf.sample(64, 1, np.random.default_rng(0))
+    one = buf.sample(64, 0, np.random.default_rng(0))
     assert "discount" not in one and torch.equal(one["next_obs"]["x"][:, 1], one["obs"]["x"][:, 1] + 1)
 
 

@@ -14,7 +14,7 @@ from bevnav.train import CheckpointError, load_checkpoint, load_policy, make_con
 B = 16
 
 
-def fake_batch(cfg, seed=0, horizon=1):
+def fake_batch(cfg, seed=0, horizon=0):
     g = torch.Generator().manual_seed(seed)
     def obs():
         pts = torch.rand(B, 256, 3, generator=g) * torch.tensor([6.0, 8.0, 1.5]) + torch.tensor([0.5, -4.0, 0.1])
@@ -26,7 +26,7 @@ def fake_batch(cfg, seed=0, horizon=1):
         return o
     b = {"obs": obs(), "next_obs": obs(), "action": torch.rand(B, 2, generator=g) * 2 - 1,
          "reward": torch.randn(B, generator=g), "terminated": torch.zeros(B), "truncated": torch.zeros(B)}
-    if horizon > 1:
+    if horizon > 0:
         b["seq_mask"] = torch.ones(B, dtype=torch.bool)
         b["actions"] = torch.rand(B, horizon, 2, generator=g) * 2 - 1
         b["future_obs"] = obs()
@@ -202,6 +202,23 @@ def test_corrupt_or_foreign_checkpoint_gives_a_clear_error(tmp_path):
         load_checkpoint(tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_bevnav_trains_with_each_of_table3s_horizons(k, tmp_path, open_world):
+    """Table 3's K = 0 (no TCL), 1 and 2 (K = 3 is the default, in the smoke run above): K = 1
+    once sampled no sequences (the replay took horizon 1 for "none") and TCL failed on seq_mask."""
+    import csv
+
+    cfg = make_config("bevnav", "cpu", world=str(open_world), steps=160, warmup=40, num_envs=2, updates_per_step=0.25,
+                      eval_every=10**9, checkpoint_every=10**9, buffer_size=2000, out=str(tmp_path / "run"),
+                      max_steps=30, log_every=40, sac_overrides={"hidden_dim": 32, "batch_size": 8, "k": k})
+    assert cfg.sac.horizon == k
+    train(cfg, progress=False)
+    with open(tmp_path / "run" / "losses.csv") as f:
+        tcl = [r["tcl_loss"] for r in csv.DictReader(f) if int(r["updates"]) > 0]
+    assert tcl and all((v == "") == (k == 0) for v in tcl)
+    assert k == 0 or all(np.isfinite(float(v)) for v in tcl)
 
 
 def encoder_rows_of_one_update(cfg):

@@ -151,13 +151,14 @@ class ReplayBuffer:
             raise ValueError("replay buffer: no valid sequences (episodes shorter than the horizon?)")
         return np.concatenate(ts)[:batch_size], np.concatenate(es)[:batch_size]
 
-    def sample(self, batch_size: int, horizon: int = 1, rng: np.random.Generator | None = None,
+    def sample(self, batch_size: int, horizon: int = 0, rng: np.random.Generator | None = None,
                device: torch.device | str = "cpu", frame_stack: dict[str, int] | None = None,
                sequence: bool = False, n_step: int = 1, gamma: float = 0.99) -> dict:
-        """A batch of transitions plus, for ``horizon = K > 1``, sequences for the auxiliary losses.
+        """A batch of transitions plus, for ``horizon = K >= 1``, sequences for the auxiliary losses
+        (``horizon = 0``: transitions only).
 
         Every transition is equally likely, terminal ones included (the critic must see them).
-        With ``horizon = K > 1`` the batch also has ``seq_mask`` (B,): the rows whose sample
+        With ``horizon = K >= 1`` the batch also has ``seq_mask`` (B,): the rows whose sample
         reaches K steps ahead inside its episode, and for those rows (in batch order)
         ``actions`` (M, K, A) = a_t .. a_{t+K-1} and ``future_obs`` = o_{t+K}; ``sequence=True``
         adds ``sequence_obs``: o_t .. o_{t+K-1} as (M, K, ...). Returns torch tensors:
@@ -200,7 +201,7 @@ class ReplayBuffer:
         }
         if n_step > 1:
             batch["discount"] = torch.as_tensor((gamma ** m).astype(np.float32), device=device)
-        if horizon > 1:
+        if horizon > 0:
             ok = self._valid(t, e, horizon)
             ts, es = t[ok], e[ok]
             batch["seq_mask"] = torch.as_tensor(ok, device=device)

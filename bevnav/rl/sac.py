@@ -82,8 +82,8 @@ class SACConfig:
     @property
     def horizon(self) -> int:
         """How many steps ahead the auxiliary losses look (the replay batch's sequence length;
-        the SAC transitions themselves are sampled from every step)."""
-        h = 1
+        0: none needs sequences; the SAC transitions themselves are sampled from every step)."""
+        h = 0
         if "tcl" in self.aux and self.k > 0:
             h = max(h, self.k)
         if "mlr" in self.aux:
