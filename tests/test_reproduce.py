@@ -459,3 +459,40 @@ def test_report_lists_each_runs_state(tmp_path):
     assert lines == ["- `sac-b-s0`: finished at 201.5k steps", "- `sac-b-s1`: trained to 76k of 200k steps so far"]
     lines = run_states(Table("t", "t", [Row("dmcl", "square", 0, PAPER)]), dataclasses.replace(rc, seeds=1))
     assert lines == ["- `dmcl-s0`: not started"]
+
+
+def test_a_failed_run_does_not_stop_the_others_on_ray(tmp_path):
+    """One run fails (its checkpoint is not one); the other trains and is evaluated, then the
+    reproduce names the failure."""
+    pytest.importorskip("ray")
+    from bevnav.reproduce.runner import JobsFailed
+
+    table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
+    rc = tiny(tmp_path)
+    broken = tmp_path / "runs" / "sac-b-s1"
+    train_job(run_config(RunSpec("sac-b", 1), rc).to_dict())
+    (broken / "done.json").unlink()
+    (broken / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    p = plan(table, rc)
+    assert p.train == [(RunSpec("sac-b", 1), "resume"), (RunSpec("sac-b", 0), "new")]
+    logs = []
+    with pytest.raises(JobsFailed, match="1 job failed .*train job sac-b-s1: ") as info:
+        execute(p, rc, executor="ray", num_cpus=1, log=logs.append)
+    assert (tmp_path / "runs" / "sac-b-s0" / "done.json").exists()
+    assert [(r["job"], r["run"]) for r in info.value.results] == [("train", "sac-b-s0"), ("eval", "sac-b-s0")]
+    assert any(line.startswith("failed: train job sac-b-s1: ") for line in logs)
+
+
+def test_a_reproduce_with_a_failed_run_still_writes_its_reports_and_exits_1(tmp_path, capsys):
+    from bevnav.cli import main
+
+    argv = ["reproduce", "table1", "--methods", "sac-b", "--seeds", "1", "--steps", "100000", "--num-envs", "2",
+            "--serial", "--out", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
+    assert main([*argv, "--time-limit", str(15 / 3600)]) == 124  # a half-done run with its checkpoint
+    (tmp_path / "runs" / "sac-b-s0" / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    capsys.readouterr()
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("bevnav reproduce: error: 1 job failed (the others finished): train job sac-b-s0: ")
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert (tmp_path / "results" / "table1.md").exists()

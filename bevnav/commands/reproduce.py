@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import pathlib
 import shlex
+import sys
 
 HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
 
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.cli import UserError
     from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
     from bevnav.reproduce import ReproduceConfig, execute, merge_tables, plan, select_tables, write_table
-    from bevnav.reproduce.runner import logged_step
+    from bevnav.reproduce.runner import JobsFailed, logged_step
     from bevnav.rl.methods import METHODS
 
     tables = full_tables = select_tables(args.table)  # the reports keep every row
@@ -81,11 +82,17 @@ def run(args: argparse.Namespace) -> int:
         for spec, world, peds in p.evaluate:
             print(f"  eval  {spec.name} in {world}-p{peds}")
         return 0
+    failed = None  # some jobs failed, the others ran to their end: their results still go in the reports
     if not args.report_only:
         with interrupt_after(args.time_limit) as deadline:
-            execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
-                    num_cpus=args.num_cpus)
+            try:
+                execute(p, rc, executor="serial" if args.serial else "ray", ray_address=args.ray_address,
+                        num_cpus=args.num_cpus)
+            except JobsFailed as exc:
+                failed = exc
         if deadline.expired:
+            if failed:
+                print(f"bevnav reproduce: error: {failed}", file=sys.stderr)
             print(deadline.message("bevnav reproduce"))
             return EXIT_TIME_LIMIT
     if p.busy and not args.report_only:
@@ -96,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
     command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
     for t in full_tables:
         print(f"wrote {write_table(t, rc, args.results, command)}")
+    if failed:
+        print(f"bevnav reproduce: error: {failed}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -318,11 +318,28 @@ class Progress:
         return "progress: " + ", ".join(parts)
 
 
+class JobsFailed(BevnavError):
+    """Some of a plan's jobs failed; every other job ran to its end. ``results``: theirs."""
+
+    def __init__(self, failures: list[str], results: list[dict]):
+        super().__init__(f"{len(failures)} job{'s' if len(failures) > 1 else ''} failed "
+                         f"(the others finished): {'; '.join(failures)}")
+        self.failures, self.results = failures, results
+
+
+def _failure(what: str, exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return f"{what}: {lines[-1] if lines else type(exc).__name__}"
+
+
 def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: str | None = None,
             num_cpus: int | None = None, log=print, progress_every: float = 600.0) -> list[dict]:
     """Run the plan's jobs; returns one result dict per training and per evaluation, in
     completion order (a run's own evaluations right after its training). With Ray, a line on
-    the trainings' progress is logged every ``progress_every`` seconds."""
+    the trainings' progress is logged every ``progress_every`` seconds.
+
+    A job that fails is logged and the others go on (one bad run does not stop a grid of
+    trainings); at the end :class:`JobsFailed` names the failures and carries the results."""
     train_cfgs = {spec: run_config(spec, rc).to_dict() for spec, _ in p.train}
     rc_dict = dataclasses.asdict(rc)
     total = len(p.train) + len(p.evaluate)
@@ -336,7 +353,11 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
             settings[spec].append((world, peds))
         else:
             alone.append((spec, world, peds))
-    results = []
+    results, failures = [], []
+
+    def fail(what: str, exc: BaseException) -> None:
+        failures.append(_failure(what, exc))
+        log(f"failed: {failures[-1]} (the other jobs go on)")
 
     def report(rs: list[dict]) -> None:
         for r in rs:
@@ -346,11 +367,27 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
             log(f"[{len(results)}/{total}] {what}")
 
     if executor == "serial":
-        for spec, world, peds in alone:
-            report([{"job": "eval", **eval_job(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)}])
-        for spec, cfg in train_cfgs.items():
-            report(train_and_eval_job(cfg, settings[spec], rc_dict))
-        return results
+        jobs = [(f"eval job {spec.name} in {world}-p{peds}",
+                 lambda s=spec, w=world, n=peds: [{"job": "eval", **eval_job(str(pathlib.Path(rc.out) / s.name),
+                                                                            w, n, rc_dict)}])
+                for spec, world, peds in alone]
+        jobs += [(f"train job {spec.name}", lambda c=cfg, s=spec: train_and_eval_job(c, settings[s], rc_dict))
+                 for spec, cfg in train_cfgs.items()]
+        for what, job in jobs:
+            try:
+                report(job())
+            except Exception as exc:  # noqa: BLE001 - any failure of one job: record it, go on
+                fail(what, exc)
+    else:
+        _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, executor, ray_address, num_cpus,
+                        progress_every)
+    if failures:
+        raise JobsFailed(failures, results)
+    return results
+
+
+def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, executor, ray_address, num_cpus,
+                    progress_every) -> None:
     if executor != "ray":
         raise BevnavError(f"executor: expected 'ray' or 'serial', got {executor!r}")
     if ray_address:
@@ -369,14 +406,14 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
                     "~/.ray/auth_token, RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH)") if ray_address else ""
             raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}{hint}") from None
     try:
-        _run_on_ray(ray, alone, train_cfgs, settings, rc, report, log, progress_every)
+        _run_on_ray(ray, alone, train_cfgs, settings, rc, report, fail, log, progress_every)
     finally:
         if started_here:
             ray.shutdown()
-    return results
 
 
-def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, log, progress_every: float) -> None:
+def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, fail, log,
+                progress_every: float) -> None:
     """Submit the jobs as Ray tasks (stand-alone evaluations first: Ray hands out free CPUs in
     submission order), ``report`` each result as it comes, log progress while none does."""
     rc_dict = dataclasses.asdict(rc)
@@ -402,10 +439,8 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, l
             try:
                 r = ray.get(ready[0])
             except ray.exceptions.RayError as exc:
-                cause = getattr(exc, "cause", None) or exc
-                for ref in pending:
-                    ray.cancel(ref)
-                raise BevnavError(f"{what} failed: {str(cause).strip().splitlines()[-1]}") from None
+                fail(what, getattr(exc, "cause", None) or exc)
+                continue
             report(r if isinstance(r, list) else [{"job": "eval", **r}])
     except KeyboardInterrupt:
         # Ctrl-C: cancelling raises KeyboardInterrupt inside each running task, and a training
