@@ -388,6 +388,7 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
 
 def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, executor, ray_address, num_cpus,
                     progress_every) -> None:
+    """:func:`execute`'s Ray path: start (or join) Ray, run the jobs, stop the Ray it started."""
     if executor != "ray":
         raise BevnavError(f"executor: expected 'ray' or 'serial', got {executor!r}")
     if ray_address:
