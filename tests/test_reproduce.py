@@ -422,11 +422,16 @@ def test_reproduce_trains_with_bevnav_trains_default_recipe():
     assert rc.sac["pool"] == tuned["pool"]
 
 
+def table1_sac_b_argv(tmp_path) -> list[str]:
+    """A serial reproduce of Table 1's sac-b row, one seed, long enough that only a limit stops it."""
+    return ["reproduce", "table1", "--methods", "sac-b", "--seeds", "1", "--steps", "100000", "--num-envs", "2",
+            "--serial", "--out", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
+
+
 def test_reproduce_time_limit_stops_the_training_with_its_checkpoint_and_exit_code_124(tmp_path, capsys):
     from bevnav.cli import main
 
-    argv = ["reproduce", "table1", "--methods", "sac-b", "--seeds", "1", "--steps", "100000", "--num-envs", "2",
-            "--serial", "--out", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
+    argv = table1_sac_b_argv(tmp_path)
     assert main([*argv, "--time-limit", str(15 / 3600)]) == 124  # room for setting up on a busy machine
     assert "bevnav reproduce: time limit of" in capsys.readouterr().out
     run = tmp_path / "runs" / "sac-b-s0"
@@ -486,8 +491,7 @@ def test_a_failed_run_does_not_stop_the_others_on_ray(tmp_path):
 def test_a_reproduce_with_a_failed_run_still_writes_its_reports_and_exits_1(tmp_path, capsys):
     from bevnav.cli import main
 
-    argv = ["reproduce", "table1", "--methods", "sac-b", "--seeds", "1", "--steps", "100000", "--num-envs", "2",
-            "--serial", "--out", str(tmp_path / "runs"), "--results", str(tmp_path / "results")]
+    argv = table1_sac_b_argv(tmp_path)
     assert main([*argv, "--time-limit", str(15 / 3600)]) == 124  # a half-done run with its checkpoint
     (tmp_path / "runs" / "sac-b-s0" / "checkpoint.pt").write_bytes(b"not a checkpoint")
     capsys.readouterr()

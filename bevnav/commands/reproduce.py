@@ -90,9 +90,8 @@ def run(args: argparse.Namespace) -> int:
                         num_cpus=args.num_cpus)
             except JobsFailed as exc:
                 failed = exc
-        if deadline.expired:
-            if failed:
                 print(f"bevnav reproduce: error: {failed}", file=sys.stderr)
+        if deadline.expired:
             print(deadline.message("bevnav reproduce"))
             return EXIT_TIME_LIMIT
     if p.busy and not args.report_only:
@@ -103,10 +102,7 @@ def run(args: argparse.Namespace) -> int:
     command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
     for t in full_tables:
         print(f"wrote {write_table(t, rc, args.results, command)}")
-    if failed:
-        print(f"bevnav reproduce: error: {failed}", file=sys.stderr)
-        return 1
-    return 0
+    return 1 if failed else 0
 
 
 def table_command(argv: list[str]) -> list[str]:

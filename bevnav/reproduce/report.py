@@ -74,10 +74,9 @@ def run_states(table: Table, rc: ReproduceConfig) -> list[str]:
     for spec in sorted(table.runs(rc.seeds), key=RunSpec.method_key):
         run_dir = pathlib.Path(rc.out) / spec.name
         done = run_dir / "done.json"
-        step = logged_step(run_dir)
         if done.exists():
             state = f"finished at {json.loads(done.read_text())['step'] / 1000:.4g}k steps"
-        elif step is not None:
+        elif (step := logged_step(run_dir)) is not None:
             state = f"trained to {step / 1000:.4g}k of {rc.steps / 1000:.4g}k steps so far"
         else:
             state = "not started"

@@ -327,6 +327,14 @@ class JobsFailed(BevnavError):
         self.failures, self.results = failures, results
 
 
+def _eval_name(spec: RunSpec, world: str, peds: int) -> str:
+    return f"eval job {spec.name} in {world}-p{peds}"
+
+
+def _train_name(spec: RunSpec) -> str:
+    return f"train job {spec.name}"
+
+
 def _failure(what: str, exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
     return f"{what}: {lines[-1] if lines else type(exc).__name__}"
@@ -340,6 +348,8 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
 
     A job that fails is logged and the others go on (one bad run does not stop a grid of
     trainings); at the end :class:`JobsFailed` names the failures and carries the results."""
+    if executor not in ("ray", "serial"):
+        raise BevnavError(f"executor: expected 'ray' or 'serial', got {executor!r}")
     train_cfgs = {spec: run_config(spec, rc).to_dict() for spec, _ in p.train}
     rc_dict = dataclasses.asdict(rc)
     total = len(p.train) + len(p.evaluate)
@@ -359,38 +369,36 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         failures.append(_failure(what, exc))
         log(f"failed: {failures[-1]} (the other jobs go on)")
 
-    def report(rs: list[dict]) -> None:
-        for r in rs:
+    def report(rs: list[dict] | dict) -> None:
+        """A training's results (a list: its own and its evaluations') or one evaluation's."""
+        for r in rs if isinstance(rs, list) else [{"job": "eval", **rs}]:
             results.append(r)
             what = (f"trained {r['run']} ({r['wall_s']:.0f} s)" if r["job"] == "train"
                     else f"evaluated {r['run']} in {r['setting']}: SR {r['sr']:.2f}")
             log(f"[{len(results)}/{total}] {what}")
 
     if executor == "serial":
-        jobs = [(f"eval job {spec.name} in {world}-p{peds}",
-                 lambda s=spec, w=world, n=peds: [{"job": "eval", **eval_job(str(pathlib.Path(rc.out) / s.name),
-                                                                            w, n, rc_dict)}])
-                for spec, world, peds in alone]
-        jobs += [(f"train job {spec.name}", lambda c=cfg, s=spec: train_and_eval_job(c, settings[s], rc_dict))
-                 for spec, cfg in train_cfgs.items()]
-        for what, job in jobs:
+        def attempt(what: str, job, *job_args) -> None:
             try:
-                report(job())
+                report(job(*job_args))
             except Exception as exc:  # noqa: BLE001 - any failure of one job: record it, go on
                 fail(what, exc)
+
+        for spec, world, peds in alone:
+            attempt(_eval_name(spec, world, peds), eval_job, str(pathlib.Path(rc.out) / spec.name), world, peds,
+                    rc_dict)
+        for spec, cfg in train_cfgs.items():
+            attempt(_train_name(spec), train_and_eval_job, cfg, settings[spec], rc_dict)
     else:
-        _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, executor, ray_address, num_cpus,
-                        progress_every)
+        _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_address, num_cpus, progress_every)
     if failures:
         raise JobsFailed(failures, results)
     return results
 
 
-def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, executor, ray_address, num_cpus,
+def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_address, num_cpus,
                     progress_every) -> None:
     """:func:`execute`'s Ray path: start (or join) Ray, run the jobs, stop the Ray it started."""
-    if executor != "ray":
-        raise BevnavError(f"executor: expected 'ray' or 'serial', got {executor!r}")
     if ray_address:
         check_ray_address(ray_address)
         use_ray_token()  # before Ray reads its environment
@@ -423,10 +431,10 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
     pending, training = {}, {}  # ref -> what it is; ref -> run name, for the trainings
     for spec, world, peds in alone:
         ref = eval_task.remote(str(pathlib.Path(rc.out) / spec.name), world, peds, rc_dict)
-        pending[ref] = f"eval job {spec.name} in {world}-p{peds}"
+        pending[ref] = _eval_name(spec, world, peds)
     for spec, cfg in train_cfgs.items():
         ref = train_task.remote(cfg, settings[spec], rc_dict)
-        pending[ref], training[ref] = f"train job {spec.name}", spec.name
+        pending[ref], training[ref] = _train_name(spec), spec.name
     progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
     try:
         while pending:
@@ -442,7 +450,7 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
             except ray.exceptions.RayError as exc:
                 fail(what, getattr(exc, "cause", None) or exc)
                 continue
-            report(r if isinstance(r, list) else [{"job": "eval", **r}])
+            report(r)
     except KeyboardInterrupt:
         # Ctrl-C: cancelling raises KeyboardInterrupt inside each running task, and a training
         # writes its checkpoint on the way out (train's finally); wait for that before Ray stops
