@@ -438,7 +438,8 @@ def test_reproduce_time_limit_stops_the_training_with_its_checkpoint_and_exit_co
     assert (run / "checkpoint.pt").exists() and not (run / "done.json").exists()
     assert not (tmp_path / "results").exists()  # no report from a stopped reproduce
     assert main([*argv, "--dry-run"]) == 0
-    assert "train sac-b-s0 (resume" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "train sac-b-s0 (resume" in out and out.splitlines()[-1].startswith("training: ")  # the estimate
 
 
 def test_a_closed_stdout_ends_the_command_without_a_traceback(tmp_path):
@@ -500,3 +501,38 @@ def test_a_reproduce_with_a_failed_run_still_writes_its_reports_and_exits_1(tmp_
     assert err.startswith("bevnav reproduce: error: 1 job failed (the others finished): train job sac-b-s0: ")
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert (tmp_path / "results" / "table1.md").exists()
+
+
+def write_losses(run_dir, rates, updates_from: int = 1):
+    """A losses.csv with one row per rate (1,000 env steps each); rows before ``updates_from`` are warm-up."""
+    run_dir.mkdir(parents=True)
+    rows = ["step,updates,critic_loss,env_steps_per_s"]
+    rows += [f"{1000 * (i + 1)},{0 if i < updates_from else 500 * i},1.0,{r}" for i, r in enumerate(rates)]
+    (run_dir / "losses.csv").write_text("\n".join(rows) + "\n")
+
+
+def test_estimates_use_a_runs_own_rate_else_its_configuration_s_else_its_method_s(tmp_path):
+    from bevnav.reproduce.estimate import estimate_trainings, recent_rate, total_line
+
+    write_losses(tmp_path / "bevnav-s0", [5000.0, 10.0, 11.0, 400.0, 12.0])  # warm-up row, a refill outlier
+    write_losses(tmp_path / "bevnav-s1", [5000.0, 30.0, 30.0, 30.0])
+    write_losses(tmp_path / "bevnav-k0-s0", [5000.0, 40.0, 40.0])
+    write_losses(tmp_path / "dmcl-s0", [5000.0])  # warm-up only: no rate yet
+    assert recent_rate(tmp_path / "bevnav-s0") == 11.5  # the median without the warm-up row
+    assert recent_rate(tmp_path / "dmcl-s0") is None and recent_rate(tmp_path / "nowhere") is None
+
+    left = [(RunSpec("bevnav", 0), 36_000), (RunSpec("bevnav", 2), 72_000), (RunSpec("bevnav", 1, 1), 20_000),
+            (RunSpec("dmcl", 1), 200_000)]
+    e = {x.spec.name: x for x in estimate_trainings(left, tmp_path)}
+    assert (e["bevnav-s0"].rate, e["bevnav-s0"].source, e["bevnav-s0"].hours) == (11.5, "bevnav-s0", 36_000 / 11.5 / 3600)
+    assert (e["bevnav-s2"].rate, e["bevnav-s2"].source) == ((11.5 + 30.0) / 2, "bevnav-s0, bevnav-s1")  # same K
+    assert (e["bevnav-k1-s1"].rate, e["bevnav-k1-s1"].source) == (30.0, "bevnav-k0-s0, bevnav-s0, bevnav-s1")
+    assert e["dmcl-s1"].rate is None and e["dmcl-s1"].hours is None
+
+    hours = [x.hours for x in e.values() if x.hours is not None]
+    line = total_line(list(e.values()), parallel=2)
+    assert f"about {sum(hours):.1f} h one after another" in line and "(1 run with no rate logged left out)" in line
+    assert f"at least {max(sum(hours) / 2, max(hours)):.1f} h with 2 at once" in line
+    assert "at once" not in total_line(list(e.values()), parallel=None)
+    assert total_line([], parallel=2) == "training: nothing left to train"
+    assert "no estimate" in total_line([e["dmcl-s1"]], parallel=2)

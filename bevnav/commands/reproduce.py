@@ -5,6 +5,7 @@ Several tables (``all``, or ``table1,table3``) are one plan: a run they share is
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import shlex
 import sys
@@ -49,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.cli import UserError
     from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
     from bevnav.reproduce import ReproduceConfig, execute, merge_tables, plan, select_tables, write_table
+    from bevnav.reproduce.estimate import estimate_trainings, total_line
     from bevnav.reproduce.runner import JobsFailed, logged_step
     from bevnav.rl.methods import METHODS
 
@@ -74,13 +76,20 @@ def run(args: argparse.Namespace) -> int:
     p = plan(table, rc)
     print(f"bevnav reproduce {table.name}: {p.summary()}")
     if args.dry_run:
-        for spec, state in p.train:
-            step = logged_step(pathlib.Path(rc.out) / spec.name) if state == "resume" else None
-            print(f"  train {spec.name} ({state}" + (f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k)" if step else ")"))
+        steps = [logged_step(pathlib.Path(rc.out) / spec.name) if state == "resume" else None for spec, state in p.train]
+        estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(p.train, steps)],
+                                       pathlib.Path(rc.out))
+        for (spec, state), step, e in zip(p.train, steps, estimates):
+            logged = f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k" if step else ""
+            eta = f"; about {e.hours:.1f} h at {e.rate:.1f} steps/s" if e.rate else ""
+            borrowed = f" (as {e.source})" if e.rate and e.source != spec.name else ""
+            print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
         for spec, pid in p.busy:
             print(f"  busy  {spec.name} (trained by pid {pid or '?'}; its evaluations wait for a rerun)")
         for spec, world, peds in p.evaluate:
             print(f"  eval  {spec.name} in {world}-p{peds}")
+        parallel = 1 if args.serial else None if args.ray_address else args.num_cpus or os.cpu_count()
+        print(total_line(estimates, parallel))
         return 0
     failed = None  # some jobs failed, the others ran to their end: their results still go in the reports
     if not args.report_only:

@@ -1,0 +1,104 @@
+"""How long a plan's trainings will take, from the rates its runs have logged on this machine.
+
+Every ``bevnav train`` run logs its env steps per second to ``losses.csv`` (``env_steps_per_s``,
+one row per log interval). A run to resume is estimated from its own recent rows; a new run
+from the recent rows of the other seeds of its configuration (``bevnav-k1-s0`` for
+``bevnav-k1-s2``), else of its method's other configurations; with neither, it has no estimate.
+The rates are what this machine gave at the time, with whatever else ran beside them: a figure
+for planning (``bevnav reproduce --dry-run``), not a benchmark.
+"""
+
+from __future__ import annotations
+
+import csv
+import pathlib
+import re
+import statistics
+from dataclasses import dataclass
+
+from bevnav.reproduce.tables import RunSpec
+
+RECENT_ROWS = 20  # log rows (1,000 env steps each by default) a rate is the median of
+
+
+def recent_rate(run_dir: pathlib.Path, rows: int = RECENT_ROWS) -> float | None:
+    """Median env steps/s of a run's last ``rows`` logged rows; None without a row after warm-up.
+
+    Rows without updates yet (the warm-up, which only steps the envs) are left out; the median
+    also shrugs off the odd row a resume's replay refill inflates.
+    """
+    try:
+        with (run_dir / "losses.csv").open(newline="") as f:
+            logged = [r for r in csv.DictReader(f) if r.get("updates") not in (None, "", "0")]
+    except OSError:
+        return None
+    rates = []
+    for r in logged[-rows:]:
+        try:
+            rates.append(float(r["env_steps_per_s"]))
+        except (KeyError, TypeError, ValueError):  # a row cut short by an interrupted write
+            continue
+    rates = [x for x in rates if x > 0]
+    return statistics.median(rates) if rates else None
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One training of a plan: steps left, the rate they are expected at, and where it came from
+    (``source``: the run itself or the runs it was borrowed from; None when nothing was logged)."""
+
+    spec: RunSpec
+    steps_left: int
+    rate: float | None
+    source: str | None
+
+    @property
+    def hours(self) -> float | None:
+        return None if self.rate is None else self.steps_left / self.rate / 3600
+
+
+def _configuration(name: str) -> str:
+    """A run's name without its seed: ``bevnav-k1-s2`` -> ``bevnav-k1``."""
+    return re.sub(r"-s\d+$", "", name)
+
+
+def _method(name: str) -> str:
+    """A run's method: ``bevnav-k1-s2`` -> ``bevnav``, ``sac-b-s0`` -> ``sac-b``."""
+    return re.sub(r"(-k\d+)?-s\d+$", "", name)
+
+
+def estimate_trainings(trainings: list[tuple[RunSpec, int]], out: pathlib.Path) -> list[Estimate]:
+    """An :class:`Estimate` for each ``(run, env steps left)`` of a plan, from the rates logged
+    by the runs under ``out`` (:func:`recent_rate`)."""
+    logged = {}
+    if out.is_dir():
+        for d in sorted(out.iterdir()):
+            if d.is_dir() and (rate := recent_rate(d)) is not None:
+                logged[d.name] = rate
+    estimates = []
+    for spec, steps_left in trainings:
+        rate, source = logged.get(spec.name), spec.name
+        if rate is None:  # borrow: the same configuration's other seeds, else the method's runs
+            source = None
+            for same in (_configuration, _method):
+                donors = [n for n in logged if same(n) == same(spec.name)]
+                if donors:
+                    rate, source = statistics.median(logged[n] for n in donors), ", ".join(donors)
+                    break
+        estimates.append(Estimate(spec, max(0, steps_left), rate, source))
+    return estimates
+
+
+def total_line(estimates: list[Estimate], parallel: int | None) -> str:
+    """One line: the trainings' hours one after another and, with ``parallel`` training at once
+    (None: unknown, e.g. a cluster's), the least it could take."""
+    if not estimates:
+        return "training: nothing left to train"
+    known = [e.hours for e in estimates if e.hours is not None]
+    if not known:
+        return "training: no rate logged under the output folder yet, so no estimate"
+    hours = sum(known)
+    missing = len(estimates) - len(known)
+    at_once = f", at least {max(hours / parallel, max(known)):.1f} h with {parallel} at once" if parallel and parallel > 1 else ""
+    left_out = f" ({missing} run{'s' if missing > 1 else ''} with no rate logged left out)" if missing else ""
+    return f"training: about {hours:.1f} h one after another at the rates logged here{at_once}{left_out}"
