@@ -122,6 +122,29 @@ def seed_curve(runs: list[pathlib.Path], column: str = "sr"):
     return steps, np.nanmean(vals, 0), np.nanmin(vals, 0), np.nanmax(vals, 0), count
 
 
+def curve_summary(run: str | pathlib.Path, at: tuple[int, ...], budget: int) -> dict:
+    """A run's learning curve in numbers, to compare how fast methods learn, not only where they end.
+
+    ``sr_at``: the periodic evaluation's SR logged at each step of ``at`` (the row within 5 % of
+    it; NaN when the run has not got there). ``mean_eval_sr``: the mean of every periodic
+    evaluation up to ``budget`` and ``train_success``: the success rate of the training episodes
+    that ended by ``budget``, areas under the two curves; both NaN until the run has logged an
+    evaluation at ``budget``, so that only whole runs are compared.
+    """
+    run = pathlib.Path(run)
+    ev, tr = read_csv(run / "eval.csv"), read_csv(run / "train.csv")
+    steps = ev.get("step", np.zeros(0))
+    sr_at = {}
+    for s in at:
+        near = np.flatnonzero(np.abs(steps - s) <= 0.05 * s)
+        sr_at[s] = float(ev["sr"][near[np.argmin(np.abs(steps[near] - s))]]) if len(near) else float("nan")
+    whole = len(steps) > 0 and steps.max() >= budget
+    mean_sr = float(np.mean(ev["sr"][steps <= budget])) if whole else float("nan")
+    ended = tr["step"] <= budget if tr else np.zeros(0, bool)
+    success = float(np.mean(tr["success"][ended])) if whole and ended.any() else float("nan")
+    return {"sr_at": sr_at, "mean_eval_sr": mean_sr, "train_success": success}
+
+
 def plot_method_curves(groups: dict[str, list[str | pathlib.Path]], out: str | pathlib.Path,
                        title: str | None = None) -> pathlib.Path:
     """One line per method: the evaluation SR and the training success (rolling 100 episodes)

@@ -30,6 +30,24 @@ def test_seed_curve_averages_the_runs_that_reached_each_step(tmp_path):
     assert np.allclose(mean, [0.4, 0.6, 0.9]) and np.allclose(lo, [0.2, 0.4, 0.9]) and np.allclose(hi, [0.6, 0.8, 0.9])
 
 
+def test_curve_summary_reads_the_curves_at_steps_and_their_areas_only_for_whole_runs(tmp_path):
+    from bevnav.report import curve_summary
+
+    whole, half = tmp_path / "whole", tmp_path / "half"
+    for run, last in ((whole, 40), (half, 20)):
+        run.mkdir()
+        (run / "eval.csv").write_text("step,sr\n" + "".join(f"{s}000,{s / 100}\n" for s in range(10, last + 1, 10)))
+        (run / "train.csv").write_text("step,success\n" + "".join(f"{s}000,{s % 2}\n" for s in range(1, last + 2)))
+    w = curve_summary(whole, at=(20_000, 41_000, 60_000), budget=40_000)
+    assert w["sr_at"] == {20_000: 0.2, 41_000: 0.4, 60_000: w["sr_at"][60_000]}  # 40k is within 5 % of 41k
+    assert np.isnan(w["sr_at"][60_000])
+    assert w["mean_eval_sr"] == np.mean([0.1, 0.2, 0.3, 0.4])
+    assert w["train_success"] == 20 / 40  # the training episodes that ended by 40k, not the one at 41k
+    h = curve_summary(half, at=(20_000,), budget=40_000)
+    assert h["sr_at"] == {20_000: 0.2} and np.isnan(h["mean_eval_sr"]) and np.isnan(h["train_success"])
+    assert np.isnan(curve_summary(tmp_path / "missing", at=(20_000,), budget=40_000)["sr_at"][20_000])
+
+
 def test_results_figure_bars_are_seed_means_with_seed_dots_paper_diamonds_and_floor_lines(tmp_path):
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection, PathCollection

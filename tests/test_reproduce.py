@@ -123,6 +123,7 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
     assert "0.90" in rows[0] and "60.0" in rows[0]  # the paper's numbers beside ours
     assert (tmp_path / "results" / "tiny" / "curves.png").exists()
     assert (tmp_path / "results" / "tiny" / "curves_by_method.png").exists() and "curves_by_method.png" in md
+    assert "### How fast they learn" in md and "| sac-b | – | – | – | – | – | – |" in md  # no periodic evaluations
     # the scripted floor: one row per setting, evaluated once on the same episode set, then cached
     floors = [line for line in lines if "goal-seeker" in line]
     assert [f.split("|")[1].strip() for f in floors] == ["lobby", "square"]

@@ -163,6 +163,42 @@ def _setting_label(world: str, pedestrians: int) -> str:
     return world if pedestrians == 0 else f"{world}\n{pedestrians} peds"
 
 
+#: the steps, as fractions of the step budget, at which "How fast they learn" reads each curve
+CURVE_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+
+
+def _seed_cell(values: list[float], digits: int = 2) -> str:
+    """Mean ± t-interval over the seeds with a value (each listed), or the one value, or "–"."""
+    values = [v for v in values if math.isfinite(v)]
+    mean, half = seed_interval(values)
+    return _fmt(mean, half, digits, values)
+
+
+def learning_speed_lines(groups: dict[str, list[pathlib.Path]], rc: ReproduceConfig) -> list[str]:
+    """Markdown: each configuration's learning curves in numbers (:func:`bevnav.report.curve_summary`),
+    seeds pooled; ``groups``: label -> the run directories of its seeds."""
+    from bevnav.report import _eval_episodes, curve_summary
+
+    at = tuple(int(f * rc.steps) for f in CURVE_FRACTIONS)
+    episodes = next((n for runs in groups.values() for r in runs if (n := _eval_episodes(r))), None)
+    lines = ["", "### How fast they learn", "",
+             f"The periodic evaluations above ({episodes or '`eval_episodes`'} fixed episodes each, the same for "
+             "every run, deterministic policy, training reward and collision model) read at a few steps, with "
+             f"their mean over the whole run (to {rc.steps / 1000:g}k) and the success rate of every training "
+             "episode to then (stochastic policy): areas under the two curves, which say how fast a method "
+             "learns and are less noisy than any one evaluation. The last two are for runs that have got to "
+             "the end. Mean ± 95% t-interval over seeds, each seed's value in brackets.", "",
+             "| method | " + " | ".join(f"eval SR at {s / 1000:g}k" for s in at)
+             + " | mean eval SR | training success |",
+             "|" + "---|" * (len(at) + 3)]
+    for label, runs in groups.items():
+        summaries = [curve_summary(r, at, rc.steps) for r in runs]
+        cells = [_seed_cell([x["sr_at"][s] for x in summaries]) for s in at]
+        cells += [_seed_cell([x[key] for x in summaries]) for key in ("mean_eval_sr", "train_success")]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
     """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots);
     ``<table>-footprint.md`` for evaluations with the footprint collision model."""
@@ -239,6 +275,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
                   "training episodes' success, mean over seeds with the min-max band:", "",
                   f"![learning curves per method]({stem}/{per_method.name})", "",
                   "Every run, with its losses:", "", f"![learning curves]({stem}/{pathlib.Path(curves).name})"]
+        lines += learning_speed_lines(groups, rc)
     shots = []
     for row, _ in rows:
         _, png = eval_paths(pathlib.Path(rc.out) / row.run(0).name, row.world, row.pedestrians, rc.collision)
