@@ -76,16 +76,22 @@ def run(args: argparse.Namespace) -> int:
     p = plan(table, rc)
     print(f"bevnav reproduce {table.name}: {p.summary()}")
     if args.dry_run:
-        steps = [logged_step(pathlib.Path(rc.out) / spec.name) if state == "resume" else None for spec, state in p.train]
-        estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(p.train, steps)],
+        # what is left to train, busy runs included (another process trains them, but it is
+        # this plan's work all the same), with each one's estimated hours
+        left = [(spec, state) for spec, state in p.train] + [(spec, "busy") for spec, _ in p.busy]
+        steps = [logged_step(pathlib.Path(rc.out) / spec.name) if state != "new" else None for spec, state in left]
+        estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(left, steps)],
                                        pathlib.Path(rc.out))
-        for (spec, state), step, e in zip(p.train, steps, estimates):
+        pids = dict(p.busy)
+        for (spec, state), step, e in zip(left, steps, estimates):
             logged = f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k" if step else ""
             eta = f"; about {e.hours:.1f} h at {e.rate:.1f} steps/s" if e.rate else ""
             borrowed = f" (as {e.source})" if e.rate and e.source != spec.name else ""
-            print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
-        for spec, pid in p.busy:
-            print(f"  busy  {spec.name} (trained by pid {pid or '?'}; its evaluations wait for a rerun)")
+            if state == "busy":
+                print(f"  busy  {spec.name} (trained by pid {pids[spec] or '?'}{logged}{eta}; "
+                      "its evaluations wait for a rerun)")
+            else:
+                print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
         for spec, world, peds in p.evaluate:
             print(f"  eval  {spec.name} in {world}-p{peds}")
         parallel = 1 if args.serial else None if args.ray_address else args.num_cpus or os.cpu_count()
