@@ -447,10 +447,12 @@ def test_a_closed_stdout_ends_the_command_without_a_traceback(tmp_path):
     import subprocess
     import sys
 
-    cmd = (f"{sys.executable} -m bevnav.cli reproduce all --seeds 3 --dry-run --out {tmp_path / 'runs'} | head -1; "
+    # 100 seeds: ~90 KB of plan, more than a pipe holds (64 KiB), so the write must meet the closed
+    # pipe; with 3 seeds (3 KB) the whole output could be written before head exits (exit 0, a race)
+    cmd = (f"{sys.executable} -m bevnav.cli reproduce all --seeds 100 --dry-run --out {tmp_path / 'runs'} | head -1; "
            "exit ${PIPESTATUS[0]}")
     res = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
-    assert res.stdout.startswith("bevnav reproduce table1+table2+table3: 24 runs to train")
+    assert res.stdout.startswith("bevnav reproduce table1+table2+table3: 800 runs to train")
     assert res.returncode == 141 and "Traceback" not in res.stderr, res.stderr[-1000:]
 
 
