@@ -6,6 +6,10 @@
 #   command: tools/device_check.sh   carry: [".whl"]   timeout_s: 420
 # Results land in $OUT (learner_cuda.json, train_paper.csv, log.txt). DEVICE=cpu runs the same
 # steps on a CPU machine (a rehearsal, with smaller settings).
+# The tool sends at most 64 MiB of working tree, and artifacts/ grows with every finished run
+# (check: git ls-files -z | xargs -0 du -cb | tail -1). The checks need none of it: untrack it
+# for the call with `git rm -r -q --cached artifacts && echo /artifacts/ >> .git/info/exclude`,
+# and restore it after with `git reset -q artifacts && sed -i '\#^/artifacts/$#d' .git/info/exclude`.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/device_out}; mkdir -p "$OUT"
