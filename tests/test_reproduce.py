@@ -3,6 +3,7 @@ local workers, resuming without redoing finished runs, the Markdown report, and 
 
 import dataclasses
 import json
+import time
 
 import pytest
 
@@ -227,6 +228,18 @@ def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
     with (a / "losses.csv").open("a") as f:
         f.write("4000,1500\n")
     assert prog.line(["a"], now=3600.0) == "progress: a 4.0k/10k (ETA 3.0 h)"  # 2k steps an hour, 6k to go
+
+
+def test_a_serial_reproduce_logs_progress_while_a_run_trains(tmp_path):
+    table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
+    rc = dataclasses.replace(tiny(tmp_path, steps=600), seeds=1)
+    lines = []
+    execute(plan(table, rc), rc, executor="serial", log=lines.append, progress_every=0.2)
+    progress = [line for line in lines if line.startswith("progress: ")]
+    assert any(line.startswith("progress: sac-b-s0 0.") and "k/0.6k" in line for line in progress), lines
+    n = len(lines)
+    time.sleep(0.5)
+    assert len(lines) == n  # the ticks stopped with the job
 
 
 def test_footprint_evaluations_sit_beside_the_disc_ones_and_reuse_the_trained_runs(tmp_path):

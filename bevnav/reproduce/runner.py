@@ -24,11 +24,13 @@ process (no Ray), for debugging.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
 import pathlib
 import socket
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -318,6 +320,25 @@ class Progress:
         return "progress: " + ", ".join(parts)
 
 
+@contextlib.contextmanager
+def every(seconds: float, tick):
+    """Call ``tick()`` every ``seconds`` from a daemon thread while the block runs: the serial
+    executor's progress lines, as its jobs run in the main thread (which keeps the signals)."""
+    stop = threading.Event()
+
+    def loop():
+        while not stop.wait(seconds):
+            tick()
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)
+
+
 class JobsFailed(BevnavError):
     """Some of a plan's jobs failed; every other job ran to its end. ``results``: theirs."""
 
@@ -343,8 +364,8 @@ def _failure(what: str, exc: BaseException) -> str:
 def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: str | None = None,
             num_cpus: int | None = None, log=print, progress_every: float = 600.0) -> list[dict]:
     """Run the plan's jobs; returns one result dict per training and per evaluation, in
-    completion order (a run's own evaluations right after its training). With Ray, a line on
-    the trainings' progress is logged every ``progress_every`` seconds.
+    completion order (a run's own evaluations right after its training). A line on the
+    trainings' progress is logged every ``progress_every`` seconds.
 
     A job that fails is logged and the others go on (one bad run does not stop a grid of
     trainings); at the end :class:`JobsFailed` names the failures and carries the results."""
@@ -387,8 +408,10 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         for spec, world, peds in alone:
             attempt(_eval_name(spec, world, peds), eval_job, str(pathlib.Path(rc.out) / spec.name), world, peds,
                     rc_dict)
+        progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
         for spec, cfg in train_cfgs.items():
-            attempt(_train_name(spec), train_and_eval_job, cfg, settings[spec], rc_dict)
+            with every(progress_every, lambda name=spec.name: log(progress.line([name]))):
+                attempt(_train_name(spec), train_and_eval_job, cfg, settings[spec], rc_dict)
     else:
         _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_address, num_cpus, progress_every)
     if failures:
