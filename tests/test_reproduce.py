@@ -198,9 +198,15 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
     rc.train["checkpoint_every"] = 10**9  # the only checkpoint is the one Ctrl-C writes
     run = tmp_path / "runs" / "sac-b-s0"
 
+    began = threading.Event()
+
     def ctrl_c_once_training_logs():
-        for _ in range(600):
+        # up to 10 min: on a loaded machine a Ray worker's start (torch import) and two episodes
+        # can take minutes, and a Ctrl-C before the training began leaves no checkpoint (the
+        # likely cause of one failure, in a full suite run beside two trainings, with 2 min here)
+        for _ in range(3000):
             if (run / "train.csv").exists() and len((run / "train.csv").read_text().splitlines()) > 2:
+                began.set()
                 break
             time.sleep(0.2)
         os.kill(os.getpid(), signal.SIGINT)
@@ -208,8 +214,34 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
     threading.Thread(target=ctrl_c_once_training_logs, daemon=True).start()
     with pytest.raises(KeyboardInterrupt):
         execute(plan(table, rc), rc, executor=executor, num_cpus=1, log=lambda *_: None)
+    assert began.is_set(), "the training never logged two episodes in 10 minutes"
     assert load_checkpoint(run / "checkpoint.pt")["step"] > 0 and not (run / "done.json").exists()
     assert plan(table, rc).train == [(RunSpec("sac-b", 0), "resume")]
+
+
+def test_wait_for_unlock_returns_once_the_trainings_have_let_go_of_their_runs(tmp_path):
+    import threading
+
+    from bevnav.reproduce.runner import wait_for_unlock
+    from bevnav.runlock import run_lock
+
+    held, free = tmp_path / "held", tmp_path / "free"
+    held.mkdir(), free.mkdir()
+    release = threading.Event()
+
+    def train_a_while():  # a training holding its run's lock until it has written its checkpoint
+        with run_lock(held):
+            release.wait(10)
+
+    t = threading.Thread(target=train_a_while)
+    t.start()
+    time.sleep(0.2)
+    assert wait_for_unlock([held, free], timeout=0.3) == [held]  # still training: reported, not waited for ever
+    threading.Timer(0.5, release.set).start()
+    t0 = time.monotonic()
+    assert wait_for_unlock([held, free], timeout=10) == []
+    assert time.monotonic() - t0 >= 0.4
+    t.join()
 
 
 def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):

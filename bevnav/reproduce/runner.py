@@ -481,7 +481,22 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
         for ref in pending:
             ray.cancel(ref)
         ray.wait(list(pending), num_returns=len(pending), timeout=600)
+        # ray.shutdown kills the workers: make sure each training has left train(), checkpoint
+        # written, whatever Ray said of the cancelled task (and past the wait's 600 s); the
+        # run lock is held until then
+        wait_for_unlock([pathlib.Path(rc.out) / name for ref, name in training.items() if ref in pending])
         raise
+
+
+def wait_for_unlock(run_dirs: list[pathlib.Path], timeout: float = 600.0, poll: float = 0.2) -> list[pathlib.Path]:
+    """Wait until no process trains any of ``run_dirs`` (:func:`~bevnav.runlock.lock_holder`), at
+    most ``timeout`` seconds; returns those still held then."""
+    deadline = time.monotonic() + timeout
+    held = [d for d in run_dirs if lock_holder(d) is not None]
+    while held and time.monotonic() < deadline:
+        time.sleep(poll)
+        held = [d for d in held if lock_holder(d) is not None]
+    return held
 
 
 def use_ray_token() -> bool:
