@@ -458,6 +458,21 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
     assert k_rows == ["0", "1", "2", "3"]
 
 
+def test_eval_only_keeps_the_evaluations_of_finished_runs_alone(tmp_path, capsys):
+    from bevnav.cli import main
+    from bevnav.reproduce.runner import Plan
+
+    a, b = RunSpec("bevnav", 0), RunSpec("sac-b", 0)
+    p = Plan(train=[(a, "new")], evaluate=[(a, "square", 0), (b, "lobby", 0), (b, "square", 0)],
+             done_runs=[b], done_evals=[])
+    only = p.evaluations_only()
+    assert only.train == [] and only.evaluate == [(b, "lobby", 0), (b, "square", 0)] and only.done_runs == [b]
+    argv = ["reproduce", "table1", "--seeds", "1", "--eval-only", "--dry-run", "--out", str(tmp_path / "runs")]
+    assert main(argv) == 0
+    assert capsys.readouterr().out.startswith("bevnav reproduce table1: 0 runs to train (0 new, 0 resumed), 0 done; "
+                                              "0 evaluations to run")
+
+
 def test_reproduce_trains_with_bevnav_trains_default_recipe():
     from bevnav.train import RECIPES
 

@@ -42,6 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "exit code 124; the same command continues), e.g. inside a cluster job's limit")
     p.add_argument("--dry-run", action="store_true", help="print what would be trained and evaluated, then stop")
     p.add_argument("--report-only", action="store_true", help="write the Markdown from what is done, train nothing")
+    p.add_argument("--eval-only", action="store_true",
+                   help="run the evaluations of the finished runs that lack them (e.g. after a new --collision), "
+                        "train nothing, then write the Markdown")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
     if args.pool:
         rc.sac["pool"] = args.pool
     p = plan(table, rc)
+    if args.eval_only:
+        p = p.evaluations_only()
     print(f"bevnav reproduce {table.name}: {p.summary()}")
     if args.dry_run:
         # what is left to train, busy runs included (another process trains them, but it is
@@ -122,13 +127,13 @@ def run(args: argparse.Namespace) -> int:
 
 def table_command(argv: list[str]) -> list[str]:
     """``argv`` as the command that reproduces the whole table: without ``--methods`` (the report
-    has every row), ``--report-only`` and ``--dry-run``."""
+    has every row), ``--report-only``, ``--eval-only`` and ``--dry-run``."""
     out, skip = [], False
     for a in argv:
         if skip:
             skip = False
         elif a == "--methods":
             skip = True
-        elif not a.startswith("--methods=") and a not in ("--report-only", "--dry-run"):
+        elif not a.startswith("--methods=") and a not in ("--report-only", "--eval-only", "--dry-run"):
             out.append(a)
     return out

@@ -233,6 +233,12 @@ class Plan:
     done_evals: list[tuple[RunSpec, str, int]]
     busy: list[tuple[RunSpec, int]] = field(default_factory=list)  # (run, pid): trained by another process
 
+    def evaluations_only(self) -> "Plan":
+        """This plan without its trainings and the evaluations that wait for them: what the
+        finished runs lack (``bevnav reproduce --eval-only``)."""
+        done = set(self.done_runs)
+        return dataclasses.replace(self, train=[], evaluate=[e for e in self.evaluate if e[0] in done])
+
     def summary(self) -> str:
         new = sum(1 for _, s in self.train if s == "new")
         busy = f", {len(self.busy)} busy (trained by another process: skipped)" if self.busy else ""
