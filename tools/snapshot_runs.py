@@ -67,7 +67,8 @@ def main() -> None:
     print(run_table(map(pathlib.Path, args.runs)))
     size = sum(f.stat().st_size for f in pathlib.Path(args.dest).rglob("*") if f.is_file())
     print(f"{args.dest}: {size / 1e6:.1f} MB" + (" (the device tool sends at most 64 MiB of working tree: "
-                                                  "drop checkpoints nobody will resume)" if size > 45e6 else ""))
+                                                  "tools/device_check.sh says how to leave artifacts/ out)"
+                                                  if size > 45e6 else ""))
 
 
 def run_table(runs) -> str:
