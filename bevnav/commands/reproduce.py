@@ -53,8 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.cli import UserError
     from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
     from bevnav.reproduce import ReproduceConfig, execute, merge_tables, plan, select_tables, write_table
-    from bevnav.reproduce.estimate import estimate_trainings, total_line
-    from bevnav.reproduce.runner import JobsFailed, logged_step
+    from bevnav.reproduce.runner import JobsFailed
     from bevnav.rl.methods import METHODS
 
     tables = full_tables = select_tables(args.table)  # the reports keep every row
@@ -81,26 +80,8 @@ def run(args: argparse.Namespace) -> int:
         p = p.evaluations_only()
     print(f"bevnav reproduce {table.name}: {p.summary()}")
     if args.dry_run:
-        # what is left to train, busy runs included (another process trains them, but it is
-        # this plan's work all the same), with each one's estimated hours
-        left = [(spec, state) for spec, state in p.train] + [(spec, "busy") for spec, _ in p.busy]
-        steps = [logged_step(pathlib.Path(rc.out) / spec.name) if state != "new" else None for spec, state in left]
-        estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(left, steps)],
-                                       pathlib.Path(rc.out))
-        pids = dict(p.busy)
-        for (spec, state), step, e in zip(left, steps, estimates):
-            logged = f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k" if step else ""
-            eta = f"; about {e.hours:.1f} h at {e.rate:.1f} steps/s" if e.rate else ""
-            borrowed = f" (as {e.source})" if e.rate and e.source != spec.name else ""
-            if state == "busy":
-                print(f"  busy  {spec.name} (trained by pid {pids[spec] or '?'}{logged}{eta}; "
-                      "its evaluations wait for a rerun)")
-            else:
-                print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
-        for spec, world, peds in p.evaluate:
-            print(f"  eval  {spec.name} in {world}-p{peds}")
-        parallel = 1 if args.serial else None if args.ray_address else args.num_cpus or os.cpu_count()
-        print(total_line(estimates, parallel))
+        at_once = 1 if args.serial else None if args.ray_address else args.num_cpus or os.cpu_count()
+        print_dry_run(p, rc, parallel=at_once)
         return 0
     failed = None  # some jobs failed, the others ran to their end: their results still go in the reports
     if not args.report_only:
@@ -123,6 +104,32 @@ def run(args: argparse.Namespace) -> int:
     for t in full_tables:
         print(f"wrote {write_table(t, rc, args.results, command)}")
     return 1 if failed else 0
+
+
+def print_dry_run(p, rc, parallel: int | None) -> None:
+    """What a plan would train (with each run's estimated hours, :mod:`bevnav.reproduce.estimate`)
+    and evaluate, then the total; ``parallel``: trainings at once (None: unknown, a cluster)."""
+    from bevnav.reproduce.estimate import estimate_trainings, total_line
+    from bevnav.reproduce.runner import logged_step
+
+    # busy runs too: another process trains them, but they are this plan's work all the same
+    left = [(spec, state) for spec, state in p.train] + [(spec, "busy") for spec, _ in p.busy]
+    steps = [logged_step(pathlib.Path(rc.out) / spec.name) if state != "new" else None for spec, state in left]
+    estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(left, steps)],
+                                   pathlib.Path(rc.out))
+    pids = dict(p.busy)
+    for (spec, state), step, e in zip(left, steps, estimates):
+        logged = f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k" if step else ""
+        eta = f"; about {e.hours:.1f} h at {e.rate:.1f} steps/s" if e.rate else ""
+        if state == "busy":
+            print(f"  busy  {spec.name} (trained by pid {pids[spec] or '?'}{logged}{eta}; "
+                  "its evaluations wait for a rerun)")
+        else:
+            borrowed = f" (as {e.source})" if e.rate and e.source != spec.name else ""
+            print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
+    for spec, world, peds in p.evaluate:
+        print(f"  eval  {spec.name} in {world}-p{peds}")
+    print(total_line(estimates, parallel))
 
 
 def table_command(argv: list[str]) -> list[str]:

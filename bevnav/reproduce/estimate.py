@@ -99,6 +99,8 @@ def total_line(estimates: list[Estimate], parallel: int | None) -> str:
         return "training: no rate logged under the output folder yet, so no estimate"
     hours = sum(known)
     missing = len(estimates) - len(known)
-    at_once = f", at least {max(hours / parallel, max(known)):.1f} h with {parallel} at once" if parallel and parallel > 1 else ""
+    at_once = ""
+    if parallel and parallel > 1:  # the longest run alone bounds it too
+        at_once = f", at least {max(hours / parallel, max(known)):.1f} h with {parallel} at once"
     left_out = f" ({missing} run{'s' if missing > 1 else ''} with no rate logged left out)" if missing else ""
     return f"training: about {hours:.1f} h one after another at the rates logged here{at_once}{left_out}"
