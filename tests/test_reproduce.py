@@ -587,7 +587,8 @@ def test_estimates_use_a_runs_own_rate_else_its_configuration_s_else_its_method_
     left = [(RunSpec("bevnav", 0), 36_000), (RunSpec("bevnav", 2), 72_000), (RunSpec("bevnav", 1, 1), 20_000),
             (RunSpec("dmcl", 1), 200_000)]
     e = {x.spec.name: x for x in estimate_trainings(left, tmp_path)}
-    assert (e["bevnav-s0"].rate, e["bevnav-s0"].source, e["bevnav-s0"].hours) == (11.5, "bevnav-s0", 36_000 / 11.5 / 3600)
+    own = e["bevnav-s0"]
+    assert (own.rate, own.source, own.hours) == (11.5, "bevnav-s0", 36_000 / 11.5 / 3600)
     assert (e["bevnav-s2"].rate, e["bevnav-s2"].source) == ((11.5 + 30.0) / 2, "bevnav-s0, bevnav-s1")  # same K
     assert (e["bevnav-k1-s1"].rate, e["bevnav-k1-s1"].source) == (30.0, "bevnav-k0-s0, bevnav-s0, bevnav-s1")
     assert e["dmcl-s1"].rate is None and e["dmcl-s1"].hours is None
