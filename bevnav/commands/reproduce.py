@@ -40,7 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
                    help="stop as Ctrl-C would after this many hours (running trainings write their checkpoints; "
                         "exit code 124; the same command continues), e.g. inside a cluster job's limit")
-    p.add_argument("--dry-run", action="store_true", help="print what would be trained and evaluated, then stop")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print what would be trained and evaluated, then stop; each training's hours are "
+                        "estimated from the env steps/s logged under --out (a planning figure, not a benchmark)")
     p.add_argument("--report-only", action="store_true", help="write the Markdown from what is done, train nothing")
     p.add_argument("--eval-only", action="store_true",
                    help="run the evaluations of the finished runs that lack them (e.g. after a new --collision), "
