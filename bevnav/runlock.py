@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pathlib
+import time
 
 from bevnav.errors import BevnavError
 
@@ -80,3 +81,14 @@ def lock_holder(out) -> int | None:
         return _holder_pid(path) or 0
     finally:
         os.close(fd)
+
+
+def wait_for_unlock(run_dirs: list[pathlib.Path], timeout: float = 600.0, poll: float = 0.2) -> list[pathlib.Path]:
+    """Wait until no process trains any of ``run_dirs`` (:func:`lock_holder`), at
+    most ``timeout`` seconds; returns those still held then."""
+    deadline = time.monotonic() + timeout
+    held = [d for d in run_dirs if lock_holder(d) is not None]
+    while held and time.monotonic() < deadline:
+        time.sleep(poll)
+        held = [d for d in held if lock_holder(d) is not None]
+    return held

@@ -222,8 +222,7 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
 def test_wait_for_unlock_returns_once_the_trainings_have_let_go_of_their_runs(tmp_path):
     import threading
 
-    from bevnav.reproduce.runner import wait_for_unlock
-    from bevnav.runlock import run_lock
+    from bevnav.runlock import run_lock, wait_for_unlock
 
     held, free = tmp_path / "held", tmp_path / "free"
     held.mkdir(), free.mkdir()

@@ -115,7 +115,7 @@ def print_dry_run(p, rc, parallel: int | None) -> None:
     from bevnav.reproduce.runner import logged_step
 
     # busy runs too: another process trains them, but they are this plan's work all the same
-    left = [(spec, state) for spec, state in p.train] + [(spec, "busy") for spec, _ in p.busy]
+    left = list(p.train) + [(spec, "busy") for spec, _ in p.busy]
     steps = [logged_step(pathlib.Path(rc.out) / spec.name) if state != "new" else None for spec, state in left]
     estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(left, steps)],
                                    pathlib.Path(rc.out))

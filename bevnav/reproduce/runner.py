@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 from bevnav.errors import BevnavError
 from bevnav.reproduce.tables import RunSpec, Table
-from bevnav.runlock import lock_holder
+from bevnav.runlock import lock_holder, wait_for_unlock
 
 #: what each job sets before its first numba/torch import: one thread per task, so the cores go
 #: to parallel tasks (set in the job, not as a Ray runtime_env, which costs seconds per worker)
@@ -391,6 +391,7 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         else:
             alone.append((spec, world, peds))
     results, failures = [], []
+    progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
 
     def fail(what: str, exc: BaseException) -> None:
         failures.append(_failure(what, exc))
@@ -414,18 +415,18 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         for spec, world, peds in alone:
             attempt(_eval_name(spec, world, peds), eval_job, str(pathlib.Path(rc.out) / spec.name), world, peds,
                     rc_dict)
-        progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
         for spec, cfg in train_cfgs.items():
             with every(progress_every, lambda name=spec.name: log(progress.line([name]))):
                 attempt(_train_name(spec), train_and_eval_job, cfg, settings[spec], rc_dict)
     else:
-        _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_address, num_cpus, progress_every)
+        _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_address, num_cpus, progress,
+                        progress_every)
     if failures:
         raise JobsFailed(failures, results)
     return results
 
 
-def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_address, num_cpus,
+def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_address, num_cpus, progress,
                     progress_every) -> None:
     """:func:`execute`'s Ray path: start (or join) Ray, run the jobs, stop the Ray it started."""
     if ray_address:
@@ -444,13 +445,13 @@ def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_addr
                     "~/.ray/auth_token, RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH)") if ray_address else ""
             raise BevnavError(f"ray.init({kw}): {str(exc).splitlines()[0]}{hint}") from None
     try:
-        _run_on_ray(ray, alone, train_cfgs, settings, rc, report, fail, log, progress_every)
+        _run_on_ray(ray, alone, train_cfgs, settings, rc, report, fail, log, progress, progress_every)
     finally:
         if started_here:
             ray.shutdown()
 
 
-def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, fail, log,
+def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, fail, log, progress: Progress,
                 progress_every: float) -> None:
     """Submit the jobs as Ray tasks (stand-alone evaluations first: Ray hands out free CPUs in
     submission order), ``report`` each result as it comes, log progress while none does."""
@@ -464,7 +465,6 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
     for spec, cfg in train_cfgs.items():
         ref = train_task.remote(cfg, settings[spec], rc_dict)
         pending[ref], training[ref] = _train_name(spec), spec.name
-    progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
     try:
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
@@ -492,17 +492,6 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
         # run lock is held until then
         wait_for_unlock([pathlib.Path(rc.out) / name for ref, name in training.items() if ref in pending])
         raise
-
-
-def wait_for_unlock(run_dirs: list[pathlib.Path], timeout: float = 600.0, poll: float = 0.2) -> list[pathlib.Path]:
-    """Wait until no process trains any of ``run_dirs`` (:func:`~bevnav.runlock.lock_holder`), at
-    most ``timeout`` seconds; returns those still held then."""
-    deadline = time.monotonic() + timeout
-    held = [d for d in run_dirs if lock_holder(d) is not None]
-    while held and time.monotonic() < deadline:
-        time.sleep(poll)
-        held = [d for d in held if lock_holder(d) is not None]
-    return held
 
 
 def use_ray_token() -> bool:
