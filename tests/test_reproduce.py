@@ -261,11 +261,14 @@ def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
     assert prog.line(["a"], now=3600.0) == "progress: a 4.0k/10k (ETA 3.0 h)"  # 2k steps an hour, 6k to go
 
 
-def test_a_serial_reproduce_logs_progress_while_a_run_trains(tmp_path):
+@pytest.mark.parametrize("executor", ["serial", "ray"])
+def test_a_reproduce_logs_progress_while_a_run_trains(tmp_path, executor):
+    if executor == "ray":
+        pytest.importorskip("ray")
     table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
     rc = dataclasses.replace(tiny(tmp_path, steps=600), seeds=1)
     lines = []
-    execute(plan(table, rc), rc, executor="serial", log=lines.append, progress_every=0.2)
+    execute(plan(table, rc), rc, executor=executor, num_cpus=1, log=lines.append, progress_every=0.2)
     progress = [line for line in lines if line.startswith("progress: ")]
     assert any(line.startswith("progress: sac-b-s0 0.") and "k/0.6k" in line for line in progress), lines
     n = len(lines)

@@ -328,8 +328,9 @@ class Progress:
 
 @contextlib.contextmanager
 def every(seconds: float, tick):
-    """Call ``tick()`` every ``seconds`` from a daemon thread while the block runs: the serial
-    executor's progress lines, as its jobs run in the main thread (which keeps the signals)."""
+    """Call ``tick()`` every ``seconds`` from a daemon thread while the block runs: the progress
+    lines of both executors, while the main thread runs jobs or waits on Ray (and keeps the
+    signals)."""
     stop = threading.Event()
 
     def loop():
@@ -454,7 +455,8 @@ def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_addr
 def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, fail, log, progress: Progress,
                 progress_every: float) -> None:
     """Submit the jobs as Ray tasks (stand-alone evaluations first: Ray hands out free CPUs in
-    submission order), ``report`` each result as it comes, log progress while none does."""
+    submission order), ``report`` each result as it comes; the trainings in flight are logged
+    every ``progress_every`` seconds, as on the serial path."""
     rc_dict = dataclasses.asdict(rc)
     eval_task = ray.remote(num_cpus=1)(eval_job)
     train_task = ray.remote(num_cpus=1)(train_and_eval_job)
@@ -465,21 +467,26 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
     for spec, cfg in train_cfgs.items():
         ref = train_task.remote(cfg, settings[spec], rc_dict)
         pending[ref], training[ref] = _train_name(spec), spec.name
+
+    def tick() -> None:  # from every()'s thread; list(pending) copies the keys under the GIL
+        names = [training[ref] for ref in list(pending) if ref in training]
+        if names:
+            log(progress.line(names))
+
     try:
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
-            if not ready:
-                names = [training[ref] for ref in pending if ref in training]
-                if names:
-                    log(progress.line(names))
-                continue
-            what = pending.pop(ready[0])
-            try:
-                r = ray.get(ready[0])
-            except ray.exceptions.RayError as exc:
-                fail(what, getattr(exc, "cause", None) or exc)
-                continue
-            report(r)
+        with every(progress_every, tick):
+            while pending:
+                # a timeout, so that the loop comes back to Python (and to Ctrl-C) now and then
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
+                if not ready:
+                    continue
+                what = pending.pop(ready[0])
+                try:
+                    r = ray.get(ready[0])
+                except ray.exceptions.RayError as exc:
+                    fail(what, getattr(exc, "cause", None) or exc)
+                    continue
+                report(r)
     except KeyboardInterrupt:
         # Ctrl-C: cancelling raises KeyboardInterrupt inside each running task, and a training
         # writes its checkpoint on the way out (train's finally); wait for that before Ray stops
