@@ -458,6 +458,11 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
     k_rows = [line.split("|")[4].strip() for line in (tmp_path / "results" / "table3.md").read_text().splitlines()
               if line.startswith("| square | 0 | bevnav")]
     assert k_rows == ["0", "1", "2", "3"]
+    # every table: the README's summary too, with nothing evaluated but the scripted floor
+    summary = (tmp_path / "results" / "summary.md").read_text()
+    assert f"wrote {tmp_path / 'results' / 'summary.md'}" in out
+    table = summary[summary.index("<!-- results table -->"):].splitlines()
+    assert len(table) == 5 and table[3].startswith("| Square-World / Lobby-World | goal-seeker (floor) | – | ")
 
 
 def test_eval_only_keeps_the_evaluations_of_finished_runs_alone(tmp_path, capsys):
@@ -602,3 +607,30 @@ def test_estimates_use_a_runs_own_rate_else_its_configuration_s_else_its_method_
     assert "at once" not in total_line(list(e.values()), parallel=None)
     assert total_line([], parallel=2) == "training: nothing left to train"
     assert "no estimate" in total_line([e["dmcl-s1"]], parallel=2)
+
+
+def test_the_summary_has_a_line_per_configuration_and_both_collision_models(tmp_path):
+    from bevnav.reproduce.summary import summary_lines
+
+    rows = [Row("sac-b", "square", 0, PAPER), Row("sac-b", "lobby", 1, {**PAPER, "sr": 0.8}),
+            Row("sac-b", "lobby", 2, {**PAPER, "sr": 0.7}), Row("curl-b", "square", 0, PAPER)]
+    table = Table("tiny", "tiny table", rows)
+    rc = dataclasses.replace(tiny(tmp_path), seeds=1)
+    trained = Table("tiny", "tiny table", rows[:3])  # curl-b never trains: no line
+    execute(plan(trained, rc), rc, executor="serial", log=lambda *_: None)
+
+    def sr(setting, collision="disc"):
+        path, _ = eval_paths(tmp_path / "runs" / "sac-b-s0", *setting, collision)
+        m = json.loads(path.read_text())["metrics"]
+        return m["sr"], m["sr_ci"]
+
+    (s, (lo, hi)), (l1, _), (l2, _) = sr(("square", 0)), sr(("lobby", 1)), sr(("lobby", 2))
+    lines = summary_lines([table], rc)
+    assert lines[2:4] == [f"| Square-World | sac-b | 1 | {s:.2f} [{lo:.2f}, {hi:.2f}] | – | 0.90 |",
+                          f"| Lobby-World + 1 / 2 pedestrians | sac-b | 1 | {l1:.2f} / {l2:.2f} | – / – | 0.80 / 0.70 |"]
+    assert len(lines) == 5 and lines[4].startswith("| Square-World / Lobby-World | goal-seeker (floor) | – | ")
+    fp = dataclasses.replace(rc, collision="footprint")
+    execute(plan(trained, fp), fp, executor="serial", log=lambda *_: None)
+    (f, (flo, fhi)) = sr(("square", 0), "footprint")
+    assert summary_lines([table], rc)[2] == \
+        f"| Square-World | sac-b | 1 | {s:.2f} [{lo:.2f}, {hi:.2f}] | {f:.2f} [{flo:.2f}, {fhi:.2f}] | 0.90 |"

@@ -143,3 +143,24 @@ def test_aux_difficulty_reports_each_aux_loss_against_its_chance_level(tmp_path)
     assert tcl["solved"] == round(1 - 1.0 / math.log(64), 3)
     early = aux_difficulty.summarize(run, 0.0, 0.3)
     assert early["losses"]["scl"]["median"] == 0.5
+
+
+def test_the_readme_results_table_is_the_generated_summary():
+    """README.md's results table is docs/results/summary.md's (bevnav reproduce all writes that)."""
+    res = _tool(ROOT / "tools" / "readme_results.py", "--check", cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+
+
+def test_readme_results_copies_the_summary_table_and_check_spots_a_difference(tmp_path):
+    summary, readme = tmp_path / "summary.md", tmp_path / "README.md"
+    summary.write_text("# S\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n<!-- end of results table -->\n")
+    readme.write_text("intro\n<!-- results table -->\n| old |\n<!-- end of results table -->\noutro\n")
+    args = ("--summary", summary, "--readme", readme)
+    assert _tool(ROOT / "tools" / "readme_results.py", *args, "--check", cwd=tmp_path).returncode == 1
+    assert _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path).returncode == 0
+    assert readme.read_text() == ("intro\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n"
+                                  "<!-- end of results table -->\noutro\n")
+    assert _tool(ROOT / "tools" / "readme_results.py", *args, "--check", cwd=tmp_path).returncode == 0
+    readme.write_text("no markers\n")
+    res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)
+    assert res.returncode == 1 and "no '<!-- results table -->'" in res.stderr

@@ -1,6 +1,7 @@
 """``bevnav reproduce table1|table2|table3|all``: train every (method, seed) a table needs,
 evaluate the table's settings, and write ``docs/results/<table>.md`` beside the paper's numbers.
-Several tables (``all``, or ``table1,table3``) are one plan: a run they share is trained once."""
+Several tables (``all``, or ``table1,table3``) are one plan: a run they share is trained once;
+with all three, ``docs/results/summary.md`` gathers their success rates (the README's table)."""
 
 from __future__ import annotations
 
@@ -54,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
 
     from bevnav.cli import UserError
     from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
-    from bevnav.reproduce import ReproduceConfig, execute, merge_tables, plan, select_tables, write_table
+    from bevnav.reproduce import (ReproduceConfig, execute, load_tables, merge_tables, plan, select_tables,
+                                  write_summary, write_table)
     from bevnav.reproduce.runner import JobsFailed
     from bevnav.rl.methods import METHODS
 
@@ -105,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
     command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
     for t in full_tables:
         print(f"wrote {write_table(t, rc, args.results, command)}")
+    if len(full_tables) == len(load_tables()):  # every table: the README's summary of them
+        print(f"wrote {write_summary(full_tables, rc, args.results, command)}")
     return 1 if failed else 0
 
 

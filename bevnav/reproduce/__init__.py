@@ -1,9 +1,11 @@
 """Re-running the paper's tables: specifications (:mod:`.tables`), the Ray runner that trains
-and evaluates what is missing (:mod:`.runner`), and the Markdown report (:mod:`.report`)."""
+and evaluates what is missing (:mod:`.runner`), the Markdown reports (:mod:`.report`) and
+the summary of all three (:mod:`.summary`)."""
 
 from bevnav.reproduce.report import write_table
 from bevnav.reproduce.runner import Plan, ReproduceConfig, execute, plan, run_config
+from bevnav.reproduce.summary import write_summary
 from bevnav.reproduce.tables import Row, RunSpec, Table, get_table, load_tables, merge_tables, select_tables
 
 __all__ = ["Plan", "ReproduceConfig", "Row", "RunSpec", "Table", "execute", "get_table", "load_tables", "merge_tables",
-           "plan", "run_config", "select_tables", "write_table"]
+           "plan", "run_config", "select_tables", "write_summary", "write_table"]
