@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "data" / "tiny_goal_ahead.pt"
@@ -164,3 +165,22 @@ def test_readme_results_copies_the_summary_table_and_check_spots_a_difference(tm
     readme.write_text("no markers\n")
     res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)
     assert res.returncode == 1 and "no '<!-- results table -->'" in res.stderr
+
+
+def test_cloud_cut_drops_the_points_above_the_height_or_beyond_the_range():
+    import cloud_cut_probe
+
+    pts = torch.tensor([[[1.0, 0.0, 0.5], [1.0, 0.0, 1.5], [5.0, 0.0, 0.5], [3.0, 4.0, 0.2]]])
+    out = cloud_cut_probe.cut(pts, z_max=1.0, max_range=4.9)
+    assert out.tolist() == [[[1.0, 0.0, 0.5], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]]
+    assert cloud_cut_probe.cut(pts, None, None).tolist() == pts.tolist()
+
+
+def test_cloud_cut_probe_evaluates_a_policy_with_its_clouds_cut(tmp_path):
+    res = _tool(ROOT / "tools" / "cloud_cut_probe.py", TINY, "--world", "square", "--z-max", "0.5",
+                "--episodes", "2", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    r = json.loads(res.stdout.splitlines()[-1])
+    assert r["z_max"] == 0.5 and r["range"] is None and r["episodes"] == 2 and 0.0 <= r["sr"] <= 1.0
+    bad = _tool(ROOT / "tools" / "cloud_cut_probe.py", tmp_path / "missing.pt", cwd=tmp_path)
+    assert bad.returncode == 1 and bad.stderr.strip().startswith("cloud_cut_probe: ") and "Traceback" not in bad.stderr
