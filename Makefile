@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-all bench clean
+.PHONY: setup demo test test-all bench results clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -30,6 +30,13 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/bevnav bench sim --json benchmarks/results/sim.json
+
+# the reports of the paper's tables from the runs under runs/reproduce (both collision models),
+# then the README's results table from docs/results/summary.md; trains nothing
+results: $(STAMP)
+	$(BIN)/bevnav reproduce all --seeds 3 --report-only
+	$(BIN)/bevnav reproduce all --seeds 3 --collision footprint --report-only
+	$(BIN)/python tools/readme_results.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache
