@@ -159,15 +159,16 @@ def test_reproduce_cli_errors_are_one_line(argv, message, tmp_path, capsys):
 
 
 def test_seed_interval_and_cell_format_by_hand():
-    from bevnav.reproduce.report import _fmt, seed_interval
+    from bevnav.reproduce.report import format_cell, seed_interval
 
     mean, half = seed_interval([0.8, 0.9, 1.0])
     assert mean == pytest.approx(0.9) and half == pytest.approx(4.302653 * 0.1 / 3 ** 0.5, rel=1e-5)
-    assert _fmt(mean, half, 2) == "0.90 ± 0.25"
-    assert _fmt(mean, half, 2, [0.8, 0.9, 1.0]) == "0.90 ± 0.25 (0.80, 0.90, 1.00)"  # few seeds: each one's value
-    assert _fmt(mean, half, 2, [0.9] * 6) == "0.90 ± 0.25"
-    assert _fmt(0.0, (0.0, 0.66), 2) == "0.00 [0.00, 0.66]"  # one seed: its episode interval
-    assert _fmt(float("nan"), float("nan"), 2) == "–"
+    assert format_cell(mean, half, 2) == "0.90 ± 0.25"
+    # few seeds: each one's value too
+    assert format_cell(mean, half, 2, [0.8, 0.9, 1.0]) == "0.90 ± 0.25 (0.80, 0.90, 1.00)"
+    assert format_cell(mean, half, 2, [0.9] * 6) == "0.90 ± 0.25"
+    assert format_cell(0.0, (0.0, 0.66), 2) == "0.00 [0.00, 0.66]"  # one seed: its episode interval
+    assert format_cell(float("nan"), float("nan"), 2) == "–"
 
 
 def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
@@ -626,8 +627,8 @@ def test_the_summary_has_a_line_per_configuration_and_both_collision_models(tmp_
 
     (s, (lo, hi)), (l1, _), (l2, _) = sr(("square", 0)), sr(("lobby", 1)), sr(("lobby", 2))
     lines = summary_lines([table], rc)
-    assert lines[2:4] == [f"| Square-World | sac-b | 1 | {s:.2f} [{lo:.2f}, {hi:.2f}] | – | 0.90 |",
-                          f"| Lobby-World + 1 / 2 pedestrians | sac-b | 1 | {l1:.2f} / {l2:.2f} | – / – | 0.80 / 0.70 |"]
+    assert lines[2] == f"| Square-World | sac-b | 1 | {s:.2f} [{lo:.2f}, {hi:.2f}] | – | 0.90 |"
+    assert lines[3] == f"| Lobby-World + 1 / 2 pedestrians | sac-b | 1 | {l1:.2f} / {l2:.2f} | – / – | 0.80 / 0.70 |"
     assert len(lines) == 5 and lines[4].startswith("| Square-World / Lobby-World | goal-seeker (floor) | – | ")
     fp = dataclasses.replace(rc, collision="footprint")
     execute(plan(trained, fp), fp, executor="serial", log=lambda *_: None)

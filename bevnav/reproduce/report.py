@@ -94,7 +94,7 @@ def _episode_interval(metrics: dict, name: str):
     return (lo, hi) if lo is not None and hi is not None else float("nan")
 
 
-def _recipe(rc: ReproduceConfig) -> str:
+def recipe_text(rc: ReproduceConfig) -> str:
     """The training settings that depart from the paper, in words."""
     t = rc.train
     pool = rc.sac.get("pool", "max")
@@ -106,7 +106,7 @@ def _recipe(rc: ReproduceConfig) -> str:
 LIST_SEEDS_UP_TO = 5
 
 
-def _fmt(mean: float, spread, digits: int, per_seed: list[float] | None = None) -> str:
+def format_cell(mean: float, spread, digits: int, per_seed: list[float] | None = None) -> str:
     """``mean ± half`` (seeds; with each seed's value in brackets for a few seeds) or
     ``mean [lo, hi]`` (one seed's episode interval)."""
     if not math.isfinite(mean):
@@ -171,7 +171,7 @@ def _seed_cell(values: list[float], digits: int = 2) -> str:
     """Mean ± t-interval over the seeds with a value (each listed), or the one value, or "–"."""
     values = [v for v in values if math.isfinite(v)]
     mean, half = seed_interval(values)
-    return _fmt(mean, half, digits, values)
+    return format_cell(mean, half, digits, values)
 
 
 def learning_speed_lines(groups: dict[str, list[pathlib.Path]], rc: ReproduceConfig) -> list[str]:
@@ -220,7 +220,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
              f"{rc.episodes} evaluation "
              f"episodes per setting (episode set seed {rc.episode_seed}), scored with the paper's eq. 1 reward "
              f"and {COLLISIONS[rc.collision]}; "
-             f"trained with {_recipe(rc)}; "
+             f"trained with {recipe_text(rc)}; "
              f"{ci_note}. Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful "
              "episodes.", "",
              f"Produced by `{command}`.", ""]
@@ -232,7 +232,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         k = f"| {3 if row.k is None else row.k} " if extra else ""
         cells = []
         for m in METRICS:
-            cells += [_fmt(*res[m], DIGITS[m], res[f"{m}_per_seed"]), f"{row.paper[m]:.{DIGITS[m]}f}"]
+            cells += [format_cell(*res[m], DIGITS[m], res[f"{m}_per_seed"]), f"{row.paper[m]:.{DIGITS[m]}f}"]
         steps = "/".join(f"{n / 1000:.4g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
         lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
                      + " | ".join(cells) + " |")
@@ -242,7 +242,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         m = floors[_setting_label(world, peds)] = floor_eval(world, peds, rc)["metrics"]
         cells = []
         for name in METRICS:
-            cells += [_fmt(_num(m.get(name)), _episode_interval(m, name), DIGITS[name]), "–"]
+            cells += [format_cell(_num(m.get(name)), _episode_interval(m, name), DIGITS[name]), "–"]
         k = "| – " if extra else ""
         lines.append(f"| {world} | {peds} | goal-seeker (scripted floor) {k}| – | – | " + " | ".join(cells) + " |")
     lines += ["", "goal-seeker: turns to the goal and drives, ignoring the cloud "

@@ -13,7 +13,7 @@ import dataclasses
 import math
 import pathlib
 
-from bevnav.reproduce.report import COLLISIONS, _fmt, _recipe, row_reports, row_results
+from bevnav.reproduce.report import COLLISIONS, format_cell, recipe_text, row_reports, row_results
 from bevnav.reproduce.runner import ReproduceConfig, floor_eval
 from bevnav.reproduce.tables import DEFAULT_K, Row, Table
 
@@ -51,8 +51,8 @@ def _sr_cell(results: list[dict]) -> str:
     """One setting: mean with its interval (and each seed's value); several: the means, joined."""
     if len(results) == 1:
         r = results[0]
-        return _fmt(*r["sr"], 2, r["sr_per_seed"])
-    return " / ".join(_fmt(r["sr"][0], float("nan"), 2) for r in results)
+        return format_cell(*r["sr"], 2, r["sr_per_seed"])
+    return " / ".join(format_cell(r["sr"][0], float("nan"), 2) for r in results)
 
 
 def _seeds_cell(results: list[dict]) -> str:
@@ -92,7 +92,7 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
     header = [
         "# Success rates of the paper's tables, as measured here", "",
         f"Embedded simulator, not Gazebo; `{rc.preset}` preset; trained {rc.steps / 1000:g}k env steps in "
-        f"Square-World with {_recipe(rc)}; {rc.episodes} fixed evaluation episodes per setting (episode set "
+        f"Square-World with {recipe_text(rc)}; {rc.episodes} fixed evaluation episodes per setting (episode set "
         f"seed {rc.episode_seed}). A cell is the mean over the seeds evaluated so far, ± the 95% t-interval "
         "with each seed's value in brackets, or with one seed the 95% Wilson interval over its episodes in "
         "square brackets; a line of several settings gives their means. Paper: Gazebo, one number per "
