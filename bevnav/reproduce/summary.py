@@ -10,7 +10,6 @@ hold the rest: velocity, SPL, reward, curves, paired tests.
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 
 from bevnav.reproduce.report import COLLISIONS, format_cell, recipe_text, row_reports, row_results
@@ -56,8 +55,8 @@ def _sr_cell(results: list[dict]) -> str:
 
 
 def _seeds_cell(results: list[dict]) -> str:
-    counts = sorted({r["seeds"] for r in results})
-    return " / ".join(map(str, (r["seeds"] for r in results))) if len(counts) > 1 else str(counts[0])
+    counts = [r["seeds"] for r in results]
+    return str(counts[0]) if len(set(counts)) == 1 else " / ".join(map(str, counts))
 
 
 def summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
@@ -77,8 +76,7 @@ def summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
                          f"{_sr_cell(results['footprint'])} | {paper} |")
     worlds = list(dict.fromkeys(row.world for t in tables for row in t.rows))
     floors = {c: [floor_eval(w, 0, m)["metrics"]["sr"] for w in worlds] for c, m in models.items()}
-    cells = {c: " / ".join("–" if v is None or not math.isfinite(v) else f"{v:.2f}" for v in vals)
-             for c, vals in floors.items()}
+    cells = {c: " / ".join(format_cell(v, float("nan"), 2) for v in vals) for c, vals in floors.items()}
     lines.append(f"| {' / '.join(WORLDS.get(w, w) for w in worlds)} | {FLOOR} | – | {cells['disc']} | "
                  f"{cells['footprint']} | – |")
     return lines
