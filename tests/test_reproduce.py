@@ -610,6 +610,23 @@ def test_estimates_use_a_runs_own_rate_else_its_configuration_s_else_its_method_
     assert "no estimate" in total_line([e["dmcl-s1"]], parallel=2)
 
 
+def test_logged_hours_sum_each_rows_steps_over_its_rate_and_the_plan_line_adds_what_is_left(tmp_path):
+    from bevnav.reproduce.estimate import Estimate, logged_hours, plan_line
+
+    write_losses(tmp_path / "sac-b-s0", [5000.0, 10.0, 20.0])
+    with (tmp_path / "sac-b-s0" / "losses.csv").open("a") as f:  # a resume re-logs step 2000, then goes on
+        f.write("2000,500,1.0,50.0\n4000,1500,1.0,8.0\n5000,2000,1.0,\n")  # and a row cut short
+    assert logged_hours(tmp_path / "sac-b-s0") == pytest.approx((1000 / 5000 + 1000 / 10 + 1000 / 20 + 1000 / 8) / 3600)
+    write_losses(tmp_path / "dmcl-s0", [])  # header only
+    assert logged_hours(tmp_path / "dmcl-s0") is None and logged_hours(tmp_path / "nowhere") is None
+
+    spent = {"sac-b-s0": 2.0, "sac-b-s1": 1.0, "sac-b-s2": None}
+    left = [Estimate(RunSpec("sac-b", 1), 36_000, 10.0, "sac-b-s1"), Estimate(RunSpec("sac-b", 2), 72_000, 10.0, "x")]
+    assert plan_line(spent, left, seeds=3) == \
+        "plan: about 6.0 h of training in all (3.0 h logged by 2 runs, 3.0 h left), 2.0 h a seed"
+    assert "no total" in plan_line(spent, [Estimate(RunSpec("sac-b", 2), 72_000, None, None)], seeds=3)
+
+
 def test_the_summary_has_a_line_per_configuration_and_both_collision_models(tmp_path):
     from bevnav.reproduce.summary import summary_lines
 

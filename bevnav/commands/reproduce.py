@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
 def print_dry_run(p, rc, parallel: int | None) -> None:
     """What a plan would train (with each run's estimated hours, :mod:`bevnav.reproduce.estimate`)
     and evaluate, then the total; ``parallel``: trainings at once (None: unknown, a cluster)."""
-    from bevnav.reproduce.estimate import estimate_trainings, total_line
+    from bevnav.reproduce.estimate import estimate_trainings, logged_hours, plan_line, total_line
     from bevnav.reproduce.runner import logged_step
 
     # busy runs too: another process trains them, but they are this plan's work all the same
@@ -135,6 +135,9 @@ def print_dry_run(p, rc, parallel: int | None) -> None:
             print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
     for spec, world, peds in p.evaluate:
         print(f"  eval  {spec.name} in {world}-p{peds}")
+    started = [*p.done_runs, *(spec for spec, _ in left)]  # new runs log nothing: None
+    spent = {spec.name: logged_hours(pathlib.Path(rc.out) / spec.name) for spec in started}
+    print(plan_line(spent, estimates, rc.seeds))
     print(total_line(estimates, parallel))
 
 

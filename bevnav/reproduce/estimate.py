@@ -42,6 +42,31 @@ def recent_rate(run_dir: pathlib.Path, rows: int = RECENT_ROWS) -> float | None:
     return statistics.median(rates) if rates else None
 
 
+def logged_hours(run_dir: pathlib.Path) -> float | None:
+    """Hours of training a run's ``losses.csv`` accounts for: each row's env steps over the rate
+    it logged, summed over every row (warm-up and resumed stretches included); None without a row.
+
+    The time of the periodic evaluations between rows is in the rate, so this is the run's wall
+    time up to its last row, less what was lost to interruptions.
+    """
+    try:
+        with (run_dir / "losses.csv").open(newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return None
+    seconds, last, counted = 0.0, 0, False
+    for r in rows:
+        try:
+            step, rate = int(float(r["step"])), float(r["env_steps_per_s"])
+        except (KeyError, TypeError, ValueError):  # a row cut short by an interrupted write
+            continue
+        if step > last and rate > 0:
+            seconds += (step - last) / rate
+            counted = True
+        last = max(last, step)
+    return seconds / 3600 if counted else None
+
+
 @dataclass(frozen=True)
 class Estimate:
     """One training of a plan: steps left, the rate they are expected at, and where it came from
@@ -104,3 +129,17 @@ def total_line(estimates: list[Estimate], parallel: int | None) -> str:
         at_once = f", at least {max(hours / parallel, max(known)):.1f} h with {parallel} at once"
     left_out = f" ({missing} run{'s' if missing > 1 else ''} with no rate logged left out)" if missing else ""
     return f"training: about {hours:.1f} h one after another at the rates logged here{at_once}{left_out}"
+
+
+def plan_line(spent: dict[str, float | None], estimates: list[Estimate], seeds: int) -> str:
+    """One line on the whole plan: the hours its runs have logged (``spent``: run name ->
+    :func:`logged_hours`, done and part-done runs) plus the hours estimated for what is left,
+    and that total per seed (the core-hours one seed of the plan costs at these rates)."""
+    logged = sum(h for h in spent.values() if h is not None)
+    left = [e.hours for e in estimates]
+    if any(h is None for h in left):
+        return f"plan: about {logged:.1f} h logged so far; some runs have no rate, so no total"
+    total = logged + sum(left)
+    done = sum(1 for h in spent.values() if h is not None)
+    return (f"plan: about {total:.1f} h of training in all ({logged:.1f} h logged by {done} runs, "
+            f"{sum(left):.1f} h left), {total / max(1, seeds):.1f} h a seed")
