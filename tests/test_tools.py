@@ -184,3 +184,26 @@ def test_cloud_cut_probe_evaluates_a_policy_with_its_clouds_cut(tmp_path):
     assert r["z_max"] == 0.5 and r["range"] is None and r["episodes"] == 2 and 0.0 <= r["sr"] <= 1.0
     bad = _tool(ROOT / "tools" / "cloud_cut_probe.py", tmp_path / "missing.pt", cwd=tmp_path)
     assert bad.returncode == 1 and bad.stderr.strip().startswith("cloud_cut_probe: ") and "Traceback" not in bad.stderr
+
+
+def test_episode_difficulty_counts_the_policies_that_solve_each_episode(tmp_path, capsys):
+    import episode_difficulty
+
+    def write(run, successes, collisions, seed=0):
+        (tmp_path / run / "eval").mkdir(parents=True)
+        eps = [{"success": s, "collision": c, "optimal_path_length": 2.0} for s, c in zip(successes, collisions)]
+        (tmp_path / run / "eval" / "square-p0.json").write_text(json.dumps(
+            {"episodes_seed": seed, "episode_set_version": 1, "num_episodes": len(eps), "episodes": eps}))
+
+    write("a-s0", [True, False, True], [False, True, False])
+    write("b-s0", [True, False, False], [False, False, True])
+    write("goal-seeker", [False, True, False], [True, False, True])  # the floor is not a policy here
+    out = tmp_path / "d.json"
+    assert episode_difficulty.main(["--runs", str(tmp_path), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["policies"] == ["a-s0", "b-s0"] and d["solved_by"] == [2, 0, 1] and d["never_solved"] == [1]
+    assert "episode 1 solved by none (shortest path 2.0 m): a-s0 collision, b-s0 timeout" in capsys.readouterr().out
+    assert episode_difficulty.main(["--runs", str(tmp_path), "--collision", "footprint"]) == 1  # none evaluated
+    write("c-s0", [True, True, True], [False] * 3, seed=5)
+    with pytest.raises(SystemExit, match="episode set"):
+        episode_difficulty.load_outcomes(tmp_path, "square-p0", "disc")
