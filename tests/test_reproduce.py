@@ -18,7 +18,10 @@ PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
 def test_tables_share_runs_and_cover_the_paper():
     t1, t2, t3 = (get_table(f"table{i}") for i in (1, 2, 3))
     assert [r.name for r in t1.runs(1)] == ["bevnav-s0", "curl-b-s0", "dmcl-s0", "sac-b-s0", "sac-p-s0"]
-    assert len(t1.evaluations(3)) == 8 * 3  # 8 rows of (method, world)
+    assert len(t1.evaluations(3)) == 10 * 3  # the paper's 8 rows of (method, world), sac-b and curl-b in the lobby
+    beyond = {(r.method, r.pedestrians) for t in (t1, t2) for r in t.rows if not r.in_paper}
+    assert beyond == {(m, n) for m in ("sac-b", "curl-b") for n in (0, 5, 10, 15, 20)}
+    assert all(r.in_paper for r in t3.rows) and len(t1.runs(3)) == 5 * 3  # no run of their own
     assert {(w, p) for _, w, p in t2.evaluations(1)} == {("lobby", n) for n in (5, 10, 15, 20)}
     names = {r.name for r in t3.runs(2)}
     assert "bevnav-s1" in names and "bevnav-k0-s1" in names and "bevnav-k3-s0" not in names  # K=3 is plain bevnav
@@ -43,8 +46,8 @@ def test_all_tables_are_one_plan_with_shared_runs_once_and_seed_zero_of_everythi
     assert [r.seed for r in runs] == sorted(r.seed for r in runs)
     evals = both.evaluations(1)
     t2_methods = {r.method for r in tables[1].rows}
-    # table 1's 8 rows, table 2's 4 crowds per method, table 3's K = 0, 1, 2 (its K = 3 is table 1's)
-    assert len(evals) == len(set(evals)) == 8 + 4 * len(t2_methods) + 3
+    # table 1's 10 rows, table 2's 4 crowds per method, table 3's K = 0, 1, 2 (its K = 3 is table 1's)
+    assert len(evals) == len(set(evals)) == 10 + 4 * len(t2_methods) + 3 and len(t2_methods) == 5
     with pytest.raises(BevnavError, match="unknown table 'table9'"):
         select_tables("table1,table9")
     with pytest.raises(BevnavError, match="expected table1"):
@@ -477,8 +480,9 @@ def test_eval_only_keeps_the_evaluations_of_finished_runs_alone(tmp_path, capsys
     assert only.train == [] and only.evaluate == [(b, "lobby", 0), (b, "square", 0)] and only.done_runs == [b]
     argv = ["reproduce", "table1", "--seeds", "1", "--eval-only", "--dry-run", "--out", str(tmp_path / "runs")]
     assert main(argv) == 0
-    assert capsys.readouterr().out.startswith("bevnav reproduce table1: 0 runs to train (0 new, 0 resumed), 0 done; "
-                                              "0 evaluations to run")
+    out = capsys.readouterr().out
+    assert out.startswith("bevnav reproduce table1: 0 runs to train (0 new, 0 resumed), 0 done; 0 evaluations to run")
+    assert "training:" not in out and "plan:" not in out  # no training estimate for evaluations alone
 
 
 def test_reproduce_trains_with_bevnav_trains_default_recipe():
@@ -652,3 +656,21 @@ def test_the_summary_has_a_line_per_configuration_and_both_collision_models(tmp_
     (f, (flo, fhi)) = sr(("square", 0), "footprint")
     assert summary_lines([table], rc)[2] == \
         f"| Square-World | sac-b | 1 | {s:.2f} [{lo:.2f}, {hi:.2f}] | {f:.2f} [{flo:.2f}, {fhi:.2f}] | 0.90 |"
+
+
+def test_a_row_beyond_the_paper_shows_dashes_for_the_paper_and_is_paired_with_bevnav(tmp_path):
+    from bevnav.reproduce.summary import summary_lines
+
+    rows = [Row("bevnav", "lobby", 0, PAPER), Row("sac-b", "lobby", 0, {})]  # sac-b: not in the paper here
+    table = Table("tiny", "tiny table", rows)
+    rc = dataclasses.replace(tiny(tmp_path), seeds=1)
+    execute(plan(table, rc), rc, executor="serial", log=lambda *_: None)
+    md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
+    sac_b = next(line for line in md.splitlines() if line.startswith("| lobby | 0 | sac-b "))
+    cells = [c.strip() for c in sac_b.strip("|").split("|")]
+    assert [cells[i] for i in (6, 8, 10, 12)] == ["–"] * 4 and cells[5] != "–"  # ours measured, the paper's empty
+    assert "beyond the paper's table (sac-b in Lobby-World" in md
+    assert "| lobby | 0 | bevnav vs sac-b | 0 | 2 |" in md  # paired like any row
+    summary = summary_lines([table], rc)
+    assert summary[2].endswith(" | 0.90 |") and summary[3].startswith("| Lobby-World | sac-b | 1 |")
+    assert summary[3].endswith(" | – |")

@@ -67,7 +67,8 @@ def paper_row(table: str, method: str, world: str, pedestrians: int) -> str:
     from bevnav.reproduce import get_table
 
     for row in get_table(table).rows:
-        if row.method == method and row.world == world and row.pedestrians == pedestrians and row.k is None:
+        if (row.method == method and row.world == world and row.pedestrians == pedestrians and row.k is None
+                and row.in_paper):
             p = row.paper
             return f"{p['sr']:.2f} / {p['velocity']:.2f} / {p['spl']:.2f} / {p['reward']:.1f}"
     return "–"

@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"bevnav reproduce {table.name}: {p.summary()}")
     if args.dry_run:
         at_once = 1 if args.serial else None if args.ray_address else args.num_cpus or os.cpu_count()
-        print_dry_run(p, rc, parallel=at_once)
+        print_dry_run(p, rc, parallel=at_once, training=not args.eval_only)
         return 0
     failed = None  # some jobs failed, the others ran to their end: their results still go in the reports
     if not args.report_only:
@@ -112,9 +112,10 @@ def run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def print_dry_run(p, rc, parallel: int | None) -> None:
+def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
     """What a plan would train (with each run's estimated hours, :mod:`bevnav.reproduce.estimate`)
-    and evaluate, then the total; ``parallel``: trainings at once (None: unknown, a cluster)."""
+    and evaluate, then the totals; ``parallel``: trainings at once (None: unknown, a cluster);
+    ``training=False`` (``--eval-only``): the evaluations alone."""
     from bevnav.reproduce.estimate import estimate_trainings, logged_hours, plan_line, total_line
     from bevnav.reproduce.runner import logged_step
 
@@ -135,6 +136,8 @@ def print_dry_run(p, rc, parallel: int | None) -> None:
             print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
     for spec, world, peds in p.evaluate:
         print(f"  eval  {spec.name} in {world}-p{peds}")
+    if not training:
+        return
     started = [*p.done_runs, *(spec for spec, _ in left)]  # new runs log nothing: None
     spent = {spec.name: logged_hours(pathlib.Path(rc.out) / spec.name) for spec in started}
     print(plan_line(spent, estimates, rc.seeds))

@@ -120,6 +120,11 @@ def format_cell(mean: float, spread, digits: int, per_seed: list[float] | None =
     return s
 
 
+def paper_cell(row: Row, metric: str) -> str:
+    """The paper's number for a row's metric, or "–" for a row beyond the paper's tables."""
+    return f"{row.paper[metric]:.{DIGITS[metric]}f}" if row.in_paper else "–"
+
+
 def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
     """Markdown rows comparing, per setting, bevnav (K = 3) with each other row on the same
     episodes, the seeds both have pooled (:mod:`bevnav.reproduce.paired`); none when no setting
@@ -232,7 +237,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         k = f"| {3 if row.k is None else row.k} " if extra else ""
         cells = []
         for m in METRICS:
-            cells += [format_cell(*res[m], DIGITS[m], res[f"{m}_per_seed"]), f"{row.paper[m]:.{DIGITS[m]}f}"]
+            cells += [format_cell(*res[m], DIGITS[m], res[f"{m}_per_seed"]), paper_cell(row, m)]
         steps = "/".join(f"{n / 1000:.4g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
         lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
                      + " | ".join(cells) + " |")
@@ -247,6 +252,11 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         lines.append(f"| {world} | {peds} | goal-seeker (scripted floor) {k}| – | – | " + " | ".join(cells) + " |")
     lines += ["", "goal-seeker: turns to the goal and drives, ignoring the cloud "
               "(`bevnav eval --scripted`); its SR is what reaching goals with nothing in the way gives."]
+    beyond = sorted({row.method for row in table.rows if not row.in_paper})
+    if beyond:
+        lines += ["", f"Rows with – in the paper's columns are beyond the paper's table ({', '.join(beyond)} in "
+                  "Lobby-World, which the paper gives only in Square-World): the same runs, on the same episodes, "
+                  "so that bevnav's auxiliary losses meet a baseline with the same encoder where the world is new."]
     groups: dict[str, list[dict]] = {}
     for row, res in rows:
         label = _label(row, table)

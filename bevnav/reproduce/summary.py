@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 
-from bevnav.reproduce.report import COLLISIONS, format_cell, recipe_text, row_reports, row_results
+from bevnav.reproduce.report import COLLISIONS, format_cell, paper_cell, recipe_text, row_reports, row_results
 from bevnav.reproduce.runner import ReproduceConfig, floor_eval
 from bevnav.reproduce.tables import DEFAULT_K, Row, Table
 
@@ -71,7 +71,7 @@ def summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
             if not any(r["seeds"] for rs in results.values() for r in rs):
                 continue  # nothing evaluated yet: the table's own report lists it as not started
             seeds = _seeds_cell(results["disc"] if any(r["seeds"] for r in results["disc"]) else results["footprint"])
-            paper = " / ".join(f"{row.paper['sr']:.2f}" for row in rows)
+            paper = " / ".join(paper_cell(row, "sr") for row in rows) if any(r.in_paper for r in rows) else "–"
             lines.append(f"| {_setting(table, world, rows)} | {config} | {seeds} | {_sr_cell(results['disc'])} | "
                          f"{_sr_cell(results['footprint'])} | {paper} |")
     worlds = list(dict.fromkeys(row.world for t in tables for row in t.rows))
@@ -94,7 +94,8 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
         f"seed {rc.episode_seed}). A cell is the mean over the seeds evaluated so far, ± the 95% t-interval "
         "with each seed's value in brackets, or with one seed the 95% Wilson interval over its episodes in "
         "square brackets; a line of several settings gives their means. Paper: Gazebo, one number per "
-        "cell. The other metrics, curves and paired tests are in each table's report.", "",
+        "cell; – where the paper's tables lack the line (the BEV baselines in Lobby-World, ours). The other "
+        "metrics, curves and paired tests are in each table's report.", "",
         f"Produced by `{command}` (both collision models' evaluations, whichever `--collision` it ran with).",
         "", "<!-- results table -->"]
     path.write_text("\n".join(header + summary_lines(tables, rc) + ["<!-- end of results table -->"]) + "\n")
