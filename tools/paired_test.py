@@ -4,6 +4,8 @@ Every method meets the same episodes (``bevnav eval`` with one ``--seed``, ``--e
 ``--num-envs``), so the per-episode outcomes pair up. A paired test uses that: only episodes one
 policy solves and the other does not carry information, and under "no difference" each of
 those is a fair coin (exact binomial = exact McNemar). Several settings' JSONs can be pooled.
+A second line gives how each fails over the pooled episodes: collisions, those with a
+pedestrian, and timeouts.
 
     python tools/paired_test.py --a docs/results/interim/bevnav-s0-lobby-p{5,10,15,20}-footprint.json \\
         --b docs/results/interim/sac-b-s0-lobby-p{5,10,15,20}-footprint.json
@@ -21,20 +23,33 @@ import pathlib
 from bevnav.reproduce.paired import UnpairedReports, mcnemar_exact, paired_counts
 
 
+RATES = ("collision_rate", "pedestrian_collision_rate", "timeout_rate")
+
+
+def outcome_rates(reports: list[dict]) -> dict[str, float]:
+    """Each of :data:`RATES` over all the reports' episodes (a report without pedestrians has no
+    pedestrian collisions): how the policy fails, beside how often."""
+    n = sum(r["num_episodes"] for r in reports)
+    return {k: sum(r["metrics"].get(k, 0.0) * r["num_episodes"] for r in reports) / n for k in RATES}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--a", nargs="+", required=True, help="bevnav eval JSONs of policy A (one per setting)")
     ap.add_argument("--b", nargs="+", required=True, help="the JSONs of policy B, in the same order")
     args = ap.parse_args()
     load = lambda paths: [json.loads(pathlib.Path(p).read_text()) for p in paths]
+    a, b = load(args.a), load(args.b)
     try:
-        c = paired_counts(load(args.a), load(args.b))
+        c = paired_counts(a, b)
     except UnpairedReports as exc:
         raise SystemExit(f"paired_test: {exc}") from None
     n = sum(c.values())
     p = mcnemar_exact(c["a_only"], c["b_only"])
     print(f"{n} paired episodes: both {c['both']}, A only {c['a_only']}, B only {c['b_only']}, neither {c['neither']}; "
           f"SR A {(c['both'] + c['a_only']) / n:.3f}, B {(c['both'] + c['b_only']) / n:.3f}; exact McNemar p = {p:.3g}")
+    ra, rb = outcome_rates(a), outcome_rates(b)
+    print("A / B: " + ", ".join(f"{k} {ra[k]:.3f} / {rb[k]:.3f}" for k in RATES))
 
 
 if __name__ == "__main__":
