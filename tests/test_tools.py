@@ -94,11 +94,15 @@ def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp
 
     from bevnav.reproduce import paired as paired_test
 
-    ep = lambda goal, ok: {"goal": goal, "success": ok}
-    a = {"episodes": [ep([0, 1], True), ep([1, 1], True), ep([2, 1], False), ep([3, 1], False)],
-         "num_episodes": 4, "metrics": {"collision_rate": 0.5, "timeout_rate": 0.0}}  # no pedestrians
-    b = {"episodes": [ep([0, 1], True), ep([1, 1], False), ep([2, 1], True), ep([3, 1], False)],
-         "num_episodes": 4, "metrics": {"collision_rate": 0.25, "pedestrian_collision_rate": 0.25, "timeout_rate": 0.25}}
+    def ep(goal, ok, time=10.0, closest=None):
+        return {"goal": goal, "success": ok, "collision": not ok, "timeout": False, "time": time,
+                "min_pedestrian_distance": closest}
+
+    a = {"episodes": [ep([0, 1], True), ep([1, 1], True, 20.0), ep([2, 1], False), ep([3, 1], False)],
+         "metrics": {}}  # no pedestrians
+    b = {"episodes": [ep([0, 1], True, 6.0, 1.0), ep([1, 1], False, closest=0.2), ep([2, 1], True, 8.0, 0.6),
+                      {**ep([3, 1], False, closest=0.6), "collision": False, "timeout": True}],
+         "metrics": {"pedestrian_collision_rate": 0.25}}
     assert paired_test.paired_counts([a, a], [b, b]) == {"both": 2, "a_only": 2, "b_only": 2, "neither": 2}
     assert paired_test.mcnemar_exact(10, 0) == pytest.approx(2 * 0.5 ** 10)
     assert paired_test.mcnemar_exact(0, 0) == 1.0
@@ -110,8 +114,8 @@ def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp
         (tmp_path / f"{name}.json").write_text(json.dumps(report))
     res = _tool(ROOT / "tools" / "paired_test.py", "--a", "a.json", "--b", "b.json", cwd=tmp_path)
     assert res.returncode == 0 and "4 paired episodes: both 1, A only 1, B only 1, neither 1" in res.stdout
-    assert ("A / B: collision_rate 0.500 / 0.250, pedestrian_collision_rate 0.000 / 0.250, "
-            "timeout_rate 0.000 / 0.250") in res.stdout
+    assert ("A / B: collision 0.5 / 0.25, pedestrian collision 0 / 0.25, timeout 0 / 0.25, "
+            "time to goal 15 / 7, closest pedestrian nan / 0.6") in res.stdout
     res = _tool(ROOT / "tools" / "paired_test.py", "--a", "a.json", "--b", "other.json", cwd=tmp_path)
     assert res.returncode == 1 and res.stderr.strip().startswith("paired_test: ") and len(res.stderr.splitlines()) == 1
 

@@ -23,14 +23,24 @@ import pathlib
 from bevnav.reproduce.paired import UnpairedReports, mcnemar_exact, paired_counts
 
 
-RATES = ("collision_rate", "pedestrian_collision_rate", "timeout_rate")
-
-
-def outcome_rates(reports: list[dict]) -> dict[str, float]:
-    """Each of :data:`RATES` over all the reports' episodes (a report without pedestrians has no
-    pedestrian collisions): how the policy fails, beside how often."""
-    n = sum(r["num_episodes"] for r in reports)
-    return {k: sum(r["metrics"].get(k, 0.0) * r["num_episodes"] for r in reports) / n for k in RATES}
+def outcomes(reports: list[dict]) -> dict[str, float]:
+    """How the policy fails and how it succeeds, over all the reports' episodes: the collision,
+    pedestrian-collision and timeout rates, the mean time to goal of the successes (s) and the
+    mean closest approach to a pedestrian (m, episodes with pedestrians; nan without)."""
+    eps = [e for r in reports for e in r["episodes"]]
+    n = len(eps)
+    times = [e["time"] for e in eps if e["success"]]
+    closest = [e["min_pedestrian_distance"] for e in eps if e.get("min_pedestrian_distance") is not None]
+    mean = lambda xs: sum(xs) / len(xs) if xs else float("nan")
+    return {
+        "collision": sum(bool(e["collision"]) for e in eps) / n,
+        # from the metrics: older reports' episodes do not say what was hit
+        "pedestrian collision": sum(r["metrics"].get("pedestrian_collision_rate", 0.0) * len(r["episodes"])
+                                    for r in reports) / n,
+        "timeout": sum(bool(e["timeout"]) for e in eps) / n,
+        "time to goal": mean(times),
+        "closest pedestrian": mean(closest),
+    }
 
 
 def main() -> None:
@@ -48,8 +58,8 @@ def main() -> None:
     p = mcnemar_exact(c["a_only"], c["b_only"])
     print(f"{n} paired episodes: both {c['both']}, A only {c['a_only']}, B only {c['b_only']}, neither {c['neither']}; "
           f"SR A {(c['both'] + c['a_only']) / n:.3f}, B {(c['both'] + c['b_only']) / n:.3f}; exact McNemar p = {p:.3g}")
-    ra, rb = outcome_rates(a), outcome_rates(b)
-    print("A / B: " + ", ".join(f"{k} {ra[k]:.3f} / {rb[k]:.3f}" for k in RATES))
+    oa, ob = outcomes(a), outcomes(b)
+    print("A / B: " + ", ".join(f"{k} {oa[k]:.3g} / {ob[k]:.3g}" for k in oa))
 
 
 if __name__ == "__main__":
