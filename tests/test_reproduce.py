@@ -21,7 +21,9 @@ def test_tables_share_runs_and_cover_the_paper():
     assert len(t1.evaluations(3)) == 10 * 3  # the paper's 8 rows of (method, world), sac-b and curl-b in the lobby
     beyond = {(r.method, r.pedestrians) for t in (t1, t2) for r in t.rows if not r.in_paper}
     assert beyond == {(m, n) for m in ("sac-b", "curl-b") for n in (0, 5, 10, 15, 20)}
-    assert all(r.in_paper for r in t3.rows) and len(t1.runs(3)) == 5 * 3  # no run of their own
+    t3_beyond = {(r.world, r.pedestrians, r.k) for r in t3.rows if not r.in_paper}
+    assert t3_beyond == {("lobby", n, k) for n in (5, 10, 15, 20) for k in (0, 1, 2, None)}  # K = 0..3 in crowds
+    assert len(t1.runs(3)) == 5 * 3 and len(t3.runs(3)) == 4 * 3  # no run of their own
     assert {(w, p) for _, w, p in t2.evaluations(1)} == {("lobby", n) for n in (5, 10, 15, 20)}
     names = {r.name for r in t3.runs(2)}
     assert "bevnav-s1" in names and "bevnav-k0-s1" in names and "bevnav-k3-s0" not in names  # K=3 is plain bevnav
@@ -46,8 +48,9 @@ def test_all_tables_are_one_plan_with_shared_runs_once_and_seed_zero_of_everythi
     assert [r.seed for r in runs] == sorted(r.seed for r in runs)
     evals = both.evaluations(1)
     t2_methods = {r.method for r in tables[1].rows}
-    # table 1's 10 rows, table 2's 4 crowds per method, table 3's K = 0, 1, 2 (its K = 3 is table 1's)
-    assert len(evals) == len(set(evals)) == 10 + 4 * len(t2_methods) + 3 and len(t2_methods) == 5
+    # table 1's 10 rows, table 2's 4 crowds per method, table 3's K = 0, 1, 2 in Square-World and in the
+    # 4 crowds (its K = 3 rows are table 1's and table 2's bevnav evaluations)
+    assert len(evals) == len(set(evals)) == 10 + 4 * len(t2_methods) + 3 * 5 and len(t2_methods) == 5
     with pytest.raises(BevnavError, match="unknown table 'table9'"):
         select_tables("table1,table9")
     with pytest.raises(BevnavError, match="expected table1"):

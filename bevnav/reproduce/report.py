@@ -252,11 +252,11 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         lines.append(f"| {world} | {peds} | goal-seeker (scripted floor) {k}| – | – | " + " | ".join(cells) + " |")
     lines += ["", "goal-seeker: turns to the goal and drives, ignoring the cloud "
               "(`bevnav eval --scripted`); its SR is what reaching goals with nothing in the way gives."]
-    beyond = sorted({row.method for row in table.rows if not row.in_paper})
+    beyond = list(dict.fromkeys(_label(row, table) for row in table.rows if not row.in_paper))
     if beyond:
         lines += ["", f"Rows with – in the paper's columns are beyond the paper's table ({', '.join(beyond)} in "
-                  "Lobby-World, which the paper gives only in Square-World): the same runs, on the same episodes, "
-                  "so that bevnav's auxiliary losses meet a baseline with the same encoder where the world is new."]
+                  "Lobby-World, where the paper's table leaves them out): the same runs on the same episodes as "
+                  "every other row (`BEYOND_PAPER` in `bevnav/reproduce/tables.py` says why)."]
     groups: dict[str, list[dict]] = {}
     for row, res in rows:
         label = _label(row, table)

@@ -6,8 +6,9 @@ of rows, each an evaluation setting (world, pedestrians) of one trained configur
 is Table 1's BEVNav rows, Table 2's and Table 3's K = 3 row) is trained once.
 
 The paper's numbers come from ``bevnav/data/paper_tables.toml`` (a copy of
-``shared/reference/paper_tables.toml``). Tables 1 and 2 also carry rows the paper lacks
-(:data:`BEYOND_PAPER`, their paper cells empty): the BEV baselines in Lobby-World.
+``shared/reference/paper_tables.toml``). The tables also carry rows the paper lacks
+(:data:`BEYOND_PAPER`, their paper cells empty): the BEV baselines in Lobby-World, and Table 3's
+K = 0..3 in Lobby-World's crowds.
 """
 
 from __future__ import annotations
@@ -20,17 +21,6 @@ from bevnav.errors import BevnavError
 
 METRICS = ("sr", "velocity", "spl", "reward")
 DEFAULT_K = 3  # bevnav's temporal window; Table 3's K = 3 row is the plain bevnav run
-
-#: Rows beyond the paper's tables, ours: (method, world, pedestrians) per table. The paper gives
-#: sac-b and curl-b only in Square-World, so whether BEVNav's auxiliary losses help where the world
-#: and the crowds are new (its claim for Lobby-World) has no same-encoder baseline there. Their runs
-#: are Table 1's Square-World ones, so these rows cost evaluations only (bevnav reproduce pairs
-#: them with bevnav on the same episodes like any row).
-BEYOND_PAPER = {
-    "table1": [(m, "lobby", 0) for m in ("sac-b", "curl-b")],
-    "table2": [(m, "lobby", n) for n in (5, 10, 15, 20) for m in ("sac-b", "curl-b")],
-}
-
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -79,6 +69,21 @@ class Row:
         return f"{self.world}-p{self.pedestrians}"
 
 
+CROWDS = (5, 10, 15, 20)  # Table 2's pedestrian counts
+
+#: Rows beyond the paper's tables, ours (empty paper cells), each table's after its own. The paper
+#: gives sac-b and curl-b only in Square-World, so whether BEVNav's auxiliary losses help where
+#: the world and the crowds are new (its claim for Lobby-World) has no same-encoder baseline
+#: there; and it ablates the temporal window K only in Square-World, where nothing moves. These
+#: rows' runs are the tables' own, so they cost evaluations only (paired with bevnav on the same
+#: episodes like any row); Table 3's K = 3 crowd rows are Table 2's bevnav evaluations.
+BEYOND_PAPER = {
+    "table1": [Row(m, "lobby", 0, {}) for m in ("sac-b", "curl-b")],
+    "table2": [Row(m, "lobby", n, {}) for n in CROWDS for m in ("sac-b", "curl-b")],
+    "table3": [Row("bevnav", "lobby", n, {}, None if k == DEFAULT_K else k) for n in CROWDS for k in range(4)],
+}
+
+
 @dataclass(frozen=True)
 class Table:
     name: str
@@ -107,23 +112,23 @@ def _paper(r: dict) -> dict:
 def _with_beyond_paper(name: str, rows: list[Row]) -> list[Row]:
     """``rows`` with the table's :data:`BEYOND_PAPER` rows, each after the last row of its setting."""
     rows = list(rows)
-    for method, world, peds in BEYOND_PAPER.get(name, []):
-        last = max((i for i, r in enumerate(rows) if (r.world, r.pedestrians) == (world, peds)), default=len(rows) - 1)
-        rows.insert(last + 1, Row(method, world, peds, {}))
+    for extra in BEYOND_PAPER.get(name, []):
+        same = [i for i, r in enumerate(rows) if (r.world, r.pedestrians) == (extra.world, extra.pedestrians)]
+        rows.insert(same[-1] + 1 if same else len(rows), extra)
     return rows
 
 
 def load_tables() -> dict[str, Table]:
     """The three tables of the paper: Table 1 (no pedestrians, Square and Lobby), Table 2
-    (Lobby with 5-20 pedestrians) and Table 3 (bevnav's window K = 0..3, Square); Tables 1 and
-    2 with their :data:`BEYOND_PAPER` rows."""
+    (Lobby with 5-20 pedestrians) and Table 3 (bevnav's window K = 0..3, Square), each with its
+    :data:`BEYOND_PAPER` rows."""
     t1 = Table("table1", "Results without pedestrians (paper Table 1)", _with_beyond_paper(
         "table1", [Row(r["method"], r["world"], 0, _paper(r)) for r in _paper_rows("table1")]))
     t2 = Table("table2", "Lobby-World with pedestrians, trained in Square-World (paper Table 2)", _with_beyond_paper(
         "table2", [Row(r["method"], "lobby", int(r["pedestrians"]), _paper(r)) for r in _paper_rows("table2")]))
-    t3 = Table("table3", "Ablation of the prediction window K, Square-World (paper Table 3)",
-               [Row("bevnav", "square", 0, _paper(r), None if int(r["k"]) == DEFAULT_K else int(r["k"]))
-                for r in _paper_rows("table3")])
+    t3 = Table("table3", "Ablation of the prediction window K, Square-World (paper Table 3) and Lobby-World's crowds", _with_beyond_paper(
+        "table3", [Row("bevnav", "square", 0, _paper(r), None if int(r["k"]) == DEFAULT_K else int(r["k"]))
+                   for r in _paper_rows("table3")]))
     return {t.name: t for t in (t1, t2, t3)}
 
 
