@@ -56,9 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     never = [i for i, k in enumerate(solved_by) if k == 0]
     print(f"{args.setting}, {args.collision}: {n} episodes, {len(outcomes)} policies ({', '.join(outcomes)})")
     print("solved by k policies: " + ", ".join(f"k={k}: {c}" for k, c in histogram.items()))
+    first = next(iter(outcomes.values()))
     for i in never:
         how = ", ".join(f"{run} {'collision' if eps[i]['collision'] else 'timeout'}" for run, eps in outcomes.items())
-        print(f"  episode {i} solved by none (shortest path {outcomes[next(iter(outcomes))][i]['optimal_path_length']:.1f} m): {how}")
+        print(f"  episode {i} solved by none (shortest path {first[i]['optimal_path_length']:.1f} m): {how}")
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps({
             "setting": args.setting, "collision": args.collision, "policies": list(outcomes),

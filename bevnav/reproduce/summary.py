@@ -94,7 +94,7 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
         f"seed {rc.episode_seed}). A cell is the mean over the seeds evaluated so far, ± the 95% t-interval "
         "with each seed's value in brackets, or with one seed the 95% Wilson interval over its episodes in "
         "square brackets; a line of several settings gives their means. Paper: Gazebo, one number per "
-        "cell; – where the paper's tables lack the line (the BEV baselines in Lobby-World, ours). The other "
+        "cell; – where the paper's tables lack the line (ours, beyond them: `BEYOND_PAPER`). The other "
         "metrics, curves and paired tests are in each table's report.", "",
         f"Produced by `{command}` (both collision models' evaluations, whichever `--collision` it ran with).",
         "", "<!-- results table -->"]

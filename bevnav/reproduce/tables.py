@@ -22,6 +22,7 @@ from bevnav.errors import BevnavError
 METRICS = ("sr", "velocity", "spl", "reward")
 DEFAULT_K = 3  # bevnav's temporal window; Table 3's K = 3 row is the plain bevnav run
 
+
 @dataclass(frozen=True)
 class RunSpec:
     """One training run: ``method`` with seed ``seed``; ``k`` overrides the temporal window
@@ -126,9 +127,10 @@ def load_tables() -> dict[str, Table]:
         "table1", [Row(r["method"], r["world"], 0, _paper(r)) for r in _paper_rows("table1")]))
     t2 = Table("table2", "Lobby-World with pedestrians, trained in Square-World (paper Table 2)", _with_beyond_paper(
         "table2", [Row(r["method"], "lobby", int(r["pedestrians"]), _paper(r)) for r in _paper_rows("table2")]))
-    t3 = Table("table3", "Ablation of the prediction window K, Square-World (paper Table 3) and Lobby-World's crowds", _with_beyond_paper(
-        "table3", [Row("bevnav", "square", 0, _paper(r), None if int(r["k"]) == DEFAULT_K else int(r["k"]))
-                   for r in _paper_rows("table3")]))
+    t3 = Table("table3", "Ablation of the prediction window K, Square-World (paper Table 3) and Lobby-World's crowds",
+               _with_beyond_paper("table3", [Row("bevnav", "square", 0, _paper(r),
+                                                 None if int(r["k"]) == DEFAULT_K else int(r["k"]))
+                                             for r in _paper_rows("table3")]))
     return {t.name: t for t in (t1, t2, t3)}
 
 
