@@ -19,15 +19,20 @@ import json
 import pathlib
 import sys
 
+from bevnav.reproduce.runner import eval_paths
+
 
 def load_outcomes(runs: pathlib.Path, setting: str, collision: str) -> dict[str, list[dict]]:
     """Run name -> its episodes (the evaluation JSON's ``episodes``), for every run that has
     evaluated ``setting``; all on the same episode set (checked: seed, version and count)."""
-    suffix = "" if collision == "disc" else f"-{collision}"
+    world, _, peds = setting.rpartition("-p")  # Row.setting's form, e.g. lobby-p10
     outcomes, episode_set = {}, None
-    for path in sorted(runs.glob(f"*/eval/{setting}{suffix}.json")):
-        run = path.parent.parent.name
-        if run == "goal-seeker":
+    if not world or not peds.isdigit():
+        return outcomes
+    for run_dir in sorted(d for d in runs.iterdir() if d.is_dir()) if runs.is_dir() else []:
+        path, _ = eval_paths(run_dir, world, int(peds), collision)
+        run = run_dir.name
+        if run == "goal-seeker" or not path.exists():
             continue
         d = json.loads(path.read_text())
         this = (d["episodes_seed"], d.get("episode_set_version"), d["num_episodes"])

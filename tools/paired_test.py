@@ -4,8 +4,9 @@ Every method meets the same episodes (``bevnav eval`` with one ``--seed``, ``--e
 ``--num-envs``), so the per-episode outcomes pair up. A paired test uses that: only episodes one
 policy solves and the other does not carry information, and under "no difference" each of
 those is a fair coin (exact binomial = exact McNemar). Several settings' JSONs can be pooled.
-A second line gives how each fails over the pooled episodes: collisions, those with a
-pedestrian, and timeouts.
+A second line gives how each fails and succeeds over the pooled episodes: collisions, those
+with a pedestrian, timeouts, the time to goal of the successes and the closest approach to a
+pedestrian.
 
     python tools/paired_test.py --a docs/results/interim/bevnav-s0-lobby-p{5,10,15,20}-footprint.json \\
         --b docs/results/interim/sac-b-s0-lobby-p{5,10,15,20}-footprint.json

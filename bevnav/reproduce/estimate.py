@@ -21,24 +21,33 @@ from bevnav.reproduce.tables import RunSpec
 RECENT_ROWS = 20  # log rows (1,000 env steps each by default) a rate is the median of
 
 
+def _number(text, kind=float):
+    try:
+        return kind(float(text))
+    except (TypeError, ValueError):  # a field cut short by an interrupted write
+        return None
+
+
+def _log_rows(run_dir: pathlib.Path) -> list[tuple[int | None, bool, float | None]] | None:
+    """``(step, updating, env steps/s)`` of each row of a run's ``losses.csv`` (a field an
+    interrupted write cut short is None; ``updating`` is False in the warm-up, which only steps
+    the envs); None without the file."""
+    try:
+        with (run_dir / "losses.csv").open(newline="") as f:
+            return [(_number(r.get("step"), int), r.get("updates") not in (None, "", "0"),
+                     _number(r.get("env_steps_per_s"))) for r in csv.DictReader(f)]
+    except OSError:
+        return None
+
+
 def recent_rate(run_dir: pathlib.Path, rows: int = RECENT_ROWS) -> float | None:
     """Median env steps/s of a run's last ``rows`` logged rows; None without a row after warm-up.
 
-    Rows without updates yet (the warm-up, which only steps the envs) are left out; the median
-    also shrugs off the odd row a resume's replay refill inflates.
+    Rows without updates yet (the warm-up) are left out; the median also shrugs off the odd row
+    a resume's replay refill inflates.
     """
-    try:
-        with (run_dir / "losses.csv").open(newline="") as f:
-            logged = [r for r in csv.DictReader(f) if r.get("updates") not in (None, "", "0")]
-    except OSError:
-        return None
-    rates = []
-    for r in logged[-rows:]:
-        try:
-            rates.append(float(r["env_steps_per_s"]))
-        except (KeyError, TypeError, ValueError):  # a row cut short by an interrupted write
-            continue
-    rates = [x for x in rates if x > 0]
+    logged = [rate for _, updating, rate in _log_rows(run_dir) or [] if updating]
+    rates = [x for x in logged[-rows:] if x is not None and x > 0]
     return statistics.median(rates) if rates else None
 
 
@@ -49,16 +58,9 @@ def logged_hours(run_dir: pathlib.Path) -> float | None:
     The time of the periodic evaluations between rows is in the rate, so this is the run's wall
     time up to its last row, less what was lost to interruptions.
     """
-    try:
-        with (run_dir / "losses.csv").open(newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError:
-        return None
     seconds, last, counted = 0.0, 0, False
-    for r in rows:
-        try:
-            step, rate = int(float(r["step"])), float(r["env_steps_per_s"])
-        except (KeyError, TypeError, ValueError):  # a row cut short by an interrupted write
+    for step, _, rate in _log_rows(run_dir) or []:
+        if step is None or rate is None:
             continue
         if step > last and rate > 0:
             seconds += (step - last) / rate
