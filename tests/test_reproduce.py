@@ -17,13 +17,16 @@ PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
 
 def test_tables_share_runs_and_cover_the_paper():
     t1, t2, t3 = (get_table(f"table{i}") for i in (1, 2, 3))
-    assert [r.name for r in t1.runs(1)] == ["bevnav-s0", "curl-b-s0", "dmcl-s0", "sac-b-s0", "sac-p-s0"]
-    assert len(t1.evaluations(3)) == 10 * 3  # the paper's 8 rows of (method, world), sac-b and curl-b in the lobby
-    beyond = {(r.method, r.pedestrians) for t in (t1, t2) for r in t.rows if not r.in_paper}
-    assert beyond == {(m, n) for m in ("sac-b", "curl-b") for n in (0, 5, 10, 15, 20)}
+    assert [r.name for r in t1.runs(1)] == ["bevnav-s0", "curl-b-s0", "dmcl-s0", "drq-b-s0", "sac-b-s0", "sac-p-s0"]
+    assert len(t1.evaluations(3)) == 12 * 3  # the paper's 8 rows of (method, world); drq-b in both; 2 more lobby
+    beyond = {(r.method, r.world, r.pedestrians) for t in (t1, t2) for r in t.rows if not r.in_paper}
+    assert beyond == {(m, "lobby", n) for m in ("sac-b", "drq-b", "curl-b") for n in (0, 5, 10, 15, 20)} | {
+        ("drq-b", "square", 0)}
+    square = [r.method for r in t1.rows if r.world == "square"]
+    assert square[-1] == "drq-b" and len(square) == 6  # after the paper's rows of its setting
     t3_beyond = {(r.world, r.pedestrians, r.k) for r in t3.rows if not r.in_paper}
     assert t3_beyond == {("lobby", n, k) for n in (5, 10, 15, 20) for k in (0, 1, 2, None)}  # K = 0..3 in crowds
-    assert len(t1.runs(3)) == 5 * 3 and len(t3.runs(3)) == 4 * 3  # no run of their own
+    assert len(t1.runs(3)) == 6 * 3 and len(t3.runs(3)) == 4 * 3  # drq-b is the only row with runs of its own
     assert {(w, p) for _, w, p in t2.evaluations(1)} == {("lobby", n) for n in (5, 10, 15, 20)}
     names = {r.name for r in t3.runs(2)}
     assert "bevnav-s1" in names and "bevnav-k0-s1" in names and "bevnav-k3-s0" not in names  # K=3 is plain bevnav
@@ -31,6 +34,16 @@ def test_tables_share_runs_and_cover_the_paper():
     assert run_config(RunSpec("bevnav", 0), ReproduceConfig()).sac.k == 3
     with pytest.raises(BevnavError, match="unknown table 'table4'"):
         get_table("table4")
+
+
+def test_the_beyond_paper_note_names_each_row_and_its_worlds():
+    from bevnav.reproduce.report import beyond_paper_note
+
+    t1, t3 = get_table("table1"), get_table("table3")
+    assert "(drq-b in Square-World and Lobby-World; sac-b in Lobby-World; curl-b in Lobby-World)" in \
+        beyond_paper_note(t1)
+    assert "(bevnav K=0 in Lobby-World; bevnav K=1 in Lobby-World;" in beyond_paper_note(t3)
+    assert beyond_paper_note(Table("t", "t", [Row("sac-b", "square", 0, PAPER)])) == ""
 
 
 def test_all_tables_are_one_plan_with_shared_runs_once_and_seed_zero_of_everything_first():
@@ -42,15 +55,15 @@ def test_all_tables_are_one_plan_with_shared_runs_once_and_seed_zero_of_everythi
     both = merge_tables(tables)
     runs = both.runs(3)
     names = [r.name for r in runs]
-    assert len(names) == len(set(names)) == 3 * 8  # 5 methods + K = 0, 1, 2; bevnav-s<i> once for 3 tables
-    assert names[:8] == ["bevnav-s0", "bevnav-k0-s0", "bevnav-k1-s0", "bevnav-k2-s0",
-                         "curl-b-s0", "dmcl-s0", "sac-b-s0", "sac-p-s0"]  # seed 0 of everything first
+    assert len(names) == len(set(names)) == 3 * 9  # 6 methods + K = 0, 1, 2; bevnav-s<i> once for 3 tables
+    assert names[:9] == ["bevnav-s0", "bevnav-k0-s0", "bevnav-k1-s0", "bevnav-k2-s0",
+                         "curl-b-s0", "dmcl-s0", "drq-b-s0", "sac-b-s0", "sac-p-s0"]  # seed 0 of everything first
     assert [r.seed for r in runs] == sorted(r.seed for r in runs)
     evals = both.evaluations(1)
     t2_methods = {r.method for r in tables[1].rows}
-    # table 1's 10 rows, table 2's 4 crowds per method, table 3's K = 0, 1, 2 in Square-World and in the
+    # table 1's 12 rows, table 2's 4 crowds per method, table 3's K = 0, 1, 2 in Square-World and in the
     # 4 crowds (its K = 3 rows are table 1's and table 2's bevnav evaluations)
-    assert len(evals) == len(set(evals)) == 10 + 4 * len(t2_methods) + 3 * 5 and len(t2_methods) == 5
+    assert len(evals) == len(set(evals)) == 12 + 4 * len(t2_methods) + 3 * 5 and len(t2_methods) == 6
     with pytest.raises(BevnavError, match="unknown table 'table9'"):
         select_tables("table1,table9")
     with pytest.raises(BevnavError, match="expected table1"):
@@ -152,7 +165,7 @@ def test_a_run_trained_with_another_config_is_refused(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["reproduce", "table7"], "unknown table 'table7'"),
     (["reproduce", "table1,table7"], "unknown table 'table7'"),
-    (["reproduce", "all", "--methods", "drq-b"], "all has no rows for drq-b"),
+    (["reproduce", "table3", "--methods", "drq-b"], "table3 has no rows for drq-b"),
     (["reproduce", "table1", "--methods", "sac-x"], "unknown method 'sac-x'"),
     (["reproduce", "table1", "--seeds", "1", "--ray-address", "127.0.0.1:1"], "cannot reach a Ray cluster"),
 ])
@@ -589,28 +602,31 @@ def write_losses(run_dir, rates, updates_from: int = 1):
     (run_dir / "losses.csv").write_text("\n".join(rows) + "\n")
 
 
-def test_estimates_use_a_runs_own_rate_else_its_configuration_s_else_its_method_s(tmp_path):
+def test_estimates_use_a_runs_own_rate_else_its_configuration_s_else_its_method_s_else_its_twins(tmp_path):
     from bevnav.reproduce.estimate import estimate_trainings, recent_rate, total_line
 
     write_losses(tmp_path / "bevnav-s0", [5000.0, 10.0, 11.0, 400.0, 12.0])  # warm-up row, a refill outlier
     write_losses(tmp_path / "bevnav-s1", [5000.0, 30.0, 30.0, 30.0])
     write_losses(tmp_path / "bevnav-k0-s0", [5000.0, 40.0, 40.0])
     write_losses(tmp_path / "dmcl-s0", [5000.0])  # warm-up only: no rate yet
+    write_losses(tmp_path / "sac-b-s0", [5000.0, 20.0, 22.0])
     assert recent_rate(tmp_path / "bevnav-s0") == 11.5  # the median without the warm-up row
     assert recent_rate(tmp_path / "dmcl-s0") is None and recent_rate(tmp_path / "nowhere") is None
 
     left = [(RunSpec("bevnav", 0), 36_000), (RunSpec("bevnav", 2), 72_000), (RunSpec("bevnav", 1, 1), 20_000),
-            (RunSpec("dmcl", 1), 200_000)]
+            (RunSpec("dmcl", 1), 200_000), (RunSpec("drq-b", 0), 1000), (RunSpec("curl-b", 0), 1000)]
     e = {x.spec.name: x for x in estimate_trainings(left, tmp_path)}
     own = e["bevnav-s0"]
     assert (own.rate, own.source, own.hours) == (11.5, "bevnav-s0", 36_000 / 11.5 / 3600)
     assert (e["bevnav-s2"].rate, e["bevnav-s2"].source) == ((11.5 + 30.0) / 2, "bevnav-s0, bevnav-s1")  # same K
     assert (e["bevnav-k1-s1"].rate, e["bevnav-k1-s1"].source) == (30.0, "bevnav-k0-s0, bevnav-s0, bevnav-s1")
     assert e["dmcl-s1"].rate is None and e["dmcl-s1"].hours is None
+    assert (e["drq-b-s0"].rate, e["drq-b-s0"].source) == (21.0, "sac-b-s0")  # same encoder, no auxiliary loss
+    assert e["curl-b-s0"].rate is None  # CURL's extra passes: sac-b is no twin of it
 
     hours = [x.hours for x in e.values() if x.hours is not None]
     line = total_line(list(e.values()), parallel=2)
-    assert f"about {sum(hours):.1f} h one after another" in line and "(1 run with no rate logged left out)" in line
+    assert f"about {sum(hours):.1f} h one after another" in line and "(2 runs with no rate logged left out)" in line
     assert f"at least {max(sum(hours) / 2, max(hours)):.1f} h with 2 at once" in line
     assert "at once" not in total_line(list(e.values()), parallel=None)
     assert total_line([], parallel=2) == "training: nothing left to train"

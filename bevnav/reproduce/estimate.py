@@ -3,7 +3,9 @@
 Every ``bevnav train`` run logs its env steps per second to ``losses.csv`` (``env_steps_per_s``,
 one row per log interval). A run to resume is estimated from its own recent rows; a new run
 from the recent rows of the other seeds of its configuration (``bevnav-k1-s0`` for
-``bevnav-k1-s2``), else of its method's other configurations; with neither, it has no estimate.
+``bevnav-k1-s2``), else of its method's other configurations, else of the methods with the same
+encoder and auxiliary losses (sac-b for drq-b: the same passes through the same networks); with
+none, it has no estimate.
 The rates are what this machine gave at the time, with whatever else ran beside them: a figure
 for planning (``bevnav reproduce --dry-run``), not a benchmark.
 """
@@ -94,6 +96,15 @@ def _method(name: str) -> str:
     return re.sub(r"(-k\d+)?-s\d+$", "", name)
 
 
+def _cost_twins(name: str) -> tuple | None:
+    """What a run's cost depends on: its method's encoder, auxiliary losses and frame stack
+    (``drq-b-s0`` and ``sac-b-s1`` alike); None for a name that is no method's."""
+    from bevnav.rl.methods import METHODS  # here, not at the top: the planner's imports stay light
+
+    m = METHODS.get(_method(name))
+    return None if m is None else (m["encoder"], tuple(m.get("aux", ())), m.get("frame_stack", 1))
+
+
 def estimate_trainings(trainings: list[tuple[RunSpec, int]], out: pathlib.Path) -> list[Estimate]:
     """An :class:`Estimate` for each ``(run, env steps left)`` of a plan, from the rates logged
     by the runs under ``out`` (:func:`recent_rate`)."""
@@ -105,10 +116,10 @@ def estimate_trainings(trainings: list[tuple[RunSpec, int]], out: pathlib.Path) 
     estimates = []
     for spec, steps_left in trainings:
         rate, source = logged.get(spec.name), spec.name
-        if rate is None:  # borrow: the same configuration's other seeds, else the method's runs
+        if rate is None:  # borrow: the same configuration's seeds, else the method's runs, else its twins'
             source = None
-            for same in (_configuration, _method):
-                donors = [n for n in logged if same(n) == same(spec.name)]
+            for same in (_configuration, _method, _cost_twins):
+                donors = [n for n in logged if same(n) is not None and same(n) == same(spec.name)]
                 if donors:
                     rate, source = statistics.median(logged[n] for n in donors), ", ".join(donors)
                     break

@@ -164,6 +164,25 @@ def _label(row: Row, table: Table) -> str:
     return row.method + (f" K={3 if row.k is None else row.k}" if table.name == "table3" else "")
 
 
+WORLD_TITLES = {"square": "Square-World", "lobby": "Lobby-World"}
+
+
+def beyond_paper_note(table: Table) -> str:
+    """The sentence under a report's table naming its rows beyond the paper and their worlds
+    (e.g. "drq-b in Square-World and Lobby-World; sac-b in Lobby-World"); "" when it has none."""
+    beyond: dict[str, list[str]] = {}  # label -> the worlds of its rows beyond the paper, in row order
+    for row in table.rows:
+        worlds = beyond.setdefault(_label(row, table), []) if not row.in_paper else None
+        if worlds is not None and row.world not in worlds:
+            worlds.append(row.world)
+    if not beyond:
+        return ""
+    where = "; ".join(f"{label} in {' and '.join(WORLD_TITLES.get(w, w) for w in worlds)}"
+                      for label, worlds in beyond.items())
+    return (f"Rows with – in the paper's columns are beyond the paper's table ({where}): evaluated on the same "
+            "episodes as every other row (`BEYOND_PAPER` in `bevnav/reproduce/tables.py` says why).")
+
+
 def _setting_label(world: str, pedestrians: int) -> str:
     return world if pedestrians == 0 else f"{world}\n{pedestrians} peds"
 
@@ -252,11 +271,9 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         lines.append(f"| {world} | {peds} | goal-seeker (scripted floor) {k}| – | – | " + " | ".join(cells) + " |")
     lines += ["", "goal-seeker: turns to the goal and drives, ignoring the cloud "
               "(`bevnav eval --scripted`); its SR is what reaching goals with nothing in the way gives."]
-    beyond = list(dict.fromkeys(_label(row, table) for row in table.rows if not row.in_paper))
-    if beyond:
-        lines += ["", f"Rows with – in the paper's columns are beyond the paper's table ({', '.join(beyond)} in "
-                  "Lobby-World, where the paper's table leaves them out): the same runs on the same episodes as "
-                  "every other row (`BEYOND_PAPER` in `bevnav/reproduce/tables.py` says why)."]
+    note = beyond_paper_note(table)
+    if note:
+        lines += ["", note]
     groups: dict[str, list[dict]] = {}
     for row, res in rows:
         label = _label(row, table)

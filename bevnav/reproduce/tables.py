@@ -7,8 +7,8 @@ is Table 1's BEVNav rows, Table 2's and Table 3's K = 3 row) is trained once.
 
 The paper's numbers come from ``bevnav/data/paper_tables.toml`` (a copy of
 ``shared/reference/paper_tables.toml``). The tables also carry rows the paper lacks
-(:data:`BEYOND_PAPER`, their paper cells empty): the BEV baselines in Lobby-World, and Table 3's
-K = 0..3 in Lobby-World's crowds.
+(:data:`BEYOND_PAPER`, their paper cells empty): the BEV baselines in Lobby-World, drq-b (the BEV
+encoder with shifted critic views) in both worlds, and Table 3's K = 0..3 in Lobby-World's crowds.
 """
 
 from __future__ import annotations
@@ -78,9 +78,13 @@ CROWDS = (5, 10, 15, 20)  # Table 2's pedestrian counts
 #: there; and it ablates the temporal window K only in Square-World, where nothing moves. These
 #: rows' runs are the tables' own, so they cost evaluations only (paired with bevnav on the same
 #: episodes like any row); Table 3's K = 3 crowd rows are Table 2's bevnav evaluations.
+#: drq-b (the BEV encoder with DrQ's shifted critic views, no auxiliary loss) is the one
+#: configuration with runs of its own: bevnav's critic also trains on a shifted view (SCL's
+#: first view), so drq-b tells the gain of the augmentation from that of the contrastive losses.
+BEYOND_PAPER_METHODS = ("sac-b", "drq-b", "curl-b")
 BEYOND_PAPER = {
-    "table1": [Row(m, "lobby", 0, {}) for m in ("sac-b", "curl-b")],
-    "table2": [Row(m, "lobby", n, {}) for n in CROWDS for m in ("sac-b", "curl-b")],
+    "table1": [Row("drq-b", "square", 0, {})] + [Row(m, "lobby", 0, {}) for m in BEYOND_PAPER_METHODS],
+    "table2": [Row(m, "lobby", n, {}) for n in CROWDS for m in BEYOND_PAPER_METHODS],
     "table3": [Row("bevnav", "lobby", n, {}, None if k == DEFAULT_K else k) for n in CROWDS for k in range(4)],
 }
 
