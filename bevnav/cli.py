@@ -82,8 +82,26 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bevnav {name}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # stdout closed early (`bevnav reproduce all --dry-run | head`): no traceback
-        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - the interpreter's exit flush must not fail again
-        return 141
+        return _stdout_closed()
+
+
+def _stdout_closed() -> int:
+    """After a BrokenPipeError: point stdout at /dev/null, so that the interpreter's exit flush
+    does not fail again, and give the shell's exit code for SIGPIPE."""
+    sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - open until the interpreter exits
+    return 141
+
+
+def run_tool(main) -> int:
+    """Run a script's ``main()`` (``tools/``) as the ``bevnav`` commands run: its return code,
+    and no traceback when its output is piped into ``head`` or it is stopped with Ctrl-C."""
+    try:
+        return int(main() or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return _stdout_closed()
 
 
 if __name__ == "__main__":

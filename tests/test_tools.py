@@ -215,3 +215,20 @@ def test_episode_difficulty_counts_the_policies_that_solve_each_episode(tmp_path
     write("c-s0", [True, True, True], [False] * 3, seed=5)
     with pytest.raises(SystemExit, match="episode set"):
         episode_difficulty.load_outcomes(tmp_path, "square-p0", "disc")
+
+
+def test_run_tool_exits_quietly_when_the_pipe_closes_or_on_ctrl_c(monkeypatch, capsys):
+    from bevnav.cli import run_tool
+
+    def closed_pipe():
+        raise BrokenPipeError
+
+    def ctrl_c():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sys, "stdout", sys.stdout)  # run_tool points stdout at /dev/null: undone after the test
+    assert run_tool(lambda: None) == 0 and run_tool(lambda: 3) == 3
+    assert run_tool(ctrl_c) == 130 and capsys.readouterr().err == "interrupted\n"
+    assert run_tool(closed_pipe) == 141 and sys.stdout.name == "/dev/null"
+    with pytest.raises(SystemExit):  # a tool's own exit code passes through
+        run_tool(lambda: sys.exit(1))

@@ -78,4 +78,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from bevnav.cli import run_tool
+
+    sys.exit(run_tool(main))

@@ -124,4 +124,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from bevnav.cli import run_tool
+
+    sys.exit(run_tool(main))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import pathlib
+import sys
 import tomllib
 
 
@@ -156,4 +157,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from bevnav.cli import run_tool
+
+    sys.exit(run_tool(main))

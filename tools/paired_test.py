@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import sys
 
 from bevnav.reproduce.paired import UnpairedReports, mcnemar_exact, paired_counts
 
@@ -64,4 +65,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from bevnav.cli import run_tool
+
+    sys.exit(run_tool(main))

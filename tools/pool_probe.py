@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 
 import numpy as np
@@ -130,4 +131,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from bevnav.cli import run_tool
+
+    sys.exit(run_tool(main))

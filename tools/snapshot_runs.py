@@ -24,6 +24,7 @@ import argparse
 import json
 import pathlib
 import shutil
+import sys
 
 FILES = ("config.toml", "eval.csv", "train.csv", "losses.csv", "checkpoint.pt", "policy.pt", "done.json")
 DIRS = ("eval",)  # bevnav reproduce's evaluations of the run: their JSONs (the PNGs are in docs/results)
@@ -149,4 +150,6 @@ def ship_pretrained(spec: str, episodes: int) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from bevnav.cli import run_tool
+
+    sys.exit(run_tool(main))
