@@ -185,6 +185,18 @@ def test_depth_cnn_shapes_and_per_image_crops():
     assert len(offsets) > 1
 
 
+def test_rectangular_depth_crops_keep_a_window_of_the_image_and_fit_the_cnn():
+    from bevnav.perception import center_crop
+
+    enc = DepthCNN("cpu", image_size=(50, 67))
+    imgs = torch.rand(8, 3, 60, 80)
+    crops = random_crop(imgs, (50, 67), generator=torch.Generator().manual_seed(1))
+    assert crops.shape == (8, 3, 50, 67) and enc(crops).shape == (8, enc.out_dim) == (8, 16 * 18 * 27)
+    for i in range(8):  # each crop is one window of its own image, offsets within the 10 x 13 slack
+        assert any(torch.equal(imgs[i, :, dy:dy + 50, dx:dx + 67], crops[i]) for dy in range(11) for dx in range(14))
+    assert torch.equal(center_crop(imgs, (50, 67)), imgs[..., 5:55, 6:73])
+
+
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("name", ["bev", "pointnet"])
 def test_runs_on_device_and_matches_cpu(device, name, clouds):

@@ -39,6 +39,23 @@ def small(method, **kw):
     return method_config(method, "cpu", hidden_dim=32, **kw)
 
 
+def test_dmcl_crops_most_of_the_image_and_augments_the_critic_and_old_runs_keep_their_crop():
+    from bevnav.rl.sac import LEGACY_DEPTH_CROP, SACConfig
+
+    cfg = small("dmcl")
+    assert cfg.augment_critic and cfg.depth_crop == (50, 67)  # 84 % of each side of 60 x 80
+    agent = SACAgent(cfg)
+    b = fake_batch(cfg)
+    torch.manual_seed(0)
+    a1 = agent.encoder(b["obs"], shift=cfg.shift)
+    torch.manual_seed(1)
+    assert not torch.allclose(a1, agent.encoder(b["obs"], shift=cfg.shift))  # the critic's view: a random crop
+    assert torch.equal(agent.encoder(b["obs"]), agent.encoder(b["obs"]))  # acting: the centre crop
+    old = {k: v for k, v in cfg.to_dict().items() if k != "depth_crop"}  # a config written before the field
+    assert SACConfig.from_dict(old).depth_crop == LEGACY_DEPTH_CROP == (56, 56)
+    assert SACConfig.from_dict(cfg.to_dict()) == cfg
+
+
 def test_truncation_bootstraps_and_termination_does_not():
     cfg = small("sac-b")
     agent = SACAgent(cfg)

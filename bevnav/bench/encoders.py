@@ -66,9 +66,11 @@ def _cases(spconv: bool):
 
 def _inputs(name: str, encoder, clouds: torch.Tensor, n: int) -> torch.Tensor:
     if name == "depth":
+        from bevnav.perception.depth import crop_hw
+
         cfg = encoder.config
         g = torch.Generator().manual_seed(0)
-        return torch.rand((n, cfg.frames, cfg.image_size, cfg.image_size), generator=g).to(clouds.device)
+        return torch.rand((n, cfg.frames, *crop_hw(cfg.image_size)), generator=g).to(clouds.device)
     return clouds[:n]
 
 

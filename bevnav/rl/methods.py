@@ -9,7 +9,8 @@ sac-b    bev       nothing (SAC-B: the Sparse-Dense BEV encoder alone)
 drq-b    bev       random shift of critic inputs and targets (DrQ/RAD with K = M = 1)
 curl-b   bev       CURL: bilinear InfoNCE against the momentum encoder
 bevnav   bev       spatial (SCL, eq. 3) + temporal (TCL, eqs. 4-7, K = 3) contrast
-dmcl     depth     masked latent reconstruction over depth sequences (3 stacked frames)
+dmcl     depth     masked latent reconstruction over depth sequences (3 stacked frames);
+                   random crops of critic inputs and targets, as MLR's and CURL's code
 ======== ========= =================================================================
 """
 
@@ -25,7 +26,7 @@ METHODS: dict[str, dict] = {
     "drq-b": {"encoder": "bev", "augment_critic": True},
     "curl-b": {"encoder": "bev", "aux": ("curl",)},
     "bevnav": {"encoder": "bev", "aux": ("scl", "tcl")},
-    "dmcl": {"encoder": "depth", "aux": ("mlr",), "frame_stack": 3, "encoder_tau": 0.05},
+    "dmcl": {"encoder": "depth", "aux": ("mlr",), "frame_stack": 3, "encoder_tau": 0.05, "augment_critic": True},
 }
 
 #: scale presets: ``cpu`` fits this 2-core machine; ``paper`` uses the paper/official sizes.

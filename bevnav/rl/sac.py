@@ -20,6 +20,11 @@ from bevnav.rl.aux_losses import AUX_LOSSES
 from bevnav.rl.networks import Actor, Critic, Encoder, state_vector
 
 
+#: the depth crop of the runs made before ``SACConfig.depth_crop`` (their configs lack the key):
+#: 56 x 56, which kept 70 % of the image's width (about 66 of the camera's 85 deg)
+LEGACY_DEPTH_CROP = (56, 56)
+
+
 @dataclass
 class SACConfig:
     """Hyper-parameters (defaults: the paper and the official code, official_code.md)."""
@@ -49,6 +54,9 @@ class SACConfig:
     aux_rows: int = 0  # batch rows the SCL / TCL / CURL losses use, sequences for MLR (0: all; 32 halves their cost)
     seq_len: int = 8  # MLR sequence length
     frame_stack: int = 1  # depth frames stacked (DMCL: 3)
+    # depth crop (rows, columns) of the 60 x 80 image: 84 % of each side, as the official DMCL's
+    # 84 of 100, so the crop keeps the camera's aspect and most of its 85 deg field of view
+    depth_crop: tuple[int, int] = (50, 67)
     backend: str = "auto"
     n_step: int = 1  # n-step returns for the critic target (1: the paper's one-step SAC)
     pool: str = "max"  # BEV latent pooling: "max" (paper eq. 2) or "flatten" (see BEVConfig.pool)
@@ -64,6 +72,7 @@ class SACConfig:
         d = asdict(self)
         d["alpha_betas"] = list(self.alpha_betas)
         d["aux"] = list(self.aux)
+        d["depth_crop"] = list(self.depth_crop)
         return d
 
     @classmethod
@@ -73,10 +82,11 @@ class SACConfig:
         if unknown:
             raise ValueError(f"config: unknown keys {sorted(unknown)}")
         d = dict(d)
-        if "alpha_betas" in d:
-            d["alpha_betas"] = tuple(d["alpha_betas"])
-        if "aux" in d:
-            d["aux"] = tuple(d["aux"])
+        if d.get("encoder") == "depth" and "depth_crop" not in d:
+            d["depth_crop"] = LEGACY_DEPTH_CROP  # a run made before the field: its networks' shapes
+        for key in ("alpha_betas", "aux", "depth_crop"):
+            if key in d:
+                d[key] = tuple(d[key])
         return cls(**d)
 
     @property
@@ -100,7 +110,7 @@ class SACAgent(nn.Module):
         trunk_kw = {"backend": cfg.backend, "pool": cfg.pool} if cfg.encoder == "bev" else {}
         if cfg.encoder == "depth":
             trunk_kw["frames"] = cfg.frame_stack
-            trunk_kw["image_size"] = 56  # square crop of the 80 x 60 depth image
+            trunk_kw["image_size"] = tuple(cfg.depth_crop)
         self.encoder = Encoder(cfg.encoder, cfg.preset, cfg.feature_dim, **trunk_kw)
         self.actor = Actor(cfg.feature_dim, cfg.hidden_dim, action_dim)
         self.critic = Critic(cfg.feature_dim, cfg.hidden_dim, action_dim)
