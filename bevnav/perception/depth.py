@@ -79,11 +79,14 @@ class DepthCNN(nn.Module):
         for i in range(cfg.layers):
             convs += [nn.Conv2d(c, cfg.channels, 3, stride=2 if i == 0 else 1), nn.ReLU()]
             c = cfg.channels
-        self.convs = nn.Sequential(*convs)
+        # channels-last (NHWC) weights and activations: oneDNN's convolutions on CPU run about 1.3x
+        # faster forward + backward in this layout (benchmarks/results/learner_depth_nhwc.json);
+        # the same numbers, and state dicts load either way
+        self.convs = nn.Sequential(*convs).to(memory_format=torch.channels_last)
         rows, columns = ((n - 3) // 2 + 1 - 2 * (cfg.layers - 1) for n in crop_hw(cfg.image_size))
         self.out_dim = cfg.channels * rows * columns
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if images.dim() == 3:
             images = images.unsqueeze(0)
-        return self.convs(images).flatten(1)
+        return self.convs(images.contiguous(memory_format=torch.channels_last)).flatten(1)
