@@ -540,7 +540,7 @@ def test_a_closed_stdout_ends_the_command_without_a_traceback(tmp_path):
     cmd = (f"{sys.executable} -m bevnav.cli reproduce all --seeds 100 --dry-run --out {tmp_path / 'runs'} | head -1; "
            "exit ${PIPESTATUS[0]}")
     res = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
-    assert res.stdout.startswith("bevnav reproduce table1+table2+table3: 800 runs to train")
+    assert res.stdout.startswith("bevnav reproduce table1+table2+table3: 900 runs to train")  # 9 configurations x 100 seeds
     assert res.returncode == 141 and "Traceback" not in res.stderr, res.stderr[-1000:]
 
 
