@@ -74,34 +74,26 @@ def main(argv: list[str] | None = None) -> int:
     from bevnav.errors import BevnavError
 
     try:
-        return int(module.run(args) or 0)
+        return run_tool(lambda: module.run(args), prog=f"bevnav {name}")
     except (BevnavError, UserError) as exc:
         print(f"bevnav {name}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"bevnav {name}: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # stdout closed early (`bevnav reproduce all --dry-run | head`): no traceback
-        return _stdout_closed()
 
 
-def _stdout_closed() -> int:
-    """After a BrokenPipeError: point stdout at /dev/null, so that the interpreter's exit flush
-    does not fail again, and give the shell's exit code for SIGPIPE."""
-    sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - open until the interpreter exits
-    return 141
-
-
-def run_tool(main) -> int:
-    """Run a script's ``main()`` (``tools/``) as the ``bevnav`` commands run: its return code,
-    and no traceback when its output is piped into ``head`` or it is stopped with Ctrl-C."""
+def run_tool(main, prog: str | None = None) -> int:
+    """Run ``main()`` (a ``bevnav`` command's, or a ``tools/`` script's): its return code, and
+    no traceback when it is stopped with Ctrl-C (130, "``prog``: interrupted") or its output is
+    piped into ``head`` (``bevnav reproduce all --dry-run | head``: 141, the shell's code for
+    SIGPIPE; stdout then points at /dev/null, so that the interpreter's exit flush does not fail
+    again)."""
     try:
         return int(main() or 0)
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted" if prog else "interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
-        return _stdout_closed()
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - open until the interpreter exits
+        return 141
 
 
 if __name__ == "__main__":

@@ -119,7 +119,8 @@ def estimate_trainings(trainings: list[tuple[RunSpec, int]], out: pathlib.Path) 
         if rate is None:  # borrow: the same configuration's seeds, else the method's runs, else its twins'
             source = None
             for same in (_configuration, _method, _cost_twins):
-                donors = [n for n in logged if same(n) is not None and same(n) == same(spec.name)]
+                key = same(spec.name)
+                donors = [n for n in logged if key is not None and same(n) == key]
                 if donors:
                     rate, source = statistics.median(logged[n] for n in donors), ", ".join(donors)
                     break

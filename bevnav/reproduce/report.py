@@ -164,7 +164,7 @@ def _label(row: Row, table: Table) -> str:
     return row.method + (f" K={3 if row.k is None else row.k}" if table.name == "table3" else "")
 
 
-WORLD_TITLES = {"square": "Square-World", "lobby": "Lobby-World"}
+WORLD_TITLES = {"square": "Square-World", "lobby": "Lobby-World"}  # world -> its name in prose and tables
 
 
 def beyond_paper_note(table: Table) -> str:
@@ -172,8 +172,10 @@ def beyond_paper_note(table: Table) -> str:
     (e.g. "drq-b in Square-World and Lobby-World; sac-b in Lobby-World"); "" when it has none."""
     beyond: dict[str, list[str]] = {}  # label -> the worlds of its rows beyond the paper, in row order
     for row in table.rows:
-        worlds = beyond.setdefault(_label(row, table), []) if not row.in_paper else None
-        if worlds is not None and row.world not in worlds:
+        if row.in_paper:
+            continue
+        worlds = beyond.setdefault(_label(row, table), [])
+        if row.world not in worlds:
             worlds.append(row.world)
     if not beyond:
         return ""

@@ -12,11 +12,11 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 
-from bevnav.reproduce.report import COLLISIONS, format_cell, paper_cell, recipe_text, row_reports, row_results
+from bevnav.reproduce.report import (COLLISIONS, WORLD_TITLES, format_cell, paper_cell, recipe_text, row_reports,
+                                     row_results)
 from bevnav.reproduce.runner import ReproduceConfig, floor_eval
 from bevnav.reproduce.tables import DEFAULT_K, Row, Table
 
-WORLDS = {"square": "Square-World", "lobby": "Lobby-World"}
 FLOOR = "goal-seeker (floor)"
 
 
@@ -40,7 +40,7 @@ def _groups(table: Table) -> dict[tuple, list[Row]]:
 
 def _setting(table: Table, world: str, rows: list[Row]) -> str:
     peds = [r.pedestrians for r in rows]
-    s = WORLDS.get(world, world)
+    s = WORLD_TITLES.get(world, world)
     if any(peds):
         s += " + " + " / ".join(map(str, peds)) + " pedestrians"
     return s + (f", {table.name.replace('table', 'Table ')}" if table.name == "table3" else "")
@@ -77,7 +77,7 @@ def summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
     worlds = list(dict.fromkeys(row.world for t in tables for row in t.rows))
     floors = {c: [floor_eval(w, 0, m)["metrics"]["sr"] for w in worlds] for c, m in models.items()}
     cells = {c: " / ".join(format_cell(v, float("nan"), 2) for v in vals) for c, vals in floors.items()}
-    lines.append(f"| {' / '.join(WORLDS.get(w, w) for w in worlds)} | {FLOOR} | – | {cells['disc']} | "
+    lines.append(f"| {' / '.join(WORLD_TITLES.get(w, w) for w in worlds)} | {FLOOR} | – | {cells['disc']} | "
                  f"{cells['footprint']} | – |")
     return lines
 
