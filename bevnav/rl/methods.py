@@ -7,7 +7,8 @@ method   encoder   what it adds to SAC
 sac-p    pointnet  nothing (SAC-P: PointNet features, Lobos-Marin et al.)
 sac-b    bev       nothing (SAC-B: the Sparse-Dense BEV encoder alone)
 drq-b    bev       random shift of critic inputs and targets (DrQ/RAD with K = M = 1)
-curl-b   bev       CURL: bilinear InfoNCE against the momentum encoder
+curl-b   bev       CURL: bilinear InfoNCE against the momentum encoder; random shifts of
+                   critic inputs and targets, as CURL's code (the anchor is the critic's view)
 bevnav   bev       spatial (SCL, eq. 3) + temporal (TCL, eqs. 4-7, K = 3) contrast
 dmcl     depth     masked latent reconstruction over depth sequences (3 stacked frames);
                    random crops of critic inputs and targets, as MLR's and CURL's code
@@ -24,7 +25,7 @@ METHODS: dict[str, dict] = {
     "sac-p": {"encoder": "pointnet"},
     "sac-b": {"encoder": "bev"},
     "drq-b": {"encoder": "bev", "augment_critic": True},
-    "curl-b": {"encoder": "bev", "aux": ("curl",)},
+    "curl-b": {"encoder": "bev", "aux": ("curl",), "augment_critic": True},
     "bevnav": {"encoder": "bev", "aux": ("scl", "tcl")},
     "dmcl": {"encoder": "depth", "aux": ("mlr",), "frame_stack": 3, "encoder_tau": 0.05, "augment_critic": True},
 }
