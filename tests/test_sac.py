@@ -56,6 +56,26 @@ def test_dmcl_crops_most_of_the_image_and_augments_the_critic_and_old_runs_keep_
     assert SACConfig.from_dict(cfg.to_dict()) == cfg
 
 
+@pytest.mark.parametrize("method, shifted", [("sac-b", False), ("drq-b", True), ("curl-b", True), ("bevnav", True)])
+def test_the_critic_trains_on_shifted_views_where_the_method_s_code_does(method, shifted, monkeypatch):
+    # CURL's and DrQ's code crop the critic's o_t and the TD target's o_{t+1}; bevnav's critic
+    # trains on SCL's shifted anchor view; plain SAC-B sees the clouds as they are
+    cfg = small(method)
+    agent = SACAgent(cfg)
+    calls = []
+    for name in ("encoder", "encoder_target"):
+        module = getattr(agent, name)
+        def record(obs, shift=0.0, _forward=module.forward, _name=name):
+            calls.append((_name, shift))
+            return _forward(obs, shift=shift)
+        monkeypatch.setattr(module, "forward", record)
+    agent.update_critic(fake_batch(cfg, horizon=cfg.horizon))
+    critic_view = next(s for n, s in calls if n == "encoder")  # feat = encoder(o_t): the critic's input
+    td_view = next(s for n, s in calls if n == "encoder_target")  # the TD target's o_{t+1}
+    assert critic_view == (cfg.shift if shifted else 0.0)
+    assert td_view == (cfg.shift if method in ("drq-b", "curl-b") else 0.0)  # bevnav's target is unshifted
+
+
 def test_truncation_bootstraps_and_termination_does_not():
     cfg = small("sac-b")
     agent = SACAgent(cfg)
