@@ -99,7 +99,7 @@ def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp
                 "min_pedestrian_distance": closest}
 
     a = {"episodes": [ep([0, 1], True), ep([1, 1], True, 20.0), ep([2, 1], False), ep([3, 1], False)],
-         "metrics": {}}  # no pedestrians
+         "metrics": {"pedestrian_collision_rate": None}}  # no pedestrians, as bevnav eval writes it
     b = {"episodes": [ep([0, 1], True, 6.0, 1.0), ep([1, 1], False, closest=0.2), ep([2, 1], True, 8.0, 0.6),
                       {**ep([3, 1], False, closest=0.6), "collision": False, "timeout": True}],
          "metrics": {"pedestrian_collision_rate": 0.25}}

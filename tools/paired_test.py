@@ -36,8 +36,8 @@ def outcomes(reports: list[dict]) -> dict[str, float]:
     mean = lambda xs: sum(xs) / len(xs) if xs else float("nan")
     return {
         "collision": sum(bool(e["collision"]) for e in eps) / n,
-        # from the metrics: older reports' episodes do not say what was hit
-        "pedestrian collision": sum(r["metrics"].get("pedestrian_collision_rate", 0.0) * len(r["episodes"])
+        # from the metrics: older reports' episodes do not say what was hit (None: no pedestrians)
+        "pedestrian collision": sum((r["metrics"].get("pedestrian_collision_rate") or 0.0) * len(r["episodes"])
                                     for r in reports) / n,
         "timeout": sum(bool(e["timeout"]) for e in eps) / n,
         "time to goal": mean(times),
