@@ -371,6 +371,20 @@ def test_a_run_another_process_trains_is_refused_by_train_and_skipped_by_reprodu
     assert plan(table, rc).train[0] == (RunSpec("sac-b", 0), "resume")
 
 
+def test_a_run_taken_by_another_process_after_the_plan_is_busy_not_a_failure(tmp_path, lock_from_another_process):
+    start, _ = lock_from_another_process
+    table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
+    rc = dataclasses.replace(tiny(tmp_path, steps=40), seeds=1)
+    train_job(run_config(RunSpec("sac-b", 0), tiny(tmp_path, steps=20)).to_dict())  # started, unfinished
+    p = plan(table, rc)
+    assert p.train == [(RunSpec("sac-b", 0), "resume")] and not p.busy
+    start(tmp_path / "runs" / "sac-b-s0")  # another reproduce takes it before this one gets to it
+    logs = []
+    assert execute(p, rc, executor="serial", log=logs.append) == []  # no JobsFailed
+    assert any(line.startswith("busy: train job sac-b-s0: ") for line in logs)
+    assert not any(line.startswith("failed") for line in logs)
+
+
 def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
     from bevnav.reproduce.report import paired_lines, table_reports
 

@@ -11,7 +11,8 @@ A run is *done* when ``done.json`` exists and its config equals the one asked fo
 a checkpoint but no ``done.json`` (an interrupted reproduce) resumes from that checkpoint. An
 evaluation is done when its JSON exists for the same policy step and episode set. So running
 the same ``bevnav reproduce`` again only does what is missing. A run another process is
-training (its ``.lock``, :mod:`bevnav.runlock`) is *busy*: skipped, evaluations included.
+training (its ``.lock``, :mod:`bevnav.runlock`) is *busy*: skipped, evaluations included; one
+another process takes after the plan was made is logged as busy when its turn comes, not as a failure.
 
 Each training run is one Ray task (1 CPU, one torch and numba thread) that goes on to evaluate
 its final policy in the table's settings, in the same CPU slot: an evaluation queued as a task
@@ -36,7 +37,7 @@ from dataclasses import dataclass, field
 
 from bevnav.errors import BevnavError
 from bevnav.reproduce.tables import RunSpec, Table
-from bevnav.runlock import lock_holder, wait_for_unlock
+from bevnav.runlock import RunLocked, lock_holder, wait_for_unlock
 
 #: what each job sets before its first numba/torch import: one thread per task, so the cores go
 #: to parallel tasks (set in the job, not as a Ray runtime_env, which costs seconds per worker)
@@ -395,6 +396,9 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
     progress = Progress({spec.name: (pathlib.Path(cfg["out"]), rc.steps) for spec, cfg in train_cfgs.items()})
 
     def fail(what: str, exc: BaseException) -> None:
+        if isinstance(exc, RunLocked):  # taken by another process since the plan was made: busy
+            log(f"busy: {_failure(what, exc)} (skipped; the same command later does it)")
+            return
         failures.append(_failure(what, exc))
         log(f"failed: {failures[-1]} (the other jobs go on)")
 
