@@ -11,8 +11,8 @@ A run is *done* when ``done.json`` exists and its config equals the one asked fo
 a checkpoint but no ``done.json`` (an interrupted reproduce) resumes from that checkpoint. An
 evaluation is done when its JSON exists for the same policy step and episode set. So running
 the same ``bevnav reproduce`` again only does what is missing. A run another process is
-training (its ``.lock``, :mod:`bevnav.runlock`) is *busy*: skipped, evaluations included; one
-another process takes after the plan was made is logged as busy when its turn comes, not as a failure.
+training (its ``.lock``, :mod:`bevnav.runlock`) is *busy*: skipped, evaluations included. So is a
+run another process takes after the plan was made: logged as busy when its turn comes, not failed.
 
 Each training run is one Ray task (1 CPU, one torch and numba thread) that goes on to evaluate
 its final policy in the table's settings, in the same CPU slot: an evaluation queued as a task
