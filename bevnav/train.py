@@ -9,7 +9,8 @@ atomic), ``replay.npz`` (with ``--save-buffer``), ``policy.pt`` (encoder + actor
 evaluation and deployment), ``policies/step_NNNNNNN.pt`` (the same, kept at every evaluation
 unless ``keep_policies`` is off: ~2 MB each with the cpu preset, so a later 100-episode
 evaluation can compare runs at equal steps or re-check the step a 20-episode evaluation
-liked), ``train.csv`` / ``eval.csv`` / ``losses.csv`` and TensorBoard events under ``tb/``.
+liked), ``train.csv`` / ``eval.csv`` / ``losses.csv``, ``machines.csv`` (the CPU of each start or
+resume: ``losses.csv``'s rates are that machine's) and TensorBoard events under ``tb/``.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import torch
 
 from bevnav.errors import BevnavError
 from bevnav.evaluate import FrameStack, agent_policy, obs_to_torch, run_episodes, summarize
+from bevnav.machine import log_machine
 from bevnav.rl.methods import method_config
 from bevnav.rl.replay import ReplayBuffer, stored_shapes
 from bevnav.rl.sac import SACAgent, SACConfig
@@ -367,6 +369,7 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
         # fresh episodes for the envs, seeded from the run's seed and step
         obs, _ = envs.reset(seed=cfg.seed + 1000 * (step // max(1, cfg.num_envs) + 1))
     write_config(cfg, out)  # on resume too: --steps may have been extended
+    log_machine(out, step)  # the rates this start logs are this machine's
     print(f"bevnav train: {cfg.method} on {cfg.world} ({cfg.pedestrians} pedestrians), preset {cfg.preset}, "
           f"device {device}, {cfg.num_envs} envs; replay buffer {buffer.capacity} rows = "
           f"{buffer.nbytes / 2**20:.0f} MiB; {sum(p.numel() for p in agent.parameters()) / 1e6:.2f} M parameters"

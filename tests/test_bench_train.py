@@ -11,6 +11,8 @@ def test_quick_train_bench_reports_rates_after_the_warmup_with_the_reproduce_rec
     bench_train.add_arguments(parser)
     result = json.loads(json.dumps(bench_train.run(parser.parse_args(["--quick", "--methods", "sac-b", "bevnav"]))))
     rows = {r["method"]: r for r in result["methods"]}
+    # the figures say which CPU made them (runs on two machines of the same size differed 1.7x)
+    assert result["machine"]["cpu"] and result["machine"]["cpu_capability"] and result["machine"]["cpus"] >= 1
     assert set(rows) == {"sac-b", "bevnav"} and rows["bevnav"]["aux"] == ["scl", "tcl"]
     for r in rows.values():
         assert r["env_steps_per_s"] > 0 and r["intervals"] >= 1

@@ -211,6 +211,10 @@ def test_resume_gives_the_same_next_losses_as_an_uninterrupted_run(tmp_path, ope
     # the first logged losses after the resume point come from identical state
     assert rows_full["102"]["critic_loss"] == rows_part["102"]["critic_loss"]
     assert rows_full["102"]["scl_loss"] == rows_part["102"]["scl_loss"]
+    # each start logs the machine its rates come from: the first at step 0, the resume at 100
+    starts = list(csv.DictReader(open(tmp_path / "part" / "machines.csv")))
+    assert [r["step"] for r in starts] == ["0", "100"]
+    assert all(r["cpu"] and r["cpu_capability"] and int(r["cpus"]) >= 1 for r in starts)
 
 
 def test_resume_without_the_replay_buffer_refills_it_before_updating(tmp_path, open_world, capsys):

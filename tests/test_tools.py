@@ -73,11 +73,12 @@ def test_snapshot_runs_copies_what_a_resumed_reproduce_needs_and_not_the_replay(
     (fake_run / "eval").mkdir()
     (fake_run / "eval" / "square-p0.json").write_text("{}\n")
     (fake_run / "replay.npz").write_bytes(b"x" * 1000)
+    (fake_run / "machines.csv").write_text("step,utc,cpu\n0,2026-12-17T00:00:00+00:00,AMD EPYC\n")
     dest = tmp_path / "artifacts"
     res = _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     got = {p.relative_to(dest / "tiny-run").as_posix() for p in (dest / "tiny-run").rglob("*") if p.is_file()}
-    assert got == {"config.toml", "policy.pt", "done.json", "eval/square-p0.json"}
+    assert got == {"config.toml", "policy.pt", "done.json", "machines.csv", "eval/square-p0.json"}
     (fake_run / "checkpoint.pt").write_bytes(b"c")  # a finished run's checkpoint only with --with-checkpoint
     assert _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path).returncode == 0
     assert not (dest / "tiny-run" / "checkpoint.pt").exists()

@@ -4,7 +4,7 @@ machine, can look at them and resume) and plot their learning curves.
     python tools/snapshot_runs.py runs/bevnav-square-s0 runs/sac-b-square-s0 --curves docs/curves_square.png \\
         --pretrained best
 
-Copies config.toml, the CSV logs, checkpoint.pt, policy.pt and, for `bevnav reproduce` runs,
+Copies config.toml, the CSV logs (machines.csv: the machine of each start), checkpoint.pt, policy.pt and, for `bevnav reproduce` runs,
 done.json and eval/ (not the replay buffer, which is hundreds of MB) to artifacts/runs/<name>/;
 a finished run (done.json) goes without its checkpoint (12 MB, only needed to extend it) unless
 ``--with-checkpoint``, and the checkpoint an earlier snapshot left in ``--dest`` is removed
@@ -26,7 +26,7 @@ import pathlib
 import shutil
 import sys
 
-FILES = ("config.toml", "eval.csv", "train.csv", "losses.csv", "checkpoint.pt", "policy.pt", "done.json")
+FILES = ("config.toml", "eval.csv", "train.csv", "losses.csv", "checkpoint.pt", "policy.pt", "done.json", "machines.csv")
 DIRS = ("eval",)  # bevnav reproduce's evaluations of the run: their JSONs (the PNGs are in docs/results)
 
 

@@ -16,13 +16,13 @@ Figures are medians.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import time
 
 import torch
 from torch import nn
+
+from bevnav.machine import loadavg, machine_info
 
 TARGET_FWD1_MS = 5.0
 TARGET_CPU_SPEEDUP = 3.0
@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> dict:
     from bevnav.perception import make_encoder, resolve_backend, spconv_available
     from bevnav.perception.synthetic import synthetic_batch
 
-    load_before = os.getloadavg()
+    load_before = loadavg()
     device = torch.device(args.device)
     sync = (lambda: torch.cuda.synchronize()) if device.type == "cuda" else (lambda: None)
     threads = args.threads or torch.get_num_threads()
@@ -218,12 +218,9 @@ def run(args: argparse.Namespace) -> dict:
     speedup = ratio(get("bev", "paper", auto, "fb64_ms"), get("bev", "cpu", auto, "fb64_ms"))
     return {
         "benchmark": "encoders",
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "cpu_threads": threads, "device": str(device), "torch": torch.__version__,
-                    "spconv": _spconv_version() if have_spconv else None,
-                    # other processes on the machine skew the figures: the 1-min load average
-                    # before and after the run says how busy it was
-                    "loadavg_1min_before_after": [round(load_before[0], 2), round(os.getloadavg()[0], 2)]},
+        "machine": machine_info(cpu_threads=threads, device=str(device),
+                                spconv=_spconv_version() if have_spconv else None,
+                                loadavg_1min_before_after=[load_before, loadavg()]),
         "settings": {"batch": args.batch, "quick": args.quick, "reps_single": reps1,
                      "reps_batch": reps64, "rounds": rounds, "auto_backend": auto,
                      "seed": args.seed,

@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import argparse
 import inspect
-import os
-import platform
 import statistics
 import sys
 import time
@@ -38,6 +36,8 @@ import time
 import numpy as np
 import torch
 from torch import nn
+
+from bevnav.machine import loadavg, machine_info
 
 METHODS = ("sac-p", "sac-b", "drq-b", "curl-b", "bevnav", "dmcl")
 TARGET_BEVNAV_OVER_SACB = 1.5  # a bevnav update (SCL + TCL) costs at most 1.5 sac-b updates
@@ -282,7 +282,7 @@ def run(args: argparse.Namespace) -> dict:
 def _run(args: argparse.Namespace) -> dict:
     from bevnav.perception import PointNetEncoder, resolve_backend
 
-    load_before = os.getloadavg()
+    load_before = loadavg()
     device = torch.device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -382,11 +382,9 @@ def _run(args: argparse.Namespace) -> dict:
 
     return {
         "benchmark": "learner",
-        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                    "cpus": os.cpu_count(), "torch_threads": threads, "device": str(device),
-                    "torch": torch.__version__, "stable_baselines3": sb3_out["version"] if sb3_out else None,
-                    # other processes skew the figures: the 1-min load average before and after
-                    "loadavg_1min_before_after": [round(load_before[0], 2), round(os.getloadavg()[0], 2)]},
+        "machine": machine_info(torch_threads=threads, device=str(device),
+                                stable_baselines3=sb3_out["version"] if sb3_out else None,
+                                loadavg_1min_before_after=[load_before, loadavg()]),
         "settings": {"batch": args.batch, "quick": args.quick, "presets": presets, "updates": reps,
                      "warmup_updates": {p: 2 * n for p, n in warm_pairs.items()}, "rounds": rounds, "world": "square",
                      "num_envs": args.num_envs, "env_steps": env_steps, "episodes_in_replay": episodes,

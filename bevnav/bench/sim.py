@@ -12,12 +12,12 @@ Run: ``bevnav bench sim --json benchmarks/results/sim.json`` or ``python benchma
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import time
 
 import numpy as np
+
+from bevnav.machine import machine_info
 
 CASES = (("square", 0), ("lobby", 20))
 
@@ -82,8 +82,7 @@ def run(args: argparse.Namespace) -> dict:
     steps, repeats = (30, 2) if args.quick else (args.steps, args.repeats)
     out = {
         "benchmark": "sim",
-        "machine": {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(), "python": platform.python_version(),
-                    "processor": platform.processor() or platform.machine()},
+        "machine": machine_info(numba_threads=numba.get_num_threads()),
         "sensor": "d435 (80 x 60 rays, 1024 points)",
         "drivers": {"random": "uniform random actions, autoreset (resets included)",
                     "spin": "turn in place (steady stepping cost, few resets)"},

@@ -16,11 +16,12 @@ import argparse
 import contextlib
 import csv
 import os
-import platform
 import statistics
 import sys
 import tempfile
 import time
+
+from bevnav.machine import loadavg, machine_info
 
 METHODS = ("sac-b", "drq-b", "curl-b", "bevnav", "sac-p", "dmcl")
 
@@ -62,11 +63,10 @@ def time_method(method: str, args: argparse.Namespace, out_dir: str) -> dict:
 
 def run(args: argparse.Namespace) -> dict:
     import numba
-    import torch
 
     if args.quick:
         args.steps, args.warmup, args.log_every = 160, 80, 20  # warm-up > a batch of rows: updates from its end
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    load = loadavg()
     rows = []
     with tempfile.TemporaryDirectory(prefix="bevnav-bench-train-") as tmp:
         for m in args.methods:
@@ -75,10 +75,8 @@ def run(args: argparse.Namespace) -> dict:
                   f"{rows[-1]['updates_per_s']} updates/s", file=sys.stderr, flush=True)
     return {
         "benchmark": "train",
-        "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-                    "torch": torch.__version__, "torch_threads": 1, "numba_threads": numba.get_num_threads(),
-                    "loadavg_1min_before_after": [round(load, 2) if load is not None else None,
-                                                  round(os.getloadavg()[0], 2) if load is not None else None]},
+        "machine": machine_info(torch_threads=1, numba_threads=numba.get_num_threads(),
+                                loadavg_1min_before_after=[load, loadavg()]),
         "settings": {"world": "square", "steps": args.steps, "warmup": args.warmup, "log_every": args.log_every,
                      "recipe": "bevnav reproduce's (run_config): 4 envs, 0.5 updates per env step, 1 thread, "
                                "pool flatten for BEV methods",

@@ -1,0 +1,61 @@
+"""What a timing depends on: the machine a benchmark or a training ran on.
+
+Speeds on this project's CPU machines changed by 1.7x between two virtual machines with the
+same core count (a ``sac-b`` update: 64-68 ms on one, 116 ms on the other, the same code, training
+paused). A figure is only comparable with another from the same CPU, so every benchmark JSON
+carries :func:`machine_info` and every training run appends it to ``machines.csv`` at each
+(re)start (:func:`log_machine`).
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import os
+import pathlib
+import platform
+
+MACHINE_FIELDS = ("step", "utc", "cpu", "cpu_capability", "cpus", "platform", "torch")
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), else what :mod:`platform` knows."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_info(**extra) -> dict:
+    """CPU model, the widest vector instructions PyTorch's kernels use here (``AVX2``,
+    ``AVX512``, ...), core count, OS build and PyTorch version; ``extra`` keys are added."""
+    import torch
+
+    info = {"platform": platform.platform(), "cpu": cpu_model(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "cpus": os.cpu_count(),
+            "python": platform.python_version(), "torch": torch.__version__}
+    info.update(extra)
+    return info
+
+
+def loadavg() -> float | None:
+    """The 1-minute load average (other processes skew timings), None where the OS has none."""
+    return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None
+
+
+def log_machine(out: pathlib.Path, step: int) -> None:
+    """Append this machine to ``out/machines.csv``: a run's rates (``losses.csv``) are read
+    against the machine that logged them, and a resumed run may have moved."""
+    info = machine_info()
+    path = pathlib.Path(out) / "machines.csv"
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(MACHINE_FIELDS)
+        utc = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        w.writerow([step, utc, info["cpu"], info["cpu_capability"], info["cpus"], info["platform"], info["torch"]])
