@@ -247,6 +247,7 @@ def test_pointnet_autograd_on_its_max_points_only_gives_the_reference_gradients(
     from bevnav.perception.pillar_kernels import segment_argmax_rows
     from bevnav.perception.pointcloud import in_grid
 
+    torch.manual_seed(0)  # the init (the sums' order differs, so the gradients agree to rounding: 5e-7 of their max)
     enc = PointNetEncoder("cpu")
     _randomize(enc)
     ref = PointNetEncoder("cpu")
@@ -260,10 +261,40 @@ def test_pointnet_autograd_on_its_max_points_only_gives_the_reference_gradients(
     assert torch.allclose(out, out_ref, atol=1e-6)
     for (name, p), p_ref in zip(enc.named_parameters(), ref.parameters()):
         assert p.grad.abs().sum() > 0, name
-        assert torch.allclose(p.grad, p_ref.grad, rtol=1e-4, atol=1e-6), name
+        assert torch.allclose(p.grad, p_ref.grad, rtol=1e-4, atol=1e-6 * p_ref.grad.abs().max()), name
     # and it is a real subset: far fewer points than the valid ones go through autograd
     valid = in_grid(batch, enc.config.grid)
     cloud = torch.arange(batch.shape[0]).unsqueeze(1).expand_as(valid)[valid]
     with torch.no_grad():
         rows = segment_argmax_rows(enc.mlp(batch[valid]), cloud, batch.shape[0], empty=0.0)
     assert 0 < len(rows) < 0.5 * int(valid.sum())
+
+
+@pytest.mark.parametrize("preset", ["cpu", "paper"])
+def test_pillar_net_autograd_on_its_max_points_only_gives_the_reference_gradients(clouds, preset):
+    """The CPU pillar net runs its point MLP with autograd on the points that hold a pillar's
+    max only; the whole encoder's output and every parameter's gradient must match autograd
+    through every point."""
+    from bevnav.perception.pillar_kernels import segment_argmax_rows
+    from bevnav.perception.pillars import decorate
+
+    torch.manual_seed(0)
+    net = _randomize(SparseDenseBEV(preset, backend="rulebook"))
+    ref = SparseDenseBEV(preset, backend="rulebook")
+    ref.load_state_dict(net.state_dict())
+    ref.pillars.grad_max_points_only = False
+    weights = torch.randn(clouds.shape[0], net.out_dim, generator=torch.Generator().manual_seed(0))
+    out, out_ref = net(clouds), ref(clouds)
+    (out * weights).sum().backward()
+    (out_ref * weights).sum().backward()
+    assert torch.allclose(out, out_ref, atol=1e-6)
+    for (name, p), p_ref in zip(net.named_parameters(), ref.parameters()):
+        assert p.grad.abs().sum() > 0, name
+        assert torch.allclose(p.grad, p_ref.grad, rtol=1e-4, atol=1e-6 * p_ref.grad.abs().max()), name
+    # a real subset: fewer points than the valid ones go through autograd
+    features, slot, coords = decorate(clouds, net.pillars.grid)
+    with torch.no_grad():
+        rows = segment_argmax_rows(net.pillars.point_features(features), slot, coords.shape[0])
+    assert 0 < len(rows) < features.shape[0]
+    with torch.no_grad():  # and without autograd, every point, as before
+        assert torch.equal(net(clouds), ref(clouds))

@@ -11,7 +11,8 @@
   otherwise; ``model.train(gradient_steps=2, batch_size=64)`` per gradient step (sampling from
   its replay buffer included), beside our ``sac-b`` sample + update, same threads, same run.
 * ``sac-p-allpoints``: ``sac-p`` with PointNet's autograd through every point instead of only
-  the points that hold a max (``PointNetEncoder.grad_max_points_only = False``, the reference).
+  the points that hold a max (``PointNetEncoder.grad_max_points_only = False``, the reference);
+  ``sac-b-allpoints``: the same for the BEV encoder's pillar net (``PillarFeatureNet``).
 * ``bevnav-aux32``: ``bevnav`` with ``--aux-rows 32``; ``sac-b-n3`` / ``bevnav-n3``: both with
   ``--n-step 3`` (= K, so TCL takes s_{t+K} from the TD target's target-encoder pass).
 * ``profile``: where a ``bevnav`` update spends its extra time over ``sac-b`` (the second SCL
@@ -281,6 +282,7 @@ def run(args: argparse.Namespace) -> dict:
 
 def _run(args: argparse.Namespace) -> dict:
     from bevnav.perception import PointNetEncoder, resolve_backend
+    from bevnav.perception.pillars import PillarFeatureNet
 
     load_before = loadavg()
     device = torch.device(args.device)
@@ -312,6 +314,12 @@ def _run(args: argparse.Namespace) -> dict:
             cases["sac-p-allpoints", p] = c = _Case("sac-p", p, buffers, args.batch, args.seed, device, **pool)
             for module in c.agent.modules():
                 if isinstance(module, PointNetEncoder):
+                    module.grad_max_points_only = False
+    if "sac-b" in methods:
+        for p in presets:  # the pillar net's autograd on every point, the reference for the max-points default
+            cases["sac-b-allpoints", p] = c = _Case("sac-b", p, buffers, args.batch, args.seed, device, **pool)
+            for module in c.agent.modules():
+                if isinstance(module, PillarFeatureNet):
                     module.grad_max_points_only = False
     if "bevnav" in methods and "sac-b" in methods:
         for p in presets:  # both with 3-step returns (--n-step 3 = K: TCL reuses the TD target's pass)
@@ -365,6 +373,7 @@ def _run(args: argparse.Namespace) -> dict:
         targets[f"{p}.bevnav_n3_over_sac_b_n3"] = r
         targets[f"{p}.bevnav_n3_over_sac_b_n3_ok"] = None if r is None else r <= TARGET_BEVNAV_OVER_SACB
         targets[f"{p}.sac_p_over_sac_p_allpoints"] = ratio(get("sac-p", p), get("sac-p-allpoints", p))
+        targets[f"{p}.sac_b_over_sac_b_allpoints"] = ratio(get("sac-b", p), get("sac-b-allpoints", p))
     sb3_out = None
     if sb3:
         d = sb3["default"].row()

@@ -133,7 +133,20 @@ def segment_argmax_rows(y: torch.Tensor, slot: torch.Tensor, num_segments: int,
     :func:`segment_max_cpu`'s gradient can reach), sorted; ``empty`` as there."""
     _, arg = _segment_max(np.ascontiguousarray(y.detach().numpy()), slot.numpy(), num_segments,
                           float("nan") if empty is None else float(empty))
-    return torch.from_numpy(np.unique(arg[arg >= 0]))
+    return torch.from_numpy(np.flatnonzero(_held_rows(arg, y.shape[0])))
+
+
+@njit(cache=True)
+def _held_rows(arg, P):
+    """Mask ``(P,)`` of the rows some ``arg`` entry names (a mark per entry: no sort, unlike
+    ``np.unique``, which took 2 ms of a 64-cloud batch's 70k entries)."""
+    held = np.zeros(P, np.bool_)
+    M, C = arg.shape
+    for m in range(M):
+        for c in range(C):
+            if arg[m, c] >= 0:
+                held[arg[m, c]] = True
+    return held
 
 
 class SegmentMax(torch.autograd.Function):

@@ -4,7 +4,8 @@ A cloud becomes a set of active pillars: every point is binned into its vertical
 decorated with 8 features, passed through a shared Linear-LayerNorm-ReLU, and max-pooled over
 the points of its pillar (no cap on points per pillar and no pillar sampling, unlike
 PointPillars' fixed (P, N) tensor). Only active pillars are stored, so the pooling and its
-backward cost O(points), not O(canvas). On CPU the decoration and the max run as numba kernels
+backward cost O(points), not O(canvas); with autograd on CPU, only the points that hold a
+pillar's max go through autograd (:meth:`PillarFeatureNet._max_points`). On CPU the decoration and the max run as numba kernels
 (:mod:`bevnav.perception.pillar_kernels`, 5-17x faster than the torch ops); on other devices
 as torch ops (``scatter_reduce``); both give the same pillars and features.
 """
@@ -16,7 +17,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from bevnav.perception.pillar_kernels import decorate_cpu, segment_max_cpu
+from bevnav.perception.pillar_kernels import decorate_cpu, segment_argmax_rows, segment_max_cpu
 from bevnav.perception.pointcloud import BEVGrid, pillar_index
 
 #: per-point features: x, y, z; offsets to the pillar's mean (3); offsets to its centre (x, y).
@@ -92,19 +93,43 @@ class PillarFeatureNet(nn.Module):
         # Linear (no bias: the norm has one), per-point LayerNorm (batch-size independent), ReLU.
         self.linear = nn.Linear(POINT_FEATURES, channels, bias=False)
         self.norm = nn.LayerNorm(channels)
+        #: on CPU with autograd, run the point MLP with autograd on the points that hold a max
+        #: only (:meth:`_max_points`; the same output and gradients); False: on every point
+        self.grad_max_points_only = True
+
+    def point_features(self, features: torch.Tensor) -> torch.Tensor:
+        """The shared per-point MLP: decorated points ``(P, 8)`` -> ``(P, channels)`` (>= 0)."""
+        return torch.relu(self.norm(self.linear(features)))
 
     def forward(self, points: torch.Tensor) -> Pillars:
         if points.dim() == 2:
             points = points.unsqueeze(0)
         features, slot, coords = decorate(points, self.grid)
-        x = torch.relu(self.norm(self.linear(features)))
+        M = coords.shape[0]
         # max over each pillar's points (every slot has at least one point)
-        if x.device.type == "cpu":
-            pooled = segment_max_cpu(x, slot, coords.shape[0])
+        if features.device.type == "cpu":
+            if torch.is_grad_enabled() and self.grad_max_points_only:
+                features, slot = self._max_points(features, slot, M)
+            pooled = segment_max_cpu(self.point_features(features), slot, M)
         else:
-            pooled = x.new_zeros((coords.shape[0], self.channels)).scatter_reduce(
+            x = self.point_features(features)
+            pooled = x.new_zeros((M, self.channels)).scatter_reduce(
                 0, slot.unsqueeze(1).expand_as(x), x, "amax", include_self=False)
         return Pillars(pooled, coords, points.shape[0], self.grid.shape)
+
+    def _max_points(self, features: torch.Tensor, slot: torch.Tensor, num_pillars: int):
+        """The points that hold some channel's max of their pillar, found without autograd.
+
+        The max's gradient reaches only these points (about a quarter of a batch's: 17k of 65k
+        in 4.4k pillars of 64 Square-World clouds), and the MLP treats each point on its own
+        (Linear, LayerNorm over channels, ReLU), so running it with autograd on them alone gives
+        the same pooled features and gradients (to float rounding) for a fraction of the
+        backward (PointNet's trick, :meth:`bevnav.perception.pointnet.PointNetEncoder._max_points`).
+        Every pillar keeps its points that hold a max, so none is left empty; the rows keep their
+        order, so ties go to the same (first) point."""
+        with torch.no_grad():
+            rows = segment_argmax_rows(self.point_features(features), slot, num_pillars)
+        return features[rows], slot[rows]
 
 
 def dense_pillar_canvas(pfn: PillarFeatureNet, points: torch.Tensor):
@@ -135,7 +160,7 @@ def dense_pillar_canvas(pfn: PillarFeatureNet, points: torch.Tensor):
     centre = torch.stack([grid.x_range[0] + (ix.reshape(-1).to(p.dtype) + 0.5) * grid.cell,
                           grid.y_range[0] + (iy.reshape(-1).to(p.dtype) + 0.5) * grid.cell], dim=1)
     features = torch.cat([p, p - mean[flat], p[:, :2] - centre], dim=1)
-    x = torch.relu(pfn.norm(pfn.linear(features))) * vf
+    x = pfn.point_features(features) * vf
     pooled = p.new_zeros((trash + 1, C)).scatter_reduce(0, flat.unsqueeze(1).expand(-1, C), x, "amax")
     canvas = pooled[:trash].view(B, H, W, C).permute(0, 3, 1, 2)
     mask = (count[:trash] > 0).to(p.dtype).view(B, 1, H, W)
