@@ -1,9 +1,9 @@
 """What a timing depends on: the machine a benchmark or a training ran on.
 
-Speeds on this project's CPU machines changed by 1.7x between two virtual machines with the
-same core count (a ``sac-b`` update: 64-68 ms on one, 116 ms on the other, the same code, training
-paused). A figure is only comparable with another from the same CPU, so every benchmark JSON
-carries :func:`machine_info` and every training run appends it to ``machines.csv`` at each
+This project's 2-core machines differ: a ``sac-b`` update (the same code, training paused) took
+64-68 ms on the machine of 2026-12-14 and 77-117 ms on that of 2026-12-17, which also swung
+within an hour. A figure is only comparable with one from the same machine, so every benchmark
+JSON carries :func:`machine_info` and every training run appends it to ``machines.csv`` at each
 (re)start (:func:`log_machine`).
 """
 
