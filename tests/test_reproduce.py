@@ -707,3 +707,26 @@ def test_a_row_beyond_the_paper_shows_dashes_for_the_paper_and_is_paired_with_be
     summary = summary_lines([table], rc)
     assert summary[2].endswith(" | 0.90 |") and summary[3].startswith("| Lobby-World | sac-b | 1 |")
     assert summary[3].endswith(" | – |")
+
+
+def test_estimates_say_when_their_rate_came_from_another_machine_or_an_unrecorded_one(tmp_path):
+    from bevnav.machine import cpu_model, log_machine
+    from bevnav.reproduce.estimate import estimate_trainings, logged_here, total_line
+
+    for name in ("sac-b-s0", "sac-b-s1", "bevnav-s0"):
+        write_losses(tmp_path / name, [5000.0, 20.0, 20.0])
+    log_machine(tmp_path / "sac-b-s0", 0)  # started here
+    log_machine(tmp_path / "bevnav-s0", 0)
+    with (tmp_path / "bevnav-s0" / "machines.csv").open("a") as f:  # then resumed on another CPU
+        f.write(f"2000,2026-12-17T00:00:00+00:00,Not {cpu_model()},AVX512,64,Linux,2.13.0\n")
+    assert logged_here(tmp_path / "sac-b-s0") is True
+    assert logged_here(tmp_path / "bevnav-s0") is False and logged_here(tmp_path / "sac-b-s1") is None
+
+    left = [(RunSpec("sac-b", 0), 1000), (RunSpec("sac-b", 2), 1000), (RunSpec("bevnav", 0), 1000),
+            (RunSpec("dmcl", 0), 1000)]
+    e = {x.spec.name: x for x in estimate_trainings(left, tmp_path)}
+    assert e["sac-b-s0"].here is True and e["sac-b-s0"].machine_note == ""
+    assert e["sac-b-s2"].here is None and "not recorded" in e["sac-b-s2"].machine_note  # sac-b-s1 has no record
+    assert e["bevnav-s0"].here is False and "another machine" in e["bevnav-s0"].machine_note
+    assert e["dmcl-s0"].rate is None and e["dmcl-s0"].machine_note == ""
+    assert total_line(list(e.values()), parallel=1).endswith("; 2 of the 3 rates come from another machine or one not recorded")

@@ -129,11 +129,11 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
         logged = f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k" if step else ""
         eta = f"; about {e.hours:.1f} h at {e.rate:.1f} steps/s" if e.rate else ""
         if state == "busy":
-            print(f"  busy  {spec.name} (trained by pid {pids[spec] or '?'}{logged}{eta}; "
+            print(f"  busy  {spec.name} (trained by pid {pids[spec] or '?'}{logged}{eta}{e.machine_note}; "
                   "its evaluations wait for a rerun)")
         else:
             borrowed = f" (as {e.source})" if e.rate and e.source != spec.name else ""
-            print(f"  train {spec.name} ({state}{logged}{eta}{borrowed})")
+            print(f"  train {spec.name} ({state}{logged}{eta}{borrowed}{e.machine_note})")
     for spec, world, peds in p.evaluate:
         print(f"  eval  {spec.name} in {world}-p{peds}")
     if not training:

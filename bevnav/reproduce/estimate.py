@@ -1,4 +1,4 @@
-"""How long a plan's trainings will take, from the rates its runs have logged on this machine.
+"""How long a plan's trainings will take, from the rates its runs have logged.
 
 Every ``bevnav train`` run logs its env steps per second to ``losses.csv`` (``env_steps_per_s``,
 one row per log interval). A run to resume is estimated from its own recent rows; a new run
@@ -6,13 +6,16 @@ from the recent rows of the other seeds of its configuration (``bevnav-k1-s0`` f
 ``bevnav-k1-s2``), else of its method's other configurations, else of the methods with the same
 encoder and auxiliary losses (sac-b for drq-b: the same passes through the same networks); with
 none, it has no estimate.
-The rates are what this machine gave at the time, with whatever else ran beside them: a figure
-for planning (``bevnav reproduce --dry-run``), not a benchmark.
+The rates are what the machine that logged them gave at the time, with whatever else ran beside
+them: a figure for planning (``bevnav reproduce --dry-run``), not a benchmark. Runs started since
+``machines.csv`` existed say which machine that was (:func:`logged_here`); an estimate says when
+its rate came from another machine or one not recorded.
 """
 
 from __future__ import annotations
 
 import csv
+import os
 import pathlib
 import re
 import statistics
@@ -71,15 +74,40 @@ def logged_hours(run_dir: pathlib.Path) -> float | None:
     return seconds / 3600 if counted else None
 
 
+def logged_here(run_dir: pathlib.Path) -> bool | None:
+    """Whether a run's latest start (``machines.csv``'s last row) was on a machine like this one
+    (the same CPU model and core count); None when the run has no record of it."""
+    from bevnav.machine import cpu_model
+
+    try:
+        with (run_dir / "machines.csv").open(newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return None
+    if not rows:
+        return None
+    return rows[-1].get("cpu") == cpu_model() and rows[-1].get("cpus") == str(os.cpu_count())
+
+
 @dataclass(frozen=True)
 class Estimate:
     """One training of a plan: steps left, the rate they are expected at, and where it came from
-    (``source``: the run itself or the runs it was borrowed from; None when nothing was logged)."""
+    (``source``: the run itself or the runs it was borrowed from; None when nothing was logged;
+    ``here``: True when every source run last ran on a machine like this one, False when one ran
+    on another, None when one has no record of it)."""
 
     spec: RunSpec
     steps_left: int
     rate: float | None
     source: str | None
+    here: bool | None = None
+
+    @property
+    def machine_note(self) -> str:
+        """``""``, or what the dry run says of a rate logged elsewhere or by an unrecorded machine."""
+        if self.rate is None or self.here is True:
+            return ""
+        return "; rate logged on another machine" if self.here is False else "; rate's machine not recorded"
 
     @property
     def hours(self) -> float | None:
@@ -108,23 +136,26 @@ def _cost_twins(name: str) -> tuple | None:
 def estimate_trainings(trainings: list[tuple[RunSpec, int]], out: pathlib.Path) -> list[Estimate]:
     """An :class:`Estimate` for each ``(run, env steps left)`` of a plan, from the rates logged
     by the runs under ``out`` (:func:`recent_rate`)."""
-    logged = {}
+    logged, here = {}, {}
     if out.is_dir():
         for d in sorted(out.iterdir()):
             if d.is_dir() and (rate := recent_rate(d)) is not None:
-                logged[d.name] = rate
+                logged[d.name], here[d.name] = rate, logged_here(d)
     estimates = []
     for spec, steps_left in trainings:
-        rate, source = logged.get(spec.name), spec.name
+        rate, donors = logged.get(spec.name), [spec.name]
         if rate is None:  # borrow: the same configuration's seeds, else the method's runs, else its twins'
-            source = None
+            donors = []
             for same in (_configuration, _method, _cost_twins):
                 key = same(spec.name)
                 donors = [n for n in logged if key is not None and same(n) == key]
                 if donors:
-                    rate, source = statistics.median(logged[n] for n in donors), ", ".join(donors)
+                    rate = statistics.median(logged[n] for n in donors)
                     break
-        estimates.append(Estimate(spec, max(0, steps_left), rate, source))
+        source = ", ".join(donors) or None
+        where = [here[n] for n in donors if n in here]
+        on_this = False if False in where else (None if None in where else True)
+        estimates.append(Estimate(spec, max(0, steps_left), rate, source, on_this if rate is not None else None))
     return estimates
 
 
@@ -142,7 +173,10 @@ def total_line(estimates: list[Estimate], parallel: int | None) -> str:
     if parallel and parallel > 1:  # the longest run alone bounds it too
         at_once = f", at least {max(hours / parallel, max(known)):.1f} h with {parallel} at once"
     left_out = f" ({missing} run{'s' if missing > 1 else ''} with no rate logged left out)" if missing else ""
-    return f"training: about {hours:.1f} h one after another at the rates logged here{at_once}{left_out}"
+    elsewhere = sum(1 for e in estimates if e.hours is not None and e.here is not True)
+    caveat = (f"; {elsewhere} of the {len(known)} rates come from another machine or one not recorded"
+              if elsewhere else "")
+    return f"training: about {hours:.1f} h one after another at the rates logged here{at_once}{left_out}{caveat}"
 
 
 def plan_line(spent: dict[str, float | None], estimates: list[Estimate], seeds: int) -> str:
