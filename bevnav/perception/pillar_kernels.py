@@ -138,8 +138,8 @@ def segment_argmax_rows(y: torch.Tensor, slot: torch.Tensor, num_segments: int,
 
 @njit(cache=True)
 def _held_rows(arg, P):
-    """Mask ``(P,)`` of the rows some ``arg`` entry names (a mark per entry: no sort, unlike
-    ``np.unique``, which took 2 ms of a 64-cloud batch's 70k entries)."""
+    """Mask ``(P,)`` of the rows some ``arg`` entry names: a mark per entry, no sort (``np.unique``
+    took 11 ms on 70k random entries, the size of a 64-cloud batch's, against 0.13 ms)."""
     held = np.zeros(P, np.bool_)
     M, C = arg.shape
     for m in range(M):

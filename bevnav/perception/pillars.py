@@ -4,10 +4,10 @@ A cloud becomes a set of active pillars: every point is binned into its vertical
 decorated with 8 features, passed through a shared Linear-LayerNorm-ReLU, and max-pooled over
 the points of its pillar (no cap on points per pillar and no pillar sampling, unlike
 PointPillars' fixed (P, N) tensor). Only active pillars are stored, so the pooling and its
-backward cost O(points), not O(canvas); with autograd on CPU, only the points that hold a
-pillar's max go through autograd (:meth:`PillarFeatureNet._max_points`). On CPU the decoration and the max run as numba kernels
-(:mod:`bevnav.perception.pillar_kernels`, 5-17x faster than the torch ops); on other devices
-as torch ops (``scatter_reduce``); both give the same pillars and features.
+backward cost O(points), not O(canvas). On CPU the decoration and the max run as numba kernels
+(:mod:`bevnav.perception.pillar_kernels`, 5-17x faster than the torch ops), and with autograd
+only the points that hold a pillar's max go through it (:meth:`PillarFeatureNet._max_points`);
+on other devices as torch ops (``scatter_reduce``); both give the same pillars and features.
 """
 
 from __future__ import annotations

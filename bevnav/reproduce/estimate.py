@@ -176,7 +176,7 @@ def total_line(estimates: list[Estimate], parallel: int | None) -> str:
     elsewhere = sum(1 for e in estimates if e.hours is not None and e.here is not True)
     caveat = (f"; {elsewhere} of the {len(known)} rates come from another machine or one not recorded"
               if elsewhere else "")
-    return f"training: about {hours:.1f} h one after another at the rates logged here{at_once}{left_out}{caveat}"
+    return f"training: about {hours:.1f} h one after another at the rates logged{at_once}{left_out}{caveat}"
 
 
 def plan_line(spent: dict[str, float | None], estimates: list[Estimate], seeds: int) -> str:
