@@ -241,27 +241,34 @@ def test_unknown_pool_is_a_clear_error():
         SparseDenseBEV(**SMALL, pool="mean")
 
 
+def _assert_same_output_and_gradients(net, ref, batch):
+    """``net`` and ``ref`` (the same weights) give the same output on ``batch`` and, for a random
+    weighting of it, the same gradient of every parameter, none of them zero. The two sum the
+    points' contributions in other orders, so gradients agree to rounding: 5e-7 of their max."""
+    weights = torch.randn(batch.shape[0], net.out_dim, generator=torch.Generator().manual_seed(0))
+    out, out_ref = net(batch), ref(batch)
+    (out * weights).sum().backward()
+    (out_ref * weights).sum().backward()
+    assert torch.allclose(out, out_ref, atol=1e-6)
+    for (name, p), p_ref in zip(net.named_parameters(), ref.parameters()):
+        assert p.grad.abs().sum() > 0, name
+        assert torch.allclose(p.grad, p_ref.grad, rtol=1e-4, atol=1e-6 * p_ref.grad.abs().max()), name
+
+
 def test_pointnet_autograd_on_its_max_points_only_gives_the_reference_gradients(clouds):
     """The default CPU path runs the MLP with autograd on the points that hold a max only; the
     output and every parameter's gradient must match autograd through every point."""
     from bevnav.perception.pillar_kernels import segment_argmax_rows
     from bevnav.perception.pointcloud import in_grid
 
-    torch.manual_seed(0)  # the init (the sums' order differs, so the gradients agree to rounding: 5e-7 of their max)
+    torch.manual_seed(0)  # the init
     enc = PointNetEncoder("cpu")
     _randomize(enc)
     ref = PointNetEncoder("cpu")
     ref.load_state_dict(enc.state_dict())
     ref.grad_max_points_only = False
     batch = torch.cat([torch.zeros(1, 1024, 3), clouds])  # an empty cloud too
-    weights = torch.randn(batch.shape[0], enc.out_dim, generator=torch.Generator().manual_seed(0))
-    out, out_ref = enc(batch), ref(batch)
-    (out * weights).sum().backward()
-    (out_ref * weights).sum().backward()
-    assert torch.allclose(out, out_ref, atol=1e-6)
-    for (name, p), p_ref in zip(enc.named_parameters(), ref.parameters()):
-        assert p.grad.abs().sum() > 0, name
-        assert torch.allclose(p.grad, p_ref.grad, rtol=1e-4, atol=1e-6 * p_ref.grad.abs().max()), name
+    _assert_same_output_and_gradients(enc, ref, batch)
     # and it is a real subset: far fewer points than the valid ones go through autograd
     valid = in_grid(batch, enc.config.grid)
     cloud = torch.arange(batch.shape[0]).unsqueeze(1).expand_as(valid)[valid]
@@ -278,19 +285,12 @@ def test_pillar_net_autograd_on_its_max_points_only_gives_the_reference_gradient
     from bevnav.perception.pillar_kernels import segment_argmax_rows
     from bevnav.perception.pillars import decorate
 
-    torch.manual_seed(0)
+    torch.manual_seed(0)  # the init
     net = _randomize(SparseDenseBEV(preset, backend="rulebook"))
     ref = SparseDenseBEV(preset, backend="rulebook")
     ref.load_state_dict(net.state_dict())
     ref.pillars.grad_max_points_only = False
-    weights = torch.randn(clouds.shape[0], net.out_dim, generator=torch.Generator().manual_seed(0))
-    out, out_ref = net(clouds), ref(clouds)
-    (out * weights).sum().backward()
-    (out_ref * weights).sum().backward()
-    assert torch.allclose(out, out_ref, atol=1e-6)
-    for (name, p), p_ref in zip(net.named_parameters(), ref.parameters()):
-        assert p.grad.abs().sum() > 0, name
-        assert torch.allclose(p.grad, p_ref.grad, rtol=1e-4, atol=1e-6 * p_ref.grad.abs().max()), name
+    _assert_same_output_and_gradients(net, ref, clouds)
     # a real subset: fewer points than the valid ones go through autograd
     features, slot, coords = decorate(clouds, net.pillars.grid)
     with torch.no_grad():
