@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import datetime
+import functools
 import os
 import pathlib
 import platform
@@ -18,8 +19,9 @@ import platform
 MACHINE_FIELDS = ("step", "utc", "cpu", "cpu_capability", "cpus", "platform", "torch")
 
 
+@functools.lru_cache(maxsize=1)
 def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``), else what :mod:`platform` knows."""
+    """The CPU's model name (``/proc/cpuinfo``, read once per process), else what :mod:`platform` knows."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
