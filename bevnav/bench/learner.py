@@ -12,7 +12,8 @@
   its replay buffer included), beside our ``sac-b`` sample + update, same threads, same run.
 * ``sac-p-allpoints``: ``sac-p`` with PointNet's autograd through every point instead of only
   the points that hold a max (``PointNetEncoder.grad_max_points_only = False``, the reference);
-  ``sac-b-allpoints``: the same for the BEV encoder's pillar net (``PillarFeatureNet``).
+  ``sac-b-allpoints`` / ``bevnav-allpoints``: the same for the BEV encoder's pillar net
+  (``PillarFeatureNet``).
 * ``bevnav-aux32``: ``bevnav`` with ``--aux-rows 32``; ``sac-b-n3`` / ``bevnav-n3``: both with
   ``--n-step 3`` (= K, so TCL takes s_{t+K} from the TD target's target-encoder pass).
 * ``profile``: where a ``bevnav`` update spends its extra time over ``sac-b`` (the second SCL
@@ -309,18 +310,15 @@ def _run(args: argparse.Namespace) -> dict:
         for p in presets:  # bevnav with its auxiliary losses on half the batch (--aux-rows 32)
             cases["bevnav-aux32", p] = _Case("bevnav", p, buffers, args.batch, args.seed, device,
                                              aux_rows=args.batch // 2, **pool)
-    if "sac-p" in methods:
-        for p in presets:  # PointNet's autograd on every point, the reference for the max-points-only default
-            cases["sac-p-allpoints", p] = c = _Case("sac-p", p, buffers, args.batch, args.seed, device, **pool)
-            for module in c.agent.modules():
-                if isinstance(module, PointNetEncoder):
-                    module.grad_max_points_only = False
-    if "sac-b" in methods:
-        for p in presets:  # the pillar net's autograd on every point, the reference for the max-points default
-            cases["sac-b-allpoints", p] = c = _Case("sac-b", p, buffers, args.batch, args.seed, device, **pool)
-            for module in c.agent.modules():
-                if isinstance(module, PillarFeatureNet):
-                    module.grad_max_points_only = False
+    # autograd through every point, the reference for the max-points-only default of PointNet
+    # (sac-p) and of the BEV encoder's pillar net (every BEV method; sac-b and bevnav timed)
+    for m, net in (("sac-p", PointNetEncoder), ("sac-b", PillarFeatureNet), ("bevnav", PillarFeatureNet)):
+        if m in methods:
+            for p in presets:
+                cases[f"{m}-allpoints", p] = c = _Case(m, p, buffers, args.batch, args.seed, device, **pool)
+                for module in c.agent.modules():
+                    if isinstance(module, net):
+                        module.grad_max_points_only = False
     if "bevnav" in methods and "sac-b" in methods:
         for p in presets:  # both with 3-step returns (--n-step 3 = K: TCL reuses the TD target's pass)
             for m in ("sac-b", "bevnav"):
@@ -374,6 +372,7 @@ def _run(args: argparse.Namespace) -> dict:
         targets[f"{p}.bevnav_n3_over_sac_b_n3_ok"] = None if r is None else r <= TARGET_BEVNAV_OVER_SACB
         targets[f"{p}.sac_p_over_sac_p_allpoints"] = ratio(get("sac-p", p), get("sac-p-allpoints", p))
         targets[f"{p}.sac_b_over_sac_b_allpoints"] = ratio(get("sac-b", p), get("sac-b-allpoints", p))
+        targets[f"{p}.bevnav_over_bevnav_allpoints"] = ratio(get("bevnav", p), get("bevnav-allpoints", p))
     sb3_out = None
     if sb3:
         d = sb3["default"].row()
