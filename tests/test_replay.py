@@ -78,6 +78,28 @@ def test_frame_stack_repeats_the_first_frame_of_an_episode():
     assert torch.all(d[:, 2] == x[:, 0] * 100 + idx)
 
 
+@pytest.mark.parametrize("capacity", [10_000, 90])  # 90: the ring wraps around
+def test_sequence_frame_stacks_are_each_steps_own_stack(capacity):
+    """MLR's o_t .. o_{t+K-1}, frame-stacked (taken as windows of one gathered run of frames):
+    step k's stack ends at row t + k and repeats the episode's first frame held before its start."""
+    buf = ReplayBuffer(capacity, 3, {"x": (2,), "depth": (1, 1)}, 2, {"depth": np.float32})  # ids > float16's 2048
+    fill(buf, [[3, 7, 12], [9, 1, 5], [4, 10, 6]], 200)
+    K, n = 4, 3
+    b = buf.sample(256, K, np.random.default_rng(3), frame_stack={"depth": n}, sequence=True)
+    x0 = b["obs"]["x"][b["seq_mask"]]  # (M, 2): episode, index of o_t
+    seq = b["sequence_obs"]
+    assert seq["depth"].shape == (len(x0), K, n, 1, 1) and seq["x"].shape == (len(x0), K, 2)
+    steps, frames = torch.arange(K)[None, :, None], torch.arange(n)[None, None, :]
+    stored = buf.obs["x"][:buf.count].reshape(-1, 2)  # the first index of each episode still held
+    first = {ep: stored[stored[:, 0] == ep, 1].min() for ep in np.unique(stored[:, 0])}
+    start = torch.tensor([first[ep] for ep in x0[:, 0].tolist()])
+    index = torch.maximum(x0[:, 1, None, None] + steps - (n - 1) + frames, start[:, None, None])  # (M, K, n)
+    torch.testing.assert_close(seq["depth"][..., 0, 0], x0[:, 0, None, None] * 100 + index, rtol=0, atol=0)
+    torch.testing.assert_close(seq["x"][..., 1], x0[:, 1, None] + torch.arange(K), rtol=0, atol=0)
+    assert (x0[:, 1] - start < n - 1).any() and (x0[:, 1] - start >= n - 1).any()  # near and away from a start
+    torch.testing.assert_close(seq["depth"][:, 0], b["obs"]["depth"][b["seq_mask"]], rtol=0, atol=0)
+
+
 def test_save_and_load_round_trip(tmp_path):
     buf = ReplayBuffer(500, 2, {"x": (2,), "depth": (1, 1)}, 2)
     fill(buf, [[4, 3], [6, 2]], 120)

@@ -160,12 +160,12 @@ class MaskedLatentReconstruction(nn.Module):
         # step's latent is replaced by the token, so it is never used) and the target one for the
         # masked steps (the only keys). Half the stacks of encoding every step with both; the
         # encoders treat each stack on its own, so the loss and its gradients are the same.
-        masked = mask.flatten()
-        visible = (~masked).nonzero().squeeze(1)
-        stacks = {k: v.flatten(0, 1) for k, v in seq.items()}
-        z_visible = agent.encoder(_take(stacks, visible), shift=1.0)
+        # (the boolean masks pick (sequence, step) pairs row-major, straight from the (M, T, ...)
+        # tensors, which may be views of the replay's frame runs: one copy each)
+        visible = (~mask).flatten().nonzero().squeeze(1)
+        z_visible = agent.encoder(_take(seq, ~mask), shift=1.0)
         with torch.no_grad():
-            target = agent.encoder_target(_take(stacks, masked), shift=1.0)  # (masked steps, D), row-major
+            target = agent.encoder_target(_take(seq, mask), shift=1.0)  # (masked steps, D), row-major
         z = z_visible.new_zeros(B * T, z_visible.shape[1]).index_copy(0, visible, z_visible)
         x = torch.where(mask[..., None], self.mask_token.expand(B, T, -1), z.view(B, T, -1))
         x = x + self.action_embed(actions) + self.pos_embed[:T]

@@ -172,21 +172,13 @@ class ReplayBuffer:
         t, e = self.sample_indices(batch_size, 1, rng)
         R = self.rows
 
+        stack = frame_stack or {}
+
         def obs_at(rows, envs):
             out = {}
             for k, buf in self.obs.items():
-                x = buf[rows, envs]
-                n = (frame_stack or {}).get(k, 0)
-                if n > 1:
-                    frames = [x]
-                    prev_rows = rows
-                    for _ in range(n - 1):
-                        cand = (prev_rows - 1) % R
-                        same = (self.episode[cand, envs] == self.episode[rows, envs]) & \
-                               (((cand - (self.pos - self.count)) % R) < self.count)
-                        prev_rows = np.where(same, cand, prev_rows)
-                        frames.insert(0, buf[prev_rows, envs])
-                    x = np.stack(frames, axis=1)
+                n = stack.get(k, 0)
+                x = buf[self._stack_rows(rows, envs, n), envs[:, None]] if n > 1 else buf[rows, envs]
                 out[k] = torch.as_tensor(x.astype(np.float32), device=device)
             return out
 
@@ -209,9 +201,41 @@ class ReplayBuffer:
             batch["actions"] = torch.as_tensor(self.action[seq, es[:, None]], device=device)
             batch["future_obs"] = obs_at((ts + horizon) % R, es)
             if sequence:
-                steps = [obs_at((ts + k) % R, es) for k in range(horizon)]
-                batch["sequence_obs"] = {k: torch.stack([s[k] for s in steps], 1) for k in steps[0]}
+                batch["sequence_obs"] = self._sequence_obs(ts, es, horizon, stack, device)
         return batch
+
+    def _stack_rows(self, rows: np.ndarray, envs: np.ndarray, n: int) -> np.ndarray:
+        """(B, n) rows of the ``n`` frames that end at ``rows``, oldest first: row r - j where it
+        is written and in r's episode, else the episode's first row (repeated at its start)."""
+        R = self.rows
+        out = [rows]
+        prev = rows
+        for _ in range(n - 1):
+            cand = (prev - 1) % R
+            same = (self.episode[cand, envs] == self.episode[rows, envs]) & \
+                   (((cand - (self.pos - self.count)) % R) < self.count)
+            prev = np.where(same, cand, prev)
+            out.insert(0, prev)
+        return np.stack(out, axis=1)
+
+    def _sequence_obs(self, ts: np.ndarray, es: np.ndarray, horizon: int, stack: dict, device) -> dict:
+        """o_t .. o_{t+horizon-1} of valid sequences as (M, horizon, ...) tensors. A stacked entry
+        gathers each of the horizon + n - 1 frames once and takes the n-frame stacks as windows of
+        them: the steps' stacks overlap (each frame is in n of them), and a valid sequence lies in
+        one episode, so step k's stack is frames k .. k + n - 1 of the run (the episode-start
+        repeats of :meth:`_stack_rows` fall on its first frames only)."""
+        R = self.rows
+        rows = (ts[:, None] + np.arange(horizon)[None]) % R  # (M, horizon)
+        out = {}
+        for k, buf in self.obs.items():
+            n = stack.get(k, 0)
+            if n > 1:  # (M, n - 1) frames before t, then the sequence's own rows
+                run = np.concatenate([self._stack_rows(ts, es, n)[:, :-1], rows], axis=1)
+                frames = torch.as_tensor(buf[run, es[:, None]].astype(np.float32), device=device)
+                out[k] = frames.unfold(1, n, 1).movedim(-1, 2)  # (M, horizon, n, ...) view of the run
+            else:
+                out[k] = torch.as_tensor(buf[rows, es[:, None]].astype(np.float32), device=device)
+        return out
 
     # ----------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
