@@ -27,7 +27,7 @@ import torch
 
 def _float_tensor(x: np.ndarray, device) -> torch.Tensor:
     """A gathered (fresh) array as a float32 tensor on ``device``. torch converts float16 about
-    10x faster than numpy's ``astype`` (a batch of 64 clouds: 0.05 ms against 0.6); exact."""
+    10x faster than numpy's ``astype`` here (64 clouds: 0.05 ms against 0.6); the same values."""
     return torch.from_numpy(x).to(device=device, dtype=torch.float32)
 
 
