@@ -212,7 +212,7 @@ class ReplayBuffer:
 
     def _stack_rows(self, rows: np.ndarray, envs: np.ndarray, n: int) -> np.ndarray:
         """(B, n) rows of the ``n`` frames that end at ``rows``, oldest first: row r - j where it
-        is written and in r's episode, else the episode's first row (repeated at its start)."""
+        is written and in r's episode, else the episode's first row still held (repeated)."""
         R = self.rows
         out = [rows]
         prev = rows
