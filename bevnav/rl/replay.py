@@ -207,31 +207,30 @@ class ReplayBuffer:
             batch["actions"] = torch.as_tensor(self.action[seq, es[:, None]], device=device)
             batch["future_obs"] = obs_at((ts + horizon) % R, es)
             if sequence:
-                batch["sequence_obs"] = self._sequence_obs(ts, es, horizon, stack, device)
+                batch["sequence_obs"] = self._sequence_obs(ts, es, seq, stack, device)
         return batch
 
     def _stack_rows(self, rows: np.ndarray, envs: np.ndarray, n: int) -> np.ndarray:
         """(B, n) rows of the ``n`` frames that end at ``rows``, oldest first: row r - j where it
         is written and in r's episode, else the episode's first row still held (repeated)."""
-        R = self.rows
+        R, oldest = self.rows, self.pos - self.count
+        episode = self.episode[rows, envs]
         out = [rows]
         prev = rows
         for _ in range(n - 1):
             cand = (prev - 1) % R
-            same = (self.episode[cand, envs] == self.episode[rows, envs]) & \
-                   (((cand - (self.pos - self.count)) % R) < self.count)
+            same = (self.episode[cand, envs] == episode) & (((cand - oldest) % R) < self.count)
             prev = np.where(same, cand, prev)
             out.insert(0, prev)
         return np.stack(out, axis=1)
 
-    def _sequence_obs(self, ts: np.ndarray, es: np.ndarray, horizon: int, stack: dict, device) -> dict:
-        """o_t .. o_{t+horizon-1} of valid sequences as (M, horizon, ...) tensors. A stacked entry
-        gathers each of the horizon + n - 1 frames once and takes the n-frame stacks as windows of
-        them: the steps' stacks overlap (each frame is in n of them), and a valid sequence lies in
-        one episode, so step k's stack is frames k .. k + n - 1 of the run (the episode-start
-        repeats of :meth:`_stack_rows` fall on its first frames only)."""
-        R = self.rows
-        rows = (ts[:, None] + np.arange(horizon)[None]) % R  # (M, horizon)
+    def _sequence_obs(self, ts: np.ndarray, es: np.ndarray, rows: np.ndarray, stack: dict, device) -> dict:
+        """o_t .. o_{t+horizon-1} of valid sequences (their ``rows`` (M, horizon): t .. t+horizon-1)
+        as (M, horizon, ...) tensors. A stacked entry gathers each of the horizon + n - 1 frames
+        once and takes the n-frame stacks as windows of them: the steps' stacks overlap (each
+        frame is in n of them), and a valid sequence lies in one episode, so step k's stack is
+        frames k .. k + n - 1 of the run (the episode-start repeats of :meth:`_stack_rows` fall
+        on its first frames only)."""
         out = {}
         for k, buf in self.obs.items():
             n = stack.get(k, 0)
