@@ -18,6 +18,8 @@ def test_quick_learner_bench_times_every_method_and_reports_targets():
     assert set(learner.METHODS) <= set(rows) and rows["sac-p-allpoints"]["method"] == "sac-p"
     assert rows["sac-b-allpoints"]["method"] == "sac-b" and result["targets"]["cpu.sac_b_over_sac_b_allpoints"] > 0
     assert rows["bevnav-allpoints"]["method"] == "bevnav" and result["targets"]["cpu.bevnav_over_bevnav_allpoints"] > 0
+    assert rows["sac-b-lnmodules"]["method"] == "sac-b" and result["targets"]["cpu.sac_b_over_sac_b_lnmodules"] > 0
+    assert result["targets"]["cpu.bevnav_over_bevnav_lnmodules"] > 0
     assert rows["bevnav-aux32"]["method"] == "bevnav" and rows["bevnav-aux32"]["overrides"]["aux_rows"] == 32
     assert rows["sac-b"]["pool"] == rows["bevnav"]["pool"] == "flatten"  # the training recipe's pooling
     assert rows["sac-p"]["pool"] is None

@@ -298,3 +298,25 @@ def test_pillar_net_autograd_on_its_max_points_only_gives_the_reference_gradient
     assert 0 < len(rows) < features.shape[0]
     with torch.no_grad():  # and without autograd, every point, as before
         assert torch.equal(net(clouds), ref(clouds))
+
+
+@pytest.mark.parametrize("preset", ["cpu", "paper"])
+def test_pillar_point_features_without_autograd_match_the_modules(clouds, preset):
+    """Without autograd the pillar net's Linear-LayerNorm-ReLU runs as a folded, in-place path;
+    it must give the modules' features (to float rounding), leave its input alone, and the
+    autograd path must still be the modules (gradients reach the norm's parameters)."""
+    from bevnav.perception.pillars import decorate
+
+    torch.manual_seed(0)
+    pfn = _randomize(SparseDenseBEV(preset, backend="rulebook")).pillars
+    features, _, _ = decorate(clouds, pfn.grid)
+    features = torch.cat([features, features[:50] + 40.0])  # rows with a large common offset too
+    kept = features.clone()
+    ref = torch.relu(pfn.norm(pfn.linear(features)))  # autograd on: the modules
+    with torch.no_grad():
+        fast = pfn.point_features(features)
+    assert torch.equal(features, kept)
+    assert (fast > 0).any() and (fast == 0).any()  # the ReLU cuts some channels, not all
+    assert torch.allclose(fast, ref.detach(), rtol=1e-4, atol=1e-5)
+    pfn.point_features(features).sum().backward()
+    assert pfn.norm.weight.grad.abs().sum() > 0 and pfn.linear.weight.grad.abs().sum() > 0

@@ -14,6 +14,9 @@
   the points that hold a max (``PointNetEncoder.grad_max_points_only = False``, the reference);
   ``sac-b-allpoints`` / ``bevnav-allpoints``: the same for the BEV encoder's pillar net
   (``PillarFeatureNet``).
+* ``sac-b-lnmodules`` / ``bevnav-lnmodules``: the pillar net's passes without autograd through
+  ``nn.Linear``, ``nn.LayerNorm`` and ``ReLU`` instead of its folded path
+  (``PillarFeatureNet.fold_norm_without_grad = False``, the reference).
 * ``bevnav-aux32``: ``bevnav`` with ``--aux-rows 32``; ``sac-b-n3`` / ``bevnav-n3``: both with
   ``--n-step 3`` (= K, so TCL takes s_{t+K} from the TD target's target-encoder pass).
 * ``profile``: where a ``bevnav`` update spends its extra time over ``sac-b`` (the second SCL
@@ -319,6 +322,15 @@ def _run(args: argparse.Namespace) -> dict:
                 for module in c.agent.modules():
                     if isinstance(module, net):
                         module.grad_max_points_only = False
+    # the pillar net's passes without autograd through nn.Linear/LayerNorm/ReLU, the reference
+    # for its folded path (PillarFeatureNet.fold_norm_without_grad)
+    for m in ("sac-b", "bevnav"):
+        if m in methods:
+            for p in presets:
+                cases[f"{m}-lnmodules", p] = c = _Case(m, p, buffers, args.batch, args.seed, device, **pool)
+                for module in c.agent.modules():
+                    if isinstance(module, PillarFeatureNet):
+                        module.fold_norm_without_grad = False
     if "bevnav" in methods and "sac-b" in methods:
         for p in presets:  # both with 3-step returns (--n-step 3 = K: TCL reuses the TD target's pass)
             for m in ("sac-b", "bevnav"):
@@ -373,6 +385,8 @@ def _run(args: argparse.Namespace) -> dict:
         targets[f"{p}.sac_p_over_sac_p_allpoints"] = ratio(get("sac-p", p), get("sac-p-allpoints", p))
         targets[f"{p}.sac_b_over_sac_b_allpoints"] = ratio(get("sac-b", p), get("sac-b-allpoints", p))
         targets[f"{p}.bevnav_over_bevnav_allpoints"] = ratio(get("bevnav", p), get("bevnav-allpoints", p))
+        targets[f"{p}.sac_b_over_sac_b_lnmodules"] = ratio(get("sac-b", p), get("sac-b-lnmodules", p))
+        targets[f"{p}.bevnav_over_bevnav_lnmodules"] = ratio(get("bevnav", p), get("bevnav-lnmodules", p))
     sb3_out = None
     if sb3:
         d = sb3["default"].row()

@@ -96,10 +96,19 @@ class PillarFeatureNet(nn.Module):
         #: on CPU with autograd, run the point MLP with autograd on the points that hold a max
         #: only (:meth:`_max_points`; the same output and gradients); False: on every point
         self.grad_max_points_only = True
+        #: without autograd, run the point MLP as :func:`_linear_norm_relu_nograd` (the same
+        #: features, fewer passes); False: through the modules (the reference)
+        self.fold_norm_without_grad = True
 
     def point_features(self, features: torch.Tensor) -> torch.Tensor:
-        """The shared per-point MLP: decorated points ``(P, 8)`` -> ``(P, channels)`` (>= 0)."""
-        return torch.relu(self.norm(self.linear(features)))
+        """The shared per-point MLP: decorated points ``(P, 8)`` -> ``(P, channels)`` (>= 0).
+
+        Without autograd (the max-point search, target-encoder and acting passes) the same
+        function runs as :func:`_linear_norm_relu_nograd`; with autograd (or when traced for
+        export) as the modules."""
+        if torch.is_grad_enabled() or torch.jit.is_tracing() or not self.fold_norm_without_grad:
+            return torch.relu(self.norm(self.linear(features)))
+        return _linear_norm_relu_nograd(features, self.linear.weight, self.norm)
 
     def forward(self, points: torch.Tensor) -> Pillars:
         if points.dim() == 2:
@@ -130,6 +139,29 @@ class PillarFeatureNet(nn.Module):
         with torch.no_grad():
             rows = segment_argmax_rows(self.point_features(features), slot, num_pillars)
         return features[rows], slot[rows]
+
+
+def _linear_norm_relu_nograd(x: torch.Tensor, weight: torch.Tensor, norm: nn.LayerNorm) -> torch.Tensor:
+    """``relu(norm(x @ weight.T))`` without autograd, in fewer passes over the ``(P, C)`` output.
+
+    LayerNorm's mean over the output channels is linear in ``x``, so it is folded into the
+    weights (``weight`` minus its mean row gives centred outputs straight from the GEMM); the
+    variance is one matrix-vector product of the squares; scale, shift and ReLU run in place.
+    Why not ``nn.LayerNorm``: over the cpu preset's 16 channels its CPU kernel is dominated by
+    per-row overhead (about 4 ms for a 64-cloud batch's 65k points, 5x the Linear's); this path
+    cuts a BEV method's update by 5-14 % (docs/learner_bench.md, "The pillar net without
+    autograd"). Equal to the modules' output to float rounding (centring before, not after, the
+    float32 sums).
+    """
+    y = x @ (weight - weight.mean(0, keepdim=True)).T  # (P, C), each row's mean already 0
+    C = y.shape[1]
+    var = torch.mm(y * y, y.new_full((C, 1), 1.0 / C))  # (P, 1), biased, as LayerNorm's
+    y.mul_(var.add_(norm.eps).rsqrt_())
+    if norm.weight is not None:
+        y.mul_(norm.weight)
+    if norm.bias is not None:
+        y.add_(norm.bias)
+    return y.relu_()
 
 
 def dense_pillar_canvas(pfn: PillarFeatureNet, points: torch.Tensor):
