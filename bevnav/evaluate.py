@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from bevnav.deploy.policy import GoalSeeker
+from bevnav.machine import code_version
 from bevnav.sim.sensors import get_sensor
 from bevnav.sim.world import robot_config
 
@@ -387,6 +388,6 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
               "sensor": cfg.sensor, "collision_model": collision,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
               "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,
-              "deterministic": deterministic, "metrics": json_safe(metrics),
+              "deterministic": deterministic, "code": code_version(), "metrics": json_safe(metrics),
               "episodes": episode_dicts(eps)}
     return report, eps, agent, cfg

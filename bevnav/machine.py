@@ -32,14 +32,43 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """``"bevnav 0.1.0"``, plus ``" git <commit>"`` where the package runs from a git checkout
+    (``"+dirty"`` when tracked files under ``bevnav/`` have uncommitted changes).
+
+    Why an evaluation records it: the same policy on the same episodes is deterministic for one
+    code version (any thread count), but a change that only moves float rounding flips a few
+    episodes that graze an obstacle (docs/experiments.md, "How far float rounding moves an
+    evaluation"), so a number is reproducible bit for bit only with its commit."""
+    import subprocess
+
+    from bevnav import __version__
+
+    version = f"bevnav {__version__}"
+    root = pathlib.Path(__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return version  # an installed copy: no checkout to ask
+    git = lambda *a: subprocess.run(["git", "-C", str(root), *a], capture_output=True, text=True, timeout=10)
+    try:
+        head = git("rev-parse", "--short=12", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", "bevnav")
+    except (OSError, subprocess.SubprocessError):
+        return version
+    if head.returncode != 0:
+        return version
+    return f"{version} git {head.stdout.strip()}" + ("+dirty" if dirty.stdout.strip() else "")
+
+
 def machine_info(**extra) -> dict:
     """CPU model, the widest vector instructions PyTorch's kernels use here (``AVX2``,
-    ``AVX512``, ...), core count, OS build and PyTorch version; ``extra`` keys are added."""
+    ``AVX512``, ...), core count, OS build, PyTorch and bevnav versions (:func:`code_version`);
+    ``extra`` keys are added."""
     import torch
 
     info = {"platform": platform.platform(), "cpu": cpu_model(),
             "cpu_capability": torch.backends.cpu.get_cpu_capability(), "cpus": os.cpu_count(),
-            "python": platform.python_version(), "torch": torch.__version__}
+            "python": platform.python_version(), "torch": torch.__version__, "code": code_version()}
     info.update(extra)
     return info
 

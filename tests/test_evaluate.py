@@ -8,6 +8,7 @@ import pytest
 
 from bevnav.cli import main
 from bevnav.evaluate import EpisodeResult, bootstrap_interval, spl, summarize, summarize_with_ci, wilson_interval
+from bevnav.machine import code_version
 
 
 def ep(success, path, optimal, time=10.0, ret=0.0, collision=False, ped=math.inf, hit=None):
@@ -122,6 +123,21 @@ def test_eval_is_deterministic_for_the_same_checkpoint_and_seed(tiny_policy, tmp
         runs.append(json.loads((tmp_path / f"e{i}.json").read_text()))
     assert runs[0]["metrics"] == runs[1]["metrics"] and runs[0]["episodes"] == runs[1]["episodes"]
     assert len(runs[0]["episodes"]) == 4
+    assert runs[0]["code"] == code_version()  # the version a bit-for-bit rerun needs
+
+
+def test_code_version_names_the_commit_of_a_checkout():
+    import pathlib
+    import subprocess
+
+    import bevnav
+
+    v = code_version()
+    assert v.startswith(f"bevnav {bevnav.__version__}")
+    root = pathlib.Path(bevnav.__file__).resolve().parent.parent
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if (root / ".git").exists() and head.returncode == 0:  # a checkout git can read: its commit
+        assert v.split(" git ")[1].removesuffix("+dirty") == head.stdout.strip()[:12], v
 
 
 def test_eval_bad_checkpoint_is_one_line_error(tmp_path, capsys):

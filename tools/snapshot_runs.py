@@ -142,6 +142,7 @@ def ship_pretrained(spec: str, episodes: int) -> None:
             card[key] = {"command": f"bevnav eval --pretrained --world {cfg['world']} --episodes {episodes} --seed 0"
                                     + flag,
                          "episode_set_version": EPISODE_SET_VERSION, "collision_model": report["collision_model"],
+                         "code": report["code"],  # bit for bit only with this commit's float rounding
                          **{k: m[k] for k in ("sr", "sr_ci", "velocity", "spl", "reward", "collision_rate",
                                               "timeout_rate")}}
     shutil.copy2(src, dest / POLICY_FILE)
