@@ -202,6 +202,25 @@ def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
     assert not same_episode_set(dict(report, episodes_seed=rc.episode_seed + 1), rc)
 
 
+def test_same_code_redoes_the_evaluations_another_code_version_wrote(tmp_path):
+    from bevnav.evaluate import EPISODE_SET_VERSION
+    from bevnav.machine import code_version
+    from bevnav.reproduce.runner import ReproduceConfig, eval_done, eval_paths
+
+    rc = ReproduceConfig()
+    run = tmp_path / "sac-b-s0"
+    (run / "eval").mkdir(parents=True)
+    (run / "done.json").write_text(json.dumps({"step": 1000}))
+    path, _ = eval_paths(run, "square", 0, rc.collision)
+    report = {"policy_step": 1000, "num_episodes": rc.episodes, "episodes_seed": rc.episode_seed,
+              "num_envs": rc.eval_envs, "max_steps": rc.eval_max_steps, "episode_set_version": EPISODE_SET_VERSION}
+    strict = ReproduceConfig(same_code=True)
+    for code, reused_strict in ((None, False), ("bevnav 0.0.9 git 0123456789ab", False), (code_version(), True)):
+        path.write_text(json.dumps(dict(report, code=code) if code else report))
+        assert eval_done(run, "square", 0, rc)  # by default any code version's evaluation is reused
+        assert eval_done(run, "square", 0, strict) == reused_strict, code
+
+
 @pytest.mark.parametrize("executor", ["ray", "serial"])
 def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp_path, executor):
     if executor == "ray":

@@ -48,6 +48,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-only", action="store_true",
                    help="run the evaluations of the finished runs that lack them (e.g. after a new --collision), "
                         "train nothing, then write the Markdown")
+    p.add_argument("--same-code", action="store_true",
+                   help="count an evaluation as done only if this commit wrote it (its report's \"code\"); "
+                        "with --eval-only, re-run the others so every number of the tables shares one float "
+                        "rounding (see docs/experiments.md, 'How far float rounding moves an evaluation')")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     table = merge_tables(tables)
     rc = ReproduceConfig(out=args.out, seeds=args.seeds, preset=args.preset, steps=args.steps,
                          episodes=args.episodes, episode_seed=args.episode_seed, device=args.device,
-                         collision=args.collision)
+                         collision=args.collision, same_code=args.same_code)
     rc.train["num_envs"] = args.num_envs
     if args.pool:
         rc.sac["pool"] = args.pool
@@ -146,13 +150,13 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
 
 def table_command(argv: list[str]) -> list[str]:
     """``argv`` as the command that reproduces the whole table: without ``--methods`` (the report
-    has every row), ``--report-only``, ``--eval-only`` and ``--dry-run``."""
+    has every row), ``--report-only``, ``--eval-only``, ``--same-code`` and ``--dry-run``."""
     out, skip = [], False
     for a in argv:
         if skip:
             skip = False
         elif a == "--methods":
             skip = True
-        elif not a.startswith("--methods=") and a not in ("--report-only", "--eval-only", "--dry-run"):
+        elif not a.startswith("--methods=") and a not in ("--report-only", "--eval-only", "--same-code", "--dry-run"):
             out.append(a)
     return out

@@ -67,6 +67,7 @@ class ReproduceConfig:
     eval_max_steps: int = 500  # evaluation episode limit (the training one: train["max_steps"], 500)
     device: str = "cpu"
     collision: str = "disc"  # the evaluations' collision model (bevnav.sim.world.COLLISION_MODELS)
+    same_code: bool = False  # an evaluation counts as done only if this code version wrote it
     train: dict = field(default_factory=lambda: {"num_envs": 4, "updates_per_step": 0.5, "threads": 1,
                                                  "velocity_weight": 0.5, "progress_weight": 10.0})
     sac: dict = field(default_factory=lambda: {"pool": "flatten"})
@@ -124,7 +125,8 @@ def eval_paths(run_dir: pathlib.Path, world: str, pedestrians: int,
 
 
 def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: ReproduceConfig) -> bool:
-    """True when the evaluation's JSON exists for the run's final policy and this episode set."""
+    """True when the evaluation's JSON exists for the run's final policy and this episode set
+    (with ``rc.same_code``: and was written by this code version, :func:`same_code`)."""
     path, _ = eval_paths(run_dir, world, pedestrians, rc.collision)
     done = run_dir / "done.json"
     if not (path.exists() and done.exists()):
@@ -133,7 +135,20 @@ def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: Reproduce
         r = json.loads(path.read_text())
     except json.JSONDecodeError:
         return False
-    return r.get("policy_step") == json.loads(done.read_text()).get("step") and same_episode_set(r, rc)
+    return (r.get("policy_step") == json.loads(done.read_text()).get("step") and same_episode_set(r, rc)
+            and (not rc.same_code or same_code(r)))
+
+
+def same_code(report: dict) -> bool:
+    """Whether this code version and commit wrote an evaluation report (``report["code"]``).
+
+    The same policy and episodes give the same report for one commit, but a change that only
+    moves float rounding in an encoder flips a few episodes (docs/experiments.md, "How far float
+    rounding moves an evaluation"); re-evaluating every run with one commit (``--same-code``)
+    gives a table one rounding. A report from before reports named their code never matches."""
+    from bevnav.machine import code_version
+
+    return report.get("code") == code_version()
 
 
 def same_episode_set(report: dict, rc: ReproduceConfig) -> bool:
