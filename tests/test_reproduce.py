@@ -137,6 +137,8 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
 
     md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
     assert "- `sac-b-s0`: finished at 0.12k steps" in md and "- `sac-b-s1`: finished at 0.12k steps" in md
+    from bevnav.machine import code_version
+    assert f"Every evaluation ran with `{code_version()}` (4)." in md  # 2 rows x 2 seeds
     lines = [line for line in md.splitlines() if line.startswith(("| square", "| lobby"))]
     rows = [line for line in lines if "goal-seeker" not in line]
     assert len(rows) == 2 and all("| 2 | 120 |" in r for r in rows)  # both seeds found, at 120 steps
@@ -200,6 +202,16 @@ def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
     assert same_episode_set(report, rc)
     assert not same_episode_set({k: v for k, v in report.items() if k != "episode_set_version"}, rc)  # version 1
     assert not same_episode_set(dict(report, episodes_seed=rc.episode_seed + 1), rc)
+
+
+def test_code_line_names_each_code_version_of_a_tables_evaluations():
+    from bevnav.reproduce.report import code_line
+
+    assert code_line([{}, {}]) == ""
+    evals = [{0: {"code": "bevnav 0.1.0 git aaaaaaaaaaaa"}, 1: {}}, {0: {"code": "bevnav 0.1.0 git aaaaaaaaaaaa"}}]
+    line = code_line(evals)
+    assert line.startswith("The evaluations ran with 2 code versions: `bevnav 0.1.0 git aaaaaaaaaaaa` (2), "
+                           "`unrecorded (before 2026-12-17)` (1);") and "--same-code" in line
 
 
 def test_same_code_redoes_the_evaluations_another_code_version_wrote(tmp_path):

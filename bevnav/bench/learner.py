@@ -313,24 +313,22 @@ def _run(args: argparse.Namespace) -> dict:
         for p in presets:  # bevnav with its auxiliary losses on half the batch (--aux-rows 32)
             cases["bevnav-aux32", p] = _Case("bevnav", p, buffers, args.batch, args.seed, device,
                                              aux_rows=args.batch // 2, **pool)
-    # autograd through every point, the reference for the max-points-only default of PointNet
-    # (sac-p) and of the BEV encoder's pillar net (every BEV method; sac-b and bevnav timed)
-    for m, net in (("sac-p", PointNetEncoder), ("sac-b", PillarFeatureNet), ("bevnav", PillarFeatureNet)):
+    # reference cases, each with one fast path of the encoders off: "allpoints", autograd through
+    # every point (the max-points-only default of PointNet, sac-p, and of the BEV encoder's pillar
+    # net, every BEV method); "lnmodules", the pillar net's passes without autograd through
+    # nn.Linear/LayerNorm/ReLU (its folded path, PillarFeatureNet.fold_norm_without_grad)
+    references = (("sac-p", "allpoints", PointNetEncoder, "grad_max_points_only"),
+                  ("sac-b", "allpoints", PillarFeatureNet, "grad_max_points_only"),
+                  ("bevnav", "allpoints", PillarFeatureNet, "grad_max_points_only"),
+                  ("sac-b", "lnmodules", PillarFeatureNet, "fold_norm_without_grad"),
+                  ("bevnav", "lnmodules", PillarFeatureNet, "fold_norm_without_grad"))
+    for m, name, net, flag in references:
         if m in methods:
             for p in presets:
-                cases[f"{m}-allpoints", p] = c = _Case(m, p, buffers, args.batch, args.seed, device, **pool)
+                cases[f"{m}-{name}", p] = c = _Case(m, p, buffers, args.batch, args.seed, device, **pool)
                 for module in c.agent.modules():
                     if isinstance(module, net):
-                        module.grad_max_points_only = False
-    # the pillar net's passes without autograd through nn.Linear/LayerNorm/ReLU, the reference
-    # for its folded path (PillarFeatureNet.fold_norm_without_grad)
-    for m in ("sac-b", "bevnav"):
-        if m in methods:
-            for p in presets:
-                cases[f"{m}-lnmodules", p] = c = _Case(m, p, buffers, args.batch, args.seed, device, **pool)
-                for module in c.agent.modules():
-                    if isinstance(module, PillarFeatureNet):
-                        module.fold_norm_without_grad = False
+                        setattr(module, flag, False)
     if "bevnav" in methods and "sac-b" in methods:
         for p in presets:  # both with 3-step returns (--n-step 3 = K: TCL reuses the TD target's pass)
             for m in ("sac-b", "bevnav"):

@@ -52,6 +52,28 @@ def table_reports(table: Table, rc: ReproduceConfig) -> list[dict[int, dict]]:
     return [row_reports(row, rc) for row in table.rows]
 
 
+def code_line(evals: list[dict[int, dict]]) -> str:
+    """Which code versions wrote a table's evaluations (``report["code"]``), most used first.
+
+    One policy's evaluation moves by a few episodes between commits that round floats
+    differently (docs/experiments.md, "How far float rounding moves an evaluation"), so a table
+    says whether its numbers share one; reports from before reports named their code count as
+    unrecorded."""
+    counts: dict[str, int] = {}
+    for reports in evals:
+        for r in reports.values():
+            code = r.get("code") or "unrecorded (before 2026-12-17)"
+            counts[code] = counts.get(code, 0) + 1
+    if not counts:
+        return ""
+    parts = [f"`{c}` ({n})" for c, n in sorted(counts.items(), key=lambda kv: -kv[1])]
+    if len(counts) == 1:
+        return f"Every evaluation ran with {parts[0]}."
+    return (f"The evaluations ran with {len(counts)} code versions: {', '.join(parts)}; float rounding differs "
+            "between them, which moves a few episodes (docs/experiments.md, \"How far float rounding moves an "
+            "evaluation\"). `--eval-only --same-code` re-runs them with one.")
+
+
 def row_results(reports: dict[int, dict]) -> dict:
     """Per-seed metrics of one row from its evaluation reports (seed -> report, as
     :func:`row_reports` gives); ``seeds`` counts them."""
@@ -250,6 +272,8 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
              f"{ci_note}. Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful "
              "episodes.", "",
              f"Produced by `{command}`.", ""]
+    if code_line(evals):
+        lines += [code_line(evals), ""]
     extra = "| K " if table.name == "table3" else ""
     lines.append(f"| world | pedestrians | method {extra}| seeds | steps | SR ours | SR paper | velocity ours "
                  "| velocity paper | SPL ours | SPL paper | reward ours | reward paper |")
