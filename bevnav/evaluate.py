@@ -23,6 +23,8 @@ from bevnav.machine import code_version
 from bevnav.sim.sensors import get_sensor
 from bevnav.sim.world import robot_config
 
+code_version()  # read the commit now, as this process loads its code, not at the first report
+
 
 @dataclass
 class EpisodeResult:
