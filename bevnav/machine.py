@@ -40,7 +40,9 @@ def code_version() -> str:
     Why an evaluation records it: the same policy on the same episodes is deterministic for one
     code version (any thread count), but a change that only moves float rounding flips a few
     episodes that graze an obstacle (docs/experiments.md, "How far float rounding moves an
-    evaluation"), so a number is reproducible bit for bit only with its commit."""
+    evaluation"), so a number is reproducible bit for bit only with its commit. Read once per
+    process (:mod:`bevnav.evaluate` asks at import, when the code is loaded), so a long run that
+    outlives a commit keeps naming the code it runs."""
     import subprocess
 
     from bevnav import __version__
