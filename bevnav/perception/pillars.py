@@ -149,7 +149,7 @@ def _linear_norm_relu_nograd(x: torch.Tensor, weight: torch.Tensor, norm: nn.Lay
     variance is one matrix-vector product of the squares; scale, shift and ReLU run in place.
     Why not ``nn.LayerNorm``: over the cpu preset's 16 channels its CPU kernel is dominated by
     per-row overhead (about 4 ms for a 64-cloud batch's 65k points, 5x the Linear's); this path
-    cuts a BEV method's update by 5-14 % (docs/learner_bench.md, "The pillar net without
+    cuts a BEV method's update by 4-14 % (docs/learner_bench.md, "The pillar net without
     autograd"). Equal to the modules' output to float rounding (centring before, not after, the
     float32 sums).
     """
