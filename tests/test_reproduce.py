@@ -211,7 +211,8 @@ def test_code_line_names_each_code_version_of_a_tables_evaluations():
     evals = [{0: {"code": "bevnav 0.1.0 git aaaaaaaaaaaa"}, 1: {}}, {0: {"code": "bevnav 0.1.0 git aaaaaaaaaaaa"}}]
     line = code_line(evals)
     assert line.startswith("The evaluations ran with 2 code versions: `bevnav 0.1.0 git aaaaaaaaaaaa` (2), "
-                           "`unrecorded (before 2026-12-17)` (1);") and "--same-code" in line
+                           "not recorded (1);") and "--same-code" in line
+    assert code_line([{0: {}}]).startswith("No evaluation here recorded its code version")
 
 
 def test_same_code_redoes_the_evaluations_another_code_version_wrote(tmp_path):

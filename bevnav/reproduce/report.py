@@ -57,18 +57,22 @@ def code_line(evals: list[dict[int, dict]]) -> str:
 
     One policy's evaluation moves by a few episodes between commits that round floats
     differently (docs/experiments.md, "How far float rounding moves an evaluation"), so a table
-    says whether its numbers share one; reports from before reports named their code count as
-    unrecorded."""
+    says whether its numbers share one. Reports written by processes that started before
+    reports named their code (2026-12-17) count as "not recorded"."""
     counts: dict[str, int] = {}
     for reports in evals:
         for r in reports.values():
-            code = r.get("code") or "unrecorded (before 2026-12-17)"
+            code = f"`{r['code']}`" if r.get("code") else "not recorded"
             counts[code] = counts.get(code, 0) + 1
     if not counts:
         return ""
-    parts = [f"`{c}` ({n})" for c, n in sorted(counts.items(), key=lambda kv: -kv[1])]
+    if list(counts) == ["not recorded"]:
+        return ("No evaluation here recorded its code version (processes started before 2026-12-17 did not); "
+                "float rounding may differ between them (docs/experiments.md, \"How far float rounding moves an "
+                "evaluation\"). `--eval-only --same-code` re-runs them with one.")
     if len(counts) == 1:
-        return f"Every evaluation ran with {parts[0]}."
+        return f"Every evaluation ran with {next(iter(counts))}."
+    parts = [f"{c} ({n})" for c, n in sorted(counts.items(), key=lambda kv: -kv[1])]
     return (f"The evaluations ran with {len(counts)} code versions: {', '.join(parts)}; float rounding differs "
             "between them, which moves a few episodes (docs/experiments.md, \"How far float rounding moves an "
             "evaluation\"). `--eval-only --same-code` re-runs them with one.")
