@@ -132,7 +132,7 @@ def test_code_version_names_the_commit_of_a_checkout():
 
     import bevnav
 
-    v = code_version()
+    v = code_version.__wrapped__()  # asked now, not the version cached when this process loaded its code
     assert v.startswith(f"bevnav {bevnav.__version__}")
     root = pathlib.Path(bevnav.__file__).resolve().parent.parent
     head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)

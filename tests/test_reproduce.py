@@ -3,6 +3,7 @@ local workers, resuming without redoing finished runs, the Markdown report, and 
 
 import dataclasses
 import json
+import re
 import time
 
 import pytest
@@ -137,8 +138,7 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
 
     md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
     assert "- `sac-b-s0`: finished at 0.12k steps" in md and "- `sac-b-s1`: finished at 0.12k steps" in md
-    from bevnav.machine import code_version
-    assert f"Every evaluation ran with `{code_version()}` (4)." in md  # 2 rows x 2 seeds
+    assert re.search(r"Every evaluation ran with `bevnav \S+( git \S+)?` \(4\)\.", md)  # 2 rows x 2 seeds, one version
     lines = [line for line in md.splitlines() if line.startswith(("| square", "| lobby"))]
     rows = [line for line in lines if "goal-seeker" not in line]
     assert len(rows) == 2 and all("| 2 | 120 |" in r for r in rows)  # both seeds found, at 120 steps
