@@ -71,7 +71,8 @@ def code_line(evals: list[dict[int, dict]]) -> str:
                 "float rounding may differ between them (docs/experiments.md, \"How far float rounding moves an "
                 "evaluation\"). `--eval-only --same-code` re-runs them with one.")
     if len(counts) == 1:
-        return f"Every evaluation ran with {next(iter(counts))}."
+        (code, n), = counts.items()
+        return f"Every evaluation ran with {code} ({n})."
     parts = [f"{c} ({n})" for c, n in sorted(counts.items(), key=lambda kv: -kv[1])]
     return (f"The evaluations ran with {len(counts)} code versions: {', '.join(parts)}; float rounding differs "
             "between them, which moves a few episodes (docs/experiments.md, \"How far float rounding moves an "
