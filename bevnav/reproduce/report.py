@@ -12,6 +12,7 @@ import json
 import math
 import pathlib
 import shutil
+from collections import Counter
 
 import numpy as np
 
@@ -59,24 +60,20 @@ def code_line(evals: list[dict[int, dict]]) -> str:
     differently (docs/experiments.md, "How far float rounding moves an evaluation"), so a table
     says whether its numbers share one. Reports written by processes that started before
     reports named their code (2026-12-17) count as "not recorded"."""
-    counts: dict[str, int] = {}
-    for reports in evals:
-        for r in reports.values():
-            code = f"`{r['code']}`" if r.get("code") else "not recorded"
-            counts[code] = counts.get(code, 0) + 1
+    counts = Counter(f"`{r['code']}`" if r.get("code") else "not recorded"
+                     for reports in evals for r in reports.values()).most_common()
+    see = ("(docs/experiments.md, \"How far float rounding moves an evaluation\"). "
+           "`--eval-only --same-code` re-runs them with one.")
     if not counts:
         return ""
-    if list(counts) == ["not recorded"]:
+    if [c for c, _ in counts] == ["not recorded"]:
         return ("No evaluation here recorded its code version (processes started before 2026-12-17 did not); "
-                "float rounding may differ between them (docs/experiments.md, \"How far float rounding moves an "
-                "evaluation\"). `--eval-only --same-code` re-runs them with one.")
+                f"float rounding may differ between them {see}")
     if len(counts) == 1:
-        (code, n), = counts.items()
-        return f"Every evaluation ran with {code} ({n})."
-    parts = [f"{c} ({n})" for c, n in sorted(counts.items(), key=lambda kv: -kv[1])]
-    return (f"The evaluations ran with {len(counts)} code versions: {', '.join(parts)}; float rounding differs "
-            "between them, which moves a few episodes (docs/experiments.md, \"How far float rounding moves an "
-            "evaluation\"). `--eval-only --same-code` re-runs them with one.")
+        return f"Every evaluation ran with {counts[0][0]} ({counts[0][1]})."
+    parts = ", ".join(f"{c} ({n})" for c, n in counts)
+    return (f"The evaluations ran with {len(counts)} code versions: {parts}; float rounding differs "
+            f"between them, which moves a few episodes {see}")
 
 
 def row_results(reports: dict[int, dict]) -> dict:
@@ -277,8 +274,9 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
              f"{ci_note}. Paper: Gazebo, 100 episodes, one number per cell. Velocity is m/s over successful "
              "episodes.", "",
              f"Produced by `{command}`.", ""]
-    if code_line(evals):
-        lines += [code_line(evals), ""]
+    codes = code_line(evals)
+    if codes:
+        lines += [codes, ""]
     extra = "| K " if table.name == "table3" else ""
     lines.append(f"| world | pedestrians | method {extra}| seeds | steps | SR ours | SR paper | velocity ours "
                  "| velocity paper | SPL ours | SPL paper | reward ours | reward paper |")
