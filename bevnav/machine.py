@@ -3,8 +3,8 @@
 This project's 2-core machines differ: a ``sac-b`` update (the same code, training paused) took
 64-68 ms on the machine of 2026-12-14 and 77-117 ms on that of 2026-12-17, which also swung
 within an hour. A figure is only comparable with one from the same machine, so every benchmark
-JSON carries :func:`machine_info` and every training run appends it to ``machines.csv`` at each
-(re)start (:func:`log_machine`).
+JSON carries :func:`machine_info` and every training run appends it, with the code version, to
+``machines.csv`` at each (re)start (:func:`log_machine`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import os
 import pathlib
 import platform
 
-MACHINE_FIELDS = ("step", "utc", "cpu", "cpu_capability", "cpus", "platform", "torch")
+MACHINE_FIELDS = ("step", "utc", "cpu", "cpu_capability", "cpus", "platform", "torch", "code")
 
 
 @functools.lru_cache(maxsize=1)
@@ -81,14 +81,27 @@ def loadavg() -> float | None:
 
 
 def log_machine(out: pathlib.Path, step: int) -> None:
-    """Append this machine to ``out/machines.csv``: a run's rates (``losses.csv``) are read
-    against the machine that logged them, and a resumed run may have moved."""
+    """Append this machine and code version to ``out/machines.csv``: a run's rates
+    (``losses.csv``) are read against the machine that logged them, a resumed run may have
+    moved, and its policy was trained by the code versions listed (one per start)."""
     info = machine_info()
     path = pathlib.Path(out) / "machines.csv"
+    rows = None
+    if path.exists():
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != MACHINE_FIELDS:  # written before a column was added
+                rows = list(reader)
+    if rows is not None:  # rewrite once with today's header; old rows keep "" in the new columns
+        with open(path, "w", newline="") as f:
+            w = csv.DictWriter(f, MACHINE_FIELDS, restval="", extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
     new = not path.exists()
     with open(path, "a", newline="") as f:
         w = csv.writer(f)
         if new:
             w.writerow(MACHINE_FIELDS)
         utc = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-        w.writerow([step, utc, info["cpu"], info["cpu_capability"], info["cpus"], info["platform"], info["torch"]])
+        w.writerow([step, utc, info["cpu"], info["cpu_capability"], info["cpus"], info["platform"], info["torch"],
+                    info["code"]])

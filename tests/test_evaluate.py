@@ -140,6 +140,23 @@ def test_code_version_names_the_commit_of_a_checkout():
         assert v.split(" git ")[1].removesuffix("+dirty") == head.stdout.strip()[:12], v
 
 
+def test_machines_csv_from_before_the_code_column_is_upgraded_in_place(tmp_path):
+    import csv
+
+    from bevnav.machine import MACHINE_FIELDS, log_machine
+
+    old = "step,utc,cpu,cpu_capability,cpus,platform,torch\n0,2026-12-17T00:00:00+00:00,AMD EPYC,AVX2,2,Linux,2.13.0\n"
+    (tmp_path / "machines.csv").write_text(old)
+    log_machine(tmp_path, 5000)
+    with open(tmp_path / "machines.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+    assert tuple(reader.fieldnames) == MACHINE_FIELDS
+    assert [r["step"] for r in rows] == ["0", "5000"]
+    assert rows[0]["cpu"] == "AMD EPYC" and rows[0]["code"] == ""  # the old start: not recorded
+    assert rows[1]["code"] == code_version()
+
+
 def test_eval_bad_checkpoint_is_one_line_error(tmp_path, capsys):
     bad = tmp_path / "x.pt"
     bad.write_text("garbage")

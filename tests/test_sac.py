@@ -215,6 +215,7 @@ def test_resume_gives_the_same_next_losses_as_an_uninterrupted_run(tmp_path, ope
     starts = list(csv.DictReader(open(tmp_path / "part" / "machines.csv")))
     assert [r["step"] for r in starts] == ["0", "100"]
     assert all(r["cpu"] and r["cpu_capability"] and int(r["cpus"]) >= 1 for r in starts)
+    assert all(r["code"].startswith("bevnav ") for r in starts)  # which code trained each part
 
 
 def test_resume_without_the_replay_buffer_refills_it_before_updating(tmp_path, open_world, capsys):
