@@ -12,9 +12,12 @@ from __future__ import annotations
 import csv
 import datetime
 import functools
+import io
 import os
 import pathlib
 import platform
+
+from bevnav.atomic import atomic_write_text
 
 MACHINE_FIELDS = ("step", "utc", "cpu", "cpu_capability", "cpus", "platform", "torch", "code")
 
@@ -85,23 +88,21 @@ def log_machine(out: pathlib.Path, step: int) -> None:
     (``losses.csv``) are read against the machine that logged them, a resumed run may have
     moved, and its policy was trained by the code versions listed (one per start)."""
     info = machine_info()
+    utc = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    row = {"step": step, "utc": utc, **{k: info[k] for k in MACHINE_FIELDS[2:]}}
     path = pathlib.Path(out) / "machines.csv"
-    rows = None
+    old = None  # the rows of a file written before a column was added, to rewrite with today's header
     if path.exists():
         with open(path, newline="") as f:
             reader = csv.DictReader(f)
-            if tuple(reader.fieldnames or ()) != MACHINE_FIELDS:  # written before a column was added
-                rows = list(reader)
-    if rows is not None:  # rewrite once with today's header; old rows keep "" in the new columns
-        with open(path, "w", newline="") as f:
-            w = csv.DictWriter(f, MACHINE_FIELDS, restval="", extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.writer(f)
-        if new:
-            w.writerow(MACHINE_FIELDS)
-        utc = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-        w.writerow([step, utc, info["cpu"], info["cpu_capability"], info["cpus"], info["platform"], info["torch"],
-                    info["code"]])
+            if tuple(reader.fieldnames or ()) != MACHINE_FIELDS:
+                old = list(reader)
+        if old is None:
+            with open(path, "a", newline="") as f:
+                csv.DictWriter(f, MACHINE_FIELDS).writerow(row)
+            return
+    text = io.StringIO()  # a new file, or the old rows with "" in the new columns, then this start
+    w = csv.DictWriter(text, MACHINE_FIELDS, restval="", extrasaction="ignore")
+    w.writeheader()
+    w.writerows((old or []) + [row])
+    atomic_write_text(path, text.getvalue())

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from bevnav.atomic import atomic_write_text
 from bevnav.errors import BevnavError
 from bevnav.evaluate import FrameStack, agent_policy, obs_to_torch, run_episodes, summarize
 from bevnav.machine import log_machine
@@ -132,15 +133,6 @@ def _atomic_torch_save(obj, path: pathlib.Path) -> None:
     os.close(fd)
     torch.save(obj, tmp)
     os.replace(tmp, path)
-
-
-def atomic_write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: readers see the old
-    file or the new one, never half of one."""
-    path = pathlib.Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def _np_rng_state(rng: np.random.Generator) -> dict:

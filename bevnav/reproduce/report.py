@@ -62,10 +62,10 @@ def code_line(evals: list[dict[int, dict]]) -> str:
     reports named their code (2026-12-17) count as "not recorded"."""
     counts = Counter(f"`{r['code']}`" if r.get("code") else "not recorded"
                      for reports in evals for r in reports.values()).most_common()
-    see = ("(docs/experiments.md, \"How far float rounding moves an evaluation\"). "
-           "`--eval-only --same-code` re-runs them with one.")
     if not counts:
         return ""
+    see = ("(docs/experiments.md, \"How far float rounding moves an evaluation\"). "
+           "`--eval-only --same-code` re-runs them with one.")
     if [c for c, _ in counts] == ["not recorded"]:
         return ("No evaluation here recorded its code version (processes started before 2026-12-17 did not); "
                 f"float rounding may differ between them {see}")

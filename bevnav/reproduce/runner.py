@@ -190,7 +190,7 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
     import torch
 
     from bevnav.evaluate import evaluate_policy, plot_trajectories
-    from bevnav.train import atomic_write_text
+    from bevnav.atomic import atomic_write_text
 
     torch.set_num_threads(1)
     rc = ReproduceConfig(**rc_dict)
@@ -220,7 +220,7 @@ def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
     for ``(world, pedestrians)``: the SR any learned policy should beat. Cached as JSON under
     ``rc.out/goal-seeker/eval``; no training, so it runs here and not as a Ray task."""
     from bevnav.evaluate import SCRIPTED, evaluate_policy
-    from bevnav.train import atomic_write_text
+    from bevnav.atomic import atomic_write_text
 
     path, _ = eval_paths(pathlib.Path(rc.out) / SCRIPTED, world, pedestrians, rc.collision)
     if path.exists():
