@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import pathlib
 
 import numpy as np
@@ -241,3 +242,42 @@ def results_figure(groups: dict[str, list[dict]], floors: dict[str, dict], metri
     fig.suptitle(title or "results")
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     return fig
+
+
+def plot_aggregates(panels: dict[str, list], out: str | pathlib.Path, title: str | None = None) -> pathlib.Path:
+    """Interval estimates at a glance: one panel per (group, collision model), two a row; in each
+    a configuration's IQM success rate (dot) with its 95% stratified bootstrap interval (bar),
+    the reference on top. ``panels``: title -> :class:`~bevnav.reproduce.aggregate.MethodAggregate` list."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = max(1, math.ceil(len(panels) / 2))
+    height = max((len(a) for a in panels.values()), default=1)
+    fig, axes = plt.subplots(rows, 2, figsize=(10, 0.45 * height * rows + 1.2 * rows), squeeze=False)
+    labels = list(dict.fromkeys(a.label for aggs in panels.values() for a in aggs))
+    colour = {m: f"C{i % 10}" for i, m in enumerate(labels)}
+    for ax, (name, aggs) in zip(axes.flat, panels.items()):
+        if not aggs:
+            ax.set_axis_off()
+            ax.set_title(name, fontsize=9)
+            ax.text(0.5, 0.5, "no configuration evaluated in every setting yet", ha="center", fontsize=8)
+            continue
+        for y, a in enumerate(aggs):
+            p, lo, hi = a.iqm
+            one_seed = not np.isfinite(lo)  # no interval: a hollow dot
+            ax.hlines(y, lo, hi, color=colour[a.label], lw=6, alpha=0.45)
+            ax.plot([p], [y], "o", ms=6, color=colour[a.label], mfc="none" if one_seed else colour[a.label])
+            ax.text(1.01, y, f"{p:.2f}", va="center", fontsize=7, transform=ax.get_yaxis_transform())
+        ax.set_yticks(range(len(aggs)), [f"{a.label} ({a.runs} runs)" for a in aggs], fontsize=8)
+        low = min((v for a in aggs for v in a.iqm if np.isfinite(v)), default=0.0)
+        ax.set(xlim=(max(0.0, math.floor(10 * low - 0.5) / 10), 1), ylim=(len(aggs) - 0.5, -0.5),
+               xlabel="IQM success rate (hollow: one seed, no interval)", title=name)
+        ax.title.set_fontsize(9)
+        ax.grid(alpha=0.3, axis="x")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    fig.suptitle(title or "success rate over settings and seeds (95% stratified bootstrap)")
+    fig.tight_layout()
+    return _write(fig, out)

@@ -527,8 +527,11 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
     # every table: the README's summary too, with nothing evaluated but the scripted floor
     summary = (tmp_path / "results" / "summary.md").read_text()
     assert f"wrote {tmp_path / 'results' / 'summary.md'}" in out
-    table = summary[summary.index("<!-- results table -->"):].splitlines()
-    assert len(table) == 5 and table[3].startswith("| Square-World / Lobby-World | goal-seeker (floor) | – | ")
+    table = summary[summary.index("<!-- results table -->"):summary.index("<!-- end of results table -->")].splitlines()
+    assert len(table) == 4 and table[3].startswith("| Square-World / Lobby-World | goal-seeker (floor) | – | ")
+    aggregate = summary[summary.index("<!-- aggregate table -->"):].splitlines()
+    assert len(aggregate) == 4 and aggregate[-1] == "<!-- end of aggregate table -->"  # header only: no runs yet
+    assert (tmp_path / "results" / "aggregate.png").exists()
 
 
 def test_eval_only_keeps_the_evaluations_of_finished_runs_alone(tmp_path, capsys):

@@ -161,16 +161,23 @@ def test_the_readme_results_table_is_the_generated_summary():
     assert res.returncode == 0, res.stderr
 
 
-def test_readme_results_copies_the_summary_table_and_check_spots_a_difference(tmp_path):
+def test_readme_results_copies_the_summary_tables_and_check_spots_a_difference(tmp_path):
     summary, readme = tmp_path / "summary.md", tmp_path / "README.md"
-    summary.write_text("# S\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n<!-- end of results table -->\n")
-    readme.write_text("intro\n<!-- results table -->\n| old |\n<!-- end of results table -->\noutro\n")
+    summary.write_text("# S\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n<!-- end of results table -->\n"
+                       "text\n<!-- aggregate table -->\n| iqm |\n<!-- end of aggregate table -->\n")
+    readme.write_text("intro\n<!-- results table -->\n| old |\n<!-- end of results table -->\nmiddle\n"
+                      "<!-- aggregate table -->\n| old iqm |\n<!-- end of aggregate table -->\noutro\n")
     args = ("--summary", summary, "--readme", readme)
-    assert _tool(ROOT / "tools" / "readme_results.py", *args, "--check", cwd=tmp_path).returncode == 1
+    res = _tool(ROOT / "tools" / "readme_results.py", *args, "--check", cwd=tmp_path)
+    assert res.returncode == 1 and "results table and aggregate table differ" in res.stderr
     assert _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path).returncode == 0
     assert readme.read_text() == ("intro\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n"
-                                  "<!-- end of results table -->\noutro\n")
+                                  "<!-- end of results table -->\nmiddle\n"
+                                  "<!-- aggregate table -->\n| iqm |\n<!-- end of aggregate table -->\noutro\n")
     assert _tool(ROOT / "tools" / "readme_results.py", *args, "--check", cwd=tmp_path).returncode == 0
+    readme.write_text("intro\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n<!-- end of results table -->\n")
+    res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)  # the summary has a table it lacks
+    assert res.returncode == 1 and "no '<!-- aggregate table -->'" in res.stderr
     readme.write_text("no markers\n")
     res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)
     assert res.returncode == 1 and "no '<!-- results table -->'" in res.stderr

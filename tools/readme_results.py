@@ -1,9 +1,10 @@
-"""Copy the results table of docs/results/summary.md into README.md.
+"""Copy the results tables of docs/results/summary.md into README.md.
 
-`bevnav reproduce all ... --report-only` writes docs/results/summary.md; this puts its table
-between the README's `<!-- results table -->` and `<!-- end of results table -->` lines, so
-the README's numbers are the command's. `--check` only says whether they agree (exit 1 if
-not); tests/test_tools.py runs that check on the repository.
+`bevnav reproduce all ... --report-only` writes docs/results/summary.md; this puts each of its
+tables between the README's lines of the same markers (`<!-- results table -->` ...
+`<!-- end of results table -->`, then the aggregate table's), so the README's numbers are the
+command's. `--check` only says whether they agree (exit 1 if not); tests/test_tools.py runs
+that check on the repository.
 
     python tools/readme_results.py [--summary docs/results/summary.md] [--readme README.md] [--check]
 """
@@ -14,21 +15,23 @@ import argparse
 import pathlib
 import sys
 
-BEGIN, END = "<!-- results table -->", "<!-- end of results table -->"
+BLOCKS = ("results table", "aggregate table")  # each between <!-- NAME --> and <!-- end of NAME -->
 
 
-def block(text: str, where: str) -> tuple[int, int]:
-    """Start and end offsets of the text between the markers (the lines in between)."""
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise SystemExit(f"readme_results: {where}: no '{BEGIN}' ... '{END}' block")
-    return start + len(BEGIN), end
+def markers(name: str) -> tuple[str, str]:
+    return f"<!-- {name} -->", f"<!-- end of {name} -->"
 
 
-def table_of(path: pathlib.Path) -> str:
-    text = path.read_text()
-    a, b = block(text, str(path))
-    return text[a:b]
+def block(text: str, where: str, name: str = BLOCKS[0]) -> tuple[int, int] | None:
+    """Start and end offsets of the text between a block's markers (the lines in between);
+    None when ``text`` has neither marker, an error when it has one without the other."""
+    begin, end = markers(name)
+    start, stop = text.find(begin), text.find(end)
+    if start < 0 and stop < 0:
+        return None
+    if start < 0 or stop < start:
+        raise SystemExit(f"readme_results: {where}: no '{begin}' ... '{end}' block")
+    return start + len(begin), stop
 
 
 def main(argv=None) -> int:
@@ -40,18 +43,29 @@ def main(argv=None) -> int:
     for path in (args.summary, args.readme):
         if not path.is_file():
             raise SystemExit(f"readme_results: {path}: no such file")
-    table = table_of(args.summary)
-    readme = args.readme.read_text()
-    a, b = block(readme, str(args.readme))
-    if readme[a:b] == table:
-        print(f"{args.readme}: its results table is {args.summary}'s")
+    summary, readme = args.summary.read_text(), args.readme.read_text()
+    differ = []
+    for name in BLOCKS:
+        src = block(summary, str(args.summary), name)
+        if src is None:
+            if name == BLOCKS[0]:
+                raise SystemExit(f"readme_results: {args.summary}: no '{markers(name)[0]}' block")
+            continue
+        dst = block(readme, str(args.readme), name)
+        if dst is None:
+            raise SystemExit(f"readme_results: {args.readme}: no '{markers(name)[0]}' ... '{markers(name)[1]}' block")
+        if readme[dst[0]:dst[1]] != summary[src[0]:src[1]]:
+            differ.append(name)
+            readme = readme[:dst[0]] + summary[src[0]:src[1]] + readme[dst[1]:]
+    if not differ:
+        print(f"{args.readme}: its tables are {args.summary}'s")
         return 0
     if args.check:
-        print(f"{args.readme}: its results table differs from {args.summary}'s "
-              "(python tools/readme_results.py copies it)", file=sys.stderr)
+        print(f"{args.readme}: its {' and '.join(differ)} differ from {args.summary}'s "
+              "(python tools/readme_results.py copies them)", file=sys.stderr)
         return 1
-    args.readme.write_text(readme[:a] + table + readme[b:])
-    print(f"{args.readme}: results table copied from {args.summary}")
+    args.readme.write_text(readme)
+    print(f"{args.readme}: {' and '.join(differ)} copied from {args.summary}")
     return 0
 
 

@@ -1,8 +1,12 @@
 """``docs/results/summary.md``: the success rates of every table in one Markdown table, with
 both collision models side by side, for the README.
 
-The README's results table is this file's table, copied by ``tools/readme_results.py`` (a
-test checks that the two agree), so that the README's numbers always come from the command
+Below it, every configuration's success rates aggregated over a group of settings and its seeds
+(:mod:`bevnav.reproduce.aggregate`: interquartile mean and the probability that bevnav beats it,
+with stratified bootstrap intervals over the seeds), and ``aggregate.png``, their picture.
+
+The README's results tables are this file's, copied by ``tools/readme_results.py`` (a
+test checks that they agree), so that the README's numbers always come from the command
 that wrote the reports. The per-table reports (:func:`bevnav.reproduce.report.write_table`)
 hold the rest: velocity, SPL, reward, curves, paired tests.
 """
@@ -12,18 +16,24 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 
+from bevnav.report import plot_aggregates
+from bevnav.reproduce.aggregate import REPS, MethodAggregate, aggregate, format_estimate
 from bevnav.reproduce.report import (COLLISIONS, WORLD_TITLES, format_cell, paper_cell, recipe_text, row_reports,
                                      row_results)
 from bevnav.reproduce.runner import ReproduceConfig, floor_eval
 from bevnav.reproduce.tables import DEFAULT_K, Row, Table
 
 FLOOR = "goal-seeker (floor)"
+COLLISION_TITLES = {"disc": "0.3 m disc", "footprint": "P3-DX footprint"}
+REFERENCE = "bevnav"  # the configuration every other one is compared with in the aggregates
 
 
-def _configuration(row: Row) -> str:
-    if row.k is None:
+def _configuration(row: Row, k_default: bool = False) -> str:
+    """``bevnav``, ``bevnav K = 1``; with ``k_default`` a row of the default K says ``K = 3``."""
+    k = DEFAULT_K if row.k is None and k_default else row.k
+    if k is None:
         return row.method
-    return f"{row.method} K = {row.k}" + (" (no TCL)" if row.k == 0 else "")
+    return f"{row.method} K = {k}" + (" (no TCL)" if k == 0 else "")
 
 
 def _groups(table: Table) -> dict[tuple, list[Row]]:
@@ -82,6 +92,77 @@ def summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
     return lines
 
 
+def aggregate_groups(tables: list[Table]) -> dict[str, list[Row]]:
+    """The settings the aggregates pool: Tables 1 and 2 together (their methods in both worlds
+    and the crowds), any other table alone (Table 3: its K configurations); title -> rows."""
+    groups: dict[str, list[Row]] = {}
+    for table in tables:
+        title = "Tables 1-2" if table.name in ("table1", "table2") else table.name.replace("table", "Table ")
+        groups.setdefault(title, []).extend(table.rows)
+    return groups
+
+
+def _k_group(rows: list[Row]) -> bool:
+    """Whether a group compares K (Table 3): its rows of the default K then say ``K = 3``."""
+    return any(row.k is not None for row in rows)
+
+
+def group_scores(rows: list[Row], rc: ReproduceConfig, k_default: bool) -> tuple[list[str], dict[str, list]]:
+    """A group's settings (``world-pN``, in row order) and each configuration's SR per run in
+    each of them; only configurations evaluated (one seed at least) in every setting."""
+    settings = list(dict.fromkeys(row.setting for row in rows))
+    by_config: dict[str, dict[str, list[float]]] = {}
+    for row in rows:
+        reports = row_reports(row, rc)
+        by_config.setdefault(_configuration(row, k_default), {})[row.setting] = [
+            float(r["metrics"]["sr"]) for r in reports.values()]
+    scores = {c: [per[s] for s in settings] for c, per in by_config.items()
+              if all(per.get(s) for s in settings)}
+    return settings, scores
+
+
+def _reference(k_default: bool) -> str:
+    return f"{REFERENCE} K = {DEFAULT_K}" if k_default else REFERENCE
+
+
+def _runs_cell(a: MethodAggregate) -> str:
+    seeds = set(a.seeds)
+    if len(seeds) == 1:
+        return f"{a.seeds[0]} x {len(a.seeds)}"
+    return f"{min(seeds)}-{max(seeds)} x {len(a.seeds)}"
+
+
+def aggregates(tables: list[Table], rc: ReproduceConfig) -> dict[tuple[str, str], tuple[list[str], list]]:
+    """(group title, collision model) -> (settings, :class:`MethodAggregate` list, reference first)."""
+    out = {}
+    for title, rows in aggregate_groups(tables).items():
+        k_default = _k_group(rows)
+        for c in COLLISIONS:
+            settings, scores = group_scores(rows, dataclasses.replace(rc, collision=c), k_default)
+            ref = _reference(k_default)
+            aggs = aggregate(scores, ref)
+            out[(title, c)] = (settings, sorted(aggs, key=lambda a: a.label != ref))
+    return out
+
+
+def aggregate_lines(tables: list[Table], rc: ReproduceConfig, aggs=None) -> list[str]:
+    """The Markdown table of the aggregates: per group and configuration the interquartile mean
+    of its runs' SR over the group's settings and P(bevnav > it), both collision models."""
+    aggs = aggregates(tables, rc) if aggs is None else aggs
+    lines = ["| settings | method | runs (seeds x settings) | IQM SR, 0.3 m disc | IQM SR, P3-DX footprint | "
+             "P(bevnav > it), disc | P(bevnav > it), footprint |",
+             "| --- | --- | ---: | --- | --- | --- | --- |"]
+    for title in aggregate_groups(tables):
+        (settings, disc), (_, foot) = aggs[(title, "disc")], aggs[(title, "footprint")]
+        by_model = {"disc": {a.label: a for a in disc}, "footprint": {a.label: a for a in foot}}
+        for label in dict.fromkeys([a.label for a in disc] + [a.label for a in foot]):
+            d, f = by_model["disc"].get(label), by_model["footprint"].get(label)
+            runs = " / ".join(dict.fromkeys(_runs_cell(x) for x in (d, f) if x is not None))
+            cells = [format_estimate(getattr(x, attr) if x else None) for attr in ("iqm", "improvement") for x in (d, f)]
+            lines.append(f"| {title} ({len(settings)} settings) | {label} | {runs} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | pathlib.Path,
                   command: str) -> pathlib.Path:
     """Write ``<results_dir>/summary.md`` (:func:`summary_lines` with a header on how it was made)."""
@@ -98,5 +179,22 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
         "metrics, curves and paired tests are in each table's report.", "",
         f"Produced by `{command}` (both collision models' evaluations, whichever `--collision` it ran with).",
         "", "<!-- results table -->"]
-    path.write_text("\n".join(header + summary_lines(tables, rc) + ["<!-- end of results table -->"]) + "\n")
+    aggs = aggregates(tables, rc)
+    figure = plot_aggregates({f"{title}, {COLLISION_TITLES[c]}": a for (title, c), (_, a) in aggs.items()},
+                             path.parent / "aggregate.png")
+    middle = [
+        "<!-- end of results table -->", "",
+        "## Across settings and seeds", "",
+        "Each configuration's runs pooled over a group's settings: one SR per (seed, setting). IQM: the "
+        "interquartile mean of those SRs; P(bevnav > it): the chance that a bevnav run beats one of its runs in a "
+        "setting (ties half), averaged over the settings. Intervals: 95% stratified bootstrap, each setting's "
+        f"runs redrawn with replacement ({REPS} times; `bevnav/reproduce/aggregate.py`), so they count how the "
+        "seeds differ, which the paired tests of the reports do not; with 1-3 seeds they are coarse. "
+        "A value without an interval has one seed in some setting: nothing to redraw there. "
+        "A configuration is listed once it has a run evaluated in every setting of its group: "
+        + "; ".join(f"{t}: {', '.join(aggs[(t, 'disc')][0])}" for t in aggregate_groups(tables)) + ".", "",
+        f"![IQM success rate over settings and seeds]({figure.name})", "",
+        "<!-- aggregate table -->"]
+    path.write_text("\n".join(header + summary_lines(tables, rc) + middle + aggregate_lines(tables, rc, aggs)
+                              + ["<!-- end of aggregate table -->"]) + "\n")
     return path
