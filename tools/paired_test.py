@@ -13,6 +13,8 @@ pedestrian.
 
 This is one training seed per policy: it says whether these two policies differ on this
 episode distribution, not whether the methods do (that needs seeds: ``bevnav reproduce``).
+``bevnav compare RUN ... --vs RUN ...`` does the same for run directories, every setting they
+share at once.
 """
 
 from __future__ import annotations
@@ -22,27 +24,7 @@ import json
 import pathlib
 import sys
 
-from bevnav.reproduce.paired import UnpairedReports, mcnemar_exact, paired_counts
-
-
-def outcomes(reports: list[dict]) -> dict[str, float]:
-    """How the policy fails and how it succeeds, over all the reports' episodes: the collision,
-    pedestrian-collision and timeout rates, the mean time to goal of the successes (s) and the
-    mean closest approach to a pedestrian (m, episodes with pedestrians; nan without)."""
-    eps = [e for r in reports for e in r["episodes"]]
-    n = len(eps)
-    times = [e["time"] for e in eps if e["success"]]
-    closest = [e["min_pedestrian_distance"] for e in eps if e.get("min_pedestrian_distance") is not None]
-    mean = lambda xs: sum(xs) / len(xs) if xs else float("nan")
-    return {
-        "collision": sum(bool(e["collision"]) for e in eps) / n,
-        # from the metrics: older reports' episodes do not say what was hit (None: no pedestrians)
-        "pedestrian collision": sum((r["metrics"].get("pedestrian_collision_rate") or 0.0) * len(r["episodes"])
-                                    for r in reports) / n,
-        "timeout": sum(bool(e["timeout"]) for e in eps) / n,
-        "time to goal": mean(times),
-        "closest pedestrian": mean(closest),
-    }
+from bevnav.reproduce.paired import UnpairedReports, mcnemar_exact, outcomes, paired_counts
 
 
 def main() -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import pathlib
 
-HELP = "export a policy's deterministic action (point cloud, goal, previous action -> action) to ONNX"
+HELP = "export a trained policy to ONNX (cloud, goal, previous action -> action; onnxruntime, no torch)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

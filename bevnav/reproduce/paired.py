@@ -10,6 +10,10 @@ method's result moves from seed to seed is what the t-interval over seeds measur
 
 from __future__ import annotations
 
+import json
+import pathlib
+import re
+
 
 class UnpairedReports(ValueError):
     """The two evaluations were not played on the same episodes."""
@@ -39,3 +43,90 @@ def mcnemar_exact(a_only: int, b_only: int) -> float:
 
     n = a_only + b_only
     return 1.0 if n == 0 else float(binomtest(a_only, n, 0.5).pvalue)
+
+
+def outcomes(reports: list[dict]) -> dict[str, float]:
+    """How a policy fails and how it succeeds, over all the reports' episodes: the collision,
+    pedestrian-collision and timeout rates, the mean time to goal of the successes (s) and the
+    mean closest approach to a pedestrian (m, episodes with pedestrians; nan without)."""
+    eps = [e for r in reports for e in r["episodes"]]
+    n = len(eps)
+    times = [e["time"] for e in eps if e["success"]]
+    closest = [e["min_pedestrian_distance"] for e in eps if e.get("min_pedestrian_distance") is not None]
+    mean = lambda xs: sum(xs) / len(xs) if xs else float("nan")
+    return {
+        "collision": sum(bool(e["collision"]) for e in eps) / n,
+        # from the metrics: older reports' episodes do not say what was hit (None: no pedestrians)
+        "pedestrian collision": sum((r["metrics"].get("pedestrian_collision_rate") or 0.0) * len(r["episodes"])
+                                    for r in reports) / n,
+        "timeout": sum(bool(e["timeout"]) for e in eps) / n,
+        "time to goal": mean(times),
+        "closest pedestrian": mean(closest),
+    }
+
+
+# ------------------------------------------------------------------------------------------
+# Two groups of runs, setting by setting (``bevnav compare``)
+# ------------------------------------------------------------------------------------------
+EVAL_NAME = re.compile(r"^(?P<world>.+)-p(?P<pedestrians>\d+)(?:-(?P<collision>footprint))?\.json$")
+WORLD_ORDER = ("square", "lobby")  # settings in the tables' order, other worlds after
+CROWDS = "lobby-p5..20"  # the pooled line of Table 2's crowds
+
+
+def run_evaluations(run: pathlib.Path, collision: str) -> dict[str, pathlib.Path]:
+    """``setting -> eval JSON`` of a run directory (``eval/<world>-p<N>[-footprint].json``) under one
+    collision model."""
+    found = {}
+    for path in sorted((pathlib.Path(run) / "eval").glob("*.json")):
+        m = EVAL_NAME.match(path.name)
+        if m and (m["collision"] or "disc") == collision:
+            found[f"{m['world']}-p{m['pedestrians']}"] = path
+    return found
+
+
+def _setting_key(setting: str) -> tuple:
+    world, peds = setting.rsplit("-p", 1)
+    return (WORLD_ORDER.index(world) if world in WORLD_ORDER else len(WORLD_ORDER), world, int(peds))
+
+
+def compare_runs(a_runs: list[pathlib.Path], b_runs: list[pathlib.Path], collision: str = "disc") -> list[dict]:
+    """Paired comparison of two groups of runs (seed i of A with seed i of B) in every setting
+    all of them were evaluated in, then Table 2's crowds pooled (when all four are there) and
+    every setting pooled. One dict per line: setting, episodes, the paired counts, both SRs, the
+    exact McNemar p and :func:`outcomes` of each side. :class:`UnpairedReports` when a pair was
+    not played on the same episodes or the groups differ in size."""
+    if len(a_runs) != len(b_runs):
+        raise UnpairedReports(f"{len(a_runs)} runs for A but {len(b_runs)} for B (seed i of one is paired with "
+                              "seed i of the other)")
+    found = [run_evaluations(r, collision) for r in [*a_runs, *b_runs]]
+    settings = sorted(set.intersection(*(set(f) for f in found)), key=_setting_key) if found else []
+    load = lambda group, s: [json.loads(f[s].read_text()) for f in group]
+    reports = {s: (load(found[:len(a_runs)], s), load(found[len(a_runs):], s)) for s in settings}
+    groups = [(s, [s]) for s in settings]
+    crowd = [f"lobby-p{n}" for n in (5, 10, 15, 20)]
+    if all(s in reports for s in crowd):
+        groups.append((CROWDS, crowd))
+    if len(settings) > 1:
+        groups.append(("all", settings))
+    lines = []
+    for name, members in groups:
+        a = [r for s in members for r in reports[s][0]]
+        b = [r for s in members for r in reports[s][1]]
+        c = paired_counts(a, b)
+        n = sum(c.values())
+        lines.append({"setting": name, "collision": collision, "episodes": n, **c,
+                      "sr_a": (c["both"] + c["a_only"]) / n, "sr_b": (c["both"] + c["b_only"]) / n,
+                      "p": mcnemar_exact(c["a_only"], c["b_only"]), "a": outcomes(a), "b": outcomes(b)})
+    return lines
+
+
+def compare_table(lines: list[dict]) -> list[str]:
+    """:func:`compare_runs`' lines as a Markdown table."""
+    out = ["| setting | collision | episodes | SR A | SR B | A only | B only | exact McNemar p | "
+           "collisions A / B | time to goal A / B (s) |",
+           "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+    for x in lines:
+        out.append(f"| {x['setting']} | {x['collision']} | {x['episodes']} | {x['sr_a']:.3f} | {x['sr_b']:.3f} | "
+                   f"{x['a_only']} | {x['b_only']} | {x['p']:.2g} | {x['a']['collision']:.3f} / "
+                   f"{x['b']['collision']:.3f} | {x['a']['time to goal']:.1f} / {x['b']['time to goal']:.1f} |")
+    return out

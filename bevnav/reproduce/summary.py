@@ -158,7 +158,8 @@ def aggregate_lines(tables: list[Table], rc: ReproduceConfig, aggs=None) -> list
         for label in dict.fromkeys([a.label for a in disc] + [a.label for a in foot]):
             d, f = by_model["disc"].get(label), by_model["footprint"].get(label)
             runs = " / ".join(dict.fromkeys(_runs_cell(x) for x in (d, f) if x is not None))
-            cells = [format_estimate(getattr(x, attr) if x else None) for attr in ("iqm", "improvement") for x in (d, f)]
+            cells = [format_estimate(getattr(x, attr) if x else None)
+                     for attr in ("iqm", "improvement") for x in (d, f)]
             lines.append(f"| {title} ({len(settings)} settings) | {label} | {runs} | " + " | ".join(cells) + " |")
     return lines
 

@@ -1,0 +1,84 @@
+"""bevnav compare: two groups of run directories paired setting by setting (bevnav/reproduce/paired.py)."""
+
+import json
+
+import pytest
+
+from bevnav.cli import main
+from bevnav.reproduce.paired import CROWDS, UnpairedReports, compare_runs
+
+
+def _report(successes, goals=None):
+    goals = goals or [[float(i), 1.0] for i in range(len(successes))]
+    eps = [{"goal": g, "success": ok, "collision": not ok, "timeout": False, "time": 10.0,
+            "min_pedestrian_distance": None} for g, ok in zip(goals, successes)]
+    return {"episodes": eps, "metrics": {"pedestrian_collision_rate": None}}
+
+
+def _write(run, setting, report, collision="disc"):
+    path = run / "eval" / (setting + ("" if collision == "disc" else f"-{collision}") + ".json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report))
+
+
+def test_compare_pairs_seed_by_seed_in_every_shared_setting_then_pools(tmp_path):
+    a = [tmp_path / "bevnav-s0", tmp_path / "bevnav-s1"]
+    b = [tmp_path / "sac-b-s0", tmp_path / "sac-b-s1"]
+    for setting in ["square-p0", "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]:
+        for run in a:
+            _write(run, setting, _report([True, True, False]))
+        for run in b:
+            _write(run, setting, _report([True, False, False]))
+    _write(a[0], "lobby-p0", _report([True]))  # only one run has it: not compared
+    _write(a[0], "square-p0", _report([False, False, False]), "footprint")  # another collision model
+    lines = compare_runs(a, b)
+    assert [x["setting"] for x in lines] == ["square-p0", "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20",
+                                             CROWDS, "all"]
+    first = lines[0]
+    assert (first["episodes"], first["both"], first["a_only"], first["b_only"], first["neither"]) == (6, 2, 2, 0, 2)
+    assert first["sr_a"] == pytest.approx(4 / 6) and first["sr_b"] == pytest.approx(2 / 6)
+    assert first["p"] == pytest.approx(0.5)  # 2 discordant pairs, both for A: 2 * 0.5 ** 2
+    assert lines[-2]["episodes"] == 24 and lines[-2]["a_only"] == 8 and lines[-1]["episodes"] == 30
+    assert first["a"]["collision"] == pytest.approx(2 / 6)
+    assert compare_runs(a[:1], b[:1], "footprint") == []  # sac-b-s0 has no footprint evaluations
+
+
+def test_compare_refuses_groups_of_different_sizes_and_unpaired_episodes(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _write(a, "square-p0", _report([True, False]))
+    _write(b, "square-p0", _report([True, False], goals=[[5.0, 5.0], [6.0, 6.0]]))
+    with pytest.raises(UnpairedReports, match="1 runs for A but 2 for B"):
+        compare_runs([a], [b, b])
+    with pytest.raises(UnpairedReports, match="not played on the same episodes"):
+        compare_runs([a], [b])
+
+
+def test_the_compare_command_prints_a_table_and_errors_in_one_line(tmp_path, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _write(a, "square-p0", _report([True, True]))
+    _write(b, "square-p0", _report([True, False]))
+    out = tmp_path / "cmp.json"
+    assert main(["compare", str(a), "--vs", str(b), "--collision", "disc", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| square-p0 | disc | 2 | 1.000 | 0.500 | 1 | 0 | 1 |" in text
+    assert json.loads(out.read_text())[0]["a_only"] == 1
+    assert main(["compare", str(a), "--vs", str(b), "--collision", "footprint"]) == 2
+    assert "no setting is evaluated in every run of both groups with --collision footprint" in capsys.readouterr().err
+    assert main(["compare", str(a), "--vs", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err
+    assert "nowhere: no eval/ folder" in err and len(err.strip().splitlines()) == 1
+
+
+def test_every_command_has_a_module_whose_help_is_the_top_level_line(capsys):
+    """`bevnav --help` lists each command with HELPS' line (kept apart so it imports nothing);
+    each command module must say the same, and its --help must build."""
+    import importlib
+
+    from bevnav.cli import COMMANDS, HELPS
+
+    assert set(COMMANDS) == set(HELPS)
+    for name, module in COMMANDS.items():
+        assert importlib.import_module(f"bevnav.commands.{module}").HELP == HELPS[name], name
+    assert main(["--help"]) == 0
+    listing = " ".join(capsys.readouterr().out.split())
+    assert all(name in listing for name in COMMANDS)
