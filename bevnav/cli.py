@@ -45,6 +45,24 @@ class UserError(Exception):
     """A mistake in the user's input: printed as one line, exit code 2, no traceback."""
 
 
+def output_paths(**paths: str | None) -> None:
+    """Make the folders of a command's output files (``flag=path``; None: not asked for) before
+    the work that fills them, so that a bad path fails in one line now rather than after a long
+    evaluation. :class:`UserError` naming the flag when a folder cannot be made or the path is one."""
+    import pathlib
+
+    for flag, path in paths.items():
+        if path is None:
+            continue
+        p = pathlib.Path(path)
+        if p.is_dir():
+            raise UserError(f"--{flag.replace('_', '-')} {path}: is a directory, not a file")
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--{flag.replace('_', '-')} {path}: cannot make its folder ({exc.strerror})") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="bevnav",
@@ -80,6 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     except (BevnavError, UserError) as exc:
         print(f"bevnav {name}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file that cannot be read or written: its name and why, no traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"bevnav {name}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 def run_tool(main, prog: str | None = None) -> int:

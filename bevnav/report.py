@@ -140,7 +140,8 @@ def curve_summary(run: str | pathlib.Path, at: tuple[int, ...], budget: int) -> 
         near = np.flatnonzero(np.abs(steps - s) <= 0.05 * s)
         sr_at[s] = float(ev["sr"][near[np.argmin(np.abs(steps[near] - s))]]) if len(near) else float("nan")
     whole = len(steps) > 0 and steps.max() >= budget
-    mean_sr = float(np.mean(ev["sr"][steps <= budget])) if whole else float("nan")
+    within = steps <= budget  # none when the budget comes before the first evaluation
+    mean_sr = float(np.mean(ev["sr"][within])) if whole and within.any() else float("nan")
     ended = tr["step"] <= budget if tr else np.zeros(0, bool)
     success = float(np.mean(tr["success"][ended])) if whole and ended.any() else float("nan")
     return {"sr_at": sr_at, "mean_eval_sr": mean_sr, "train_success": success}

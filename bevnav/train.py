@@ -89,6 +89,14 @@ class TrainConfig:
     def __post_init__(self):
         from bevnav.sim.sensors import SENSORS
 
+        # counts that must be positive (or not negative): a clear error before any run directory is made
+        for name in ("steps", "num_envs", "max_steps", "buffer_size", "eval_every", "eval_episodes",
+                     "checkpoint_every", "log_every"):
+            if getattr(self, name) < 1:
+                raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
+        for name in ("pedestrians", "warmup", "updates_per_step", "threads"):
+            if getattr(self, name) < 0:
+                raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.sensor not in SENSORS:
             raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
         if self.collision not in COLLISION_MODELS:

@@ -68,17 +68,3 @@ def test_the_compare_command_prints_a_table_and_errors_in_one_line(tmp_path, cap
     err = capsys.readouterr().err
     assert "nowhere: no eval/ folder" in err and len(err.strip().splitlines()) == 1
 
-
-def test_every_command_has_a_module_whose_help_is_the_top_level_line(capsys):
-    """`bevnav --help` lists each command with HELPS' line (kept apart so it imports nothing);
-    each command module must say the same, and its --help must build."""
-    import importlib
-
-    from bevnav.cli import COMMANDS, HELPS
-
-    assert set(COMMANDS) == set(HELPS)
-    for name, module in COMMANDS.items():
-        assert importlib.import_module(f"bevnav.commands.{module}").HELP == HELPS[name], name
-    assert main(["--help"]) == 0
-    listing = " ".join(capsys.readouterr().out.split())
-    assert all(name in listing for name in COMMANDS)

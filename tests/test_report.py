@@ -1,5 +1,7 @@
 """Learning-curve plots from run directories' CSV logs."""
 
+import warnings
+
 import numpy as np
 
 from bevnav.report import _eval_episodes, plot_curves
@@ -46,6 +48,10 @@ def test_curve_summary_reads_the_curves_at_steps_and_their_areas_only_for_whole_
     h = curve_summary(half, at=(20_000,), budget=40_000)
     assert h["sr_at"] == {20_000: 0.2} and np.isnan(h["mean_eval_sr"]) and np.isnan(h["train_success"])
     assert np.isnan(curve_summary(tmp_path / "missing", at=(20_000,), budget=40_000)["sr_at"][20_000])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "mean of empty slice" when the budget precedes every evaluation
+        early = curve_summary(whole, at=(5,), budget=5)
+    assert np.isnan(early["mean_eval_sr"])
 
 
 def test_results_figure_bars_are_seed_means_with_seed_dots_paper_diamonds_and_floor_lines(tmp_path):

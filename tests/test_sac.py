@@ -388,6 +388,22 @@ def test_resume_refuses_options_it_would_not_apply_in_one_line(tmp_path, capsys)
     assert "--recipe cannot change a run" in capsys.readouterr().err
 
 
+def test_train_refuses_counts_out_of_range_in_one_line_before_making_a_run_directory(tmp_path, capsys):
+    from bevnav.cli import main
+
+    for argv, msg in ((["--steps", "-5"], "steps: must be >= 1, got -5"),
+                      (["--num-envs", "0"], "num_envs: must be >= 1, got 0"),
+                      (["--warmup", "-1"], "warmup: must be >= 0, got -1")):
+        assert main(["train", "--out", str(tmp_path / "run"), *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"bevnav train: error: {msg}"]
+    assert not (tmp_path / "run").exists()
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "config.toml").write_text(f'out = "{tmp_path / "old"}"\n')  # a run's saved config
+    assert main(["train", "--resume", str(tmp_path / "old"), "--steps", "0"]) == 2
+    assert "steps: must be >= 1, got 0" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv, expected", [
     ([], (0.5, 10.0, "flatten")),  # the default recipe is the one that learns here
     (["--recipe", "paper"], (1.0, 1.0, "max")),  # eq. 1 and eq. 2 as printed

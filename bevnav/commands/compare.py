@@ -27,12 +27,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError
+    from bevnav.cli import UserError, output_paths
     from bevnav.reproduce.paired import UnpairedReports, compare_runs, compare_table
 
     for r in [*args.a, *args.vs]:
         if not (pathlib.Path(r) / "eval").is_dir():
             raise UserError(f"{r}: no eval/ folder (a run directory evaluated by `bevnav reproduce`?)")
+    output_paths(json=args.json)
     models = ["disc", "footprint"] if args.collision == "both" else [args.collision]
     try:
         lines = [x for m in models for x in compare_runs([pathlib.Path(r) for r in args.a],

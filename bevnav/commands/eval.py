@@ -32,11 +32,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError
+    from bevnav.cli import UserError, output_paths
     from bevnav.evaluate import SCRIPTED, evaluate_policy, plot_trajectories
 
-    if args.episodes < 1:
-        raise UserError(f"--episodes: must be >= 1, got {args.episodes}")
+    for flag in ("episodes", "num_envs", "max_steps"):
+        if getattr(args, flag) < 1:
+            raise UserError(f"--{flag.replace('_', '-')}: must be >= 1, got {getattr(args, flag)}")
+    output_paths(json=args.json, plot=args.plot, video=args.video)
     if sum([args.checkpoint is not None, args.pretrained, args.scripted]) != 1:
         raise UserError("give exactly one of CHECKPOINT, --pretrained and --scripted")
     checkpoint = SCRIPTED if args.scripted else args.checkpoint

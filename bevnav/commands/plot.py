@@ -15,11 +15,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError
+    from bevnav.cli import UserError, output_paths
     from bevnav.report import plot_curves
 
     for r in args.runs:
         if not (pathlib.Path(r) / "config.toml").exists():
             raise UserError(f"{r}: not a run directory (no config.toml)")
+    output_paths(out=args.out)
     print(f"wrote {plot_curves(args.runs, args.out, args.title)}")
     return 0

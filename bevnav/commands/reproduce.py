@@ -65,8 +65,10 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.rl.methods import METHODS
 
     tables = full_tables = select_tables(args.table)  # the reports keep every row
-    if args.seeds < 1:
-        raise UserError(f"--seeds: must be >= 1, got {args.seeds}")
+    for flag in ("seeds", "episodes", "num_cpus"):
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            raise UserError(f"--{flag.replace('_', '-')}: must be >= 1, got {value}")
     if args.methods:
         wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
         bad = [m for m in wanted if m not in METHODS]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 
@@ -105,7 +106,7 @@ def _run(args: argparse.Namespace) -> dict:
         cfg = read_config(pathlib.Path(args.resume))
         cfg.out = str(args.resume)  # the run may have been moved or copied
         if args.steps is not None:
-            cfg.steps = args.steps  # extend (or shorten) the run
+            cfg = dataclasses.replace(cfg, steps=args.steps)  # extend (or shorten) the run; checked as new
         return train(cfg, resume=True, progress=not args.no_progress)
     return train(config_from_args(args), progress=not args.no_progress)
 
