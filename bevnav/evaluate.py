@@ -368,8 +368,9 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     """
     import torch
 
-    from bevnav.train import load_policy
+    from bevnav.train import load_policy, resolve_device
 
+    device = resolve_device(device)  # "auto" -> cuda or cpu; cuda without CUDA: one line
     if str(checkpoint) == SCRIPTED:
         agent, cfg = ScriptedAgent(), scripted_config(world or "square")
     else:

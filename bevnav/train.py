@@ -124,7 +124,10 @@ def reward_config(cfg: TrainConfig):
     return RewardConfig(velocity_weight=cfg.velocity_weight, progress_weight=cfg.progress_weight)
 
 
-def resolve_device(device: str) -> torch.device:
+def resolve_device(device: str | torch.device) -> torch.device:
+    """``auto`` -> CUDA when there is one, else CPU; a CUDA device on a machine without CUDA is a
+    one-line error."""
+    device = str(device)
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if device.startswith("cuda") and not torch.cuda.is_available():
@@ -234,7 +237,7 @@ def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
         cfg = TrainConfig.from_dict(ckpt["config"])
     except (TypeError, ValueError, BevnavError) as exc:
         raise CheckpointError(f"{path}: bad config in checkpoint ({exc})") from None
-    agent = SACAgent(cfg.sac, device=device)
+    agent = SACAgent(cfg.sac, device=resolve_device(device))
     model = ckpt["model"]
     if ckpt["format"] == "bevnav-policy-1":
         missing = agent.load_state_dict(model, strict=False).missing_keys

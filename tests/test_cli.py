@@ -49,3 +49,12 @@ def test_a_file_that_cannot_be_read_is_one_line_naming_it(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "a"), "--vs", str(tmp_path / "b"), "--collision", "disc"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("bevnav compare: error: ") and "square-p0.json" in err[0]
+
+
+def test_a_cuda_device_without_cuda_is_one_line_in_eval_too(capsys):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    assert main(["eval", "--pretrained", "--device", "cuda", "--episodes", "1"]) == 2
+    assert capsys.readouterr().err.strip() == "bevnav eval: error: --device cuda: CUDA is not available on this machine"
