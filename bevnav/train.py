@@ -320,19 +320,47 @@ def make_config(method="bevnav", preset="cpu", **kw) -> TrainConfig:
 
 
 # ------------------------------------------------------------------------------------------
-def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise_interrupt: bool = False) -> dict:
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True, reraise_interrupt: bool = False,
+          overwrite: bool = False) -> dict:
     """Run (or continue) a training run; returns the last evaluation metrics.
 
     Ctrl-C (SIGINT, main thread) ends the run cleanly: the current iteration finishes and the
     checkpoint is written. Then it returns, or with ``reraise_interrupt`` raises
     ``KeyboardInterrupt`` (for callers that must stop too, as ``bevnav reproduce --serial``).
     Another process training ``cfg.out`` at the same time is a :class:`~bevnav.runlock.RunLocked`
-    error (:func:`bevnav.runlock.run_lock`).
+    error (:func:`bevnav.runlock.run_lock`), and so is a new run (``resume=False``) into a
+    directory that holds a trained one (:data:`TRAINED_FILES`), unless ``overwrite`` (``bevnav
+    reproduce`` restarting a run of the same configuration that lost its checkpoint).
     """
     out = pathlib.Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     with run_lock(out):
+        if not (resume or overwrite):
+            refuse_trained(out)
         return _train(cfg, out, resume, progress, reraise_interrupt)
+
+
+#: what a run directory holds once it has trained: a new run there would overwrite it
+TRAINED_FILES = ("checkpoint.pt", "policy.pt", "done.json")
+
+
+def refuse_trained(out: pathlib.Path) -> None:
+    """:class:`BevnavError` when ``out`` already holds a trained run (one line: which, how far,
+    what to do); a directory with only the logs of a run that never reached its first
+    checkpoint has nothing to lose."""
+    found = [name for name in TRAINED_FILES if (out / name).exists()]
+    if not found:
+        return
+    try:
+        old = read_config(out)
+        what = f"a {old.method} run"
+    except BevnavError:
+        what = "a run"
+    done = out / "done.json"
+    step = json.loads(done.read_text()).get("step") if done.exists() else None
+    where = f" (done at step {step})" if step is not None else " (part done)"
+    raise BevnavError(f"{out}: already holds {what}{where}; continue it with --resume {out}, "
+                      "or train into another --out (nothing was overwritten)")
 
 
 def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, reraise_interrupt: bool) -> dict:

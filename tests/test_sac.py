@@ -171,6 +171,25 @@ def test_smoke_run_per_method_writes_a_checkpoint(method, tmp_path, open_world):
     assert (tmp_path / method / "config.toml").exists() and (tmp_path / method / "train.csv").exists()
 
 
+def test_a_new_run_into_a_trained_run_directory_is_refused_and_overwrites_nothing(tmp_path, open_world, capsys):
+    from bevnav.cli import main
+    from bevnav.errors import BevnavError
+
+    out = tmp_path / "run"
+    cfg = make_config("sac-b", "cpu", world=str(open_world), steps=60, warmup=40, num_envs=2, updates_per_step=0.25,
+                      eval_every=10**9, checkpoint_every=10**9, buffer_size=2000, out=str(out), max_steps=30,
+                      sac_overrides={"hidden_dim": 32, "batch_size": 8})
+    train(cfg, progress=False)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".lock"}
+    with pytest.raises(BevnavError, match=r"already holds a sac-b run \(done at step 60\); continue it with --resume"):
+        train(cfg, progress=False)
+    assert main(["train", "--method", "bevnav", "--out", str(out), "--steps", "10"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".lock"} == before
+    train(cfg, progress=False, overwrite=True)  # what bevnav reproduce does for a run that lost its checkpoint
+    assert load_checkpoint(out / "checkpoint.pt")["step"] == 60
+
+
 @pytest.mark.parametrize("keep", [True, False])
 def test_every_evaluation_keeps_its_policy_unless_told_not_to(keep, tmp_path, open_world):
     out = tmp_path / "run"

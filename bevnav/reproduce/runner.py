@@ -175,7 +175,9 @@ def train_job(cfg_dict: dict) -> dict:
     t0 = time.time()
     # Ctrl-C (serial executor; a cancelled Ray task) checkpoints, then stops the reproduce as
     # interrupted rather than as a failed run
-    train(cfg, resume=(out / "checkpoint.pt").exists(), progress=False, reraise_interrupt=True)
+    # without a checkpoint it starts again from 0 (a run copied without one): check_run_dir has
+    # checked that any config already there is this one, so what is overwritten is its own stub
+    train(cfg, resume=(out / "checkpoint.pt").exists(), progress=False, reraise_interrupt=True, overwrite=True)
     step = int(load_checkpoint(out / "checkpoint.pt")["step"])
     if not (out / "done.json").exists() or step < cfg.steps:  # interrupted: leave it resumable, not done
         raise BevnavError(f"{out}: training stopped at step {step} of {cfg.steps}")
