@@ -48,7 +48,7 @@ class UserError(Exception):
 def output_paths(**paths: str | None) -> None:
     """Make the folders of a command's output files (``flag=path``; None: not asked for) before
     the work that fills them, so that a bad path fails in one line now rather than after a long
-    evaluation. :class:`UserError` naming the flag when a folder cannot be made or the path is one."""
+    evaluation. :class:`UserError` naming the flag when a folder cannot be made or the path is a directory."""
     import pathlib
 
     for flag, path in paths.items():
