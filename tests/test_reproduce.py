@@ -170,6 +170,9 @@ def test_a_run_trained_with_another_config_is_refused(tmp_path):
     (["reproduce", "table3", "--methods", "drq-b"], "table3 has no rows for drq-b"),
     (["reproduce", "table1", "--methods", "sac-x"], "unknown method 'sac-x'"),
     (["reproduce", "table1", "--seeds", "1", "--ray-address", "127.0.0.1:1"], "cannot reach a Ray cluster"),
+    # --eval-only with no finished run has nothing to run: the address it was given is checked all the same
+    (["reproduce", "table1", "--seeds", "1", "--eval-only", "--ray-address", "127.0.0.1:1"],
+     "cannot reach a Ray cluster"),
 ])
 def test_reproduce_cli_errors_are_one_line(argv, message, tmp_path, capsys):
     from bevnav.cli import main

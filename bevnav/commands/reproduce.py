@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
     from bevnav.reproduce import (ReproduceConfig, execute, load_tables, merge_tables, plan, select_tables,
                                   write_summary, write_table)
-    from bevnav.reproduce.runner import JobsFailed
+    from bevnav.reproduce.runner import JobsFailed, check_ray_address
     from bevnav.rl.methods import METHODS
 
     tables = full_tables = select_tables(args.table)  # the reports keep every row
@@ -94,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
         print_dry_run(p, rc, parallel=at_once, training=not args.eval_only)
         return 0
     failed = None  # some jobs failed, the others ran to their end: their results still go in the reports
+    if args.ray_address and not (args.report_only or args.serial):
+        check_ray_address(args.ray_address)  # also with nothing left to run: a wrong address says so
     if not args.report_only:
         with interrupt_after(args.time_limit) as deadline:
             try:
