@@ -45,6 +45,15 @@ class UserError(Exception):
     """A mistake in the user's input: printed as one line, exit code 2, no traceback."""
 
 
+def require_positive(args: argparse.Namespace, *flags: str) -> None:
+    """:class:`UserError` naming the first of ``flags`` (attribute names, e.g. ``num_envs``) whose
+    value is below 1; None (not given) passes."""
+    for flag in flags:
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            raise UserError(f"--{flag.replace('_', '-')}: must be >= 1, got {value}")
+
+
 def output_paths(**paths: str | None) -> None:
     """Make the folders of a command's output files (``flag=path``; None: not asked for) before
     the work that fills them, so that a bad path fails in one line now rather than after a long

@@ -32,12 +32,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError, output_paths
+    from bevnav.cli import UserError, output_paths, require_positive
     from bevnav.evaluate import SCRIPTED, evaluate_policy, plot_trajectories
 
-    for flag in ("episodes", "num_envs", "max_steps"):
-        if getattr(args, flag) < 1:
-            raise UserError(f"--{flag.replace('_', '-')}: must be >= 1, got {getattr(args, flag)}")
+    require_positive(args, "episodes", "num_envs", "max_steps")
     output_paths(json=args.json, plot=args.plot, video=args.video)
     if sum([args.checkpoint is not None, args.pretrained, args.scripted]) != 1:
         raise UserError("give exactly one of CHECKPOINT, --pretrained and --scripted")

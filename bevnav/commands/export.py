@@ -25,12 +25,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from bevnav.cli import UserError
+    from bevnav.cli import UserError, require_positive
     from bevnav.deploy.export import export_onnx
     from bevnav.deploy.policy import OnnxPolicy, TorchPolicy
 
-    if args.num_points < 1:
-        raise UserError(f"--num-points: must be >= 1, got {args.num_points}")
+    require_positive(args, "num_points")
     try:
         import onnx  # noqa: F401
     except ImportError:

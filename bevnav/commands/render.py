@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-from bevnav.cli import UserError
+from bevnav.cli import UserError, require_positive
 
 HELP = "draw a world (top-down + point cloud) to PNG, or drive it and record a video"
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
@@ -65,8 +65,7 @@ def _check_args(args: argparse.Namespace) -> None:
         raise UserError(f"--steps: must be >= 0, got {args.steps}")
     if args.video is not None and args.steps == 0:
         raise UserError("--steps: a video needs at least 1 step, got 0")
-    if args.max_steps < 1:
-        raise UserError(f"--max-steps: must be >= 1, got {args.max_steps}")
+    require_positive(args, "max_steps")
     if not args.fps > 0:
         raise UserError(f"--fps: must be positive, got {args.fps}")
     if min(args.size) < 200:

@@ -57,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from bevnav.cli import UserError
+    from bevnav.cli import UserError, require_positive
     from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
     from bevnav.reproduce import (ReproduceConfig, execute, load_tables, merge_tables, plan, select_tables,
                                   write_summary, write_table)
@@ -65,10 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.rl.methods import METHODS
 
     tables = full_tables = select_tables(args.table)  # the reports keep every row
-    for flag in ("seeds", "episodes", "num_cpus"):
-        value = getattr(args, flag)
-        if value is not None and value < 1:
-            raise UserError(f"--{flag.replace('_', '-')}: must be >= 1, got {value}")
+    require_positive(args, "seeds", "episodes", "num_cpus")
     if args.methods:
         wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
         bad = [m for m in wanted if m not in METHODS]
