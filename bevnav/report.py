@@ -282,3 +282,38 @@ def plot_aggregates(panels: dict[str, list], out: str | pathlib.Path, title: str
     fig.suptitle(title or "success rate over settings and seeds (95% stratified bootstrap)")
     fig.tight_layout()
     return _write(fig, out)
+
+
+def plot_endings(panels: dict[str, list[tuple[str, dict[str, float]]]], endings: tuple[str, ...],
+                 titles: dict[str, str], out: str | pathlib.Path, title: str | None = None) -> pathlib.Path:
+    """How episodes end at a glance: one panel per setting, in each a stacked bar per method of
+    the shares of ``endings`` (success green, collisions warm, timeouts grey), two panels a row.
+    ``panels``: setting -> ``[(method, {ending: share})]``; ``titles``: an ending's legend label."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"success": "tab:green", "static": "tab:red", "box": "tab:orange", "pedestrian": "tab:purple",
+               "timeout": "0.6"}
+    cols = min(2, max(1, len(panels)))
+    rows = max(1, math.ceil(len(panels) / cols))
+    height = max((len(v) for v in panels.values()), default=1)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.5 * cols, 0.35 * height * rows + 1.3 * rows), squeeze=False)
+    for ax, (setting, entries) in zip(axes.flat, panels.items()):
+        left = np.zeros(len(entries))
+        for e in endings:
+            share = np.array([shares.get(e, 0.0) for _, shares in entries])
+            ax.barh(range(len(entries)), share, left=left, color=colours.get(e, "0.3"), label=titles.get(e, e))
+            left += share
+        ax.set_yticks(range(len(entries)), [m for m, _ in entries], fontsize=8)
+        ax.set(xlim=(0, 1), ylim=(len(entries) - 0.5, -0.5), xlabel="share of episodes", title=setting)
+        ax.title.set_fontsize(9)
+        ax.grid(alpha=0.3, axis="x")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.suptitle(title or "how episodes end")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return _write(fig, out)

@@ -22,6 +22,7 @@ from bevnav.reproduce.tables import METRICS, Row, RunSpec, Table
 DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
 COLLISIONS = {"disc": "collisions within the env's 0.3 m disc about base_link",
               "footprint": "collisions of the P3-DX's own 0.44 x 0.38 m footprint (`--collision footprint`)"}
+COLLISION_TITLES = {"disc": "0.3 m disc", "footprint": "P3-DX footprint"}  # the same, in a figure's title
 
 
 def seed_interval(values: list[float], level: float = 0.95) -> tuple[float, float]:
@@ -249,6 +250,26 @@ def learning_speed_lines(groups: dict[str, list[pathlib.Path]], rc: ReproduceCon
     return lines
 
 
+def endings_section(table: Table, evals: list[dict[int, dict]], collision: str, fig_dir: pathlib.Path,
+                    stem: str) -> list[str]:
+    """The report's "How episodes end" (:mod:`bevnav.reproduce.endings`): its table, and
+    ``<fig_dir>/endings.png`` with a panel per setting; none when nothing is evaluated."""
+    from bevnav.report import plot_endings
+    from bevnav.reproduce.endings import ENDING_TITLES, ending_lines, ending_rows, shown_endings
+
+    rows = ending_rows([(row.world, row.pedestrians, _label(row, table)) for row in table.rows], evals)
+    if not rows:
+        return []
+    panels: dict[str, list] = {}
+    for (world, peds, method), _, counts in rows:
+        setting = WORLD_TITLES.get(world, world) + (f", {peds} pedestrians" if peds else "")
+        n = sum(counts.values())
+        panels.setdefault(setting, []).append((method, {e: c / n for e, c in counts.items()}))
+    fig = plot_endings(panels, shown_endings(rows), ENDING_TITLES, fig_dir / "endings.png",
+                       title=f"{table.name}: how episodes end ({COLLISION_TITLES[collision]})")
+    return ending_lines(rows, f"{stem}/{fig.name}")
+
+
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
     """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots);
     ``<table>-footprint.md`` for evaluations with the footprint collision model."""
@@ -311,6 +332,7 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     glance = plot_results(groups, floors, fig_dir / "results.png", title=f"{table.name}: ours beside the paper")
     lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
     lines += paired_lines(table, evals)
+    lines += endings_section(table, evals, rc.collision, fig_dir, stem)
     lines += ["", "## Runs", "", f"What the table's {rc.seeds} seeds need, and how far each is:", "",
               *run_states(table, rc)]
     # learning curves of every run the table uses, and seed 0's trajectories per row

@@ -18,13 +18,12 @@ import pathlib
 
 from bevnav.report import plot_aggregates
 from bevnav.reproduce.aggregate import REPS, MethodAggregate, aggregate, format_estimate
-from bevnav.reproduce.report import (COLLISIONS, WORLD_TITLES, format_cell, paper_cell, recipe_text, row_reports,
-                                     row_results)
+from bevnav.reproduce.report import (COLLISION_TITLES, COLLISIONS, WORLD_TITLES, format_cell, paper_cell,
+                                     recipe_text, row_reports, row_results)
 from bevnav.reproduce.runner import ReproduceConfig, floor_eval
 from bevnav.reproduce.tables import DEFAULT_K, Row, Table
 
 FLOOR = "goal-seeker (floor)"
-COLLISION_TITLES = {"disc": "0.3 m disc", "footprint": "P3-DX footprint"}
 REFERENCE = "bevnav"  # the configuration every other one is compared with in the aggregates
 
 

@@ -1,0 +1,55 @@
+"""How episodes end: the ending of each episode, the pooled shares, and the report's section."""
+
+from __future__ import annotations
+
+from bevnav.reproduce import Row, Table
+from bevnav.reproduce.endings import ending_counts, ending_lines, ending_rows, episode_ending
+from bevnav.reproduce.report import endings_section
+
+PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
+
+
+def ep(success=False, collision=False, hit="absent"):
+    e = {"success": success, "collision": collision, "timeout": not (success or collision)}
+    if hit != "absent":
+        e["collided_with"] = hit
+    return e
+
+
+def test_each_episode_ends_one_way_and_an_older_collision_is_not_recorded():
+    assert episode_ending(ep(success=True, hit=None)) == "success"
+    assert episode_ending(ep(collision=True, hit="static")) == "static"
+    assert episode_ending(ep(collision=True, hit="box")) == "box"
+    assert episode_ending(ep(collision=True, hit="pedestrian")) == "pedestrian"
+    assert episode_ending(ep(collision=True)) == "collision, not recorded"  # a report before collided_with
+    assert episode_ending(ep(collision=True, hit=None)) == "collision, not recorded"
+    assert episode_ending(ep(hit=None)) == "timeout"
+
+
+def test_shares_pool_the_seeds_episodes_and_drop_endings_nobody_had():
+    s0 = {"episodes": [ep(success=True, hit=None), ep(collision=True, hit="static"), ep(hit=None)]}
+    s1 = {"episodes": [ep(success=True, hit=None), ep(success=True, hit=None),
+                       ep(collision=True, hit="pedestrian"), ep(collision=True, hit="static")]}
+    assert ending_counts([s0, s1]) == {"success": 3, "static": 2, "pedestrian": 1, "timeout": 1}
+    rows = ending_rows([("lobby", 5, "bevnav"), ("lobby", 5, "sac-b")], [{0: s0, 1: s1}, {}])
+    assert [(label, seeds) for label, seeds, _ in rows] == [(("lobby", 5, "bevnav"), 2)]  # sac-b: no evaluation
+    lines = ending_lines(rows, "t/endings.png")
+    assert lines[1] == "## How episodes end"
+    header = next(line for line in lines if line.startswith("| world"))
+    assert header == "| world | pedestrians | method | seeds | episodes | success | wall / object | pedestrian | timeout |"
+    assert "| lobby | 5 | bevnav | 2 | 7 | 0.43 | 0.29 | 0.14 | 0.14 |" in lines  # 3/7, 2/7, 1/7, 1/7
+    assert lines[-1] == "![how episodes end](t/endings.png)"
+    old = {"episodes": [ep(collision=True)]}  # what it hit not recorded: a column of its own
+    assert "collision (what: not recorded)" in ending_lines(ending_rows([("square", 0, "x")], [{0: old}]))[5]
+    assert ending_lines([]) == []
+
+
+def test_a_report_gets_the_section_and_a_figure_per_setting(tmp_path):
+    table = Table("tiny", "tiny", [Row("bevnav", "square", 0, PAPER), Row("sac-b", "square", 0, PAPER)])
+    evals = [{0: {"episodes": [ep(success=True, hit=None), ep(collision=True, hit="box")]}},
+             {0: {"episodes": [ep(hit=None), ep(hit=None)]}}]
+    lines = endings_section(table, evals, "disc", tmp_path / "tiny", "tiny")
+    assert "| square | 0 | bevnav | 1 | 2 | 0.50 | 0.50 | 0.00 |" in lines  # success, random box, timeout
+    assert "| square | 0 | sac-b | 1 | 2 | 0.00 | 0.00 | 1.00 |" in lines
+    assert (tmp_path / "tiny" / "endings.png").stat().st_size > 0
+    assert endings_section(table, [{}, {}], "disc", tmp_path / "none", "none") == []
