@@ -139,8 +139,10 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
     md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
     assert "- `sac-b-s0`: finished at 0.12k steps" in md and "- `sac-b-s1`: finished at 0.12k steps" in md
     assert re.search(r"Every evaluation ran with `bevnav \S+( git \S+)?` \(4\)\.", md)  # 2 rows x 2 seeds, one version
-    lines = [line for line in md.splitlines() if line.startswith(("| square", "| lobby"))]
+    results = md[:md.index("\n## ")]  # the results table, before the report's sections
+    lines = [line for line in results.splitlines() if line.startswith(("| square", "| lobby"))]
     rows = [line for line in lines if "goal-seeker" not in line]
+    assert "## How episodes end" in md and (tmp_path / "results" / "tiny" / "endings.png").exists()
     assert len(rows) == 2 and all("| 2 | 120 |" in r for r in rows)  # both seeds found, at 120 steps
     assert "0.90" in rows[0] and "60.0" in rows[0]  # the paper's numbers beside ours
     assert (tmp_path / "results" / "tiny" / "curves.png").exists()
