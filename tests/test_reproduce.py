@@ -539,6 +539,18 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
     assert (tmp_path / "results" / "aggregate.png").exists()
 
 
+def test_reports_go_beside_a_trials_own_runs_and_to_docs_results_for_the_default_ones(tmp_path, monkeypatch, capsys):
+    from bevnav.cli import main
+    from bevnav.commands.reproduce import results_dir
+
+    monkeypatch.chdir(tmp_path)  # the defaults are relative: nothing here may touch the repo's docs/results
+    assert results_dir("runs/reproduce") == results_dir(str(tmp_path / "runs" / "reproduce")) == "docs/results"
+    assert results_dir("trial") == "trial/results"
+    assert main(["reproduce", "table1", "--report-only", "--seeds", "1", "--episodes", "2", "--out", "trial"]) == 0
+    assert (tmp_path / "trial" / "results" / "table1.md").exists() and not (tmp_path / "docs").exists()
+    assert "wrote trial/results/table1.md" in capsys.readouterr().out
+
+
 def test_eval_only_keeps_the_evaluations_of_finished_runs_alone(tmp_path, capsys):
     from bevnav.cli import main
     from bevnav.reproduce.runner import Plan

@@ -1,5 +1,6 @@
 """``bevnav reproduce table1|table2|table3|all``: train every (method, seed) a table needs,
-evaluate the table's settings, and write ``docs/results/<table>.md`` beside the paper's numbers.
+evaluate the table's settings, and write ``docs/results/<table>.md`` beside the paper's numbers
+(``<out>/results/`` for runs outside the default ``--out``).
 Several tables (``all``, or ``table1,table3``) are one plan: a run they share is trained once;
 with all three, ``docs/results/summary.md`` gathers their success rates (the README's table)."""
 
@@ -10,6 +11,9 @@ import os
 import pathlib
 import shlex
 import sys
+
+DEFAULT_OUT = "runs/reproduce"
+DEFAULT_RESULTS = "docs/results"  # the reports of DEFAULT_OUT's runs: the repo's, which the README quotes
 
 HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
 
@@ -23,8 +27,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=200_000, help="env steps per training run (default 200000)")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per setting (default 100)")
     p.add_argument("--episode-seed", type=int, default=0, help="seed of the fixed evaluation episode set")
-    p.add_argument("--out", default="runs/reproduce", help="where the runs go (default runs/reproduce)")
-    p.add_argument("--results", default="docs/results", help="where the Markdown tables go (default docs/results)")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"where the runs go (default {DEFAULT_OUT})")
+    p.add_argument("--results", default=None,
+                   help=f"where the Markdown tables go (default {DEFAULT_RESULTS} for the runs in {DEFAULT_OUT}, "
+                        "else <out>/results: a trial with its own --out leaves the repo's reports alone)")
     p.add_argument("--methods", default=None,
                    help="train and evaluate only these methods, comma-separated (default: all); "
                         "the reports keep every row of their table")
@@ -65,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.rl.methods import METHODS
 
     tables = full_tables = select_tables(args.table)  # the reports keep every row
+    results = args.results or results_dir(args.out)
     require_positive(args, "seeds", "episodes", "num_cpus")
     if args.methods:
         wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -111,10 +118,17 @@ def run(args: argparse.Namespace) -> int:
     # without runs show "–"), so a partial reproduce never drops the other methods' results
     command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
     for t in full_tables:
-        print(f"wrote {write_table(t, rc, args.results, command)}")
+        print(f"wrote {write_table(t, rc, results, command)}")
     if len(full_tables) == len(load_tables()):  # every table: the README's summary of them
-        print(f"wrote {write_summary(full_tables, rc, args.results, command)}")
+        print(f"wrote {write_summary(full_tables, rc, results, command)}")
     return 1 if failed else 0
+
+
+def results_dir(out: str) -> str:
+    """Where the reports of the runs in ``out`` go without ``--results``: :data:`DEFAULT_RESULTS`
+    for :data:`DEFAULT_OUT`'s, beside the runs for any other ``out``."""
+    same = pathlib.Path(out).resolve() == pathlib.Path(DEFAULT_OUT).resolve()
+    return DEFAULT_RESULTS if same else str(pathlib.Path(out) / "results")
 
 
 def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
