@@ -19,11 +19,12 @@ import numpy as np
 import torch
 
 from bevnav.deploy.policy import GoalSeeker
-from bevnav.machine import code_version
+from bevnav.machine import code_version, eval_code
 from bevnav.sim.sensors import get_sensor
 from bevnav.sim.world import robot_config
 
-code_version()  # read the commit now, as this process loads its code, not at the first report
+code_version()  # read the commit and the evaluation code now, as this process loads its code, not at the first report
+eval_code()
 
 
 @dataclass
@@ -391,6 +392,7 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
               "sensor": cfg.sensor, "collision_model": collision,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
               "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,
-              "deterministic": deterministic, "code": code_version(), "metrics": json_safe(metrics),
+              "deterministic": deterministic, "code": code_version(), "eval_code": eval_code(),
+              "torch": torch.__version__, "metrics": json_safe(metrics),
               "episodes": episode_dicts(eps)}
     return report, eps, agent, cfg

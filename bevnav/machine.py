@@ -65,6 +65,70 @@ def code_version() -> str:
     return f"{version} git {head.stdout.strip()}" + ("+dirty" if dirty.stdout.strip() else "")
 
 
+#: The source an evaluation's numbers depend on: the simulator and its scenarios, the env, the
+#: encoders, the agent, the episode loop and policy loading. Nothing else (commands, reports,
+#: benchmarks, ROS, docs) can move an evaluation, so two commits with these files alike evaluate
+#: alike: :func:`eval_code` names them, and ``--same-code`` compares that, not the commit.
+EVAL_CODE = ("bevnav/sim", "bevnav/envs", "bevnav/perception", "bevnav/rl", "bevnav/evaluate.py", "bevnav/train.py")
+EVAL_CODE_SUFFIXES = (".py", ".toml")
+
+
+def _fingerprint(entries) -> str:
+    """12 hex digits naming a set of ``(path, git blob id)`` pairs, whatever their order."""
+    import hashlib
+
+    lines = "".join(f"{path} {blob}\n" for path, blob in sorted(entries))
+    return hashlib.sha256(lines.encode()).hexdigest()[:12]
+
+
+def _is_eval_source(path: str) -> bool:
+    return path.endswith(EVAL_CODE_SUFFIXES) and "__pycache__" not in path
+
+
+@functools.lru_cache(maxsize=1)
+def eval_code(root: str | None = None) -> str:
+    """The fingerprint of this copy's :data:`EVAL_CODE` files: each file's git blob id (computed
+    here, so an installed copy without git has one too), hashed with its path. Equal to
+    :func:`eval_code_at` of a commit whose files these are. Read once per process, like
+    :func:`code_version`."""
+    import hashlib
+
+    base = pathlib.Path(root) if root else pathlib.Path(__file__).resolve().parent.parent
+    entries = []
+    for rel in EVAL_CODE:
+        top = base / rel
+        for f in sorted([top] if top.is_file() else top.rglob("*")):
+            path = f.relative_to(base).as_posix()
+            if f.is_file() and _is_eval_source(path):
+                data = f.read_bytes()
+                entries.append((path, hashlib.sha1(b"blob %d\0" % len(data) + data).hexdigest()))
+    return _fingerprint(entries)
+
+
+@functools.lru_cache(maxsize=64)
+def eval_code_at(commit: str) -> str | None:
+    """:func:`eval_code` of a commit of this checkout (``git ls-tree``), or None when git cannot
+    say (no checkout, a commit it does not have)."""
+    import subprocess
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return None
+    try:
+        out = subprocess.run(["git", "-C", str(root), "ls-tree", "-r", commit, "--", *EVAL_CODE],
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0 or not out.stdout.strip():
+        return None
+    entries = []
+    for line in out.stdout.splitlines():  # "<mode> blob <id>\t<path>"
+        meta, path = line.split("\t", 1)
+        if _is_eval_source(path):
+            entries.append((path, meta.split()[2]))
+    return _fingerprint(entries)
+
+
 def machine_info(**extra) -> dict:
     """CPU model, the widest vector instructions PyTorch's kernels use here (``AVX2``,
     ``AVX512``, ...), core count, OS build, PyTorch and bevnav versions (:func:`code_version`);

@@ -209,20 +209,25 @@ def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
     assert not same_episode_set(dict(report, episodes_seed=rc.episode_seed + 1), rc)
 
 
-def test_code_line_names_each_code_version_of_a_tables_evaluations():
+def test_code_line_names_each_evaluation_code_of_a_tables_evaluations_with_its_commits():
     from bevnav.reproduce.report import code_line
 
     assert code_line([{}, {}]) == ""
-    evals = [{0: {"code": "bevnav 0.1.0 git aaaaaaaaaaaa"}, 1: {}}, {0: {"code": "bevnav 0.1.0 git aaaaaaaaaaaa"}}]
+    a, b = ({"eval_code": "aaaaaaaaaaaa", "code": f"bevnav 0.1.0 git {c * 12}"} for c in "12")
+    evals = [{0: a, 1: {}}, {0: b}, {0: {"eval_code": "bbbbbbbbbbbb"}}]
     line = code_line(evals)
-    assert line.startswith("The evaluations ran with 2 code versions: `bevnav 0.1.0 git aaaaaaaaaaaa` (2), "
-                           "not recorded (1);") and "--same-code" in line
+    assert line.startswith("The evaluations ran with 3 versions of the evaluation code")
+    assert "`aaaaaaaaaaaa` (2; commits 1111111, 2222222), " in line and "`bbbbbbbbbbbb` (1)" in line
+    assert "not recorded (1)" in line and "--same-code" in line
+    assert code_line([{0: a, 1: b}]).startswith("Every evaluation ran with one evaluation code")  # two commits, one code
     assert code_line([{0: {}}]).startswith("No evaluation here recorded its code version")
 
 
-def test_same_code_redoes_the_evaluations_another_code_version_wrote(tmp_path):
+def test_same_code_redoes_the_evaluations_another_evaluation_code_wrote(tmp_path):
+    import torch
+
     from bevnav.evaluate import EPISODE_SET_VERSION
-    from bevnav.machine import code_version
+    from bevnav.machine import eval_code
     from bevnav.reproduce.runner import ReproduceConfig, eval_done, eval_paths
 
     rc = ReproduceConfig()
@@ -233,10 +238,44 @@ def test_same_code_redoes_the_evaluations_another_code_version_wrote(tmp_path):
     report = {"policy_step": 1000, "num_episodes": rc.episodes, "episodes_seed": rc.episode_seed,
               "num_envs": rc.eval_envs, "max_steps": rc.eval_max_steps, "episode_set_version": EPISODE_SET_VERSION}
     strict = ReproduceConfig(same_code=True)
-    for code, reused_strict in ((None, False), ("bevnav 0.0.9 git 0123456789ab", False), (code_version(), True)):
-        path.write_text(json.dumps(dict(report, code=code) if code else report))
+    for extra, reused_strict in (({}, False), ({"code": "bevnav 0.0.9 git 0123456789ab"}, False),
+                                 ({"eval_code": "000000000000"}, False),
+                                 ({"eval_code": eval_code(), "torch": "0.0.1"}, False),  # another torch
+                                 ({"eval_code": eval_code(), "code": "bevnav 0.0.9 git 0123456789ab"}, True),
+                                 ({"eval_code": eval_code(), "torch": torch.__version__}, True)):
+        path.write_text(json.dumps({**report, **extra}))
         assert eval_done(run, "square", 0, rc)  # by default any code version's evaluation is reused
-        assert eval_done(run, "square", 0, strict) == reused_strict, code
+        assert eval_done(run, "square", 0, strict) == reused_strict, extra
+
+
+def test_eval_code_changes_with_the_simulator_and_agent_not_with_the_reports_and_names_a_commit_alike(tmp_path):
+    import pathlib
+    import shutil
+    import subprocess
+
+    import bevnav
+    from bevnav.machine import EVAL_CODE, eval_code, eval_code_at
+    from bevnav.reproduce.runner import report_eval_code
+
+    root = pathlib.Path(bevnav.__file__).resolve().parent.parent
+    shutil.copytree(root / "bevnav", tmp_path / "bevnav", ignore=shutil.ignore_patterns("__pycache__", "*.pt"))
+    here = eval_code.__wrapped__(str(tmp_path))
+    assert here == eval_code()  # the copy's files are this checkout's
+    (tmp_path / "bevnav" / "reproduce" / "report.py").write_text("# a report change\n")
+    (tmp_path / "bevnav" / "notes.md").write_text("docs")
+    assert eval_code.__wrapped__(str(tmp_path)) == here
+    with open(tmp_path / "bevnav" / "rl" / "sac.py", "a") as f:
+        f.write("\n# an agent change\n")
+    assert eval_code.__wrapped__(str(tmp_path)) != here
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", *EVAL_CODE],
+                           capture_output=True, text=True)
+    if (root / ".git").exists() and head.returncode == 0 and not dirty.stdout.strip():
+        commit = head.stdout.strip()
+        assert eval_code_at(commit) == here  # git's blob ids, computed here the same way
+        assert report_eval_code({"code": f"bevnav 0.1.0 git {commit[:12]}"}) == here  # an older report: by its commit
+    assert report_eval_code({"code": "bevnav 0.1.0 git 0123456789ab+dirty"}) is None
+    assert eval_code_at("no-such-commit") is None
 
 
 @pytest.mark.parametrize("executor", ["ray", "serial"])

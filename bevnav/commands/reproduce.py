@@ -55,7 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run the evaluations of the finished runs that lack them (e.g. after a new --collision), "
                         "train nothing, then write the Markdown")
     p.add_argument("--same-code", action="store_true",
-                   help="count an evaluation as done only if this commit wrote it (its report's \"code\"); "
+                   help="count an evaluation as done only if this copy's evaluation code wrote it (the fingerprint of "
+                        "the simulator, encoders and agent, bevnav.machine.eval_code; commits that touch only "
+                        "reports or docs keep it); "
                         "with --eval-only, re-run the others so every number of the tables shares one float "
                         "rounding (see docs/experiments.md, 'How far float rounding moves an evaluation')")
 

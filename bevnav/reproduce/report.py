@@ -16,7 +16,7 @@ from collections import Counter
 
 import numpy as np
 
-from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval, logged_step
+from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval, logged_step, report_eval_code
 from bevnav.reproduce.tables import METRICS, Row, RunSpec, Table
 
 DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
@@ -55,26 +55,41 @@ def table_reports(table: Table, rc: ReproduceConfig) -> list[dict[int, dict]]:
 
 
 def code_line(evals: list[dict[int, dict]]) -> str:
-    """Which code versions wrote a table's evaluations (``report["code"]``), most used first.
+    """Which evaluation codes wrote a table's evaluations (:func:`~bevnav.reproduce.runner.report_eval_code`),
+    most used first, each with the commits that ran it.
 
-    One policy's evaluation moves by a few episodes between commits that round floats
-    differently (docs/experiments.md, "How far float rounding moves an evaluation"), so a table
-    says whether its numbers share one. Reports written by processes that started before
-    reports named their code (2026-12-17) count as "not recorded"."""
-    counts = Counter(f"`{r['code']}`" if r.get("code") else "not recorded"
-                     for reports in evals for r in reports.values()).most_common()
+    One policy's evaluation moves by a few episodes between versions of the simulator, encoders
+    or agent that round floats differently (docs/experiments.md, "How far float rounding moves an
+    evaluation"), so a table says whether its numbers share one. Reports written by processes
+    that started before reports named their code (2026-12-17) count as "not recorded"."""
+    commits: dict[str, set[str]] = {}
+    counts: Counter = Counter()
+    for reports in evals:
+        for r in reports.values():
+            fp = report_eval_code(r)
+            key = f"`{fp}`" if fp else "not recorded"
+            counts[key] += 1
+            if fp and " git " in r.get("code", ""):
+                commits.setdefault(key, set()).add(r["code"].split(" git ")[1][:7])
     if not counts:
         return ""
     see = ("(docs/experiments.md, \"How far float rounding moves an evaluation\"). "
            "`--eval-only --same-code` re-runs them with one.")
-    if [c for c, _ in counts] == ["not recorded"]:
+    if list(counts) == ["not recorded"]:
         return ("No evaluation here recorded its code version (processes started before 2026-12-17 did not); "
                 f"float rounding may differ between them {see}")
-    if len(counts) == 1:
-        return f"Every evaluation ran with {counts[0][0]} ({counts[0][1]})."
-    parts = ", ".join(f"{c} ({n})" for c, n in counts)
-    return (f"The evaluations ran with {len(counts)} code versions: {parts}; float rounding differs "
-            f"between them, which moves a few episodes {see}")
+
+    def named(key: str, n: int) -> str:
+        c = sorted(commits.get(key, ()))
+        return f"{key} ({n}" + (f"; commit{'s' * (len(c) > 1)} {', '.join(c)}" if c else "") + ")"
+
+    ranked = counts.most_common()
+    what = "evaluation code (the fingerprint of `bevnav.machine.EVAL_CODE`'s files)"
+    if len(ranked) == 1:
+        return f"Every evaluation ran with one {what}: {named(*ranked[0])}."
+    parts = ", ".join(named(k, n) for k, n in ranked)
+    return (f"The evaluations ran with {len(ranked)} versions of the {what}: {parts}; float rounding may "
+            f"differ between them, which moves a few episodes {see}")
 
 
 def row_results(reports: dict[int, dict]) -> dict:

@@ -139,16 +139,35 @@ def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: Reproduce
             and (not rc.same_code or same_code(r)))
 
 
+def report_eval_code(report: dict) -> str | None:
+    """The evaluation code (:func:`bevnav.machine.eval_code`) that wrote an evaluation report: its
+    ``eval_code``, or for a report from before they carried one, that of the commit its ``code``
+    names (None: not recorded, uncommitted changes, or a commit this checkout lacks)."""
+    from bevnav.machine import eval_code_at
+
+    if report.get("eval_code"):
+        return report["eval_code"]
+    code = report.get("code") or ""
+    if " git " not in code or code.endswith("+dirty"):
+        return None
+    return eval_code_at(code.split(" git ")[1])
+
+
 def same_code(report: dict) -> bool:
-    """Whether this code version and commit wrote an evaluation report (``report["code"]``).
+    """Whether this copy's evaluation code wrote an evaluation report (:func:`report_eval_code`,
+    and the same torch where the report names one).
 
-    The same policy and episodes give the same report for one commit, but a change that only
-    moves float rounding in an encoder flips a few episodes (docs/experiments.md, "How far float
-    rounding moves an evaluation"); re-evaluating every run with one commit (``--same-code``)
-    gives a table one rounding. A report from before reports named their code never matches."""
-    from bevnav.machine import code_version
+    The same policy and episodes give the same report for one evaluation code, but a change that
+    only moves float rounding in an encoder flips a few episodes (docs/experiments.md, "How far
+    float rounding moves an evaluation"); re-evaluating every run with one code (``--same-code``)
+    gives a table one rounding. Commits that touch none of :data:`bevnav.machine.EVAL_CODE`
+    (reports, docs, commands) keep their evaluations. A report from before reports named their
+    code never matches."""
+    import torch
 
-    return report.get("code") == code_version()
+    from bevnav.machine import eval_code
+
+    return report_eval_code(report) == eval_code() and report.get("torch", torch.__version__) == torch.__version__
 
 
 def same_episode_set(report: dict, rc: ReproduceConfig) -> bool:
