@@ -488,6 +488,29 @@ def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
     assert rows == ["| square | 0 | bevnav vs sac-b | 0, 1 | 8 | 4 | 0 | 0.62 | 0.12 | 0.125 |"]
 
 
+def test_paired_comparisons_pool_the_crowd_sizes_a_pair_met_in(tmp_path):
+    from bevnav.reproduce.report import paired_lines, table_reports
+
+    rc = dataclasses.replace(tiny(tmp_path), seeds=2)
+    table = Table("tiny", "tiny", [Row(m, "lobby", p, PAPER) for p in (5, 10) for m in ("bevnav", "sac-b")])
+    goals = [[i, 0.0] for i in range(4)]
+
+    def report(run, peds, successes):
+        js, _ = eval_paths(tmp_path / "runs" / run, "lobby", peds)
+        js.parent.mkdir(parents=True, exist_ok=True)
+        js.write_text(json.dumps({"episodes": [{"goal": g, "success": s} for g, s in zip(goals, successes)]}))
+
+    report("bevnav-s0", 5, [1, 1, 1, 0])
+    report("sac-b-s0", 5, [1, 0, 0, 0])
+    report("bevnav-s1", 10, [1, 1, 0, 0])
+    report("sac-b-s1", 10, [0, 0, 0, 1])
+    lines = paired_lines(table, table_reports(table, rc))
+    assert "| lobby | 5 | bevnav vs sac-b | 0 | 4 | 2 | 0 | 0.75 | 0.25 | 0.5 |" in lines
+    assert "| lobby | 10 | bevnav vs sac-b | 1 | 4 | 2 | 1 | 0.50 | 0.25 | 1 |" in lines
+    # both crowd sizes, their seeds' episodes together: 4 against 1 of 8
+    assert lines[-1] == "| lobby | 5/10 pooled | bevnav vs sac-b | 0, 1 | 8 | 4 | 1 | 0.62 | 0.25 | 0.375 |"
+
+
 def test_reproduce_joins_a_ray_cluster_started_with_token_authentication(tmp_path):
     """A head from `ray start` that requires a token (Ray >= 2.59 turns that on once
     ~/.ray/auth_token exists); the client has the token but no RAY_AUTH_MODE, as a user who

@@ -167,11 +167,20 @@ def paper_cell(row: Row, metric: str) -> str:
 
 def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
     """Markdown rows comparing, per setting, bevnav (K = 3) with each other row on the same
-    episodes, the seeds both have pooled (:mod:`bevnav.reproduce.paired`); none when no setting
-    has two rows with evaluations. ``evals`` is :func:`table_reports`."""
+    episodes, the seeds both have pooled (:mod:`bevnav.reproduce.paired`), then each pair over the
+    crowd sizes it met in pooled (Table 2's 5 / 10 / 15 / 20); none when no setting has two rows
+    with evaluations. ``evals`` is :func:`table_reports`."""
     from bevnav.reproduce.paired import mcnemar_exact, paired_counts
 
+    def line(world, peds, pair: str, seeds: str, a: list[dict], b: list[dict]) -> str:
+        c = paired_counts(a, b)
+        n = sum(c.values())
+        return (f"| {world} | {peds} | {pair} | {seeds} | {n} | {c['a_only']} | {c['b_only']} | "
+                f"{(c['both'] + c['a_only']) / n:.2f} | {(c['both'] + c['b_only']) / n:.2f} | "
+                f"{mcnemar_exact(c['a_only'], c['b_only']):.3g} |")
+
     lines = []
+    crowds: dict[tuple[str, str], list] = {}  # (world, pair) -> per crowd setting (pedestrians, seeds, A, B)
     settings = list(dict.fromkeys((row.world, row.pedestrians) for row in table.rows))
     for world, peds in settings:
         rows = [(row, ev) for row, ev in zip(table.rows, evals) if (row.world, row.pedestrians) == (world, peds)]
@@ -183,19 +192,26 @@ def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
             seeds = sorted(set(a_reports) & set(b_reports))
             if other is ref or not seeds:
                 continue
-            c = paired_counts([a_reports[s] for s in seeds], [b_reports[s] for s in seeds])
-            n = sum(c.values())
-            lines.append(f"| {world} | {peds} | {_label(ref, table)} vs {_label(other, table)} | "
-                         f"{', '.join(map(str, seeds))} | {n} | {c['a_only']} | {c['b_only']} | "
-                         f"{(c['both'] + c['a_only']) / n:.2f} | {(c['both'] + c['b_only']) / n:.2f} | "
-                         f"{mcnemar_exact(c['a_only'], c['b_only']):.3g} |")
+            pair = f"{_label(ref, table)} vs {_label(other, table)}"
+            a, b = [a_reports[s] for s in seeds], [b_reports[s] for s in seeds]
+            lines.append(line(world, peds, pair, ", ".join(map(str, seeds)), a, b))
+            if peds:
+                crowds.setdefault((world, pair), []).append((peds, seeds, a, b))
+    # the crowd sizes pooled (Table 2's four), where a pair met in more than one of them
+    for (world, pair), parts in crowds.items():
+        if len(parts) > 1:
+            seeds = sorted({s for _, ss, _, _ in parts for s in ss})
+            lines.append(line(world, "/".join(str(p[0]) for p in parts) + " pooled", pair,
+                              ", ".join(map(str, seeds)), [r for p in parts for r in p[2]],
+                              [r for p in parts for r in p[3]]))
     if not lines:
         return []
     return ["", "## Paired comparisons", "",
             "Every method meets the same episodes, so per-episode outcomes pair up: seed i of one run is paired with "
             "seed i of the other, the seeds both have are pooled, and only the episodes one policy solves and the "
-            "other does not count (exact McNemar test, two-sided). This asks whether these trained policies differ "
-            "on this episode distribution; the seed-to-seed spread of a method is in the intervals above, not here.",
+            "other does not count (exact McNemar test, two-sided); \"pooled\" lines pool the crowd sizes too. "
+            "This asks whether these trained policies differ on this episode distribution; the seed-to-seed "
+            "spread of a method is in the intervals above, not here.",
             "", "| world | pedestrians | A vs B | seeds | episodes | A only | B only | SR A | SR B | p |",
             "|---|---|---|---|---|---|---|---|---|---|", *lines]
 
