@@ -214,9 +214,9 @@ def test_code_line_names_each_evaluation_code_of_a_tables_evaluations_with_its_c
 
     assert code_line([{}, {}]) == ""
     a, b = ({"eval_code": "aaaaaaaaaaaa", "code": f"bevnav 0.1.0 git {c * 12}"} for c in "12")
-    evals = [{0: a, 1: {}}, {0: b}, {0: {"eval_code": "bbbbbbbbbbbb"}}]
+    evals = [{0: a, 1: {}}, {0: b}, {0: {"eval_code": "bbbbbbbbbbbb"}, 1: {"code": "bevnav 0.1.0 git 3333+dirty"}}]
     line = code_line(evals)
-    assert line.startswith("The evaluations ran with 3 versions of the evaluation code")
+    assert line.startswith("The evaluations ran with 4 versions of the evaluation code") and "not known (1)" in line
     assert "`aaaaaaaaaaaa` (2; commits 1111111, 2222222), " in line and "`bbbbbbbbbbbb` (1)" in line
     assert "not recorded (1)" in line and "--same-code" in line
     assert code_line([{0: a, 1: b}]).startswith("Every evaluation ran with one evaluation code")  # two commits, one code

@@ -61,13 +61,15 @@ def code_line(evals: list[dict[int, dict]]) -> str:
     One policy's evaluation moves by a few episodes between versions of the simulator, encoders
     or agent that round floats differently (docs/experiments.md, "How far float rounding moves an
     evaluation"), so a table says whether its numbers share one. Reports written by processes
-    that started before reports named their code (2026-12-17) count as "not recorded"."""
+    that started before reports named their code (2026-12-17) count as "not recorded", those whose
+    commit had uncommitted changes or is missing from this checkout as "not known"."""
     commits: dict[str, set[str]] = {}
     counts: Counter = Counter()
     for reports in evals:
         for r in reports.values():
             fp = report_eval_code(r)
-            key = f"`{fp}`" if fp else "not recorded"
+            # no fingerprint: none recorded, or the commit it names had uncommitted changes (or is not here)
+            key = f"`{fp}`" if fp else "not known" if r.get("code") else "not recorded"
             counts[key] += 1
             if fp and " git " in r.get("code", ""):
                 commits.setdefault(key, set()).add(r["code"].split(" git ")[1][:7])
