@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 from bevnav.reproduce import Row, Table
-from bevnav.reproduce.endings import ending_counts, ending_lines, ending_rows, episode_ending
+from bevnav.reproduce.endings import BLIND, ending_counts, ending_lines, ending_rows, episode_ending
 from bevnav.reproduce.report import endings_section
 
 PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
 
 
-def ep(success=False, collision=False, hit="absent"):
+def ep(success=False, collision=False, hit="absent", bearing=None):
     e = {"success": success, "collision": collision, "timeout": not (success or collision)}
     if hit != "absent":
         e["collided_with"] = hit
+        e["collision_bearing"] = bearing
     return e
 
 
@@ -29,19 +30,33 @@ def test_each_episode_ends_one_way_and_an_older_collision_is_not_recorded():
 def test_shares_pool_the_seeds_episodes_and_drop_endings_nobody_had():
     s0 = {"episodes": [ep(success=True, hit=None), ep(collision=True, hit="static"), ep(hit=None)]}
     s1 = {"episodes": [ep(success=True, hit=None), ep(success=True, hit=None),
-                       ep(collision=True, hit="pedestrian"), ep(collision=True, hit="static")]}
-    assert ending_counts([s0, s1]) == {"success": 3, "static": 2, "pedestrian": 1, "timeout": 1}
+                       ep(collision=True, hit="pedestrian", bearing=-120.0), ep(collision=True, hit="static")]}
+    assert ending_counts([s0, s1]) == {"success": 3, "static": 2, "pedestrian": 1, "timeout": 1, BLIND: 1}
     rows = ending_rows([("lobby", 5, "bevnav"), ("lobby", 5, "sac-b")], [{0: s0, 1: s1}, {}])
     assert [(label, seeds) for label, seeds, _ in rows] == [(("lobby", 5, "bevnav"), 2)]  # sac-b: no evaluation
     lines = ending_lines(rows, "t/endings.png")
     assert lines[1] == "## How episodes end"
     header = next(line for line in lines if line.startswith("| world"))
-    assert header == "| world | pedestrians | method | seeds | episodes | success | wall / object | pedestrian | timeout |"
-    assert "| lobby | 5 | bevnav | 2 | 7 | 0.43 | 0.29 | 0.14 | 0.14 |" in lines  # 3/7, 2/7, 1/7, 1/7
+    assert header == ("| world | pedestrians | method | seeds | episodes | success | wall / object | pedestrian | "
+                      "timeout | pedestrian hits outside the FOV |")
+    assert "| lobby | 5 | bevnav | 2 | 7 | 0.43 | 0.29 | 0.14 | 0.14 | 1.00 |" in lines  # 3/7, 2/7, 1/7, 1/7; 1 of 1
     assert lines[-1] == "![how episodes end](t/endings.png)"
     old = {"episodes": [ep(collision=True)]}  # what it hit not recorded: a column of its own
     assert "collision (what: not recorded)" in ending_lines(ending_rows([("square", 0, "x")], [{0: old}]))[5]
     assert ending_lines([]) == []
+
+
+def test_a_pedestrian_hit_counts_as_blind_only_beyond_half_the_sensors_field_of_view():
+    import math
+
+    from bevnav.sim.sensors import get_sensor
+
+    half = math.degrees(get_sensor("d435").hfov) / 2  # about 42.5 deg
+    hits = [ep(collision=True, hit="pedestrian", bearing=b) for b in (0.0, half - 1, -(half + 1), 180.0)]
+    hits.append(ep(collision=True, hit="static", bearing=170.0))  # a wall behind: not a pedestrian
+    counts = ending_counts([{"sensor": "d435", "episodes": hits}])
+    assert counts["pedestrian"] == 4 and counts[BLIND] == 2
+    assert ending_counts([{"episodes": hits}])[BLIND] == 2  # an older report without "sensor": the default d435
 
 
 def test_a_report_gets_the_section_and_a_figure_per_setting(tmp_path):

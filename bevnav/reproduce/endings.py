@@ -10,6 +10,7 @@ collision hit (``collided_with``); a collision in an older report counts as "not
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 #: how an episode can end, in the order of the reports' columns and the figure's stack
@@ -28,9 +29,30 @@ def episode_ending(episode: dict) -> str:
     return "timeout"  # the env ends an episode only on success, collision or its step limit
 
 
+BLIND = "pedestrian, outside the field of view"  # a count beside the endings, not one of them
+
+
 def ending_counts(reports: list[dict]) -> Counter:
-    """Episodes per ending (:data:`ENDINGS`) over all ``reports``' episodes."""
-    return Counter(episode_ending(e) for r in reports for e in r["episodes"])
+    """Episodes per ending (:data:`ENDINGS`) over all ``reports``' episodes, and under
+    :data:`BLIND` the pedestrian collisions whose contact lay outside the sensor's horizontal
+    field of view at that step (``collision_bearing`` beyond half of it: hit from the side or
+    behind, where the camera cannot see; the paper blames part of its crowd failures on this)."""
+    from bevnav.sim.sensors import get_sensor
+
+    counts = Counter()
+    for r in reports:
+        half_fov = math.degrees(get_sensor(r.get("sensor", "d435")).hfov) / 2  # older reports: the default d435
+        for e in r["episodes"]:
+            ending = episode_ending(e)
+            counts[ending] += 1
+            bearing = e.get("collision_bearing")
+            counts[BLIND] += ending == "pedestrian" and bearing is not None and abs(bearing) > half_fov
+    return counts
+
+
+def episode_count(counts: Counter) -> int:
+    """How many episodes :func:`ending_counts` counted (each has one ending; :data:`BLIND` is beside them)."""
+    return sum(counts[e] for e in ENDINGS)
 
 
 def ending_rows(labels: list[tuple], evals: list[dict[int, dict]]) -> list[tuple[tuple, int, Counter]]:
@@ -56,14 +78,20 @@ def ending_lines(rows: list[tuple[tuple, int, Counter]], figure: str | None = No
              "Each row's episodes, its seeds pooled: the share that reach the goal, that end in a collision "
              "by what was hit (the scenario's walls and objects, the random boxes, a pedestrian), and that "
              "time out. The success share is the SR above pooled over seeds instead of averaged (the same "
-             "when every seed has the same episode count).", "",
-             "| world | pedestrians | method | seeds | episodes | "
-             + " | ".join(ENDING_TITLES.get(e, e) for e in shown) + " |",
-             "|" + "---|" * (5 + len(shown))]
+             "when every seed has the same episode count)."]
+    blind = "pedestrian" in shown
+    if blind:
+        lines[-1] += (" Last column: of the pedestrian collisions, the share whose contact lay outside the "
+                      "camera's horizontal field of view (hit from the side or behind).")
+    lines += ["", "| world | pedestrians | method | seeds | episodes | "
+              + " | ".join(ENDING_TITLES.get(e, e) for e in shown) + (" | pedestrian hits outside the FOV" if blind else "")
+              + " |", "|" + "---|" * (5 + len(shown) + blind)]
     for (world, peds, method), seeds, counts in rows:
-        n = sum(counts.values())
-        lines.append(f"| {world} | {peds} | {method} | {seeds} | {n} | "
-                     + " | ".join(f"{counts[e] / n:.2f}" for e in shown) + " |")
+        n = episode_count(counts)
+        cells = [f"{counts[e] / n:.2f}" for e in shown]
+        if blind:
+            cells.append(f"{counts[BLIND] / counts['pedestrian']:.2f}" if counts["pedestrian"] else "–")
+        lines.append(f"| {world} | {peds} | {method} | {seeds} | {n} | " + " | ".join(cells) + " |")
     if figure:
         lines += ["", f"![how episodes end]({figure})"]
     return lines

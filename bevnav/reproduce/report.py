@@ -288,7 +288,7 @@ def endings_section(table: Table, evals: list[dict[int, dict]], collision: str, 
     """The report's "How episodes end" (:mod:`bevnav.reproduce.endings`): its table, and
     ``<fig_dir>/endings.png`` with a panel per setting; none when nothing is evaluated."""
     from bevnav.report import plot_endings
-    from bevnav.reproduce.endings import ENDING_TITLES, ending_lines, ending_rows, shown_endings
+    from bevnav.reproduce.endings import ENDING_TITLES, ENDINGS, ending_lines, ending_rows, episode_count, shown_endings
 
     rows = ending_rows([(row.world, row.pedestrians, _label(row, table)) for row in table.rows], evals)
     if not rows:
@@ -296,8 +296,8 @@ def endings_section(table: Table, evals: list[dict[int, dict]], collision: str, 
     panels: dict[str, list] = {}
     for (world, peds, method), _, counts in rows:
         setting = WORLD_TITLES.get(world, world) + (f", {peds} pedestrians" if peds else "")
-        n = sum(counts.values())
-        panels.setdefault(setting, []).append((method, {e: c / n for e, c in counts.items()}))
+        n = episode_count(counts)
+        panels.setdefault(setting, []).append((method, {e: counts[e] / n for e in ENDINGS}))
     fig = plot_endings(panels, shown_endings(rows), ENDING_TITLES, fig_dir / "endings.png",
                        title=f"{table.name}: how episodes end ({COLLISION_TITLES[collision]})")
     return ending_lines(rows, f"{stem}/{fig.name}")
