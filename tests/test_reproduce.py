@@ -138,7 +138,10 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
 
     md = write_table(table, rc, tmp_path / "results", "bevnav reproduce tiny").read_text()
     assert "- `sac-b-s0`: finished at 0.12k steps" in md and "- `sac-b-s1`: finished at 0.12k steps" in md
-    assert re.search(r"Every evaluation ran with `bevnav \S+( git \S+)?` \(4\)\.", md)  # 2 rows x 2 seeds, one version
+    from bevnav.machine import eval_code
+
+    # 2 rows x 2 seeds, one evaluation code: this copy's
+    assert re.search(rf"Every evaluation ran with one evaluation code .*: `{eval_code()}` \(4[;)]", md)
     results = md[:md.index("\n## ")]  # the results table, before the report's sections
     lines = [line for line in results.splitlines() if line.startswith(("| square", "| lobby"))]
     rows = [line for line in lines if "goal-seeker" not in line]
