@@ -16,7 +16,8 @@ from collections import Counter
 
 import numpy as np
 
-from bevnav.reproduce.runner import ReproduceConfig, eval_paths, floor_eval, logged_step, report_eval_code
+from bevnav.reproduce.runner import (ReproduceConfig, eval_paths, floor_eval, logged_step, report_commit,
+                                     report_eval_code)
 from bevnav.reproduce.tables import METRICS, Row, RunSpec, Table
 
 DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
@@ -71,8 +72,8 @@ def code_line(evals: list[dict[int, dict]]) -> str:
             # no fingerprint: none recorded, or the commit it names had uncommitted changes (or is not here)
             key = f"`{fp}`" if fp else "not known" if r.get("code") else "not recorded"
             counts[key] += 1
-            if fp and " git " in r.get("code", ""):
-                commits.setdefault(key, set()).add(r["code"].split(" git ")[1][:7])
+            if fp and (commit := report_commit(r)):
+                commits.setdefault(key, set()).add(commit[:7])
     if not counts:
         return ""
     see = ("(docs/experiments.md, \"How far float rounding moves an evaluation\"). "

@@ -147,10 +147,14 @@ def report_eval_code(report: dict) -> str | None:
 
     if report.get("eval_code"):
         return report["eval_code"]
+    commit = report_commit(report)
+    return None if commit is None or commit.endswith("+dirty") else eval_code_at(commit)
+
+
+def report_commit(report: dict) -> str | None:
+    """The commit an evaluation report's ``code`` names (``"bevnav 0.1.0 git <commit>[+dirty]"``), or None."""
     code = report.get("code") or ""
-    if " git " not in code or code.endswith("+dirty"):
-        return None
-    return eval_code_at(code.split(" git ")[1])
+    return code.split(" git ", 1)[1] if " git " in code else None
 
 
 def same_code(report: dict) -> bool:
