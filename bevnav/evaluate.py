@@ -8,6 +8,11 @@ episodes), never on the policy's speed. Metrics (paper section IV, Anderson et a
 * velocity: mean linear velocity over successful episodes (path length / time);
 * SPL: (1/N) sum_i S_i L_i / max(P_i, L_i), with L_i the planner's shortest path;
 * reward: mean episode return.
+
+Beyond the paper, each episode records its closest approaches and, at a collision, what was hit
+(wall or object, random box, pedestrian), at which bearing, how close the P3-DX rectangle was
+and, for a pedestrian, whether (and how many steps before) an observation the policy acted on
+showed that pedestrian in its cloud: a contact the camera never saw coming, or one it forgot.
 """
 
 from __future__ import annotations
@@ -45,6 +50,11 @@ class EpisodeResult:
     collided_with: str | None = None  # "static", "box" or "pedestrian" (see _collision)
     collision_bearing: float | None = None  # degrees from the heading to the contact (BatchedWorld.contact_bearing)
     collision_body_clearance: float | None = None  # the P3-DX rectangle's clearance then (m; < 0: it touched)
+    # at a pedestrian collision: whether any observation the policy acted on in the episode had
+    # the pedestrian it hit in its cloud (BatchedWorld.pedestrians_in_cloud), and how many
+    # steps before the contact the last such one came (1: the observation of the last action)
+    collision_pedestrian_seen: bool | None = None
+    collision_pedestrian_steps_since_seen: int | None = None
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -86,6 +96,15 @@ def _collision(world, e: int, min_pedestrian_distance: float) -> tuple[str, floa
     kind (:meth:`BatchedWorld.nearest_obstacle`)."""
     kind, bearing = world.nearest_obstacle(e)
     return ("pedestrian" if min_pedestrian_distance < 0.0 else kind), bearing, world.rectangle_clearance(e)
+
+
+def _pedestrian_seen(world, e: int, last_seen: np.ndarray, obs_index: int) -> dict:
+    """Whether env ``e``'s policy had the pedestrian its robot hit in an observation it acted
+    on (``last_seen``: per pedestrian, the index of the last observation showing it, -1 for
+    none; ``obs_index``: the index of the contact's own observation)."""
+    seen_at = int(last_seen[world.nearest_pedestrian(e)])
+    return {"collision_pedestrian_seen": seen_at >= 0,
+            "collision_pedestrian_steps_since_seen": int(obs_index) - seen_at if seen_at >= 0 else None}
 
 
 class FrameStack:
@@ -159,6 +178,11 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     min_obs = np.full(num_envs, np.inf)
     min_ped = np.full(num_envs, np.inf)
     resetting = np.zeros(num_envs, bool)
+    # per env and pedestrian: the index (in the episode) of the last observation whose cloud
+    # showed it, -1 for none yet; obs_index counts the episode's observations (0 at the reset)
+    P = env.world.num_pedestrians
+    last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"]), 0, -1)
+    obs_index = np.zeros(num_envs, np.int64)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -172,6 +196,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
         ret = np.where(resetting, 0.0, ret + r)
         min_obs = np.where(resetting, np.inf, np.minimum(min_obs, info["min_obstacle_distance"]))
         min_ped = np.where(resetting, np.inf, np.minimum(min_ped, info["min_pedestrian_distance"]))
+        obs_index = np.where(resetting, 0, obs_index + 1)
+        last_seen[resetting] = -1
         for e in np.flatnonzero(term | trunc):
             if len(done_eps[e]) < share[e]:
                 done_eps[e].append(EpisodeResult(
@@ -184,9 +210,13 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
                     goal=env.world.goal[e].tolist(),
                     **(dict(zip(("collided_with", "collision_bearing", "collision_body_clearance"),
-                                _collision(env.world, e, min_ped[e]))) if info["collision"][e] else {})))
+                                _collision(env.world, e, min_ped[e]))) if info["collision"][e] else {}),
+                    **(_pedestrian_seen(env.world, e, last_seen[e], obs_index[e])
+                       if info["collision"][e] and P and min_ped[e] < 0.0 else {})))
                 if bar:
                     bar.update(1)
+        if P:  # after the episodes' records: a contact's own observation is never acted on
+            last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"]), obs_index[:, None], last_seen)
         if recording:
             frames.append(env.render_env(0))
             recording = not (term[0] or trunc[0])  # episode 0 is env 0's first
@@ -388,6 +418,9 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     half_fov = math.degrees(get_sensor(cfg.sensor).hfov) / 2
     blind = sum(e.collision_bearing is not None and abs(e.collision_bearing) > half_fov for e in eps)
     metrics["collision_outside_fov_rate"] = blind / len(eps) if eps else float("nan")
+    # pedestrian collisions whose pedestrian no observation the policy acted on had shown
+    unseen = sum(e.collision_pedestrian_seen is False for e in eps)
+    metrics["collision_pedestrian_unseen_rate"] = unseen / len(eps) if eps else float("nan")
     report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
               "sensor": cfg.sensor, "collision_model": collision,
               "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,

@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 from bevnav.reproduce import Row, Table
-from bevnav.reproduce.endings import BLIND, ending_counts, ending_lines, ending_rows, episode_ending
+from bevnav.reproduce.endings import BLIND, SEEN, ending_counts, ending_lines, ending_rows, episode_ending
 from bevnav.reproduce.report import endings_section
 
 PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
 
 
-def ep(success=False, collision=False, hit="absent", bearing=None):
+def ep(success=False, collision=False, hit="absent", bearing=None, seen="absent", since=None):
     e = {"success": success, "collision": collision, "timeout": not (success or collision)}
     if hit != "absent":
         e["collided_with"] = hit
         e["collision_bearing"] = bearing
+    if seen != "absent":
+        e["collision_pedestrian_seen"] = seen
+        e["collision_pedestrian_steps_since_seen"] = since
     return e
 
 
@@ -68,3 +71,24 @@ def test_a_report_gets_the_section_and_a_figure_per_setting(tmp_path):
     assert "| square | 0 | sac-b | 1 | 2 | 0.00 | 0.00 | 1.00 |" in lines
     assert (tmp_path / "tiny" / "endings.png").stat().st_size > 0
     assert endings_section(table, [{}, {}], "disc", tmp_path / "none", "none") == []
+
+
+def test_pedestrian_hits_say_whether_the_policy_had_seen_that_pedestrian_over_those_that_record_it():
+    new = {"episodes": [ep(collision=True, hit="pedestrian", bearing=90.0, seen=False),
+                        ep(collision=True, hit="pedestrian", bearing=10.0, seen=True, since=1),
+                        ep(collision=True, hit="pedestrian", bearing=100.0, seen=True, since=7),
+                        ep(collision=True, hit="pedestrian", bearing=95.0, seen=True, since=12),
+                        ep(collision=True, hit="static", bearing=0.0)]}
+    older = {"episodes": [ep(collision=True, hit="pedestrian", bearing=0.0)]}  # before the field: not counted
+    counts = ending_counts([new, older])
+    assert counts["pedestrian"] == 5 and counts[BLIND] == 3
+    assert (counts[SEEN["never"]], counts[SEEN["last"]], counts[SEEN["earlier"]]) == (1, 1, 2)
+    lines = ending_lines(ending_rows([("lobby", 20, "bevnav"), ("lobby", 20, "sac-b")], [{0: new, 1: older}, {0: older}]))
+    header = next(line for line in lines if line.startswith("| world"))
+    assert header.endswith("| pedestrian hits outside the FOV | pedestrian hits never seen | pedestrian hits in the "
+                           "last view | pedestrian hits seen only earlier |")
+    # bevnav: 6 episodes, 5 on pedestrians (3 outside the FOV), 4 of them record it: 1, 1 and 2 of 4
+    assert "| lobby | 20 | bevnav | 2 | 6 | 0.00 | 0.17 | 0.83 | 0.60 | 0.25 | 0.25 | 0.50 |" in lines
+    assert "| lobby | 20 | sac-b | 1 | 1 | 0.00 | 0.00 | 1.00 | 0.00 | – | – | – |" in lines
+    # no report records it: no such columns
+    assert "never seen" not in "".join(ending_lines(ending_rows([("lobby", 20, "x")], [{0: older}])))

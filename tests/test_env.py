@@ -270,3 +270,35 @@ def test_nearest_obstacle_is_measured_from_the_collision_model(footprint, kind, 
     got_kind, got_bearing = w.nearest_obstacle(0)
     assert got_kind == kind and abs(got_bearing) == pytest.approx(bearing, abs=1e-6)  # +-180: behind
     assert w.clearances()[0][0] < 0  # both models collide here, each with a different obstacle
+
+
+def test_the_pedestrian_nearest_the_robot_is_the_one_hit_with_either_collision_model():
+    from bevnav.sim.world import BatchedWorld, robot_config
+
+    for model in ("disc", "footprint"):
+        w = BatchedWorld("lobby", num_envs=1, pedestrians=5, robot=robot_config(model))
+        w.reset_env(0, np.random.default_rng(0))
+        ncs = w.num_static_cyls
+        for p in (0, 3):
+            w.pose[0, :2] = w.cyls[0, ncs + p, :2] + (0.2, 0.0)  # overlapping pedestrian p
+            assert w.nearest_pedestrian(0) == p
+    assert BatchedWorld("square", num_envs=1).nearest_pedestrian(0) == -1
+
+
+def test_a_pedestrian_is_in_the_cloud_in_front_of_the_camera_and_not_behind_it():
+    from bevnav.sim.world import BatchedWorld
+
+    w = BatchedWorld("lobby", num_envs=2, pedestrians=1)
+    for e in range(2):
+        w.reset_env(e, np.random.default_rng(e))
+    w.nb[:], w.nc[:] = 0, w.num_static_cyls + 1  # no walls or boxes: only the scenario's pillars and the pedestrian
+    w.cyls[:, :w.num_static_cyls, 0] = 1e3  # pillars far away
+    ped = w.cyls[:, w.num_static_cyls]
+    ped[:, :2] = (0.0, 0.0)
+    w.pose[0] = (-3.0, 0.0, 0.0)  # 3 m west, facing it
+    w.pose[1] = (-3.0, 0.0, np.pi)  # 3 m west, facing away
+    points, _ = w.observe(np.array([0, 1]))
+    assert w.pedestrians_in_cloud(points).tolist() == [[True], [False]]
+    w.pose[:, :2] = (0.1, 0.0)  # on the pedestrian: an empty cloud (all zeros, base_link's origin) shows nothing
+    assert not w.pedestrians_in_cloud(np.zeros_like(points)).any()
+    assert BatchedWorld("square", num_envs=2).pedestrians_in_cloud(points).shape == (2, 0)

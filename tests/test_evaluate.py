@@ -208,3 +208,25 @@ def test_eval_reports_its_collision_model_and_the_footprint_counts_fewer_collisi
     assert rect["metrics"]["collision_rate"] <= disc["metrics"]["collision_rate"]
     with pytest.raises(ValueError, match="unknown collision model 'sphere'"):
         evaluate_policy(SCRIPTED, world="square", episodes=1, num_envs=1, collision="sphere")
+
+
+def test_a_pedestrian_collision_says_whether_and_when_the_policy_last_saw_that_pedestrian():
+    from bevnav.evaluate import SCRIPTED, evaluate_policy
+
+    # seed 3: two of the goal-seeker's ten episodes end on a pedestrian with the footprint
+    report, eps, *_ = evaluate_policy(SCRIPTED, world="lobby", pedestrians=20, episodes=10, num_envs=5,
+                                      max_steps=200, seed=3, collision="footprint")
+    hits = [e for e in eps if e.collided_with == "pedestrian"]
+    assert hits
+    for e in hits:
+        assert isinstance(e.collision_pedestrian_seen, bool)
+        since = e.collision_pedestrian_steps_since_seen
+        # counted from the contact: 1 = the observation the colliding action came from, at most
+        # the episode's first observation; none when never seen
+        assert (1 <= since <= e.steps) if e.collision_pedestrian_seen else since is None
+    # the goal-seeker drives at what is ahead: a pedestrian it ran into head on was in its last view
+    assert any(e.collision_pedestrian_steps_since_seen == 1 for e in hits if abs(e.collision_bearing) < 30)
+    assert all(e.collision_pedestrian_seen is None for e in eps if e.collided_with != "pedestrian")
+    unseen = sum(e.collision_pedestrian_seen is False for e in hits) / len(eps)
+    assert report["metrics"]["collision_pedestrian_unseen_rate"] == pytest.approx(unseen)
+    assert all("collision_pedestrian_seen" in d for d in report["episodes"])

@@ -30,13 +30,20 @@ def episode_ending(episode: dict) -> str:
 
 
 BLIND = "pedestrian, outside the field of view"  # a count beside the endings, not one of them
+#: counts beside the endings too: of the pedestrian collisions that record it (evaluations since
+#: 2026-12-18, ``collision_pedestrian_seen``), those whose pedestrian no observation the policy
+#: acted on had shown, those it was in the last observation, and those seen only earlier
+SEEN = {"never": "pedestrian, never seen", "last": "pedestrian, in the last observation",
+        "earlier": "pedestrian, seen only earlier"}
+SEEN_TITLES = {"never": "never seen", "last": "in the last view", "earlier": "seen only earlier"}
 
 
 def ending_counts(reports: list[dict]) -> Counter:
     """Episodes per ending (:data:`ENDINGS`) over all ``reports``' episodes, and under
     :data:`BLIND` the pedestrian collisions whose contact lay outside the sensor's horizontal
     field of view at that step (``collision_bearing`` beyond half of it: hit from the side or
-    behind, where the camera cannot see; the paper blames part of its crowd failures on this)."""
+    behind, where the camera cannot see; the paper blames part of its crowd failures on this),
+    and under :data:`SEEN`'s values whether the policy had seen that pedestrian before."""
     from bevnav.sim.sensors import get_sensor
 
     counts = Counter()
@@ -47,7 +54,15 @@ def ending_counts(reports: list[dict]) -> Counter:
             counts[ending] += 1
             bearing = e.get("collision_bearing")
             counts[BLIND] += ending == "pedestrian" and bearing is not None and abs(bearing) > half_fov
+            if ending == "pedestrian" and e.get("collision_pedestrian_seen") is not None:
+                since = e.get("collision_pedestrian_steps_since_seen")
+                counts[SEEN["never" if not e["collision_pedestrian_seen"] else "last" if since == 1 else "earlier"]] += 1
     return counts
+
+
+def seen_count(counts: Counter) -> int:
+    """How many pedestrian collisions of :func:`ending_counts` recorded whether the pedestrian was seen."""
+    return sum(counts[v] for v in SEEN.values())
 
 
 def episode_count(counts: Counter) -> int:
@@ -80,17 +95,27 @@ def ending_lines(rows: list[tuple[tuple, int, Counter]], figure: str | None = No
              "time out. The success share is the SR above pooled over seeds instead of averaged (the same "
              "when every seed has the same episode count)."]
     blind = "pedestrian" in shown
+    seen = blind and any(seen_count(c) for _, _, c in rows)
     if blind:
-        lines[-1] += (" Last column: of the pedestrian collisions, the share whose contact lay outside the "
-                      "camera's horizontal field of view (hit from the side or behind).")
+        lines[-1] += (" Then, of the pedestrian collisions: the share whose contact lay outside the "
+                      "camera's horizontal field of view (hit from the side or behind)")
+        lines[-1] += (", and whether the pedestrian hit was in the cloud of an observation the policy acted on "
+                      "(at least 3 points on it): never in the episode, in the last one (the one the colliding "
+                      "action came from), or only in earlier ones (what a memory of past frames could add); "
+                      "over the collisions that record it (evaluations since 2026-12-18), '–' where none do."
+                      if seen else ".")
+    extra = ["pedestrian hits outside the FOV"] * blind + [f"pedestrian hits {t}" for t in SEEN_TITLES.values()] * seen
     lines += ["", "| world | pedestrians | method | seeds | episodes | "
-              + " | ".join(ENDING_TITLES.get(e, e) for e in shown) + (" | pedestrian hits outside the FOV" if blind else "")
-              + " |", "|" + "---|" * (5 + len(shown) + blind)]
+              + " | ".join([ENDING_TITLES.get(e, e) for e in shown] + extra) + " |",
+              "|" + "---|" * (5 + len(shown) + len(extra))]
     for (world, peds, method), seeds, counts in rows:
         n = episode_count(counts)
         cells = [f"{counts[e] / n:.2f}" for e in shown]
         if blind:
             cells.append(f"{counts[BLIND] / counts['pedestrian']:.2f}" if counts["pedestrian"] else "–")
+        if seen:
+            k = seen_count(counts)
+            cells += [f"{counts[SEEN[b]] / k:.2f}" if k else "–" for b in SEEN]
         lines.append(f"| {world} | {peds} | {method} | {seeds} | {n} | " + " | ".join(cells) + " |")
     if figure:
         lines += ["", f"![how episodes end]({figure})"]

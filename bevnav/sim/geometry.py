@@ -143,6 +143,34 @@ def footprint_clearance(poses, footprint, boxes, nb, cyls, nc, max_z0):
 # --------------------------------------------------------------------------------------
 # 2D ray vs footprint intervals
 # --------------------------------------------------------------------------------------
+@njit(cache=True)
+def points_on_cylinders(poses, points, cyls, margin, min_z):
+    """(E, C) how many of each env's cloud points lie on each of its cylinders: within ``margin``
+    of the side and of the height span, and not below ``min_z``.
+
+    poses (E, 3) = x, y, yaw of the frame the points (E, N, 3) are in; cyls (E, C, 5) in the
+    world frame. Written in numba: the vectorised numpy form builds (E, C, N) temporaries and
+    costs several times a whole sensor cast per step.
+    """
+    E, N, C = points.shape[0], points.shape[1], cyls.shape[1]
+    out = np.zeros((E, C), np.int64)
+    for e in range(E):
+        x, y, c, s = poses[e, 0], poses[e, 1], math.cos(poses[e, 2]), math.sin(poses[e, 2])
+        for n in range(N):
+            pz = points[e, n, 2]
+            if pz < min_z:
+                continue
+            wx = x + c * points[e, n, 0] - s * points[e, n, 1]
+            wy = y + s * points[e, n, 0] + c * points[e, n, 1]
+            for i in range(C):
+                cy = cyls[e, i]
+                r = cy[2] + margin
+                dx, dy = wx - cy[0], wy - cy[1]
+                if dx * dx + dy * dy <= r * r and cy[3] - margin <= pz <= cy[4] + margin:
+                    out[e, i] += 1
+    return out
+
+
 @njit(cache=True, inline="always")
 def ray_box_2d(ox, oy, ux, uy, cx, cy, yaw, hx, hy):
     """Interval [t_in, t_out] of the ray o + t u inside an oriented rectangle (t_in > t_out: miss)."""

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bevnav.sim.geometry import PARALLEL_MIN_ENVS, box_sdf, clearance, footprint_clearance
+from bevnav.sim.geometry import PARALLEL_MIN_ENVS, box_sdf, clearance, footprint_clearance, points_on_cylinders
 from bevnav.sim.scenario import Scenario, load_scenario, pedestrian_routes, select_pedestrians
 from bevnav.sim.sensors import Sensor, SensorConfig
 from bevnav.sim.spawn import Episode, Spawner
@@ -239,6 +239,36 @@ class BatchedWorld:
     def contact_bearing(self, e: int) -> float:
         """:meth:`nearest_obstacle`'s bearing (degrees from the heading)."""
         return self.nearest_obstacle(e)[1]
+
+    def nearest_pedestrian(self, e: int) -> int:
+        """Index (0..num_pedestrians-1) of the pedestrian nearest to env ``e``'s robot, measured
+        as collisions are (disc centre or footprint); -1 without pedestrians. At a pedestrian
+        collision: the one that was hit."""
+        ncs, P = self.num_static_cyls, self.num_pedestrians
+        if P == 0:
+            return -1
+        x, y = self.pose[e, :2]
+        peds = self.cyls[e, ncs:ncs + P]
+        if self._footprint is None:
+            return int(np.argmin(np.hypot(peds[:, 0] - x, peds[:, 1] - y) - peds[:, 2]))
+        one = np.array([1])
+        return int(np.argmin([footprint_clearance(self.pose[e:e + 1], self._footprint, np.zeros((1, 0, 7)),
+                                                  np.array([0]), np.ascontiguousarray(peds[None, i:i + 1]), one,
+                                                  self.robot.height)[0] for i in range(P)]))
+
+    def pedestrians_in_cloud(self, points: np.ndarray, min_points: int = 3, margin: float = 0.1) -> np.ndarray:
+        """(E, P) bool: which pedestrians the clouds ``points`` (E, N, 3), base_link, as
+        :meth:`observe` returned them for the current poses) show: at least ``min_points`` points
+        within ``margin`` of a pedestrian's cylinder (side and height). What the policy could
+        have seen of each, not a line-of-sight test: occluded or out-of-view pedestrians have no
+        points, nor do those the cloud's random downsampling missed."""
+        ncs, P = self.num_static_cyls, self.num_pedestrians
+        if P == 0:
+            return np.zeros((self.num_envs, 0), bool)
+        # floor_z: an empty cloud is all zeros (no return at all), never a point on anything
+        peds = np.ascontiguousarray(self.cyls[:, ncs:ncs + P])
+        return points_on_cylinders(self.pose, np.asarray(points, np.float32), peds, margin,
+                                   self.sensor.cfg.floor_z) >= min_points
 
     def rectangle_clearance(self, e: int, footprint=P3DX_FOOTPRINT) -> float:
         """Env ``e``'s clearance measured with a rectangular ``footprint`` (the P3-DX's by default)
