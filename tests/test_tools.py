@@ -225,6 +225,34 @@ def test_episode_difficulty_counts_the_policies_that_solve_each_episode(tmp_path
         episode_difficulty.load_outcomes(tmp_path, "square-p0", "disc")
 
 
+def test_pedestrian_hits_pools_the_seeds_crowd_collisions_by_where_and_when(tmp_path):
+    import pedestrian_hits
+
+    def hit(bearing, seen="absent", since=None):
+        e = {"success": False, "collision": True, "timeout": False, "collided_with": "pedestrian",
+             "collision_bearing": bearing}
+        if seen != "absent":
+            e.update(collision_pedestrian_seen=seen, collision_pedestrian_steps_since_seen=since)
+        return e
+
+    def write(run, name, episodes):
+        (tmp_path / run / "eval").mkdir(parents=True, exist_ok=True)
+        (tmp_path / run / "eval" / name).write_text(json.dumps({"sensor": "d435", "episodes": episodes}))
+
+    goal = {"success": True, "collision": False, "timeout": False}
+    write("bevnav-s0", "lobby-p5-footprint.json", [goal, hit(10.0, True, 1), hit(-90.0, True, 4)])
+    write("bevnav-s1", "lobby-p20-footprint.json", [hit(170.0, False), hit(100.0, True, 30), hit(60.0)])
+    write("bevnav-s1", "lobby-p20.json", [hit(0.0, True, 1)])  # the disc's: not counted with the footprint
+    write("bevnav-s1", "lobby-p0-footprint.json", [hit(0.0, True, 1)])  # no crowd: not Table 2's
+    rows = pedestrian_hits.pedestrian_hits(tmp_path, "footprint")
+    r = rows["bevnav"]
+    assert (r["seeds"], r["episodes"], r["hits"]) == ([0, 1], 6, 5)
+    assert dict(r["where"]) == {"front": 1, "side": 3, "rear": 1}
+    assert dict(r["when"]) == {"last view": 1, "2-10 steps": 1, "never": 1, "> 10 steps": 1, "not recorded": 1}
+    assert "| bevnav | 2 | 6 | 5 | 1 / 3 / 1 | 1 / 1 / 1 / 1 / 1 |" in pedestrian_hits.markdown(rows)
+    assert pedestrian_hits.pedestrian_hits(tmp_path, "disc")["bevnav"]["hits"] == 1
+
+
 def test_run_tool_exits_quietly_when_the_pipe_closes_or_on_ctrl_c(monkeypatch, capsys):
     from bevnav.cli import run_tool
 

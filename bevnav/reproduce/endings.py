@@ -54,10 +54,21 @@ def ending_counts(reports: list[dict]) -> Counter:
             counts[ending] += 1
             bearing = e.get("collision_bearing")
             counts[BLIND] += ending == "pedestrian" and bearing is not None and abs(bearing) > half_fov
-            if ending == "pedestrian" and e.get("collision_pedestrian_seen") is not None:
-                since = e.get("collision_pedestrian_steps_since_seen")
-                counts[SEEN["never" if not e["collision_pedestrian_seen"] else "last" if since == 1 else "earlier"]] += 1
+            seen = seen_bucket(e)
+            if seen is not None:
+                counts[SEEN[seen]] += 1
     return counts
+
+
+def seen_bucket(episode: dict) -> str | None:
+    """A key of :data:`SEEN` for a pedestrian collision that records whether its pedestrian was
+    seen (``"never"``, ``"last"``: in the observation of the colliding action, ``"earlier"``),
+    else None."""
+    if episode_ending(episode) != "pedestrian" or episode.get("collision_pedestrian_seen") is None:
+        return None
+    if not episode["collision_pedestrian_seen"]:
+        return "never"
+    return "last" if episode.get("collision_pedestrian_steps_since_seen") == 1 else "earlier"
 
 
 def seen_count(counts: Counter) -> int:
