@@ -284,18 +284,23 @@ def plot_aggregates(panels: dict[str, list], out: str | pathlib.Path, title: str
     return _write(fig, out)
 
 
+ENDING_COLOURS = {"success": "tab:green", "static": "tab:red", "box": "tab:orange", "pedestrian": "tab:purple",
+                  "timeout": "0.6"}
+
+
 def plot_endings(panels: dict[str, list[tuple[str, dict[str, float]]]], endings: tuple[str, ...],
-                 titles: dict[str, str], out: str | pathlib.Path, title: str | None = None) -> pathlib.Path:
+                 titles: dict[str, str], out: str | pathlib.Path, title: str | None = None,
+                 colours: dict[str, str] | None = None, xlabel: str = "share of episodes") -> pathlib.Path:
     """How episodes end at a glance: one panel per setting, in each a stacked bar per method of
-    the shares of ``endings`` (success green, collisions warm, timeouts grey), two panels a row.
-    ``panels``: setting -> ``[(method, {ending: share})]``; ``titles``: an ending's legend label."""
+    the shares of ``endings`` (success green, collisions warm, timeouts grey: ``colours``), two
+    panels a row. ``panels``: setting -> ``[(method, {ending: share})]``; ``titles``: an ending's
+    legend label. Any other split of a whole into parts draws the same way (``colours``, ``xlabel``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = {"success": "tab:green", "static": "tab:red", "box": "tab:orange", "pedestrian": "tab:purple",
-               "timeout": "0.6"}
+    colours = colours or ENDING_COLOURS
     cols = min(2, max(1, len(panels)))
     rows = max(1, math.ceil(len(panels) / cols))
     height = max((len(v) for v in panels.values()), default=1)
@@ -307,13 +312,15 @@ def plot_endings(panels: dict[str, list[tuple[str, dict[str, float]]]], endings:
             ax.barh(range(len(entries)), share, left=left, color=colours.get(e, "0.3"), label=titles.get(e, e))
             left += share
         ax.set_yticks(range(len(entries)), [m for m, _ in entries], fontsize=8)
-        ax.set(xlim=(0, 1), ylim=(len(entries) - 0.5, -0.5), xlabel="share of episodes", title=setting)
+        ax.set(xlim=(0, 1), ylim=(len(entries) - 0.5, -0.5), xlabel=xlabel, title=setting)
         ax.title.set_fontsize(9)
         ax.grid(alpha=0.3, axis="x")
     for ax in list(axes.flat)[len(panels):]:
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    ncol = min(len(labels), 3 * cols)  # a narrow figure wraps its legend
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(title or "how episodes end")
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    legend_in = 0.25 * math.ceil(len(labels) / ncol) + 0.1  # inches under the panels
+    fig.tight_layout(rect=(0, min(0.4, legend_in / fig.get_figheight()), 1, 1))
     return _write(fig, out)

@@ -251,6 +251,12 @@ def test_pedestrian_hits_pools_the_seeds_crowd_collisions_by_where_and_when(tmp_
     assert dict(r["when"]) == {"last view": 1, "2-10 steps": 1, "never": 1, "> 10 steps": 1, "not recorded": 1}
     assert "| bevnav | 2 | 6 | 5 | 1 / 3 / 1 | 1 / 1 / 1 / 1 / 1 |" in pedestrian_hits.markdown(rows)
     assert pedestrian_hits.pedestrian_hits(tmp_path, "disc")["bevnav"]["hits"] == 1
+    out = _tool(ROOT / "tools" / "pedestrian_hits.py", tmp_path, "--json", tmp_path / "h.json", "--plot",
+                tmp_path / "h.png", cwd=tmp_path)
+    assert out.returncode == 0 and "footprint:" in out.stdout and (tmp_path / "h.png").stat().st_size > 0
+    assert json.loads((tmp_path / "h.json").read_text())["disc"]["bevnav"]["hits"] == 1
+    bad = _tool(ROOT / "tools" / "pedestrian_hits.py", tmp_path / "none", cwd=tmp_path)
+    assert bad.returncode == 1 and bad.stderr.strip() == f"pedestrian_hits: {tmp_path / 'none'}: no such directory"
 
 
 def test_run_tool_exits_quietly_when_the_pipe_closes_or_on_ctrl_c(monkeypatch, capsys):

@@ -10,7 +10,10 @@ Pools the pedestrian collisions of every configuration's evaluations in Table 2'
   episode, in the last one (the colliding action's), 2-10 steps (up to 1 s) before, earlier.
   Collisions of older evaluations count as "not recorded".
 
-    python tools/pedestrian_hits.py runs/reproduce --collision footprint [--json out.json]
+    python tools/pedestrian_hits.py runs/reproduce [--collision footprint disc] [--json out.json] [--plot out.png]
+
+One Markdown table per collision model; ``--plot``: the "last seen" split as stacked bars, a
+panel per collision model.
 """
 
 from __future__ import annotations
@@ -85,22 +88,46 @@ def markdown(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+WHEN_COLOURS = {"never": "tab:red", "last view": "tab:purple", "2-10 steps": "tab:blue", "> 10 steps": "tab:cyan",
+                "not recorded": "0.7"}
+
+
+def plot(by_model: dict[str, dict[str, dict]], out: str) -> pathlib.Path:
+    """Per collision model, per configuration: the shares of its pedestrian collisions by
+    :data:`WHEN`."""
+    from bevnav.report import plot_endings
+
+    panels = {f"Table 2's crowds, {model}": [(name, {w: r["when"][w] / r["hits"] for w in WHEN})
+                                            for name, r in rows.items() if r["hits"]]
+              for model, rows in by_model.items()}
+    titles = {"never": "never seen", "last view": "in the last view", "2-10 steps": "last seen 2-10 steps (<= 1 s) before",
+              "> 10 steps": "last seen > 1 s before", "not recorded": "not recorded"}
+    used = tuple(w for w in WHEN if any(r["when"][w] for rows in by_model.values() for r in rows.values()))
+    return plot_endings(panels, used, titles, out, colours=WHEN_COLOURS, xlabel="share of pedestrian collisions",
+                        title="when each policy last had the pedestrian it hit in its cloud")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="?", default="runs/reproduce", help="a bevnav reproduce --out (default runs/reproduce)")
-    ap.add_argument("--collision", choices=("disc", "footprint"), default="footprint")
+    ap.add_argument("--collision", nargs="+", choices=("footprint", "disc"), default=["footprint", "disc"],
+                    help="the collision models whose evaluations to count (default both)")
     ap.add_argument("--json", default=None, help="also write the counts here")
+    ap.add_argument("--plot", default=None, help="also draw the 'last seen' split here (PNG)")
     args = ap.parse_args()
     runs = pathlib.Path(args.runs)
     if not runs.is_dir():
         sys.exit(f"pedestrian_hits: {runs}: no such directory")
-    rows = pedestrian_hits(runs, args.collision)
-    if not rows:
+    by_model = {model: pedestrian_hits(runs, model) for model in args.collision}
+    if not any(by_model.values()):
         sys.exit(f"pedestrian_hits: {runs}: no crowd evaluations (<run>/eval/lobby-pN*.json)")
-    print(markdown(rows))
+    for model, rows in by_model.items():
+        print(f"\n{model}:\n\n{markdown(rows)}")
     if args.json:
-        pathlib.Path(args.json).write_text(json.dumps({"collision": args.collision, "rows": rows}, indent=1) + "\n")
+        pathlib.Path(args.json).write_text(json.dumps(by_model, indent=1) + "\n")
         print("wrote", args.json)
+    if args.plot:
+        print("wrote", plot(by_model, args.plot))
 
 
 if __name__ == "__main__":
