@@ -151,13 +151,16 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
 def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
                  num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
                  device="cpu", progress: bool = False, sensor="d435", reward=None,
-                 frames: list | None = None, robot=None) -> list[EpisodeResult]:
+                 frames: list | None = None, robot=None, cloud_history: int = 0,
+                 history_stride: int = 1) -> list[EpisodeResult]:
     """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order.
 
     The set is ``episodes`` split over ``num_envs`` envs seeded by :func:`episode_env_seeds`:
     episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy.
     ``frames``: a list that receives the rendered frames of episode 0 as it is played (the
-    very rollout the results describe, batched with the other envs)."""
+    very rollout the results describe, batched with the other envs). ``cloud_history``,
+    ``history_stride``: the env's past clouds (:class:`bevnav.envs.history.CloudHistory`), as the
+    policy was trained with."""
     from bevnav.envs import make_vec_env
 
     num_envs = max(1, min(num_envs, episodes))
@@ -165,7 +168,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     if robot is not None:  # a bevnav.sim.world.RobotConfig (the collision model)
         kw["robot"] = robot
     env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, max_steps=max_steps,
-                       depth_image=depth_image, sensor=sensor, **kw)
+                       depth_image=depth_image, sensor=sensor, cloud_history=cloud_history,
+                       history_stride=history_stride, **kw)
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
     done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
     obs, info = env.reset(seed=episode_env_seeds(seed, num_envs))
@@ -181,7 +185,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     # per env and pedestrian: the index (in the episode) of the last observation whose cloud
     # showed it, -1 for none yet; obs_index counts the episode's observations (0 at the reset)
     P = env.world.num_pedestrians
-    last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"]), 0, -1)
+    n_now = env.world.sensor.cfg.num_points  # the current cloud (past clouds follow it with cloud_history)
+    last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"][:, :n_now]), 0, -1)
     obs_index = np.zeros(num_envs, np.int64)
     bar = None
     if progress:
@@ -216,7 +221,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                 if bar:
                     bar.update(1)
         if P:  # after the episodes' records: a contact's own observation is never acted on
-            last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"]), obs_index[:, None], last_seen)
+            last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"][:, :n_now]), obs_index[:, None], last_seen)
         if recording:
             frames.append(env.render_env(0))
             recording = not (term[0] or trunc[0])  # episode 0 is env 0's first
@@ -399,7 +404,7 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     """
     import torch
 
-    from bevnav.train import load_policy, resolve_device
+    from bevnav.train import history_kwargs, load_policy, resolve_device
 
     device = resolve_device(device)  # "auto" -> cuda or cpu; cuda without CUDA: one line
     if str(checkpoint) == SCRIPTED:
@@ -412,7 +417,8 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
         eps = run_episodes(agent_policy(agent, deterministic=deterministic), world=world, pedestrians=pedestrians,
                            episodes=episodes, seed=seed, num_envs=num_envs, max_steps=max_steps,
                            depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                           progress=progress, frames=frames, sensor=cfg.sensor, robot=robot_config(collision))
+                           progress=progress, frames=frames, sensor=cfg.sensor, robot=robot_config(collision),
+                           **history_kwargs(cfg))
     metrics = summarize_with_ci(eps, seed=seed)
     # collisions whose contact lay outside the sensor's horizontal field of view at that step
     half_fov = math.degrees(get_sensor(cfg.sensor).hfov) / 2

@@ -84,6 +84,8 @@ class TrainConfig:
     progress_weight: float = 1.0  # reward's d_prev - d weight (paper and official code 1.0)
     sensor: str = "d435"  # the robot's sensor (bevnav.sim.sensors.SENSORS): the paper's D435 or a VLP-16
     collision: str = "disc"  # collision model (bevnav.sim.world.COLLISION_MODELS): the 0.3 m disc or the P3-DX rectangle
+    cloud_history: int = 0  # past clouds appended to each observation's, in the current frame (bevnav.envs.history)
+    history_stride: int = 1  # steps between those past clouds
     sac: SACConfig = field(default_factory=SACConfig)
 
     def __post_init__(self):
@@ -94,9 +96,13 @@ class TrainConfig:
                      "checkpoint_every", "log_every"):
             if getattr(self, name) < 1:
                 raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("pedestrians", "warmup", "updates_per_step", "threads"):
+        for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history"):
             if getattr(self, name) < 0:
                 raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.history_stride < 1:
+            raise BevnavError(f"history_stride: must be >= 1, got {self.history_stride}")
+        if self.cloud_history and self.sac.encoder == "depth":
+            raise BevnavError(f"cloud_history: {self.method} sees depth images, not clouds (it has frame_stack)")
         if self.sensor not in SENSORS:
             raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
         if self.collision not in COLLISION_MODELS:
@@ -299,6 +305,11 @@ def write_config(cfg: TrainConfig, out: pathlib.Path) -> None:
     (out / "config.toml").write_text(tomli_w.dumps(cfg.to_dict()))
 
 
+def history_kwargs(cfg) -> dict:
+    """The env's past-cloud options of a run's config (none for configs without them)."""
+    return {"cloud_history": getattr(cfg, "cloud_history", 0), "history_stride": getattr(cfg, "history_stride", 1)}
+
+
 def read_config(out: pathlib.Path) -> TrainConfig:
     path = out / "config.toml"
     if not path.exists():
@@ -374,7 +385,7 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
     depth = cfg.sac.encoder == "depth"
     envs = make_vec_env(cfg.world, pedestrians=cfg.pedestrians, num_envs=cfg.num_envs, max_steps=cfg.max_steps,
                         sensor=cfg.sensor, robot=robot_config(cfg.collision), seed=cfg.seed, depth_image=depth,
-                        reward=reward_config(cfg))
+                        reward=reward_config(cfg), **history_kwargs(cfg))
     agent = SACAgent(cfg.sac, device=device)
     obs, _ = envs.reset()
     shapes = stored_shapes({k: v.shape[1:] for k, v in obs.items()}, depth)
@@ -537,7 +548,8 @@ def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | No
     eps = run_episodes(agent_policy(agent), world=cfg.world, pedestrians=cfg.pedestrians,
                        episodes=episodes or cfg.eval_episodes, seed=seed, num_envs=10, max_steps=cfg.max_steps,
                        depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                       reward=reward_config(cfg), sensor=cfg.sensor, robot=robot_config(cfg.collision))
+                       reward=reward_config(cfg), sensor=cfg.sensor, robot=robot_config(cfg.collision),
+                       **history_kwargs(cfg))
     agent.train()
     return summarize(eps)
 

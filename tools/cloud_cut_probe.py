@@ -25,7 +25,7 @@ from bevnav.errors import BevnavError
 from bevnav.evaluate import agent_policy, run_episodes, summarize_with_ci
 from bevnav.reproduce import ReproduceConfig
 from bevnav.sim.world import robot_config
-from bevnav.train import load_policy
+from bevnav.train import history_kwargs, load_policy
 
 TABLES = ReproduceConfig()  # the tables' evaluation settings: the same episode set as bevnav reproduce
 
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
     with torch.inference_mode():
         eps = run_episodes(policy, world=args.world, pedestrians=args.pedestrians, episodes=args.episodes,
                            seed=args.seed, num_envs=TABLES.eval_envs, max_steps=TABLES.eval_max_steps,
-                           sensor=cfg.sensor, robot=robot_config(args.collision))
+                           sensor=cfg.sensor, robot=robot_config(args.collision), **history_kwargs(cfg))
     m = summarize_with_ci(eps, seed=args.seed)
     print(json.dumps({"policy": args.policy, "method": cfg.method, "world": args.world,
                       "pedestrians": args.pedestrians, "z_max": args.z_max, "range": args.max_range,

@@ -59,6 +59,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
                    help="collision model: a 0.3 m disc about base_link (default) or the P3-DX's 0.44 x 0.38 m "
                         "rectangle")
+    p.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
+                   help="append this many past clouds to each observation's, moved into the current frame with "
+                        "the robot's motion (a memory of what left the view; point-cloud methods; default 0)")
+    p.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
+                   help="steps between those past clouds (default 1: the last FRAMES steps)")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
                    help="stop as Ctrl-C would after this many hours (checkpoint written; exit code 124; "
@@ -130,5 +135,6 @@ def config_from_args(args: argparse.Namespace):
                       buffer_size=args.buffer_size,
                       max_steps=args.max_episode_steps, threads=args.threads,
                       velocity_weight=recipe["velocity_weight"], progress_weight=recipe["progress_weight"],
-                      sensor=args.sensor, collision=args.collision, sac_overrides=sac_over)
+                      sensor=args.sensor, collision=args.collision, cloud_history=args.cloud_history,
+                      history_stride=args.history_stride, sac_overrides=sac_over)
     return cfg

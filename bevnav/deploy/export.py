@@ -57,6 +57,9 @@ def export_onnx(agent, cfg, path, num_points: int = 1024, metadata: dict | None 
     ``format`` (:data:`FORMAT`), ``config`` (the TrainConfig as JSON, so the robot knows what
     it runs), ``num_points`` and ``backend``; ``metadata`` adds entries.
     """
+    if getattr(cfg, "cloud_history", 0):
+        raise BevnavError(f"cloud_history: this policy reads {cfg.cloud_history} past clouds beside the current "
+                          f"one; the ONNX policy and the ROS node feed the current cloud only (not yet)")
     import onnx
 
     path = pathlib.Path(path)

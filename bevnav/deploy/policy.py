@@ -43,6 +43,9 @@ class TorchPolicy:
         if self.agent.encoder.modality != "points":
             raise BevnavError(f"{path}: a {self.config.sac.encoder!r} policy reads depth images; "
                               f"the ROS node feeds point clouds (bev or pointnet policies)")
+        if getattr(self.config, "cloud_history", 0):
+            raise BevnavError(f"{path}: trained with --cloud-history {self.config.cloud_history}; the ROS node "
+                              f"feeds the current cloud only (past clouds on a robot: not yet)")
 
     def __call__(self, points, goal, prev_action) -> np.ndarray:
         torch = self._torch

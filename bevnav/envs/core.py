@@ -3,7 +3,8 @@
 Action, observation and reward follow DESIGN.md:
 
 * action ``a`` in [-1, 1]^2 -> linear ``v = (a0 + 1) / 2 * max_v``, angular ``w = a1 * max_w``;
-* observation ``points`` (N, 3) base_link cloud, ``goal`` = (distance, heading error),
+* observation ``points`` (N, 3) base_link cloud (``((cloud_history + 1) N, 3)`` with past clouds:
+  :mod:`bevnav.envs.history`), ``goal`` = (distance, heading error),
   ``prev_action`` = last (v, w), optional ``depth`` (H, W) metres (0 = no return);
 * reward (paper eq. 1): ``+80`` when the goal distance < 0.2 m, else ``-100`` on collision,
   else ``v - |w| + (d_prev - d)``; goal and collision terminate, the step limit truncates.
@@ -106,10 +107,17 @@ class NavCore:
     """Rewards, terminations and observations for a :class:`BatchedWorld`."""
 
     def __init__(self, world: BatchedWorld, max_steps: int = 500, depth_image: bool = False,
-                 reward: RewardConfig = RewardConfig()):
+                 reward: RewardConfig = RewardConfig(), cloud_history: int = 0, history_stride: int = 1):
         if max_steps < 1:
             raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
+        if cloud_history < 0:
+            raise ValueError(f"cloud_history: must be >= 0, got {cloud_history}")
         self.world = world
+        self.history = None
+        if cloud_history:
+            from bevnav.envs.history import CloudHistory
+
+            self.history = CloudHistory(world.num_envs, world.sensor.cfg.num_points, cloud_history, history_stride)
         self.max_steps = int(max_steps)
         self.depth_image = depth_image
         self.reward_cfg = reward
@@ -127,7 +135,8 @@ class NavCore:
         x0, x1, y0, y1 = self.world.scenario.extent
         diag = float(math.hypot(x1 - x0, y1 - y0))
         d = {
-            "points": spaces.Box(-lim, lim, (cfg.num_points, 3), np.float32),
+            "points": spaces.Box(-lim, lim, (cfg.num_points * (1 + (self.history.frames if self.history else 0)), 3),
+                                 np.float32),
             "goal": spaces.Box(np.array([0.0, -math.pi], np.float32), np.array([diag, math.pi], np.float32),
                                dtype=np.float32),
             "prev_action": spaces.Box(np.array([0.0, -r.max_w], np.float32), np.array([r.max_v, r.max_w], np.float32),
@@ -153,6 +162,8 @@ class NavCore:
             self.steps[e] = 0
             self.path_length[e] = 0.0
             self.trajectories[e] = [tuple(self.world.pose[e, :2])]
+        if self.history is not None:
+            self.history.reset(ids)
         self.prev_dist[ids] = self.world.goal_polar()[ids, 0]
 
     def reset_info(self) -> dict[str, np.ndarray]:
@@ -170,6 +181,8 @@ class NavCore:
         sel = np.arange(w.num_envs) if ids is None else np.asarray(ids)
         seeds = np.array([rngs[e].integers(2**62) for e in sel], np.int64)
         points, depth = w.observe(seeds, self.depth_image, None if ids is None else sel)
+        if self.history is not None:
+            points = self.history(points, w.pose[sel], sel)
         obs = {"points": points, "goal": goal_polar(w.pose[sel], w.goal[sel]),
                "prev_action": w.vel[sel].astype(np.float32)}
         if self.depth_image:

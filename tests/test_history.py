@@ -1,0 +1,101 @@
+"""Past clouds in the current frame (bevnav.envs.history): frames, padding, resets, training."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bevnav.envs import make_vec_env
+from bevnav.envs.history import CloudHistory, to_base, to_world
+from bevnav.sim.geometry import box_sdf
+
+N = 1024
+
+
+def test_to_world_and_to_base_are_inverse_rigid_motions():
+    rng = np.random.default_rng(0)
+    pts, pose = rng.normal(size=(3, 5, 3)), rng.normal(size=(3, 3))
+    back = to_base(to_world(pts, pose), pose)
+    assert np.allclose(back, pts)
+    w = to_world(np.array([[[1.0, 0.0, 0.5]]]), np.array([[2.0, 3.0, np.pi / 2]]))  # 1 m ahead, facing +y
+    assert np.allclose(w, [[[2.0, 4.0, 0.5]]])
+
+
+def test_the_history_holds_the_last_frames_stride_apart_and_forgets_at_a_reset():
+    h = CloudHistory(num_envs=2, num_points=2, frames=2, stride=2)
+    pose = np.zeros((2, 3))
+    outs = []
+    for t in range(1, 6):  # cloud t: both points at x = t (a robot standing still)
+        cloud = np.full((2, 2, 3), float(t), np.float32)
+        outs.append(h(cloud, pose, np.arange(2)))
+    assert outs[0].shape == (2, 6, 3)
+    assert np.all(outs[0][:, 2:] == 0)  # no past yet: padding
+    assert np.all(outs[2][0, 2:4, 0] == 1) and np.all(outs[2][0, 4:] == 0)  # t = 3: t - 2 = 1, t - 4 unknown
+    assert np.all(outs[4][0, 2:4, 0] == 3) and np.all(outs[4][0, 4:, 0] == 1)  # t = 5: 3 and 1
+    h.reset([1])
+    out = h(np.full((2, 2, 3), 6.0, np.float32), pose, np.arange(2))
+    assert np.all(out[0, 2:4, 0] == 4) and np.all(out[1, 2:] == 0)  # env 1 starts over
+    with pytest.raises(ValueError, match="cloud_history"):
+        CloudHistory(1, 2, frames=0)
+
+
+def test_an_empty_cloud_stays_padding_when_the_robot_moves():
+    h = CloudHistory(num_envs=1, num_points=3, frames=1)
+    h(np.zeros((1, 3, 3), np.float32), np.zeros((1, 3)), np.array([0]))  # no return at all
+    out = h(np.ones((1, 3, 3), np.float32), np.array([[5.0, -2.0, 1.0]]), np.array([0]))
+    assert np.all(out[0, 3:] == 0)  # not the robot's old position seen from its new one
+
+
+def test_past_points_of_static_obstacles_stay_on_them_while_the_robot_turns_and_drives():
+    env = make_vec_env("square", num_envs=1, cloud_history=3, history_stride=2, seed=0)
+    obs, _ = env.reset(seed=0)
+    assert env.single_observation_space["points"].shape == (4 * N, 3)
+    w = env.world
+    for t in range(12):
+        obs, *_ = env.step(np.array([[-0.6, 0.8]]))  # slow forward, turning left
+    pts = to_world(obs["points"][0].astype(np.float64), w.pose[0])
+    past = pts[N:][np.any(obs["points"][0, N:] != 0, axis=1)]
+    assert len(past) > N  # the past frames are filled after 12 steps
+    boxes, cyls = w.boxes[0, :w.nb[0]], w.cyls[0, :w.nc[0]]
+
+    def off_prisms(x, y):  # how far (x, y) lies outside every prism (0 on a side or a top)
+        d = [box_sdf(x, y, *b[:5]) for b in boxes] + [np.hypot(x - c[0], y - c[1]) - c[2] for c in cyls]
+        return max(min(d), 0.0)
+
+    # every past point is still on a prism it hit (no pedestrians in Square-World): sensor noise only
+    dist = np.array([off_prisms(x, y) for x, y, _ in past[::16]])
+    assert np.quantile(dist, 0.99) < 0.05
+
+
+def test_a_policy_trained_with_past_clouds_evaluates_with_them(tmp_path):
+    from bevnav.evaluate import evaluate_policy
+    from bevnav.train import load_policy, make_config, train
+
+    cfg = make_config("sac-b", world="square", steps=160, num_envs=2, warmup=80, eval_every=10_000, eval_episodes=1,
+                      checkpoint_every=10_000, log_every=80, out=str(tmp_path / "run"), device="cpu", threads=1,
+                      buffer_size=400, cloud_history=2, history_stride=3)
+    train(cfg, progress=False)
+    agent, loaded = load_policy(tmp_path / "run" / "policy.pt")
+    assert (loaded.cloud_history, loaded.history_stride) == (2, 3)
+    report, eps, *_ = evaluate_policy(tmp_path / "run" / "policy.pt", world="square", episodes=2, num_envs=2,
+                                      max_steps=20)
+    assert len(eps) == 2 and 0.0 <= report["metrics"]["sr"] <= 1.0
+    # the robot side feeds the current cloud only: refused, not fed a cloud a quarter the size
+    from bevnav.deploy.export import export_onnx
+    from bevnav.deploy.policy import TorchPolicy
+    from bevnav.errors import BevnavError
+
+    with pytest.raises(BevnavError, match="trained with --cloud-history 2"):
+        TorchPolicy(tmp_path / "run" / "policy.pt")
+    with pytest.raises(BevnavError, match="the ONNX policy and the ROS node feed the current cloud only"):
+        export_onnx(agent, loaded, tmp_path / "p.onnx")
+
+
+def test_past_clouds_are_refused_for_depth_methods_and_a_stride_below_one():
+    from bevnav.errors import BevnavError
+    from bevnav.train import make_config
+
+    with pytest.raises(BevnavError, match="cloud_history: dmcl sees depth images"):
+        make_config("dmcl", cloud_history=2)
+    with pytest.raises(BevnavError, match="history_stride: must be >= 1"):
+        make_config("bevnav", cloud_history=2, history_stride=0)
