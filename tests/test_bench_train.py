@@ -18,3 +18,12 @@ def test_quick_train_bench_reports_rates_after_the_warmup_with_the_reproduce_rec
         assert r["env_steps_per_s"] > 0 and r["intervals"] >= 1
         # 0.5 updates per env step, once the warm-up is over
         assert abs(r["updates_per_s"] / r["env_steps_per_s"] - 0.5) < 0.05
+
+
+def test_quick_train_bench_times_past_clouds_beside_none_and_skips_them_for_depth_methods():
+    parser = argparse.ArgumentParser()
+    bench_train.add_arguments(parser)
+    args = parser.parse_args(["--quick", "--methods", "sac-b", "dmcl", "--cloud-history", "0", "2",
+                              "--history-stride", "3"])
+    rows = [(r["method"], r["cloud_history"], r["history_stride"]) for r in bench_train.run(args)["methods"]]
+    assert rows == [("sac-b", 0, None), ("sac-b", 2, 3), ("dmcl", 0, None)]

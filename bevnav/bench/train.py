@@ -34,11 +34,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", choices=("cpu", "paper"), default="cpu")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cloud-history", nargs="+", type=int, default=[0], metavar="FRAMES",
+                        help="time each method with each of these past-cloud counts (bevnav train --cloud-history; "
+                             "default 0: none), e.g. 0 3")
+    parser.add_argument("--history-stride", type=int, default=1, help="steps between the past clouds (default 1)")
     parser.add_argument("--quick", action="store_true", help="tiny runs (a smoke run, not a measurement)")
 
 
-def time_method(method: str, args: argparse.Namespace, out_dir: str) -> dict:
-    """Train ``method`` for ``args.steps`` env steps; its median rates after the warm-up."""
+def time_method(method: str, args: argparse.Namespace, out_dir: str, history: int = 0) -> dict | None:
+    """Train ``method`` for ``args.steps`` env steps (with ``history`` past clouds); its median
+    rates after the warm-up (None: a depth-image method asked for past clouds)."""
+    import dataclasses
+
     from bevnav.reproduce.runner import ReproduceConfig, RunSpec, run_config
     from bevnav.train import train
 
@@ -46,6 +53,11 @@ def time_method(method: str, args: argparse.Namespace, out_dir: str) -> dict:
     rc.train.update(warmup=args.warmup, log_every=args.log_every, eval_every=10**9, checkpoint_every=10**9,
                     save_buffer=False, keep_policies=False)
     cfg = run_config(RunSpec(method, args.seed), rc)
+    if history and cfg.sac.encoder == "depth":
+        return None  # past clouds are for point-cloud encoders (a depth method stacks frames instead)
+    if history:
+        cfg = dataclasses.replace(cfg, cloud_history=history, history_stride=args.history_stride,
+                                  out=f"{cfg.out}-history{history}")
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(sys.stderr):  # the run's own lines; stdout is the JSON
         train(cfg, progress=False)
@@ -57,6 +69,7 @@ def time_method(method: str, args: argparse.Namespace, out_dir: str) -> dict:
                          f"(steps {args.steps}, warmup {args.warmup}, log every {args.log_every})")
     med = lambda k: round(statistics.median(float(r[k]) for r in rows), 2)
     return {"method": method, "preset": args.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
+            "cloud_history": history, "history_stride": args.history_stride if history else None,
             "env_steps_per_s": med("env_steps_per_s"), "updates_per_s": med("updates_per_s"),
             "intervals": len(rows), "wall_s": round(wall, 1)}
 
@@ -70,9 +83,15 @@ def run(args: argparse.Namespace) -> dict:
     rows = []
     with tempfile.TemporaryDirectory(prefix="bevnav-bench-train-") as tmp:
         for m in args.methods:
-            rows.append(time_method(m, args, tmp))
-            print(f"bench train: {m}: {rows[-1]['env_steps_per_s']} env steps/s, "
-                  f"{rows[-1]['updates_per_s']} updates/s", file=sys.stderr, flush=True)
+            for h in args.cloud_history:
+                row = time_method(m, args, tmp, h)
+                if row is None:
+                    print(f"bench train: {m}: no past clouds for a depth-image method, skipped", file=sys.stderr)
+                    continue
+                rows.append(row)
+                print(f"bench train: {m}" + (f" with {h} past clouds" if h else "") +
+                      f": {rows[-1]['env_steps_per_s']} env steps/s, {rows[-1]['updates_per_s']} updates/s",
+                      file=sys.stderr, flush=True)
     return {
         "benchmark": "train",
         "machine": machine_info(torch_threads=1, numba_threads=numba.get_num_threads(),
