@@ -98,6 +98,20 @@ def test_cli_writes_a_png(tmp_path):
     assert img.reshape(-1, 3).std(axis=0).min() > 5.0
 
 
+def test_cli_draws_the_past_clouds_too(tmp_path):
+    import argparse
+
+    from bevnav.commands import render
+
+    parser = argparse.ArgumentParser()
+    render.add_arguments(parser)
+    drive = render._Drive(parser.parse_args(["--cloud-history", "2", "--history-stride", "3", "--out", "h.png"]))
+    assert drive.obs["points"].shape == (3 * 1024, 3)  # the current cloud and two past ones, as the renderer gets
+    assert main(["render", "--world", "square", "--steps", "12", "--cloud-history", "2", "--history-stride", "3",
+                 "--out", str(tmp_path / "h.png")]) == 0
+    assert (tmp_path / "h.png").stat().st_size > 0
+
+
 @pytest.mark.parametrize("name, driver", [("run.gif", "random"), ("run.mp4", "goal")])
 def test_cli_records_a_short_video(tmp_path, name, driver):
     out = tmp_path / name
@@ -114,6 +128,8 @@ def test_cli_records_a_short_video(tmp_path, name, driver):
     (["--video", "x.avi"], "unsupported video format"),
     ([], "nothing to write"),
     (["--steps", "-1", "--out", "x.png"], "--steps"),
+    (["--cloud-history", "-1", "--out", "x.png"], "--cloud-history: must be >= 0"),
+    (["--cloud-history", "2", "--history-stride", "0", "--out", "x.png"], "--history-stride: must be >= 1"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys, argv, says):
     argv = [a if not a.startswith("x.") else str(tmp_path / a) for a in argv]

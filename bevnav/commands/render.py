@@ -39,6 +39,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None,
                         help="control steps (0.1 s) to drive: before the picture (default 0) or recorded (default 200)")
     parser.add_argument("--driver", choices=DRIVERS, default="goal", help="who drives (default: goal)")
+    parser.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
+                        help="show this many past clouds beside the current one, moved into its frame "
+                             "(bevnav train --cloud-history; default 0)")
+    parser.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
+                        help="steps between those past clouds (default 1)")
     parser.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
     parser.add_argument("--fps", type=float, default=10.0, help="video frame rate (default 10 = real time)")
     parser.add_argument("--size", type=int, nargs=2, default=(1280, 640), metavar=("W", "H"),
@@ -66,6 +71,9 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.video is not None and args.steps == 0:
         raise UserError("--steps: a video needs at least 1 step, got 0")
     require_positive(args, "max_steps")
+    require_positive(args, "history_stride")
+    if args.cloud_history < 0:
+        raise UserError(f"--cloud-history: must be >= 0, got {args.cloud_history}")
     if not args.fps > 0:
         raise UserError(f"--fps: must be positive, got {args.fps}")
     if min(args.size) < 200:
@@ -82,7 +90,7 @@ class _Drive:
         from bevnav.sim.render import Renderer
 
         self.env = make_env(args.world, pedestrians=args.pedestrians, sensor=args.sensor, max_steps=args.max_steps,
-                            seed=args.seed)
+                            seed=args.seed, cloud_history=args.cloud_history, history_stride=args.history_stride)
         self.renderer = Renderer(self.env.world, size=tuple(args.size),
                                  goal_radius=self.env.core.reward_cfg.goal_radius)
         self.driver = args.driver
