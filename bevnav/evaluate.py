@@ -151,16 +151,14 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
 def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
                  num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
                  device="cpu", progress: bool = False, sensor="d435", reward=None,
-                 frames: list | None = None, robot=None, cloud_history: int = 0,
-                 history_stride: int = 1) -> list[EpisodeResult]:
+                 frames: list | None = None, robot=None, history=None) -> list[EpisodeResult]:
     """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order.
 
     The set is ``episodes`` split over ``num_envs`` envs seeded by :func:`episode_env_seeds`:
     episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy.
     ``frames``: a list that receives the rendered frames of episode 0 as it is played (the
-    very rollout the results describe, batched with the other envs). ``cloud_history``,
-    ``history_stride``: the env's past clouds (:class:`bevnav.envs.history.CloudHistory`), as the
-    policy was trained with."""
+    very rollout the results describe, batched with the other envs). ``history``: the env's past
+    clouds (:class:`bevnav.envs.history.HistoryConfig`), as the policy was trained with."""
     from bevnav.envs import make_vec_env
 
     num_envs = max(1, min(num_envs, episodes))
@@ -168,8 +166,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     if robot is not None:  # a bevnav.sim.world.RobotConfig (the collision model)
         kw["robot"] = robot
     env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, max_steps=max_steps,
-                       depth_image=depth_image, sensor=sensor, cloud_history=cloud_history,
-                       history_stride=history_stride, **kw)
+                       depth_image=depth_image, sensor=sensor, history=history, **kw)
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
     done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
     obs, info = env.reset(seed=episode_env_seeds(seed, num_envs))

@@ -86,6 +86,7 @@ class TrainConfig:
     collision: str = "disc"  # collision model (bevnav.sim.world.COLLISION_MODELS): the 0.3 m disc or the P3-DX rectangle
     cloud_history: int = 0  # past clouds appended to each observation's, in the current frame (bevnav.envs.history)
     history_stride: int = 1  # steps between those past clouds
+    history_points: int = 0  # points kept of each past cloud (0: all)
     sac: SACConfig = field(default_factory=SACConfig)
 
     def __post_init__(self):
@@ -96,7 +97,7 @@ class TrainConfig:
                      "checkpoint_every", "log_every"):
             if getattr(self, name) < 1:
                 raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history"):
+        for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history", "history_points"):
             if getattr(self, name) < 0:
                 raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.history_stride < 1:
@@ -306,8 +307,11 @@ def write_config(cfg: TrainConfig, out: pathlib.Path) -> None:
 
 
 def history_kwargs(cfg) -> dict:
-    """The env's past-cloud options of a run's config (none for configs without them)."""
-    return {"cloud_history": getattr(cfg, "cloud_history", 0), "history_stride": getattr(cfg, "history_stride", 1)}
+    """The env's past-cloud option of a run's config (``history=None`` for configs without)."""
+    from bevnav.envs.history import history_config
+
+    return {"history": history_config(getattr(cfg, "cloud_history", 0), getattr(cfg, "history_stride", 1),
+                                      getattr(cfg, "history_points", 0))}
 
 
 def read_config(out: pathlib.Path) -> TrainConfig:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bevnav.envs import make_vec_env
-from bevnav.envs.history import CloudHistory, to_base, to_world
+from bevnav.envs.history import CloudHistory, HistoryConfig, to_base, to_world
 from bevnav.sim.geometry import box_sdf
 
 N = 1024
@@ -22,7 +22,7 @@ def test_to_world_and_to_base_are_inverse_rigid_motions():
 
 
 def test_the_history_holds_the_last_frames_stride_apart_and_forgets_at_a_reset():
-    h = CloudHistory(num_envs=2, num_points=2, frames=2, stride=2)
+    h = CloudHistory(num_envs=2, num_points=2, cfg=HistoryConfig(frames=2, stride=2))
     pose = np.zeros((2, 3))
     outs = []
     for t in range(1, 6):  # cloud t: both points at x = t (a robot standing still)
@@ -35,19 +35,32 @@ def test_the_history_holds_the_last_frames_stride_apart_and_forgets_at_a_reset()
     h.reset([1])
     out = h(np.full((2, 2, 3), 6.0, np.float32), pose, np.arange(2))
     assert np.all(out[0, 2:4, 0] == 4) and np.all(out[1, 2:] == 0)  # env 1 starts over
-    with pytest.raises(ValueError, match="cloud_history"):
-        CloudHistory(1, 2, frames=0)
+    with pytest.raises(ValueError, match="history frames: must be >= 1"):
+        HistoryConfig(frames=0)
+
+
+def test_past_clouds_keep_their_first_points_when_cut():
+    cfg = HistoryConfig(frames=2, points=3)
+    assert cfg.size(1024) == 1024 + 2 * 3 and HistoryConfig(frames=2).size(1024) == 3 * 1024
+    h = CloudHistory(num_envs=1, num_points=5, cfg=cfg)
+    first = np.arange(15, dtype=np.float32).reshape(1, 5, 3) + 1
+    h(first, np.zeros((1, 3)), np.array([0]))
+    out = h(first + 100, np.zeros((1, 3)), np.array([0]))
+    assert out.shape == (1, 5 + 2 * 3, 3)
+    assert np.array_equal(out[0, 5:8], first[0, :3]) and np.all(out[0, 8:] == 0)
+    env = make_vec_env("square", num_envs=1, history=cfg, seed=0)
+    assert env.reset(seed=0)[0]["points"].shape == (1, 1030, 3)
 
 
 def test_an_empty_cloud_stays_padding_when_the_robot_moves():
-    h = CloudHistory(num_envs=1, num_points=3, frames=1)
+    h = CloudHistory(num_envs=1, num_points=3, cfg=HistoryConfig(frames=1))
     h(np.zeros((1, 3, 3), np.float32), np.zeros((1, 3)), np.array([0]))  # no return at all
     out = h(np.ones((1, 3, 3), np.float32), np.array([[5.0, -2.0, 1.0]]), np.array([0]))
     assert np.all(out[0, 3:] == 0)  # not the robot's old position seen from its new one
 
 
 def test_past_points_of_static_obstacles_stay_on_them_while_the_robot_turns_and_drives():
-    env = make_vec_env("square", num_envs=1, cloud_history=3, history_stride=2, seed=0)
+    env = make_vec_env("square", num_envs=1, history=HistoryConfig(frames=3, stride=2), seed=0)
     obs, _ = env.reset(seed=0)
     assert env.single_observation_space["points"].shape == (4 * N, 3)
     w = env.world
@@ -73,10 +86,11 @@ def test_a_policy_trained_with_past_clouds_evaluates_with_them(tmp_path):
 
     cfg = make_config("sac-b", world="square", steps=160, num_envs=2, warmup=80, eval_every=10_000, eval_episodes=1,
                       checkpoint_every=10_000, log_every=80, out=str(tmp_path / "run"), device="cpu", threads=1,
-                      buffer_size=400, cloud_history=2, history_stride=3)
+                      buffer_size=400, cloud_history=2, history_stride=3, history_points=256)
     train(cfg, progress=False)
     agent, loaded = load_policy(tmp_path / "run" / "policy.pt")
-    assert (loaded.cloud_history, loaded.history_stride) == (2, 3)
+    assert (loaded.cloud_history, loaded.history_stride, loaded.history_points) == (2, 3, 256)
+    assert agent.step == 160
     report, eps, *_ = evaluate_policy(tmp_path / "run" / "policy.pt", world="square", episodes=2, num_envs=2,
                                       max_steps=20)
     assert len(eps) == 2 and 0.0 <= report["metrics"]["sr"] <= 1.0

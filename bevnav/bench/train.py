@@ -38,6 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="time each method with each of these past-cloud counts (bevnav train --cloud-history; "
                              "default 0: none), e.g. 0 3")
     parser.add_argument("--history-stride", type=int, default=1, help="steps between the past clouds (default 1)")
+    parser.add_argument("--history-points", type=int, default=0, help="points kept of each past cloud (default 0: all)")
     parser.add_argument("--quick", action="store_true", help="tiny runs (a smoke run, not a measurement)")
 
 
@@ -57,7 +58,7 @@ def time_method(method: str, args: argparse.Namespace, out_dir: str, history: in
         return None  # past clouds are for point-cloud encoders (a depth method stacks frames instead)
     if history:
         cfg = dataclasses.replace(cfg, cloud_history=history, history_stride=args.history_stride,
-                                  out=f"{cfg.out}-history{history}")
+                                  history_points=args.history_points, out=f"{cfg.out}-history{history}")
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(sys.stderr):  # the run's own lines; stdout is the JSON
         train(cfg, progress=False)
@@ -70,6 +71,7 @@ def time_method(method: str, args: argparse.Namespace, out_dir: str, history: in
     med = lambda k: round(statistics.median(float(r[k]) for r in rows), 2)
     return {"method": method, "preset": args.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
             "cloud_history": history, "history_stride": args.history_stride if history else None,
+            "history_points": (args.history_points or None) if history else None,
             "env_steps_per_s": med("env_steps_per_s"), "updates_per_s": med("updates_per_s"),
             "intervals": len(rows), "wall_s": round(wall, 1)}
 

@@ -87,10 +87,11 @@ class _Drive:
 
     def __init__(self, args: argparse.Namespace):
         from bevnav.envs import make_env
+        from bevnav.envs.history import history_config
         from bevnav.sim.render import Renderer
 
         self.env = make_env(args.world, pedestrians=args.pedestrians, sensor=args.sensor, max_steps=args.max_steps,
-                            seed=args.seed, cloud_history=args.cloud_history, history_stride=args.history_stride)
+                            seed=args.seed, history=history_config(args.cloud_history, args.history_stride))
         self.renderer = Renderer(self.env.world, size=tuple(args.size),
                                  goal_radius=self.env.core.reward_cfg.goal_radius)
         self.driver = args.driver

@@ -64,6 +64,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "the robot's motion (a memory of what left the view; point-cloud methods; default 0)")
     p.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
                    help="steps between those past clouds (default 1: the last FRAMES steps)")
+    p.add_argument("--history-points", type=int, default=0, metavar="N",
+                   help="keep N points of each past cloud (a uniform sample; default 0: all 1024)")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
                    help="stop as Ctrl-C would after this many hours (checkpoint written; exit code 124; "
@@ -136,5 +138,6 @@ def config_from_args(args: argparse.Namespace):
                       max_steps=args.max_episode_steps, threads=args.threads,
                       velocity_weight=recipe["velocity_weight"], progress_weight=recipe["progress_weight"],
                       sensor=args.sensor, collision=args.collision, cloud_history=args.cloud_history,
-                      history_stride=args.history_stride, sac_overrides=sac_over)
+                      history_stride=args.history_stride, history_points=args.history_points,
+                      sac_overrides=sac_over)
     return cfg

@@ -3,7 +3,7 @@
 Action, observation and reward follow DESIGN.md:
 
 * action ``a`` in [-1, 1]^2 -> linear ``v = (a0 + 1) / 2 * max_v``, angular ``w = a1 * max_w``;
-* observation ``points`` (N, 3) base_link cloud (``((cloud_history + 1) N, 3)`` with past clouds:
+* observation ``points`` (N, 3) base_link cloud (followed by past clouds with ``history``:
   :mod:`bevnav.envs.history`), ``goal`` = (distance, heading error),
   ``prev_action`` = last (v, w), optional ``depth`` (H, W) metres (0 = no return);
 * reward (paper eq. 1): ``+80`` when the goal distance < 0.2 m, else ``-100`` on collision,
@@ -107,17 +107,15 @@ class NavCore:
     """Rewards, terminations and observations for a :class:`BatchedWorld`."""
 
     def __init__(self, world: BatchedWorld, max_steps: int = 500, depth_image: bool = False,
-                 reward: RewardConfig = RewardConfig(), cloud_history: int = 0, history_stride: int = 1):
+                 reward: RewardConfig = RewardConfig(), history=None):
         if max_steps < 1:
             raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
-        if cloud_history < 0:
-            raise ValueError(f"cloud_history: must be >= 0, got {cloud_history}")
         self.world = world
-        self.history = None
-        if cloud_history:
+        self.history = None  # past clouds: a bevnav.envs.history.HistoryConfig
+        if history is not None:
             from bevnav.envs.history import CloudHistory
 
-            self.history = CloudHistory(world.num_envs, world.sensor.cfg.num_points, cloud_history, history_stride)
+            self.history = CloudHistory(world.num_envs, world.sensor.cfg.num_points, history)
         self.max_steps = int(max_steps)
         self.depth_image = depth_image
         self.reward_cfg = reward
@@ -135,8 +133,8 @@ class NavCore:
         x0, x1, y0, y1 = self.world.scenario.extent
         diag = float(math.hypot(x1 - x0, y1 - y0))
         d = {
-            "points": spaces.Box(-lim, lim, (cfg.num_points * (1 + (self.history.frames if self.history else 0)), 3),
-                                 np.float32),
+            "points": spaces.Box(-lim, lim, (self.history.cfg.size(cfg.num_points) if self.history else cfg.num_points,
+                                             3), np.float32),
             "goal": spaces.Box(np.array([0.0, -math.pi], np.float32), np.array([diag, math.pi], np.float32),
                                dtype=np.float32),
             "prev_action": spaces.Box(np.array([0.0, -r.max_w], np.float32), np.array([r.max_v, r.max_w], np.float32),

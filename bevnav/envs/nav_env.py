@@ -24,8 +24,8 @@ class NavEnv(gym.Env):
             Episodes come from the env's ``np_random``, sensor noise from a child stream of it, so
             the k-th episode after a seeded reset does not depend on the actions taken before it.
         render_mode: ``None`` or ``"rgb_array"`` (top-down view beside the cloud seen from above).
-        cloud_history: past clouds to append to each observation's, moved into the current frame
-            (``history_stride`` steps apart; :class:`bevnav.envs.history.CloudHistory`); 0: none.
+        history: past clouds to append to each observation's, moved into the current frame
+            (a :class:`bevnav.envs.history.HistoryConfig`); None: none.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -33,12 +33,12 @@ class NavEnv(gym.Env):
     def __init__(self, world="square", pedestrians: int = 0, sensor="d435", depth_image: bool = False,
                  max_steps: int = 500, render_mode: str | None = None, robot: RobotConfig = RobotConfig(),
                  reward: RewardConfig = RewardConfig(), crowd_params=None, seed: int | None = None,
-                 cloud_history: int = 0, history_stride: int = 1):
+                 history=None):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.core = NavCore(BatchedWorld(world, 1, pedestrians, sensor, robot, crowd_params), max_steps,
-                            depth_image, reward, cloud_history, history_stride)
+                            depth_image, reward, history)
         self.world = self.core.world
         self.observation_space = self.core.observation_space()
         self.action_space = self.core.action_space()

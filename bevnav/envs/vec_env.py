@@ -26,7 +26,7 @@ class NavVecEnv(VectorEnv):
     Autoreset follows Gymnasium: ``"next_step"`` (default; the step after an episode ends resets
     that env and returns its first observation, reward 0) or ``"same_step"`` (reset at once;
     the last observation is in ``info["final_obs"]`` and its info in ``info["final_info"]``).
-    ``cloud_history`` / ``history_stride``: as :class:`~bevnav.envs.nav_env.NavEnv`'s.
+    ``history``: as :class:`~bevnav.envs.nav_env.NavEnv`'s.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -35,14 +35,14 @@ class NavVecEnv(VectorEnv):
                  depth_image: bool = False, max_steps: int = 500, autoreset_mode: str = "next_step",
                  render_mode: str | None = None, robot: RobotConfig = RobotConfig(),
                  reward: RewardConfig = RewardConfig(), crowd_params=None, seed: int | None = None,
-                 cloud_history: int = 0, history_stride: int = 1):
+                 history=None):
         if num_envs < 1:
             raise ValueError(f"num_envs: must be >= 1, got {num_envs}")
         if autoreset_mode not in _MODES:
             raise ValueError(f"autoreset_mode: expected one of {list(_MODES)}, got {autoreset_mode!r}")
         self.num_envs = int(num_envs)
         self.core = NavCore(BatchedWorld(world, num_envs, pedestrians, sensor, robot, crowd_params), max_steps,
-                            depth_image, reward, cloud_history, history_stride)
+                            depth_image, reward, history)
         self.world = self.core.world
         self.single_observation_space = self.core.observation_space()
         self.single_action_space = self.core.action_space()
