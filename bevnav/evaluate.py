@@ -182,7 +182,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     # per env and pedestrian: the index (in the episode) of the last observation whose cloud
     # showed it, -1 for none yet; obs_index counts the episode's observations (0 at the reset)
     P = env.world.num_pedestrians
-    n_now = env.world.sensor.cfg.num_points  # the current cloud (past clouds follow it with cloud_history)
+    n_now = env.world.sensor.cfg.num_points  # the current cloud (past clouds follow it with a history)
     last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"][:, :n_now]), 0, -1)
     obs_index = np.zeros(num_envs, np.int64)
     bar = None
