@@ -99,10 +99,38 @@ def test_a_policy_trained_with_past_clouds_evaluates_with_them(tmp_path):
     from bevnav.deploy.policy import TorchPolicy
     from bevnav.errors import BevnavError
 
-    with pytest.raises(BevnavError, match="trained with --cloud-history 2"):
-        TorchPolicy(tmp_path / "run" / "policy.pt")
+    # the ROS node adds the same past clouds to the robot's (TorchPolicy tells it which); ONNX: not yet
+    assert TorchPolicy(tmp_path / "run" / "policy.pt").history == HistoryConfig(frames=2, stride=3, points=256)
     with pytest.raises(BevnavError, match="the ONNX policy and the ROS node feed the current cloud only"):
         export_onnx(agent, loaded, tmp_path / "p.onnx")
+
+
+def test_the_ros_node_moves_the_past_clouds_with_the_odometry_and_forgets_them_at_a_stop():
+    from bevnav.deploy.cloud import CloudConfig
+    from bevnav.ros.node import NodeConfig, NodeCore
+
+    seen = []
+
+    def policy(points, goal, prev_action):
+        seen.append(points.copy())
+        return np.zeros(2)
+
+    cfg = NodeConfig(cloud=CloudConfig(num_points=4), history=HistoryConfig(frames=1, stride=1))
+    core = NodeCore(policy, cfg)
+    to_base = np.eye(4)  # the cloud comes in base_link already
+    for t, x in ((0.0, 0.0), (0.1, 1.0)):  # the robot drives 1 m forward between the ticks
+        core.on_cloud(np.array([[3.0 - x, 0.0, 0.5]]), to_base, t)  # a pillar at x = 3 m in the odometry frame
+        core.on_odom((x, 0.0, 0.0), t)
+        if t == 0.0:
+            core.on_goal((10.0, 0.0))
+        assert core.tick(t).reason == "policy"
+    assert seen[0].shape == (8, 3) and np.all(seen[0][4:] == 0)  # no past at the first tick
+    np.testing.assert_allclose(seen[1][4:], [[2.0, 0.0, 0.5]] * 4, atol=1e-6)  # seen 1 m closer now
+    assert core.tick(5.0).reason == "cloud timeout"  # a stop forgets the past
+    core.on_cloud(np.array([[1.0, 0.0, 0.5]]), to_base, 5.0)
+    core.on_odom((2.0, 0.0, 0.0), 5.0)
+    core.tick(5.0)
+    assert np.all(seen[-1][4:] == 0)
 
 
 def test_past_clouds_are_refused_for_depth_methods_and_a_stride_below_one():

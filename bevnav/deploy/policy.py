@@ -34,7 +34,7 @@ class TorchPolicy:
     def __init__(self, path, threads: int = 1):
         import torch
 
-        from bevnav.train import load_policy
+        from bevnav.train import history_kwargs, load_policy
 
         if threads > 0:
             torch.set_num_threads(threads)
@@ -43,9 +43,7 @@ class TorchPolicy:
         if self.agent.encoder.modality != "points":
             raise BevnavError(f"{path}: a {self.config.sac.encoder!r} policy reads depth images; "
                               f"the ROS node feeds point clouds (bev or pointnet policies)")
-        if getattr(self.config, "cloud_history", 0):
-            raise BevnavError(f"{path}: trained with --cloud-history {self.config.cloud_history}; the ROS node "
-                              f"feeds the current cloud only (past clouds on a robot: not yet)")
+        self.history = history_kwargs(self.config)["history"]  # past clouds the node adds (bevnav.ros.node)
 
     def __call__(self, points, goal, prev_action) -> np.ndarray:
         torch = self._torch

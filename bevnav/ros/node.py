@@ -6,7 +6,8 @@ its odometry frame) and a ``geometry_msgs/PoseStamped`` goal (rviz's "2D Nav Goa
 
 The observation is the env's (:mod:`bevnav.envs.core`): the cloud goes through
 :func:`bevnav.deploy.cloud.prepare_cloud` (NaN, range and floor filtering in the sensor's rules,
-transform into base_link, sampling to 1024 points), the goal through
+transform into base_link, sampling to 1024 points; for a policy trained with past clouds, the
+latest cloud of each tick is kept and the past ones follow it, moved with the odometry), the goal through
 :func:`bevnav.envs.core.goal_polar` from the odometry pose, and ``prev_action`` is the last
 commanded (v, w); actions map to velocities with :func:`bevnav.envs.core.action_to_velocity`.
 
@@ -28,6 +29,7 @@ import numpy as np
 
 from bevnav.deploy.cloud import CloudConfig, prepare_cloud
 from bevnav.envs.core import action_to_velocity, goal_polar
+from bevnav.envs.history import CloudHistory, HistoryConfig
 from bevnav.sim.world import RobotConfig
 
 WATCHDOG_HZ = 50.0
@@ -43,6 +45,9 @@ class NodeConfig:
     max_v: float = RobotConfig.max_v
     max_w: float = RobotConfig.max_w
     cloud: CloudConfig = field(default_factory=CloudConfig)
+    # past clouds the policy was trained with (bevnav train --cloud-history): one per tick, moved
+    # into the current base_link with the odometry; forgotten at every stop and new goal
+    history: HistoryConfig | None = None
 
 
 @dataclass
@@ -74,6 +79,7 @@ class NodeCore:
         self.prev = np.zeros(2)  # last commanded (v, w): the observation's prev_action
         self.moving = False
         self.latencies: list[float] = []
+        self.history = CloudHistory(1, cfg.cloud.num_points, cfg.history) if cfg.history else None
 
     # --- inputs -------------------------------------------------------------------------
     def on_cloud(self, points: np.ndarray, to_base: np.ndarray | None, now: float) -> str | None:
@@ -97,6 +103,8 @@ class NodeCore:
         """A new goal (x, y) in the odometry frame."""
         with self.lock:
             self.goal = np.asarray(xy, np.float64)
+            if self.history is not None:  # a new episode
+                self.history.reset([0])
 
     # --- outputs ------------------------------------------------------------------------
     def stale(self, now: float) -> str | None:
@@ -125,6 +133,8 @@ class NodeCore:
             if reason is not None:
                 return self._stop(reason)
             obs = self.observation(goal)
+            if self.history is not None:  # this tick's cloud, then the past ones in its frame
+                obs["points"] = self.history(obs["points"][None], self.pose[None], np.zeros(1, np.int64))[0]
             t0 = time.perf_counter()
             action = np.asarray(self.policy(obs["points"], obs["goal"], obs["prev_action"]), np.float64)
             latency = time.perf_counter() - t0
@@ -145,6 +155,8 @@ class NodeCore:
     def _stop(self, reason: str) -> Command:
         self.prev = np.zeros(2)
         self.moving = False
+        if self.history is not None:  # the past frames' spacing breaks with the ticks the policy skips
+            self.history.reset([0])
         return Command(0.0, 0.0, reason)
 
     def latency_summary(self) -> str:
@@ -184,7 +196,7 @@ def run_node(args) -> int:
         raise BevnavError("--tf needs tf2_msgs (apt-get install python3-tf2-msgs)")
     policy = load_runner(args.checkpoint, args.onnx, args.scripted, args.threads)
     cfg = NodeConfig(rate=args.rate, watchdog=args.watchdog, goal_radius=args.goal_radius, max_v=args.max_v,
-                     max_w=args.max_w, cloud=cloud_cfg)
+                     max_w=args.max_w, cloud=cloud_cfg, history=getattr(policy, "history", None))
     core = NodeCore(policy, cfg, seed=args.seed)
 
     rospy.init_node(args.name, anonymous=False, disable_signals=False)
