@@ -496,6 +496,9 @@ def _execute_on_ray(alone, train_cfgs, settings, rc, report, fail, log, ray_addr
             ray.shutdown()
 
 
+WAIT_POLL_S = 1.0  # seconds the Ray path blocks in ray.wait before Python (and Ctrl-C) gets a turn
+
+
 def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, fail, log, progress: Progress,
                 progress_every: float) -> None:
     """Submit the jobs as Ray tasks (stand-alone evaluations first: Ray hands out free CPUs in
@@ -520,8 +523,10 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
     try:
         with every(progress_every, tick):
             while pending:
-                # a timeout, so that the loop comes back to Python (and to Ctrl-C) now and then
-                ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
+                # a short timeout: Ray's wait does not always return on a signal, and a Ctrl-C
+                # waits for the loop to come back to Python (it took the whole timeout, 10 min,
+                # in a CI run of 2026-12-18); progress is logged by every()'s thread
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=WAIT_POLL_S)
                 if not ready:
                     continue
                 what = pending.pop(ready[0])
