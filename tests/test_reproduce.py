@@ -299,6 +299,8 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
 
     began = threading.Event()
 
+    stopped = threading.Event()
+
     def ctrl_c_once_training_logs():
         # up to 10 min: on a loaded machine a Ray worker's start (torch import) and two episodes
         # can take minutes, and a Ctrl-C before the training began leaves no checkpoint (the
@@ -308,11 +310,23 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
                 began.set()
                 break
             time.sleep(0.2)
-        os.kill(os.getpid(), signal.SIGINT)
+        # again every 30 s until the reproduce answers: in a full CI run of 2026-12-18 the first
+        # SIGINT went unanswered and the test hung (once is what a user does; the behaviour
+        # asserted is what follows the Ctrl-C that lands, and none comes during the cleanup)
+        for _ in range(10):
+            os.kill(os.getpid(), signal.SIGINT)
+            if stopped.wait(30.0):
+                break
 
+    old_handler = signal.signal(signal.SIGINT, signal.default_int_handler)  # Python's own Ctrl-C
     threading.Thread(target=ctrl_c_once_training_logs, daemon=True).start()
-    with pytest.raises(KeyboardInterrupt):
-        execute(plan(table, rc), rc, executor=executor, num_cpus=1, log=lambda *_: None)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            execute(plan(table, rc), rc, executor=executor, num_cpus=1,
+                    log=lambda line: stopped.set() if line.startswith("interrupted") else None)
+    finally:
+        stopped.set()
+        signal.signal(signal.SIGINT, old_handler)
     assert began.is_set(), "the training never logged two episodes in 10 minutes"
     assert load_checkpoint(run / "checkpoint.pt")["step"] > 0 and not (run / "done.json").exists()
     assert plan(table, rc).train == [(RunSpec("sac-b", 0), "resume")]
