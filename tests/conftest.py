@@ -1,5 +1,7 @@
 import pathlib
 import random
+import signal
+import warnings
 
 import numpy as np
 import pytest
@@ -15,6 +17,22 @@ def _seeded_global_rngs():
     torch.manual_seed(0)
     np.random.seed(0)
     random.seed(0)
+
+@pytest.fixture(autouse=True)
+def _default_sigint(request):
+    """Every test starts with Python's own SIGINT handler (Ctrl-C raises KeyboardInterrupt) and
+    leaves it so. In two full CI runs of 2026-12-18 something earlier in the suite left another
+    handler installed, and the tests that send themselves SIGINT (the time limit's, Ctrl-C during
+    a reproduce) then saw no KeyboardInterrupt; each test alone passed. A test that leaves a
+    handler behind is named in the warnings summary."""
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    left = signal.getsignal(signal.SIGINT)
+    if left is not signal.default_int_handler:
+        warnings.warn(f"{request.node.nodeid} left SIGINT handled by {left!r}: restored")
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 OPEN_WORLD = """
 [meta]
