@@ -25,13 +25,18 @@ def _default_sigint(request):
     handler installed, and the tests that send themselves SIGINT (the time limit's, Ctrl-C during
     a reproduce) then saw no KeyboardInterrupt; each test alone passed. A test that leaves a
     handler behind is named in the warnings summary."""
-    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    def restore(when: str) -> None:
+        left = signal.getsignal(signal.SIGINT)
+        if left is not signal.default_int_handler:
+            warnings.warn(f"{request.node.nodeid}: SIGINT handled by {left!r} {when}: restored")
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        if signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, []):  # blocked in this thread
+            warnings.warn(f"{request.node.nodeid}: SIGINT blocked {when}: unblocked")
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
+
+    restore("before it")
     yield
-    left = signal.getsignal(signal.SIGINT)
-    if left is not signal.default_int_handler:
-        warnings.warn(f"{request.node.nodeid} left SIGINT handled by {left!r}: restored")
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    restore("after it")
 
 
 OPEN_WORLD = """
