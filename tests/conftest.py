@@ -21,10 +21,10 @@ def _seeded_global_rngs():
 @pytest.fixture(autouse=True)
 def _default_sigint(request):
     """Every test starts with Python's own SIGINT handler (Ctrl-C raises KeyboardInterrupt) and
-    leaves it so. In two full CI runs of 2026-12-18 something earlier in the suite left another
-    handler installed, and the tests that send themselves SIGINT (the time limit's, Ctrl-C during
-    a reproduce) then saw no KeyboardInterrupt; each test alone passed. A test that leaves a
-    handler behind is named in the warnings summary."""
+    leaves it so. A suite started in the background (``nohup make test &``) inherits SIGINT
+    ignored, and the tests that send themselves SIGINT (the time limit's, Ctrl-C during a
+    reproduce) then hung or failed (two CI runs of 2026-12-18, started so). A test that leaves
+    another handler, or SIGINT blocked, is named in the warnings summary."""
     def restore(when: str) -> None:
         left = signal.getsignal(signal.SIGINT)
         if left is not signal.default_int_handler:

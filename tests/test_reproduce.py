@@ -310,9 +310,8 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
                 began.set()
                 break
             time.sleep(0.2)
-        # again every 30 s until the reproduce answers: in a full CI run of 2026-12-18 the first
-        # SIGINT went unanswered and the test hung (once is what a user does; the behaviour
-        # asserted is what follows the Ctrl-C that lands, and none comes during the cleanup)
+        # again every 30 s until the reproduce answers, so that a lost SIGINT fails the test
+        # instead of hanging it (once is what a user does; none comes during the cleanup)
         for _ in range(10):
             os.kill(os.getpid(), signal.SIGINT)
             if stopped.wait(30.0):

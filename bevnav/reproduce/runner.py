@@ -523,9 +523,9 @@ def _run_on_ray(ray, alone, train_cfgs, settings, rc: ReproduceConfig, report, f
     try:
         with every(progress_every, tick):
             while pending:
-                # a short timeout: Ray's wait does not always return on a signal, and a Ctrl-C
-                # waits for the loop to come back to Python (it took the whole timeout, 10 min,
-                # in a CI run of 2026-12-18); progress is logged by every()'s thread
+                # a short timeout, so that a Ctrl-C is answered within a second even where Ray's
+                # wait does not look at signals (the loop comes back to Python, whose handler
+                # raises KeyboardInterrupt); progress is logged by every()'s thread
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=WAIT_POLL_S)
                 if not ready:
                     continue
