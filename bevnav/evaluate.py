@@ -202,6 +202,12 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
         last_seen[resetting] = -1
         for e in np.flatnonzero(term | trunc):
             if len(done_eps[e]) < share[e]:
+                hit = {}  # what a collision hit, where, and for a pedestrian whether it was seen
+                if info["collision"][e]:
+                    hit = dict(zip(("collided_with", "collision_bearing", "collision_body_clearance"),
+                                   _collision(env.world, e, min_ped[e])))
+                    if hit["collided_with"] == "pedestrian":
+                        hit.update(_pedestrian_seen(env.world, e, last_seen[e], obs_index[e]))
                 done_eps[e].append(EpisodeResult(
                     success=bool(info["is_success"][e]), collision=bool(info["collision"][e]),
                     timeout=bool(info["timeout"][e]), ret=float(ret[e]), steps=int(env.core.steps[e]),
@@ -210,11 +216,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     min_obstacle_distance=float(min_obs[e]), min_pedestrian_distance=float(min_ped[e]),
                     trajectory=list(env.core.trajectories[e]),
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
-                    goal=env.world.goal[e].tolist(),
-                    **(dict(zip(("collided_with", "collision_bearing", "collision_body_clearance"),
-                                _collision(env.world, e, min_ped[e]))) if info["collision"][e] else {}),
-                    **(_pedestrian_seen(env.world, e, last_seen[e], obs_index[e])
-                       if info["collision"][e] and P and min_ped[e] < 0.0 else {})))
+                    goal=env.world.goal[e].tolist(), **hit))
                 if bar:
                     bar.update(1)
         if P:  # after the episodes' records: a contact's own observation is never acted on

@@ -10,7 +10,8 @@ from bevnav.cli import main
 from bevnav.commands.render import goal_driver
 from bevnav.envs import make_env, make_vec_env
 from bevnav.sim.geometry import clearance
-from bevnav.sim.render import ROBOT_COLOUR, Renderer, _to_world
+from bevnav.sim.render import ROBOT_COLOUR, Renderer
+from bevnav.sim.world import to_world
 
 
 def _rgb(hex_colour: str) -> np.ndarray:
@@ -73,7 +74,7 @@ def test_sensor_points_drawn_in_the_world_lie_on_obstacle_surfaces():
     w = env.world
     p = obs["points"].astype(np.float64)
     p = p[np.any(p != 0.0, axis=1)]
-    xy = _to_world(p, w.pose[0])
+    xy = to_world(p, w.pose[0])[:, :2]
     d = clearance(np.ascontiguousarray(xy[None]), w.boxes, w.nb, w.cyls, w.nc, 3.0)[0]
     assert np.median(np.abs(d)) < 0.02 and np.abs(d).max() < 0.1  # 1 cm sensor noise
 

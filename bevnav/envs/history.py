@@ -21,20 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """base_link ``points (..., N, 3)`` of robots at ``pose (..., 3)`` (the same leading shape,
-    or one that broadcasts) into the world frame."""
-    c, s = np.cos(pose[..., 2, None]), np.sin(pose[..., 2, None])
-    x, y = points[..., 0], points[..., 1]
-    return np.stack([pose[..., 0, None] + c * x - s * y, pose[..., 1, None] + s * x + c * y, points[..., 2]], axis=-1)
-
-
-def to_base(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """World ``points (..., N, 3)`` into the base_link of robots at ``pose (..., 3)``."""
-    c, s = np.cos(pose[..., 2, None]), np.sin(pose[..., 2, None])
-    dx, dy = points[..., 0] - pose[..., 0, None], points[..., 1] - pose[..., 1, None]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, points[..., 2]], axis=-1)
+from bevnav.sim.world import to_base, to_world
 
 
 @dataclass(frozen=True)
@@ -52,9 +39,13 @@ class HistoryConfig:
             if getattr(self, name) < low:
                 raise ValueError(f"history {name}: must be >= {low}, got {getattr(self, name)}")
 
+    def kept(self, num_points: int) -> int:
+        """Points kept of each past cloud of a ``num_points`` sensor."""
+        return min(self.points, num_points) if self.points else num_points
+
     def size(self, num_points: int) -> int:
         """Points per observation with a ``num_points`` sensor: the current cloud and the past ones."""
-        return num_points + self.frames * (min(self.points, num_points) if self.points else num_points)
+        return num_points + self.frames * self.kept(num_points)
 
 
 class CloudHistory:
@@ -68,7 +59,7 @@ class CloudHistory:
 
     def __init__(self, num_envs: int, num_points: int, cfg: HistoryConfig):
         self.cfg = cfg
-        self.keep = min(cfg.points, num_points) if cfg.points else num_points  # points kept of a past cloud
+        self.keep = cfg.kept(num_points)
         # newest first; NaN marks padding, so it never turns into a point somewhere else
         self.past = np.full((num_envs, cfg.frames * cfg.stride, self.keep, 3), np.nan, np.float32)
         self.count = np.zeros(num_envs, np.int64)  # clouds remembered per env
@@ -85,12 +76,12 @@ class CloudHistory:
         now = points[:, :self.keep]
         world = to_world(now.astype(np.float64), pose).astype(np.float32)
         world[~now.any(axis=2)] = np.nan  # an empty cloud's padding
-        past = self.past[ids][:, self.picks]  # (k, frames, keep, 3)
+        mine = self.past[ids]  # (k, frames * stride, keep, 3), a copy
         known = self.picks[None, :] < self.count[ids][:, None]  # (k, frames)
-        moved = to_base(past.astype(np.float64), pose[:, None]).astype(np.float32)
+        moved = to_base(mine[:, self.picks].astype(np.float64), pose[:, None]).astype(np.float32)
         moved[~known] = np.nan
         moved = np.nan_to_num(moved, nan=0.0)  # padding and the frames before the episode began
-        self.past[ids] = np.concatenate([world[:, None], self.past[ids][:, :-1]], axis=1)
+        self.past[ids] = np.concatenate([world[:, None], mine[:, :-1]], axis=1)
         self.count[ids] = np.minimum(self.count[ids] + 1, self.past.shape[1])
         return np.concatenate([points, moved.reshape(k, -1, 3)], axis=1)
 

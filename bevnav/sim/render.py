@@ -28,6 +28,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 
+from bevnav.sim.world import to_world
+
 __all__ = ["Renderer", "BEV_RANGE", "box_corners"]
 
 # BEV grid range in base_link: x_min, x_max, y_min, y_max (DESIGN.md defaults).
@@ -61,13 +63,6 @@ def _grey(z1: np.ndarray, z_max: float) -> np.ndarray:
     """Grey fill per prism top height: light for low furniture, dark for tall walls."""
     g = 0.78 - 0.5 * np.clip(np.asarray(z1) / max(z_max, 1e-6), 0.0, 1.0)
     return np.stack([g, g, g, np.ones_like(g)], axis=1)
-
-
-def _to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    x = pose[0] + c * points[:, 0] - s * points[:, 1]
-    y = pose[1] + s * points[:, 0] + c * points[:, 1]
-    return np.stack([x, y], axis=1)
 
 
 class Renderer:
@@ -256,7 +251,7 @@ class Renderer:
             p = p[np.any(p != 0.0, axis=1)]  # drop padding rows
         else:
             p = np.zeros((0, 3))
-        self._world_pts.set_offsets(_to_world(p, pose) if len(p) else np.zeros((0, 2)))
+        self._world_pts.set_offsets(to_world(p, pose)[:, :2] if len(p) else np.zeros((0, 2)))
         self._cloud.set_offsets(np.stack([p[:, 1], p[:, 0]], axis=1))
         self._cloud.set_array(p[:, 2])
 

@@ -75,6 +75,21 @@ def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return np.stack([np.hypot(d[:, 0], d[:, 1]), head], axis=1)
 
 
+def to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """base_link ``points (..., N, 3)`` of robots at ``pose (..., 3)`` (the same leading shape,
+    or one that broadcasts; ``(N, 3)`` with ``(3,)``) into the world frame."""
+    c, s = np.cos(pose[..., 2, None]), np.sin(pose[..., 2, None])
+    x, y = points[..., 0], points[..., 1]
+    return np.stack([pose[..., 0, None] + c * x - s * y, pose[..., 1, None] + s * x + c * y, points[..., 2]], axis=-1)
+
+
+def to_base(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """World ``points (..., N, 3)`` into the base_link of robots at ``pose (..., 3)``."""
+    c, s = np.cos(pose[..., 2, None]), np.sin(pose[..., 2, None])
+    dx, dy = points[..., 0] - pose[..., 0, None], points[..., 1] - pose[..., 1, None]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, points[..., 2]], axis=-1)
+
+
 class BatchedWorld:
     """E copies of a scenario with a robot, a sensor and (optionally) a crowd each."""
 
@@ -204,10 +219,8 @@ class BatchedWorld:
         fp = self._footprint
         no_boxes, no_cyls = self.boxes[e, :0], self.cyls[e, :0]
 
-        def body(boxes, cyls) -> float:  # the footprint's clearance to these obstacles alone
-            return float(footprint_clearance(self.pose[e:e + 1], fp, np.ascontiguousarray(boxes[None]),
-                                             np.array([len(boxes)]), np.ascontiguousarray(cyls[None]),
-                                             np.array([len(cyls)]), self.robot.height)[0])
+        def body(boxes, cyls) -> float:
+            return self._body_clearance(e, boxes, cyls)
 
         best, kind, point = np.inf, "static", (x, y)
         for i, (cx, cy, byaw, hx, hy, z0, _) in enumerate(self.boxes[e, :self.nb[e]]):
@@ -251,10 +264,13 @@ class BatchedWorld:
         peds = self.cyls[e, ncs:ncs + P]
         if self._footprint is None:
             return int(np.argmin(np.hypot(peds[:, 0] - x, peds[:, 1] - y) - peds[:, 2]))
-        one = np.array([1])
-        return int(np.argmin([footprint_clearance(self.pose[e:e + 1], self._footprint, np.zeros((1, 0, 7)),
-                                                  np.array([0]), np.ascontiguousarray(peds[None, i:i + 1]), one,
-                                                  self.robot.height)[0] for i in range(P)]))
+        return int(np.argmin([self._body_clearance(e, self.boxes[e, :0], peds[i:i + 1]) for i in range(P)]))
+
+    def _body_clearance(self, e: int, boxes: np.ndarray, cyls: np.ndarray) -> float:
+        """Env ``e``'s footprint's clearance to these prisms alone (``boxes (B, 7)``, ``cyls (C, 5)``)."""
+        return float(footprint_clearance(self.pose[e:e + 1], self._footprint, np.ascontiguousarray(boxes[None]),
+                                         np.array([len(boxes)]), np.ascontiguousarray(cyls[None]),
+                                         np.array([len(cyls)]), self.robot.height)[0])
 
     def pedestrians_in_cloud(self, points: np.ndarray, min_points: int = 3, margin: float = 0.1) -> np.ndarray:
         """(E, P) bool: which pedestrians the clouds ``points`` (E, N, 3), base_link, as
