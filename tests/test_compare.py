@@ -68,3 +68,25 @@ def test_the_compare_command_prints_a_table_and_errors_in_one_line(tmp_path, cap
     err = capsys.readouterr().err
     assert "nowhere: no eval/ folder" in err and len(err.strip().splitlines()) == 1
 
+
+
+def test_the_summary_pairs_each_configuration_with_bevnav_pooling_crowds_and_shared_seeds(tmp_path):
+    from bevnav.reproduce.runner import ReproduceConfig
+    from bevnav.reproduce.summary import paired_summary_lines
+    from bevnav.reproduce.tables import Row, Table
+
+    rows = [Row(m, w, p, {}) for m in ("bevnav", "sac-b", "dmcl") for w, p in (("square", 0), ("lobby", 5), ("lobby", 10))]
+    for seed in (0, 1):
+        for setting in ("square-p0", "lobby-p5", "lobby-p10"):
+            _write(tmp_path / f"bevnav-s{seed}", setting, _report([True, True, True, False]))
+    for setting, successes in (("square-p0", [True, False, False, False]), ("lobby-p5", [False, True, True, True]),
+                               ("lobby-p10", [True, True, True, True])):
+        _write(tmp_path / "sac-b-s0", setting, _report(successes))  # sac-b: seed 0 only
+    _write(tmp_path / "sac-b-s0", "square-p0", _report([False] * 4), "footprint")
+    _write(tmp_path / "bevnav-s0", "square-p0", _report([True] * 4), "footprint")
+    lines = paired_summary_lines([Table("table1", "Table 1", rows)], ReproduceConfig(seeds=2, out=str(tmp_path)))
+    assert lines[2] == ("| Square-World | sac-b | 0 | 0.75 / 0.25 (2 : 0, p = 0.5) | "
+                        "1.00 / 0.00 (4 : 0, p = 0.12) |")
+    # lobby p5 and p10 pooled, seed 0 only (the one sac-b has): 8 episodes, bevnav 6, sac-b 7
+    assert lines[3] == "| Lobby-World + 5 / 10 pedestrians | sac-b | 0 | 0.75 / 0.88 (1 : 2, p = 1) | – |"
+    assert len(lines) == 4  # bevnav is the reference; dmcl has no evaluations

@@ -45,6 +45,15 @@ def mcnemar_exact(a_only: int, b_only: int) -> float:
     return 1.0 if n == 0 else float(binomtest(a_only, n, 0.5).pvalue)
 
 
+def paired_stats(a_reports: list[dict], b_reports: list[dict]) -> dict:
+    """:func:`paired_counts` plus ``episodes``, both success rates (``sr_a``, ``sr_b``) over the
+    paired episodes and the exact McNemar ``p``."""
+    c = paired_counts(a_reports, b_reports)
+    n = sum(c.values())
+    return {**c, "episodes": n, "sr_a": (c["both"] + c["a_only"]) / n, "sr_b": (c["both"] + c["b_only"]) / n,
+            "p": mcnemar_exact(c["a_only"], c["b_only"])}
+
+
 def outcomes(reports: list[dict]) -> dict[str, float]:
     """How a policy fails and how it succeeds, over all the reports' episodes: the collision,
     pedestrian-collision and timeout rates, the mean time to goal of the successes (s) and the
@@ -112,11 +121,8 @@ def compare_runs(a_runs: list[pathlib.Path], b_runs: list[pathlib.Path], collisi
     for name, members in groups:
         a = [r for s in members for r in reports[s][0]]
         b = [r for s in members for r in reports[s][1]]
-        c = paired_counts(a, b)
-        n = sum(c.values())
-        lines.append({"setting": name, "collision": collision, "episodes": n, **c,
-                      "sr_a": (c["both"] + c["a_only"]) / n, "sr_b": (c["both"] + c["b_only"]) / n,
-                      "p": mcnemar_exact(c["a_only"], c["b_only"]), "a": outcomes(a), "b": outcomes(b)})
+        lines.append({"setting": name, "collision": collision, **paired_stats(a, b),
+                      "a": outcomes(a), "b": outcomes(b)})
     return lines
 
 

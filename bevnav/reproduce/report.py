@@ -173,14 +173,12 @@ def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
     episodes, the seeds both have pooled (:mod:`bevnav.reproduce.paired`), then each pair over the
     crowd sizes it met in pooled (Table 2's 5 / 10 / 15 / 20); none when no setting has two rows
     with evaluations. ``evals`` is :func:`table_reports`."""
-    from bevnav.reproduce.paired import mcnemar_exact, paired_counts
+    from bevnav.reproduce.paired import paired_stats
 
     def line(world, peds, pair: str, seeds: str, a: list[dict], b: list[dict]) -> str:
-        c = paired_counts(a, b)
-        n = sum(c.values())
-        return (f"| {world} | {peds} | {pair} | {seeds} | {n} | {c['a_only']} | {c['b_only']} | "
-                f"{(c['both'] + c['a_only']) / n:.2f} | {(c['both'] + c['b_only']) / n:.2f} | "
-                f"{mcnemar_exact(c['a_only'], c['b_only']):.3g} |")
+        x = paired_stats(a, b)
+        return (f"| {world} | {peds} | {pair} | {seeds} | {x['episodes']} | {x['a_only']} | {x['b_only']} | "
+                f"{x['sr_a']:.2f} | {x['sr_b']:.2f} | {x['p']:.3g} |")
 
     lines = []
     crowds: dict[tuple[str, str], list] = {}  # (world, pair) -> per crowd setting (pedestrians, seeds, A, B)

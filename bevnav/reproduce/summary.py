@@ -3,7 +3,8 @@ both collision models side by side, for the README.
 
 Below it, every configuration's success rates aggregated over a group of settings and its seeds
 (:mod:`bevnav.reproduce.aggregate`: interquartile mean and the probability that bevnav beats it,
-with stratified bootstrap intervals over the seeds), and ``aggregate.png``, their picture.
+with stratified bootstrap intervals over the seeds), and ``aggregate.png``, their picture; then
+every configuration paired with bevnav on the same episodes (exact McNemar), line by line.
 
 The README's results tables are this file's, copied by ``tools/readme_results.py`` (a
 test checks that they agree), so that the README's numbers always come from the command
@@ -88,6 +89,54 @@ def summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
     cells = {c: " / ".join(format_cell(v, float("nan"), 2) for v in vals) for c, vals in floors.items()}
     lines.append(f"| {' / '.join(WORLD_TITLES.get(w, w) for w in worlds)} | {FLOOR} | – | {cells['disc']} | "
                  f"{cells['footprint']} | – |")
+    return lines
+
+
+def _reference_row(table: Table, row: Row) -> Row | None:
+    """The table's bevnav (default K) row in ``row``'s setting, the one every other row is paired with."""
+    return next((r for r in table.rows if r.method == REFERENCE and r.k in (None, DEFAULT_K)
+                 and (r.world, r.pedestrians) == (row.world, row.pedestrians)), None)
+
+
+def _paired_cell(x: dict | None) -> str:
+    if x is None:
+        return "–"
+    return f"{x['sr_a']:.2f} / {x['sr_b']:.2f} ({x['a_only']} : {x['b_only']}, p = {x['p']:.2g})"
+
+
+def paired_summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
+    """The Markdown table of paired comparisons: each configuration against bevnav on the same
+    episodes, per line of :func:`summary_lines` (a line of several crowd sizes pools them), the
+    seeds both have pooled; both collision models. A cell: both SRs over the paired episodes,
+    the episodes only bevnav / only the other solves, and the exact McNemar p
+    (:func:`bevnav.reproduce.paired.paired_stats`)."""
+    from bevnav.reproduce.paired import paired_stats
+
+    models = {c: dataclasses.replace(rc, collision=c) for c in COLLISIONS}
+    lines = ["| setting | bevnav vs | seeds | SR bevnav / it (bevnav only : it only, p), 0.3 m disc | "
+             "the same, P3-DX footprint |",
+             "| --- | --- | ---: | --- | --- |"]
+    for table in tables:
+        for (world, config), rows in _groups(table).items():
+            if config == REFERENCE:
+                continue
+            cells, seeds = {}, {}
+            for c, m in models.items():
+                a, b, shared = [], [], set()
+                for row in rows:
+                    ref = _reference_row(table, row)
+                    ra, rb = (row_reports(ref, m), row_reports(row, m)) if ref else ({}, {})
+                    both = sorted(set(ra) & set(rb))
+                    a += [ra[s] for s in both]
+                    b += [rb[s] for s in both]
+                    shared |= set(both)
+                cells[c] = paired_stats(a, b) if a else None
+                seeds[c] = ", ".join(map(str, sorted(shared)))
+            if not any(cells.values()):
+                continue
+            seed_cell = " / ".join(dict.fromkeys(v for v in seeds.values() if v))
+            lines.append(f"| {_setting(table, world, rows)} | {config} | {seed_cell} | {_paired_cell(cells['disc'])} | "
+                         f"{_paired_cell(cells['footprint'])} |")
     return lines
 
 
@@ -195,6 +244,16 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
         + "; ".join(f"{t}: {', '.join(aggs[(t, 'disc')][0])}" for t in aggregate_groups(tables)) + ".", "",
         f"![IQM success rate over settings and seeds]({figure.name})", "",
         "<!-- aggregate table -->"]
+    paired = [
+        "<!-- end of aggregate table -->", "",
+        "## Paired on the same episodes", "",
+        "Every method meets the same episodes, so each configuration's outcomes pair up with bevnav's (K = 3): "
+        "seed i with seed i, the seeds both have pooled, and for a line of several crowd sizes the sizes "
+        "pooled too. Only the episodes one policy solves and the other does not count (exact McNemar test, "
+        "two-sided). This asks whether these trained policies differ on these episodes; how much a method "
+        "moves from seed to seed is what the intervals above count. Each table's report has the same per "
+        "setting.", "",
+        "<!-- paired table -->"]
     path.write_text("\n".join(header + summary_lines(tables, rc) + middle + aggregate_lines(tables, rc, aggs)
-                              + ["<!-- end of aggregate table -->"]) + "\n")
+                              + paired + paired_summary_lines(tables, rc) + ["<!-- end of paired table -->"]) + "\n")
     return path
