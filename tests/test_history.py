@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bevnav.envs import make_vec_env
+from bevnav.envs import make_env, make_vec_env
 from bevnav.envs.history import CloudHistory, HistoryConfig, to_base, to_world
 from bevnav.sim.geometry import box_sdf
 
@@ -94,15 +94,23 @@ def test_a_policy_trained_with_past_clouds_evaluates_with_them(tmp_path):
     report, eps, *_ = evaluate_policy(tmp_path / "run" / "policy.pt", world="square", episodes=2, num_envs=2,
                                       max_steps=20)
     assert len(eps) == 2 and 0.0 <= report["metrics"]["sr"] <= 1.0
-    # the robot side feeds the current cloud only: refused, not fed a cloud a quarter the size
-    from bevnav.deploy.export import export_onnx
-    from bevnav.deploy.policy import TorchPolicy
-    from bevnav.errors import BevnavError
+    # the ROS node adds the same past clouds to the robot's: both runners tell it which
+    from bevnav.cli import main
+    from bevnav.deploy.policy import OnnxPolicy, TorchPolicy
 
-    # the ROS node adds the same past clouds to the robot's (TorchPolicy tells it which); ONNX: not yet
-    assert TorchPolicy(tmp_path / "run" / "policy.pt").history == HistoryConfig(frames=2, stride=3, points=256)
-    with pytest.raises(BevnavError, match="the ONNX policy and the ROS node feed the current cloud only"):
-        export_onnx(agent, loaded, tmp_path / "p.onnx")
+    torch_policy = TorchPolicy(tmp_path / "run" / "policy.pt")
+    assert torch_policy.history == HistoryConfig(frames=2, stride=3, points=256)
+    assert main(["export", str(tmp_path / "run" / "policy.pt"), "--onnx", str(tmp_path / "p.onnx"), "--verify", "2"]) == 0
+    onnx_policy = OnnxPolicy(tmp_path / "p.onnx")
+    assert onnx_policy.history == torch_policy.history
+    # the same actions on an observation with its past clouds (1024 + 2 x 256 points, some padding)
+    env = make_env("square", seed=1, history=onnx_policy.history)
+    obs, _ = env.reset()
+    for _ in range(7):
+        assert obs["points"].shape == (N + 2 * 256, 3)
+        np.testing.assert_allclose(onnx_policy(obs["points"], obs["goal"], obs["prev_action"]),
+                                   torch_policy(obs["points"], obs["goal"], obs["prev_action"]), atol=1e-4, rtol=0)
+        obs, *_ = env.step(np.array([0.5, 0.3]))
 
 
 def test_the_ros_node_moves_the_past_clouds_with_the_odometry_and_forgets_them_at_a_stop():

@@ -44,8 +44,10 @@ def run(args: argparse.Namespace) -> int:
         onnx_policy = OnnxPolicy(out)
         rng = np.random.default_rng(0)
         worst = 0.0
+        # a policy with past clouds reads the current cloud and the past ones behind it
+        n = torch_policy.history.size(args.num_points) if torch_policy.history else args.num_points
         for _ in range(args.verify):
-            pts = synthetic_cloud(rng, n=args.num_points).astype(np.float32)
+            pts = synthetic_cloud(rng, n=n).astype(np.float32)
             goal = np.array([rng.uniform(0.2, 8.0), rng.uniform(-np.pi, np.pi)], np.float32)
             prev = np.array([rng.uniform(0, 1), rng.uniform(-1, 1)], np.float32)
             worst = max(worst, float(np.abs(torch_policy(pts, goal, prev) - onnx_policy(pts, goal, prev)).max()))

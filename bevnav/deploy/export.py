@@ -56,10 +56,12 @@ def export_onnx(agent, cfg, path, num_points: int = 1024, metadata: dict | None 
     ``backend``: ``"rulebook"`` or ``"dense"`` sparse layers. The model's metadata holds
     ``format`` (:data:`FORMAT`), ``config`` (the TrainConfig as JSON, so the robot knows what
     it runs), ``num_points`` and ``backend``; ``metadata`` adds entries.
+
+    A policy trained with past clouds (``cloud_history``) exports the same way: its points input
+    is the current cloud followed by the past ones, which the caller appends
+    (:class:`~bevnav.deploy.policy.OnnxPolicy` reads their shape back from ``config`` as
+    ``history``, and ``bevnav ros-node --onnx`` keeps them as with a checkpoint).
     """
-    if getattr(cfg, "cloud_history", 0):
-        raise BevnavError(f"cloud_history: this policy reads {cfg.cloud_history} past clouds beside the current "
-                          f"one; the ONNX policy and the ROS node feed the current cloud only (not yet)")
     import onnx
 
     path = pathlib.Path(path)

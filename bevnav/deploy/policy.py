@@ -81,6 +81,11 @@ class OnnxPolicy:
             raise BevnavError(f"{path}: not a bevnav policy (inputs {list(names)}, expected {list(INPUTS)})")
         self.metadata = meta
         self.config = json.loads(meta["config"]) if "config" in meta else {}
+        from bevnav.envs.history import history_config
+
+        # past clouds the node adds (bevnav.ros.node), as TorchPolicy.history
+        self.history = history_config(self.config.get("cloud_history", 0), self.config.get("history_stride", 1),
+                                      self.config.get("history_points", 0))
 
     def __call__(self, points, goal, prev_action) -> np.ndarray:
         feed = {"points": np.asarray(points, np.float32)[None],
