@@ -334,6 +334,8 @@ def test_ros_nav_env_passes_check_env_and_matches_nav_env_rewards_against_ros_si
     from gymnasium.utils.env_checker import check_env
 
     from bevnav.envs import RosNavEnv, make_env
+    from bevnav.envs.history import HistoryConfig
+    from bevnav.sim.world import to_base, to_world
 
     ns = _ns()
     name = f"{ns[1:]}_sim"
@@ -341,7 +343,8 @@ def test_ros_nav_env_passes_check_env_and_matches_nav_env_rewards_against_ros_si
         _wait_for(lambda: f"/{name}/reset" in _services(), 30, "the sim's reset service", sim)
         env = RosNavEnv(cloud_topic=f"{ns}/points", odom_topic=f"{ns}/odom", cmd_topic=f"{ns}/cmd_vel",
                         goal_topic=f"{ns}/goal", reset_service=f"/{name}/reset", reset_params=f"/{name}",
-                        collision_topic=f"/{name}/collision", lockstep=True, max_steps=30)
+                        collision_topic=f"/{name}/collision", lockstep=True, max_steps=30,
+                        history=HistoryConfig(frames=1))  # each observation carries the step before's cloud
         try:
             check_env(env.unwrapped, skip_render_check=True)
             # same start, goal and actions as a NavEnv: same rewards and goal observations
@@ -350,10 +353,16 @@ def test_ros_nav_env_passes_check_env_and_matches_nav_env_rewards_against_ros_si
             obs, _ = env.reset(seed=7, options=opts)
             ref_obs, _ = ref.reset(seed=7, options=opts)
             np.testing.assert_allclose(obs["goal"], ref_obs["goal"], atol=1e-6)
+            assert obs["points"].shape == (2048, 3) and not obs["points"][1024:].any()  # no past yet
             rng = np.random.default_rng(0)
             for _ in range(12):
                 a = rng.uniform(-1, 1, 2)
+                before, pose_before = obs["points"][:1024], env.pose.copy()
                 obs, r, term, trunc, _ = env.step(a)
+                # the past cloud is the last step's, moved into this step's base_link by the odometry
+                seen = before.any(axis=1)
+                moved = to_base(to_world(before[seen].astype(np.float64), pose_before), env.pose)
+                np.testing.assert_allclose(obs["points"][1024:][seen], moved, atol=1e-4)
                 ref_obs, ref_r, ref_term, ref_trunc, _ = ref.step(a)
                 assert r == pytest.approx(ref_r, abs=1e-6)
                 assert (term, trunc) == (ref_term, ref_trunc)

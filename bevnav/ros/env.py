@@ -18,6 +18,9 @@ commanded (v, w), reward :func:`bevnav.envs.core.eq1_reward` (paper eq. 1).
   them). The goal is ``options["goal"]``, else ``goal_sampler(np_random)``, else the next
   ``PoseStamped`` on ``goal_topic`` (``ros-sim`` publishes each episode's goal there); goals are
   in the odometry frame.
+* ``history`` (a :class:`bevnav.envs.history.HistoryConfig`) appends past clouds to each
+  observation's, moved into the current base_link with the odometry, as ``NavEnv(history=...)``
+  does with the simulator's pose (a policy trained with ``--cloud-history``); forgotten at reset.
 * Collisions come from ``collision_topic`` (``std_msgs/Bool``; ``ros-sim`` publishes
   ``/bevnav_sim/collision``; in Gazebo, a bumper or contact sensor republished as a Bool).
   With ``collision_topic=None`` no collision is detected (episodes end at the goal or the
@@ -40,6 +43,7 @@ from gymnasium import spaces
 
 from bevnav.deploy.cloud import CloudConfig, camera_to_base, parse_pose, prepare_cloud
 from bevnav.envs.core import RewardConfig, action_to_velocity, check_actions, eq1_reward, goal_polar
+from bevnav.envs.history import CloudHistory, HistoryConfig
 from bevnav.errors import BevnavError
 from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
 from bevnav.sim.world import RobotConfig
@@ -73,6 +77,7 @@ class RosNavEnv(gym.Env):
         goal_sampler: ``rng -> (x, y)`` picking each episode's goal (odometry frame).
         max_goal_distance: upper bound of the goal distance in the observation space.
         timeout: s to wait for a message or the reset service before raising BevnavError.
+        history: past clouds to append to each observation's (``HistoryConfig``); None: none.
     """
 
     metadata = {"render_modes": []}
@@ -83,7 +88,8 @@ class RosNavEnv(gym.Env):
                  collision_topic: str | None = "/bevnav_sim/collision", camera_pose=None,
                  control_period: float = 0.1, lockstep: bool = False, max_steps: int = 500, robot: RobotConfig = RobotConfig(),
                  reward: RewardConfig = RewardConfig(), cloud: CloudConfig = CloudConfig(), goal_sampler=None,
-                 max_goal_distance: float = 100.0, timeout: float = 5.0, node_name: str = "bevnav_env"):
+                 max_goal_distance: float = 100.0, timeout: float = 5.0, node_name: str = "bevnav_env",
+                 history: HistoryConfig | None = None):
         from bevnav.ros.rosimport import check_topic, import_ros_messages, import_rospy
 
         if max_steps < 1:
@@ -103,9 +109,11 @@ class RosNavEnv(gym.Env):
         self.control_period, self.max_steps, self.timeout = control_period, int(max_steps), timeout
         self.reset_service, self.reset_params, self.goal_sampler = reset_service, reset_params, goal_sampler
         self.goal_topic = goal_topic
+        self._history = CloudHistory(1, cloud.num_points, history) if history else None
         lim = 2.0 * cloud.max_range
+        n = history.size(cloud.num_points) if history else cloud.num_points
         self.observation_space = spaces.Dict({
-            "points": spaces.Box(-lim, lim, (cloud.num_points, 3), np.float32),
+            "points": spaces.Box(-lim, lim, (n, 3), np.float32),
             "goal": spaces.Box(np.array([0.0, -math.pi], np.float32),
                                np.array([max_goal_distance, math.pi], np.float32), dtype=np.float32),
             "prev_action": spaces.Box(np.array([0.0, -robot.max_w], np.float32),
@@ -180,8 +188,10 @@ class RosNavEnv(gym.Env):
             self.rospy.logwarn_throttle(2.0, f"RosNavEnv: malformed cloud ({exc}): treated as empty")
             pts = np.zeros((0, 3))
         self.pose = np.array(pose2d(odom_msg.pose.pose))
-        return {"points": prepare_cloud(pts, self.to_base, self.np_random, self.cloud_cfg),
-                "goal": goal_polar(self.pose, self.goal)[0], "prev_action": self.prev.astype(np.float32)}
+        points = prepare_cloud(pts, self.to_base, self.np_random, self.cloud_cfg)
+        if self._history is not None:  # this step's cloud, then the past ones in its frame
+            points = self._history(points[None], self.pose[None], np.zeros(1, np.int64))[0]
+        return {"points": points, "goal": goal_polar(self.pose, self.goal)[0], "prev_action": self.prev.astype(np.float32)}
 
     # --- Gymnasium API ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -222,6 +232,8 @@ class RosNavEnv(gym.Env):
         self.goal = np.asarray(goal, np.float64)
         self.prev = np.zeros(2)
         self.steps, self.path_length = 0, 0.0
+        if self._history is not None:
+            self._history.reset([0])
         obs = self._observe()
         self.prev_dist = float(obs["goal"][0])
         self._needs_reset = False
