@@ -612,8 +612,13 @@ def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):
     assert f"wrote {tmp_path / 'results' / 'summary.md'}" in out
     table = summary[summary.index("<!-- results table -->"):summary.index("<!-- end of results table -->")].splitlines()
     assert len(table) == 4 and table[3].startswith("| Square-World / Lobby-World | goal-seeker (floor) | – | ")
-    aggregate = summary[summary.index("<!-- aggregate table -->"):].splitlines()
-    assert len(aggregate) == 4 and aggregate[-1] == "<!-- end of aggregate table -->"  # header only: no runs yet
+    def block(name):
+        return summary[summary.index(f"<!-- {name} -->"):summary.index(f"<!-- end of {name} -->")].splitlines()[1:]
+
+    assert len(block("aggregate table")) == 2  # header only: no runs yet
+    assert len(block("paired table")) == 2
+    compute = block("compute table")  # no run has logged: the header, then the plan's lines
+    assert len(compute) == 5 and compute[3].startswith("`plan: ") and compute[4].startswith("`training: ")
     assert (tmp_path / "results" / "aggregate.png").exists()
 
 
@@ -860,3 +865,19 @@ def test_estimates_say_when_their_rate_came_from_another_machine_or_an_unrecorde
     assert e["bevnav-s0"].here is False and "another machine" in e["bevnav-s0"].machine_note
     assert e["dmcl-s0"].rate is None and e["dmcl-s0"].machine_note == ""
     assert total_line(list(e.values()), parallel=1).endswith("; 2 of the 3 rates come from another machine or one not recorded")
+
+
+def test_the_compute_table_gives_each_seeds_steps_hours_rate_and_cpus_then_the_plan(tmp_path):
+    from bevnav.reproduce.summary import compute_lines
+
+    write_losses(tmp_path / "sac-b-s0", [1.0, 0.5, 0.25])  # 1000 + 2000 + 4000 s over 3k steps
+    with (tmp_path / "sac-b-s0" / "machines.csv").open("w") as f:
+        f.write("step,utc,cpu,cpu_capability,cpus,platform,torch,code\n"
+                "0,2026-12-18T00:00:00+00:00,Some CPU,AVX2,2,Linux,2.13.0,x\n"
+                "2000,2026-12-18T01:00:00+00:00,Other CPU,AVX512,8,Linux,2.13.0,x\n")
+    rows = [Row("sac-b", "square", 0, PAPER), Row("dmcl", "square", 0, PAPER)]
+    rc = ReproduceConfig(out=str(tmp_path), seeds=2, steps=10_000)
+    lines = compute_lines([Table("table1", "Table 1", rows)], rc, parallel=2)
+    assert lines[2] == "| sac-b | 0 of 2 | 3k / – | 1.9 / – | 0.4 / – | Some CPU AVX2, Other CPU AVX512 |"
+    assert len(lines) == 6 and lines[3] == ""  # dmcl never started: no line
+    assert lines[4].startswith("`plan: ") and lines[5].startswith("`training: ")

@@ -2,7 +2,7 @@
 
 `bevnav reproduce all ... --report-only` writes docs/results/summary.md; this puts each of its
 tables between the README's lines of the same markers (`<!-- results table -->` ...
-`<!-- end of results table -->`, then the aggregate and paired tables'), so the README's numbers are the
+`<!-- end of results table -->`, then the aggregate, paired and compute tables'), so the README's numbers are the
 command's. `--check` only says whether they agree (exit 1 if not); tests/test_tools.py runs
 that check on the repository.
 
@@ -15,7 +15,7 @@ import argparse
 import pathlib
 import sys
 
-BLOCKS = ("results table", "aggregate table", "paired table")  # each between <!-- NAME --> and <!-- end of NAME -->
+BLOCKS = ("results table", "aggregate table", "paired table", "compute table")  # each between <!-- NAME --> and <!-- end of NAME -->
 
 
 def markers(name: str) -> tuple[str, str]:

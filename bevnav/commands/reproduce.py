@@ -137,16 +137,11 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
     """What a plan would train (with each run's estimated hours, :mod:`bevnav.reproduce.estimate`)
     and evaluate, then the totals; ``parallel``: trainings at once (None: unknown, a cluster);
     ``training=False`` (``--eval-only``): the evaluations alone."""
-    from bevnav.reproduce.estimate import estimate_trainings, logged_hours, plan_line, total_line
-    from bevnav.reproduce.runner import logged_step
+    from bevnav.reproduce.estimate import plan_estimate
 
-    # busy runs too: another process trains them, but they are this plan's work all the same
-    left = list(p.train) + [(spec, "busy") for spec, _ in p.busy]
-    steps = [logged_step(pathlib.Path(rc.out) / spec.name) if state != "new" else None for spec, state in left]
-    estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(left, steps)],
-                                   pathlib.Path(rc.out))
+    pe = plan_estimate(p, rc)
     pids = dict(p.busy)
-    for (spec, state), step, e in zip(left, steps, estimates):
+    for (spec, state), step, e in zip(pe.left, pe.steps, pe.estimates):
         logged = f"; logged to {step / 1000:.1f}k of {rc.steps / 1000:g}k" if step else ""
         eta = f"; about {e.hours:.1f} h at {e.rate:.1f} steps/s" if e.rate else ""
         if state == "busy":
@@ -159,10 +154,8 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
         print(f"  eval  {spec.name} in {world}-p{peds}")
     if not training:
         return
-    started = [*p.done_runs, *(spec for spec, _ in left)]  # new runs log nothing: None
-    spent = {spec.name: logged_hours(pathlib.Path(rc.out) / spec.name) for spec in started}
-    print(plan_line(spent, estimates, rc.seeds))
-    print(total_line(estimates, parallel))
+    for line in pe.lines(rc.seeds, parallel):
+        print(line)
 
 
 def table_command(argv: list[str]) -> list[str]:

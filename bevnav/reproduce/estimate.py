@@ -52,7 +52,7 @@ def recent_rate(run_dir: pathlib.Path, rows: int = RECENT_ROWS) -> float | None:
     a resume's replay refill inflates.
     """
     logged = [rate for _, updating, rate in _log_rows(run_dir) or [] if updating]
-    rates = [x for x in logged[-rows:] if x is not None and x > 0]
+    rates = [x for x in logged[-rows:] if x is not None and x > 0]  # rows = 0: all of them
     return statistics.median(rates) if rates else None
 
 
@@ -72,6 +72,22 @@ def logged_hours(run_dir: pathlib.Path) -> float | None:
             counted = True
         last = max(last, step)
     return seconds / 3600 if counted else None
+
+
+def median_rate(run_dir: pathlib.Path) -> float | None:
+    """Median env steps/s over all of a run's logged rows after warm-up; None without one."""
+    return recent_rate(run_dir, rows=0)
+
+
+def run_machines(run_dir: pathlib.Path) -> list[str]:
+    """The CPUs a run was started or resumed on (``machines.csv``: model and instruction set,
+    e.g. ``AMD EPYC AVX2``), each once, in order; empty without a record."""
+    try:
+        with (run_dir / "machines.csv").open(newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return []
+    return list(dict.fromkeys(" ".join(x for x in (r.get("cpu"), r.get("cpu_capability")) if x) for r in rows))
 
 
 def logged_here(run_dir: pathlib.Path) -> bool | None:
@@ -191,3 +207,33 @@ def plan_line(spent: dict[str, float | None], estimates: list[Estimate], seeds: 
     done = sum(1 for h in spent.values() if h is not None)
     return (f"plan: about {total:.1f} h of training in all ({logged:.1f} h logged by {done} runs, "
             f"{sum(left):.1f} h left), {total / max(1, seeds):.1f} h a seed")
+
+
+@dataclass
+class PlanEstimate:
+    """A plan's trainings left (``(run, "new" | "resume" | "busy")``, busy runs included: another
+    process trains them, but they are the plan's work all the same), the step each has logged,
+    their :class:`Estimate`, and ``spent``: :func:`logged_hours` of every run the plan has started."""
+
+    left: list[tuple[RunSpec, str]]
+    steps: list[int | None]
+    estimates: list[Estimate]
+    spent: dict[str, float | None]
+
+    def lines(self, seeds: int, parallel: int | None) -> list[str]:
+        """:func:`plan_line` and :func:`total_line`."""
+        return [plan_line(self.spent, self.estimates, seeds), total_line(self.estimates, parallel)]
+
+
+def plan_estimate(p, rc) -> PlanEstimate:
+    """:class:`PlanEstimate` of a :class:`~bevnav.reproduce.runner.Plan` under ``rc``
+    (a :class:`~bevnav.reproduce.runner.ReproduceConfig`)."""
+    from bevnav.reproduce.runner import logged_step
+
+    out = pathlib.Path(rc.out)
+    left = list(p.train) + [(spec, "busy") for spec, _ in p.busy]
+    steps = [logged_step(out / spec.name) if state != "new" else None for spec, state in left]
+    estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(left, steps)], out)
+    started = [*p.done_runs, *(spec for spec, _ in left)]  # new runs log nothing: None
+    return PlanEstimate(left, steps, estimates, {spec.name: logged_hours(out / spec.name) for spec in started})
+

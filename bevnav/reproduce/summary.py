@@ -4,7 +4,8 @@ both collision models side by side, for the README.
 Below it, every configuration's success rates aggregated over a group of settings and its seeds
 (:mod:`bevnav.reproduce.aggregate`: interquartile mean and the probability that bevnav beats it,
 with stratified bootstrap intervals over the seeds), and ``aggregate.png``, their picture; then
-every configuration paired with bevnav on the same episodes (exact McNemar), line by line.
+every configuration paired with bevnav on the same episodes (exact McNemar), line by line; and
+what the runs cost (hours, rates, CPUs) with the plan's totals.
 
 The README's results tables are this file's, copied by ``tools/readme_results.py`` (a
 test checks that they agree), so that the README's numbers always come from the command
@@ -140,6 +141,39 @@ def paired_summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
     return lines
 
 
+def compute_lines(tables: list[Table], rc: ReproduceConfig, parallel: int | None = None) -> list[str]:
+    """What the runs cost: per configuration (in sorted run order) each seed's env steps so far,
+    hours logged (:func:`~bevnav.reproduce.estimate.logged_hours`), median env steps/s and the
+    CPUs it ran on, as a Markdown table; then the dry run's plan and total lines
+    (``parallel`` trainings at once, default this machine's cores)."""
+    import os
+
+    from bevnav.reproduce.estimate import logged_hours, median_rate, plan_estimate, run_machines
+    from bevnav.reproduce.runner import logged_step, plan
+    from bevnav.reproduce.tables import merge_tables
+
+    p = plan(merge_tables(tables), rc)
+    done = set(p.done_runs)
+    configs: dict[str, list] = {}
+    for spec in sorted(dict.fromkeys(s for t in tables for s in t.runs(rc.seeds)), key=lambda s: s.method_key()):
+        configs.setdefault(spec.name.rsplit("-s", 1)[0], []).append(spec)
+    lines = ["| configuration | seeds done | env steps | hours logged | median env steps/s | CPUs |",
+             "| --- | ---: | --- | --- | --- | --- |"]
+    for config, specs in configs.items():
+        dirs = [pathlib.Path(rc.out) / spec.name for spec in specs]
+        steps = [logged_step(d) for d in dirs]
+        if not any(steps):
+            continue
+        hours, rates = [logged_hours(d) for d in dirs], [median_rate(d) for d in dirs]
+        cell = lambda xs, f: " / ".join("–" if x is None else f(x) for x in xs)
+        cpus = ", ".join(dict.fromkeys(c for d in dirs for c in run_machines(d))) or "not recorded"
+        lines.append(f"| {config} | {sum(spec in done for spec in specs)} of {len(specs)} | "
+                     f"{cell(steps, lambda x: f'{x / 1000:.0f}k')} | {cell(hours, lambda x: f'{x:.1f}')} | "
+                     f"{cell(rates, lambda x: f'{x:.1f}')} | {cpus} |")
+    pe = plan_estimate(p, rc)
+    return lines + [""] + [f"`{line}`" for line in pe.lines(rc.seeds, parallel or os.cpu_count())]
+
+
 def aggregate_groups(tables: list[Table]) -> dict[str, list[Row]]:
     """The settings the aggregates pool: Tables 1 and 2 together (their methods in both worlds
     and the crowds), any other table alone (Table 3: its K configurations); title -> rows."""
@@ -254,6 +288,16 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
         "moves from seed to seed is what the intervals above count. Each table's report has the same per "
         "setting.", "",
         "<!-- paired table -->"]
+    compute = [
+        "<!-- end of paired table -->", "",
+        "## Compute", "",
+        "What each run has cost so far, from its own logs: env steps (`losses.csv`'s last row), hours "
+        "(each logged row's env steps over the rate it logged, summed: wall time up to the last row, less "
+        "what interruptions lost), the median env steps/s after warm-up, and the CPUs it started or resumed "
+        "on (`machines.csv`). Rates depend on what else ran beside them (two trainings share two cores "
+        "here). Then the plan's totals, as `bevnav reproduce all --dry-run` prints them.", "",
+        "<!-- compute table -->"]
     path.write_text("\n".join(header + summary_lines(tables, rc) + middle + aggregate_lines(tables, rc, aggs)
-                              + paired + paired_summary_lines(tables, rc) + ["<!-- end of paired table -->"]) + "\n")
+                              + paired + paired_summary_lines(tables, rc) + compute + compute_lines(tables, rc)
+                              + ["<!-- end of compute table -->"]) + "\n")
     return path
