@@ -46,13 +46,13 @@ def _log_rows(run_dir: pathlib.Path) -> list[tuple[int | None, bool, float | Non
 
 
 def recent_rate(run_dir: pathlib.Path, rows: int = RECENT_ROWS) -> float | None:
-    """Median env steps/s of a run's last ``rows`` logged rows; None without a row after warm-up.
+    """Median env steps/s of a run's last ``rows`` logged rows (0: all); None without a row after warm-up.
 
     Rows without updates yet (the warm-up) are left out; the median also shrugs off the odd row
     a resume's replay refill inflates.
     """
     logged = [rate for _, updating, rate in _log_rows(run_dir) or [] if updating]
-    rates = [x for x in logged[-rows:] if x is not None and x > 0]  # rows = 0: all of them
+    rates = [x for x in (logged[-rows:] if rows else logged) if x is not None and x > 0]
     return statistics.median(rates) if rates else None
 
 
@@ -236,4 +236,3 @@ def plan_estimate(p, rc) -> PlanEstimate:
     estimates = estimate_trainings([(spec, rc.steps - (s or 0)) for (spec, _), s in zip(left, steps)], out)
     started = [*p.done_runs, *(spec for spec, _ in left)]  # new runs log nothing: None
     return PlanEstimate(left, steps, estimates, {spec.name: logged_hours(out / spec.name) for spec in started})
-
