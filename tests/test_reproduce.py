@@ -881,3 +881,24 @@ def test_the_compute_table_gives_each_seeds_steps_hours_rate_and_cpus_then_the_p
     assert lines[2] == "| sac-b | 0 of 2 | 3k / – | 1.9 / – | 0.4 / – | Some CPU AVX2, Other CPU AVX512 |"
     assert len(lines) == 6 and lines[3] == ""  # dmcl never started: no line
     assert lines[4].startswith("`plan: ") and lines[5].startswith("`training: ")
+
+
+def test_a_cloud_history_trial_needs_its_own_out_and_point_cloud_methods_and_reaches_the_runs(tmp_path, capsys):
+    from bevnav.cli import main
+    from bevnav.reproduce.runner import run_config
+    from bevnav.train import write_config
+
+    trial = ["--cloud-history", "2", "--history-stride", "3", "--dry-run"]
+    assert main(["reproduce", "table2", "--methods", "bevnav", *trial]) == 2  # the default --out
+    assert "give it its own --out" in capsys.readouterr().err
+    assert main(["reproduce", "table2", "--out", str(tmp_path), *trial]) == 2  # dmcl is in Table 2
+    assert capsys.readouterr().err.strip() == ("bevnav reproduce: error: --cloud-history: dmcl see depth images, not "
+                                               "clouds; choose point-cloud methods with --methods, e.g. --methods bevnav")
+    argv = ["reproduce", "table2", "--methods", "bevnav", "--seeds", "1", "--out", str(tmp_path)]
+    assert main([*argv, *trial]) == 0 and "train bevnav-s0 (new" in capsys.readouterr().out
+    # a run of the paper's configuration in the trial's folder: the trial's flags make it another one
+    (tmp_path / "bevnav-s0").mkdir()
+    write_config(run_config(RunSpec("bevnav", 0), ReproduceConfig(out=str(tmp_path))), tmp_path / "bevnav-s0")
+    assert main([*argv, *trial]) == 2
+    assert "trained with cloud_history = 0, this reproduce asks for 2" in capsys.readouterr().err
+    assert main([*argv, "--dry-run"]) == 0  # without them, the same run

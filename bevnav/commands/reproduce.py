@@ -38,6 +38,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling of the runs (default flatten; max is the paper's, see docs/perception.md)")
+    p.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
+                   help="a trial beyond the paper (its own --out): the runs see this many past clouds beside the "
+                        "current one (bevnav train --cloud-history; point-cloud methods; default 0)")
+    p.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
+                   help="steps between those past clouds (default 1)")
+    p.add_argument("--history-points", type=int, default=0, metavar="N",
+                   help="points kept of each past cloud (default 0: all)")
     p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
                    help="collision model of the evaluations: the env's 0.3 m disc (default) or the P3-DX "
                         "footprint (writes <table>-footprint.md; the runs train with the disc either way)")
@@ -91,6 +98,10 @@ def run(args: argparse.Namespace) -> int:
     rc.train["num_envs"] = args.num_envs
     if args.pool:
         rc.sac["pool"] = args.pool
+    if args.cloud_history:
+        check_history_trial(args, table)
+        rc.train.update(cloud_history=args.cloud_history, history_stride=args.history_stride,
+                        history_points=args.history_points)
     p = plan(table, rc)
     if args.eval_only:
         p = p.evaluations_only()
@@ -124,6 +135,24 @@ def run(args: argparse.Namespace) -> int:
     if len(full_tables) == len(load_tables()):  # every table: the README's summary of them
         print(f"wrote {write_summary(full_tables, rc, results, command)}")
     return 1 if failed else 0
+
+
+def check_history_trial(args: argparse.Namespace, table) -> None:
+    """A ``--cloud-history`` reproduce is a trial beside the paper's runs, never among them: it
+    needs its own ``--out`` and point-cloud methods only (:class:`UserError` otherwise)."""
+    from bevnav.cli import UserError
+    from bevnav.rl.methods import METHODS
+
+    if args.cloud_history < 0 or args.history_stride < 1 or args.history_points < 0:
+        raise UserError(f"--cloud-history {args.cloud_history} --history-stride {args.history_stride} "
+                        f"--history-points {args.history_points}: need FRAMES >= 0, STEPS >= 1, N >= 0")
+    if pathlib.Path(args.out).resolve() == pathlib.Path(DEFAULT_OUT).resolve():
+        raise UserError(f"--cloud-history: a trial beyond the paper; give it its own --out ({DEFAULT_OUT} holds "
+                        "the paper's configuration), e.g. --out runs/memory")
+    depth = sorted({r.method for r in table.rows if METHODS[r.method]["encoder"] == "depth"})
+    if depth:
+        raise UserError(f"--cloud-history: {', '.join(depth)} see depth images, not clouds; choose point-cloud "
+                        "methods with --methods, e.g. --methods bevnav")
 
 
 def results_dir(out: str) -> str:
