@@ -274,3 +274,25 @@ def test_run_tool_exits_quietly_when_the_pipe_closes_or_on_ctrl_c(monkeypatch, c
     assert run_tool(closed_pipe) == 141 and sys.stdout.name == "/dev/null"
     with pytest.raises(SystemExit):  # a tool's own exit code passes through
         run_tool(lambda: sys.exit(1))
+
+
+def test_recheck_eval_replays_an_evaluation_and_counts_the_episodes_that_differ(fake_run, tmp_path):
+    import recheck_eval
+
+    from bevnav.cli import main
+    from bevnav.errors import BevnavError
+
+    js = fake_run / "eval" / "square-p0.json"
+    assert main(["eval", str(fake_run / "policy.pt"), "--world", "square", "--episodes", "4", "--num-envs", "2",
+                 "--max-steps", "30", "--seed", "3", "--json", str(js)]) == 0
+    assert recheck_eval.main([str(js), "--json", str(tmp_path / "r.json")]) == 0  # this code wrote it: all the same
+    r = json.loads((tmp_path / "r.json").read_text())[0]
+    assert (r["episodes"], r["identical"]) == (4, 4)
+    report = json.loads(js.read_text())
+    report["episodes"][1]["ret"] += 1.0  # as if another code had rounded one episode's return differently
+    js.write_text(json.dumps(report))
+    assert recheck_eval.main([str(js)]) == 1
+    report["policy_step"] = 12345
+    js.write_text(json.dumps(report))
+    with pytest.raises(BevnavError, match="evaluated the policy of step 12345"):
+        recheck_eval.recheck(js)
