@@ -284,6 +284,46 @@ def plot_aggregates(panels: dict[str, list], out: str | pathlib.Path, title: str
     return _write(fig, out)
 
 
+def plot_paired(panels: dict[str, list[tuple[str, dict]]], out: str | pathlib.Path, title: str | None = None,
+                reference: str = "bevnav") -> pathlib.Path:
+    """Paired differences at a glance: one panel per collision model, in each a line per
+    comparison with SR(``reference``) - SR(it) over the paired episodes (dot) and its 95% bootstrap
+    interval (bar; :func:`bevnav.reproduce.paired.difference_interval`), filled where the exact
+    McNemar p < 0.05. ``panels``: title -> ``[(label, paired_stats dict)]``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    height = max((len(v) for v in panels.values()), default=1)
+    fig, axes = plt.subplots(1, max(1, len(panels)), figsize=(6.5 * max(1, len(panels)), 0.32 * height + 1.6),
+                             squeeze=False, sharey=True)
+    labels = list(dict.fromkeys(label for entries in panels.values() for label, _ in entries))
+    for ax, (name, entries) in zip(axes.flat, panels.items()):
+        if not labels:
+            ax.set_axis_off()
+            ax.set_title(name, fontsize=9)
+            ax.text(0.5, 0.5, "no configuration paired with the reference yet", ha="center", fontsize=8)
+            continue
+        for label, x in entries:
+            y = labels.index(label)
+            d, (lo, hi) = x["sr_a"] - x["sr_b"], x["diff_ci"]
+            colour = "tab:blue" if d >= 0 else "tab:red"
+            ax.hlines(y, lo, hi, color=colour, lw=5, alpha=0.4)
+            ax.plot([d], [y], "o", ms=5, color=colour, mfc=colour if x["p"] < 0.05 else "white")
+        ax.axvline(0.0, color="0.3", lw=0.8)
+        ax.set_yticks(range(len(labels)), labels, fontsize=7)
+        ax.set(ylim=(len(labels) - 0.5, -0.5), title=name,
+               xlabel=f"SR {reference} - SR it, paired episodes (filled: McNemar p < 0.05)")
+        ax.title.set_fontsize(9)
+        ax.xaxis.label.set_fontsize(8)
+        ax.grid(alpha=0.3, axis="x")
+    fig.suptitle(title or f"{reference} against each configuration on the same episodes (95% bootstrap over episodes)",
+                 fontsize=10)
+    fig.tight_layout()
+    return _write(fig, out)
+
+
 ENDING_COLOURS = {"success": "tab:green", "static": "tab:red", "box": "tab:orange", "pedestrian": "tab:purple",
                   "timeout": "0.6"}
 

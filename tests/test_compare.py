@@ -90,3 +90,20 @@ def test_the_summary_pairs_each_configuration_with_bevnav_pooling_crowds_and_sha
     # lobby p5 and p10 pooled, seed 0 only (the one sac-b has): 8 episodes, bevnav 6, sac-b 7
     assert lines[3] == "| Lobby-World + 5 / 10 pedestrians | sac-b | 0 | 0.75 / 0.88 (1 : 2, p = 1) | – |"
     assert len(lines) == 4  # bevnav is the reference; dmcl has no evaluations
+
+
+def test_the_paired_difference_interval_covers_the_difference_and_shrinks_with_episodes(tmp_path):
+    from bevnav.report import plot_paired
+    from bevnav.reproduce.paired import difference_interval
+
+    small = {"both": 50, "a_only": 12, "b_only": 4, "neither": 34}  # SR A - SR B = 0.08 over 100
+    lo, hi = difference_interval(small)
+    assert lo < 0.08 < hi and lo > -0.02 and hi < 0.18
+    assert difference_interval(small) == (lo, hi)  # fixed seed: the same report twice
+    big = {k: 10 * v for k, v in small.items()}
+    blo, bhi = difference_interval(big)
+    assert blo < 0.08 < bhi and (bhi - blo) < 0.5 * (hi - lo)  # ~1/sqrt(10) as wide
+    assert difference_interval({"both": 60, "a_only": 0, "b_only": 0, "neither": 40}) == (0.0, 0.0)
+    stats = {"sr_a": 0.62, "sr_b": 0.54, "p": 0.04, "diff_ci": (lo, hi)}
+    out = plot_paired({"disc": [("Square-World: sac-b", stats)], "footprint": []}, tmp_path / "p" / "paired.png")
+    assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 5_000

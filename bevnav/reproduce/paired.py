@@ -45,13 +45,28 @@ def mcnemar_exact(a_only: int, b_only: int) -> float:
     return 1.0 if n == 0 else float(binomtest(a_only, n, 0.5).pvalue)
 
 
+def difference_interval(counts: dict, level: float = 0.95, reps: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """Bootstrap interval of SR A - SR B over paired episodes: the episodes redrawn with
+    replacement, i.e. the four :func:`paired_counts` cells drawn from a multinomial at their
+    shares (fixed ``seed``, so a report is reproducible)."""
+    import numpy as np
+
+    cells = np.array([counts["both"], counts["a_only"], counts["b_only"], counts["neither"]], np.float64)
+    n = int(cells.sum())
+    draws = np.random.default_rng(seed).multinomial(n, cells / n, size=reps)
+    diff = (draws[:, 1] - draws[:, 2]) / n
+    lo, hi = np.quantile(diff, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
 def paired_stats(a_reports: list[dict], b_reports: list[dict]) -> dict:
     """:func:`paired_counts` plus ``episodes``, both success rates (``sr_a``, ``sr_b``) over the
-    paired episodes and the exact McNemar ``p``."""
+    paired episodes, the exact McNemar ``p`` and ``diff_ci``, the 95% bootstrap interval of
+    ``sr_a - sr_b`` (:func:`difference_interval`)."""
     c = paired_counts(a_reports, b_reports)
     n = sum(c.values())
     return {**c, "episodes": n, "sr_a": (c["both"] + c["a_only"]) / n, "sr_b": (c["both"] + c["b_only"]) / n,
-            "p": mcnemar_exact(c["a_only"], c["b_only"])}
+            "p": mcnemar_exact(c["a_only"], c["b_only"]), "diff_ci": difference_interval(c)}
 
 
 def outcomes(reports: list[dict]) -> dict[str, float]:

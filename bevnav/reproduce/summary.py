@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import re
 
-from bevnav.report import plot_aggregates
+from bevnav.report import plot_aggregates, plot_paired
 from bevnav.reproduce.aggregate import REPS, MethodAggregate, aggregate, format_estimate
 from bevnav.reproduce.report import (COLLISION_TITLES, COLLISIONS, WORLD_TITLES, format_cell, paper_cell,
                                      recipe_text, row_reports, row_results)
@@ -105,23 +106,20 @@ def _paired_cell(x: dict | None) -> str:
     return f"{x['sr_a']:.2f} / {x['sr_b']:.2f} ({x['a_only']} : {x['b_only']}, p = {x['p']:.2g})"
 
 
-def paired_summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
-    """The Markdown table of paired comparisons: each configuration against bevnav on the same
-    episodes, per line of :func:`summary_lines` (a line of several crowd sizes pools them), the
-    seeds both have pooled; both collision models. A cell: both SRs over the paired episodes,
-    the episodes only bevnav / only the other solves, and the exact McNemar p
-    (:func:`bevnav.reproduce.paired.paired_stats`)."""
+def paired_summary(tables: list[Table], rc: ReproduceConfig) -> list[dict]:
+    """Each configuration against bevnav on the same episodes, per line of :func:`summary_lines`
+    (a line of several crowd sizes pools them), the seeds both have pooled; both collision
+    models. One dict per line: ``setting``, ``config``, ``seeds`` (per model, e.g. ``"0, 1"``) and
+    ``stats`` (per model: :func:`bevnav.reproduce.paired.paired_stats`, None without a pair)."""
     from bevnav.reproduce.paired import paired_stats
 
     models = {c: dataclasses.replace(rc, collision=c) for c in COLLISIONS}
-    lines = ["| setting | bevnav vs | seeds | SR bevnav / it (bevnav only : it only, p), 0.3 m disc | "
-             "the same, P3-DX footprint |",
-             "| --- | --- | ---: | --- | --- |"]
+    out = []
     for table in tables:
         for (world, config), rows in _groups(table).items():
             if config == REFERENCE:
                 continue
-            cells, seeds = {}, {}
+            stats, seeds = {}, {}
             for c, m in models.items():
                 a, b, shared = [], [], set()
                 for row in rows:
@@ -131,13 +129,25 @@ def paired_summary_lines(tables: list[Table], rc: ReproduceConfig) -> list[str]:
                     a += [ra[s] for s in both]
                     b += [rb[s] for s in both]
                     shared |= set(both)
-                cells[c] = paired_stats(a, b) if a else None
+                stats[c] = paired_stats(a, b) if a else None
                 seeds[c] = ", ".join(map(str, sorted(shared)))
-            if not any(cells.values()):
-                continue
-            seed_cell = " / ".join(dict.fromkeys(v for v in seeds.values() if v))
-            lines.append(f"| {_setting(table, world, rows)} | {config} | {seed_cell} | {_paired_cell(cells['disc'])} | "
-                         f"{_paired_cell(cells['footprint'])} |")
+            if any(stats.values()):
+                out.append({"setting": _setting(table, world, rows), "config": config, "seeds": seeds, "stats": stats})
+    return out
+
+
+def paired_summary_lines(tables: list[Table], rc: ReproduceConfig, pairs: list[dict] | None = None) -> list[str]:
+    """:func:`paired_summary` (``pairs``, computed when not given) as a Markdown table. A cell: both
+    SRs over the paired episodes, the episodes only bevnav / only the other solves, and the exact
+    McNemar p."""
+    pairs = paired_summary(tables, rc) if pairs is None else pairs
+    lines = ["| setting | bevnav vs | seeds | SR bevnav / it (bevnav only : it only, p), 0.3 m disc | "
+             "the same, P3-DX footprint |",
+             "| --- | --- | ---: | --- | --- |"]
+    for x in pairs:
+        seed_cell = " / ".join(dict.fromkeys(v for v in x["seeds"].values() if v))
+        lines.append(f"| {x['setting']} | {x['config']} | {seed_cell} | {_paired_cell(x['stats']['disc'])} | "
+                     f"{_paired_cell(x['stats']['footprint'])} |")
     return lines
 
 
@@ -297,7 +307,13 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
         "on (`machines.csv`). Rates depend on what else ran beside them (two trainings share two cores "
         "here). Then the plan's totals, as `bevnav reproduce all --dry-run` prints them.", "",
         "<!-- compute table -->"]
+    pairs = paired_summary(tables, rc)
+    short = lambda setting: re.sub(r" \+ ([\d /]+) pedestrians", lambda m: f" + {m[1].replace(' / ', ', ')} ped.", setting)
+    paired_figure = plot_paired({COLLISION_TITLES[c]: [(f"{short(x['setting'])}: {x['config']}", x["stats"][c])
+                                                       for x in pairs if x["stats"][c]] for c in COLLISIONS},
+                                path.parent / "paired.png")
+    paired[-1:-1] = [f"![SR difference to bevnav on the same episodes]({paired_figure.name})", ""]
     path.write_text("\n".join(header + summary_lines(tables, rc) + middle + aggregate_lines(tables, rc, aggs)
-                              + paired + paired_summary_lines(tables, rc) + compute + compute_lines(tables, rc)
+                              + paired + paired_summary_lines(tables, rc, pairs) + compute + compute_lines(tables, rc)
                               + ["<!-- end of compute table -->"]) + "\n")
     return path
