@@ -60,14 +60,14 @@ def test_the_compare_command_prints_a_table_and_errors_in_one_line(tmp_path, cap
     out = tmp_path / "cmp.json"
     assert main(["compare", str(a), "--vs", str(b), "--collision", "disc", "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "| square-p0 | disc | 2 | 1.000 | 0.500 | 1 | 0 | 1 |" in text
+    # 2 paired episodes: the bootstrap draws the one A-only episode 0, 1 or 2 times
+    assert "| square-p0 | disc | 2 | 1.000 | 0.500 | +0.500 [+0.000, +1.000] | 1 | 0 | 1 |" in text
     assert json.loads(out.read_text())[0]["a_only"] == 1
     assert main(["compare", str(a), "--vs", str(b), "--collision", "footprint"]) == 2
     assert "no setting is evaluated in every run of both groups with --collision footprint" in capsys.readouterr().err
     assert main(["compare", str(a), "--vs", str(tmp_path / "nowhere")]) == 2
     err = capsys.readouterr().err
     assert "nowhere: no eval/ folder" in err and len(err.strip().splitlines()) == 1
-
 
 
 def test_the_summary_pairs_each_configuration_with_bevnav_pooling_crowds_and_shared_seeds(tmp_path):

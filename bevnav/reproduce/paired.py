@@ -143,11 +143,13 @@ def compare_runs(a_runs: list[pathlib.Path], b_runs: list[pathlib.Path], collisi
 
 def compare_table(lines: list[dict]) -> list[str]:
     """:func:`compare_runs`' lines as a Markdown table."""
-    out = ["| setting | collision | episodes | SR A | SR B | A only | B only | exact McNemar p | "
+    out = ["| setting | collision | episodes | SR A | SR B | A - B [95%] | A only | B only | exact McNemar p | "
            "collisions A / B | time to goal A / B (s) |",
-           "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+           "| --- | --- | ---: | ---: | ---: | --- | ---: | ---: | ---: | --- | --- |"]
     for x in lines:
+        lo, hi = x["diff_ci"]
         out.append(f"| {x['setting']} | {x['collision']} | {x['episodes']} | {x['sr_a']:.3f} | {x['sr_b']:.3f} | "
+                   f"{x['sr_a'] - x['sr_b']:+.3f} [{lo:+.3f}, {hi:+.3f}] | "
                    f"{x['a_only']} | {x['b_only']} | {x['p']:.2g} | {x['a']['collision']:.3f} / "
                    f"{x['b']['collision']:.3f} | {x['a']['time to goal']:.1f} / {x['b']['time to goal']:.1f} |")
     return out
