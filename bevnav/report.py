@@ -98,6 +98,13 @@ def _write(fig, out) -> pathlib.Path:
     return out
 
 
+def _empty_panel(ax, title: str, text: str) -> None:
+    """A panel with nothing to draw yet: its title and why."""
+    ax.set_axis_off()
+    ax.set_title(title, fontsize=9)
+    ax.text(0.5, 0.5, text, ha="center", fontsize=8)
+
+
 def _style(ax) -> None:
     """Grid, a legend when there are labels, env steps as 50k, 100k, ..."""
     from matplotlib.ticker import FuncFormatter
@@ -261,9 +268,7 @@ def plot_aggregates(panels: dict[str, list], out: str | pathlib.Path, title: str
     colour = {m: f"C{i % 10}" for i, m in enumerate(labels)}
     for ax, (name, aggs) in zip(axes.flat, panels.items()):
         if not aggs:
-            ax.set_axis_off()
-            ax.set_title(name, fontsize=9)
-            ax.text(0.5, 0.5, "no configuration evaluated in every setting yet", ha="center", fontsize=8)
+            _empty_panel(ax, name, "no configuration evaluated in every setting yet")
             continue
         for y, a in enumerate(aggs):
             p, lo, hi = a.iqm
@@ -301,9 +306,7 @@ def plot_paired(panels: dict[str, list[tuple[str, dict]]], out: str | pathlib.Pa
     labels = list(dict.fromkeys(label for entries in panels.values() for label, _ in entries))
     for ax, (name, entries) in zip(axes.flat, panels.items()):
         if not labels:
-            ax.set_axis_off()
-            ax.set_title(name, fontsize=9)
-            ax.text(0.5, 0.5, "no configuration paired with the reference yet", ha="center", fontsize=8)
+            _empty_panel(ax, name, "no configuration paired with the reference yet")
             continue
         for label, x in entries:
             y = labels.index(label)

@@ -19,6 +19,8 @@ HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, w
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from bevnav.commands.train import add_history_arguments
+
     p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians), table3 (K = 0..3), "
                                  "a comma-separated list of them, or all (the three in one plan: shared runs "
                                  "trained once, seed 0 of everything before seed 1 of anything)")
@@ -38,13 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling of the runs (default flatten; max is the paper's, see docs/perception.md)")
-    p.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
-                   help="a trial beyond the paper (its own --out): the runs see this many past clouds beside the "
-                        "current one (bevnav train --cloud-history; point-cloud methods; default 0)")
-    p.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
-                   help="steps between those past clouds (default 1)")
-    p.add_argument("--history-points", type=int, default=0, metavar="N",
-                   help="points kept of each past cloud (default 0: all)")
+    add_history_arguments(p, "a trial beyond the paper, with its own --out: the runs ")
     p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
                    help="collision model of the evaluations: the env's 0.3 m disc (default) or the P3-DX "
                         "footprint (writes <table>-footprint.md; the runs train with the disc either way)")

@@ -59,13 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
                    help="collision model: a 0.3 m disc about base_link (default) or the P3-DX's 0.44 x 0.38 m "
                         "rectangle")
-    p.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
-                   help="append this many past clouds to each observation's, moved into the current frame with "
-                        "the robot's motion (a memory of what left the view; point-cloud methods; default 0)")
-    p.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
-                   help="steps between those past clouds (default 1: the last FRAMES steps)")
-    p.add_argument("--history-points", type=int, default=0, metavar="N",
-                   help="keep N points of each past cloud (a uniform sample; default 0: all 1024)")
+    add_history_arguments(p)
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
                    help="stop as Ctrl-C would after this many hours (checkpoint written; exit code 124; "
@@ -85,6 +79,18 @@ def ignored_on_resume(args: argparse.Namespace) -> list[str]:
     defaults = vars(p.parse_args([]))
     return [f"--{k.replace('_', '-')}" for k, v in vars(args).items()
             if k in defaults and k not in RESUME_OPTIONS and v != defaults[k]]
+
+
+def add_history_arguments(p: argparse.ArgumentParser, what: str = "") -> None:
+    """``--cloud-history``, ``--history-stride``, ``--history-points`` (TrainConfig's
+    ``cloud_history``, ``history_stride``, ``history_points``); ``what`` opens the first help."""
+    p.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
+                   help=f"{what}append this many past clouds to each observation's, moved into the current frame "
+                        "with the robot's motion (a memory of what left the view; point-cloud methods; default 0)")
+    p.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
+                   help="steps between those past clouds (default 1: the last FRAMES steps)")
+    p.add_argument("--history-points", type=int, default=0, metavar="N",
+                   help="keep N points of each past cloud (a uniform sample; default 0: all 1024)")
 
 
 def run(args: argparse.Namespace) -> int:
