@@ -477,6 +477,11 @@ def test_a_run_taken_by_another_process_after_the_plan_is_busy_not_a_failure(tmp
     assert not any(line.startswith("failed") for line in logs)
 
 
+def _no_interval(line: str) -> str:
+    """A paired-comparison row without the bootstrap interval of its difference (tested in test_compare)."""
+    return re.sub(r" \[[^\]]*\]", "", line)
+
+
 def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
     from bevnav.reproduce.report import paired_lines, table_reports
 
@@ -497,11 +502,11 @@ def test_paired_comparisons_pool_the_seeds_both_methods_have(tmp_path):
     report("sac-b-s2", [1, 1, 1, 1])  # no bevnav seed 2: not paired
     report("bevnav-s9", [0, 0, 0, 0])  # outside the seeds asked for: ignored
     lines = paired_lines(table, table_reports(table, rc))
-    rows = [line for line in lines if line.startswith("| square")]
-    assert rows == ["| square | 0 | bevnav vs sac-b | 0 | 4 | 2 | 0 | 0.75 | 0.25 | 0.5 |"]
+    rows = [_no_interval(line) for line in lines if line.startswith("| square")]
+    assert rows == ["| square | 0 | bevnav vs sac-b | 0 | 4 | 2 | 0 | 0.75 | 0.25 | +0.50 | 0.5 |"]
     report("sac-b-s1", [0, 0, 0, 0])
-    rows = [line for line in paired_lines(table, table_reports(table, rc)) if line.startswith("| square")]
-    assert rows == ["| square | 0 | bevnav vs sac-b | 0, 1 | 8 | 4 | 0 | 0.62 | 0.12 | 0.125 |"]
+    rows = [_no_interval(line) for line in paired_lines(table, table_reports(table, rc)) if line.startswith("| square")]
+    assert rows == ["| square | 0 | bevnav vs sac-b | 0, 1 | 8 | 4 | 0 | 0.62 | 0.12 | +0.50 | 0.125 |"]
 
 
 def test_paired_comparisons_pool_the_crowd_sizes_a_pair_met_in(tmp_path):
@@ -520,11 +525,11 @@ def test_paired_comparisons_pool_the_crowd_sizes_a_pair_met_in(tmp_path):
     report("sac-b-s0", 5, [1, 0, 0, 0])
     report("bevnav-s1", 10, [1, 1, 0, 0])
     report("sac-b-s1", 10, [0, 0, 0, 1])
-    lines = paired_lines(table, table_reports(table, rc))
-    assert "| lobby | 5 | bevnav vs sac-b | 0 | 4 | 2 | 0 | 0.75 | 0.25 | 0.5 |" in lines
-    assert "| lobby | 10 | bevnav vs sac-b | 1 | 4 | 2 | 1 | 0.50 | 0.25 | 1 |" in lines
+    lines = [_no_interval(line) for line in paired_lines(table, table_reports(table, rc))]
+    assert "| lobby | 5 | bevnav vs sac-b | 0 | 4 | 2 | 0 | 0.75 | 0.25 | +0.50 | 0.5 |" in lines
+    assert "| lobby | 10 | bevnav vs sac-b | 1 | 4 | 2 | 1 | 0.50 | 0.25 | +0.25 | 1 |" in lines
     # both crowd sizes, their seeds' episodes together: 4 against 1 of 8
-    assert lines[-1] == "| lobby | 5/10 pooled | bevnav vs sac-b | 0, 1 | 8 | 4 | 1 | 0.62 | 0.25 | 0.375 |"
+    assert lines[-1] == "| lobby | 5/10 pooled | bevnav vs sac-b | 0, 1 | 8 | 4 | 1 | 0.62 | 0.25 | +0.38 | 0.375 |"
 
 
 def test_reproduce_joins_a_ray_cluster_started_with_token_authentication(tmp_path):

@@ -177,8 +177,10 @@ def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
 
     def line(world, peds, pair: str, seeds: str, a: list[dict], b: list[dict]) -> str:
         x = paired_stats(a, b)
+        lo, hi = x["diff_ci"]
         return (f"| {world} | {peds} | {pair} | {seeds} | {x['episodes']} | {x['a_only']} | {x['b_only']} | "
-                f"{x['sr_a']:.2f} | {x['sr_b']:.2f} | {x['p']:.3g} |")
+                f"{x['sr_a']:.2f} | {x['sr_b']:.2f} | {x['sr_a'] - x['sr_b']:+.2f} [{lo:+.2f}, {hi:+.2f}] | "
+                f"{x['p']:.3g} |")
 
     lines = []
     crowds: dict[tuple[str, str], list] = {}  # (world, pair) -> per crowd setting (pedestrians, seeds, A, B)
@@ -210,11 +212,12 @@ def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
     return ["", "## Paired comparisons", "",
             "Every method meets the same episodes, so per-episode outcomes pair up: seed i of one run is paired with "
             "seed i of the other, the seeds both have are pooled, and only the episodes one policy solves and the "
-            "other does not count (exact McNemar test, two-sided); \"pooled\" lines pool the crowd sizes too. "
+            "other does not count (exact McNemar test, two-sided); A - B is the difference of the SRs with its 95% "
+            "bootstrap interval over the paired episodes; \"pooled\" lines pool the crowd sizes too. "
             "This asks whether these trained policies differ on this episode distribution; the seed-to-seed "
             "spread of a method is in the intervals above, not here.",
-            "", "| world | pedestrians | A vs B | seeds | episodes | A only | B only | SR A | SR B | p |",
-            "|---|---|---|---|---|---|---|---|---|---|", *lines]
+            "", "| world | pedestrians | A vs B | seeds | episodes | A only | B only | SR A | SR B | A - B [95%] | p |",
+            "|---|---|---|---|---|---|---|---|---|---|---|", *lines]
 
 
 def _label(row: Row, table: Table) -> str:
