@@ -829,6 +829,15 @@ def test_the_summary_has_a_line_per_configuration_and_both_collision_models(tmp_
     (f, (flo, fhi)) = sr(("square", 0), "footprint")
     assert summary_lines([table], rc)[2] == \
         f"| Square-World | sac-b | 1 | {s:.2f} [{lo:.2f}, {hi:.2f}] | {f:.2f} [{flo:.2f}, {fhi:.2f}] | 0.90 |"
+    # the same as data (summary.json): strict JSON, the rows evaluated, the paper beside them
+    from bevnav.reproduce.summary import summary_data
+
+    data = summary_data([table], rc)
+    json.dumps(data, allow_nan=False)
+    square = [r for r in data["rows"] if (r["method"], r["world"], r["collision"]) == ("sac-b", "square", "disc")]
+    assert len(square) == 1 and square[0]["seeds"] == [0] and square[0]["paper"]["sr"] == 0.9
+    assert square[0]["sr"]["mean"] == s and square[0]["sr"]["interval"] == [lo, hi] and square[0]["sr"]["per_seed"] == [s]
+    assert not [r for r in data["rows"] if r["method"] == "curl-b"] and len(data["rows"]) == 6  # 3 settings x 2 models
 
 
 def test_a_row_beyond_the_paper_shows_dashes_for_the_paper_and_is_paired_with_bevnav(tmp_path):

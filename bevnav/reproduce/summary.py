@@ -5,7 +5,8 @@ Below it, every configuration's success rates aggregated over a group of setting
 (:mod:`bevnav.reproduce.aggregate`: interquartile mean and the probability that bevnav beats it,
 with stratified bootstrap intervals over the seeds), and ``aggregate.png``, their picture; then
 every configuration paired with bevnav on the same episodes (exact McNemar), line by line; and
-what the runs cost (hours, rates, CPUs) with the plan's totals.
+what the runs cost (hours, rates, CPUs) with the plan's totals. ``summary.json`` holds the
+same as data (:func:`summary_data`).
 
 The README's results tables are this file's, copied by ``tools/readme_results.py`` (a
 test checks that they agree), so that the README's numbers always come from the command
@@ -16,6 +17,8 @@ hold the rest: velocity, SPL, reward, curves, paired tests.
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 import pathlib
 import re
 
@@ -24,7 +27,7 @@ from bevnav.reproduce.aggregate import REPS, MethodAggregate, aggregate, format_
 from bevnav.reproduce.report import (COLLISION_TITLES, COLLISIONS, WORLD_TITLES, format_cell, paper_cell,
                                      recipe_text, row_reports, row_results)
 from bevnav.reproduce.runner import ReproduceConfig, floor_eval
-from bevnav.reproduce.tables import DEFAULT_K, Row, Table
+from bevnav.reproduce.tables import DEFAULT_K, METRICS, Row, Table
 
 FLOOR = "goal-seeker (floor)"
 REFERENCE = "bevnav"  # the configuration every other one is compared with in the aggregates
@@ -256,6 +259,51 @@ def aggregate_lines(tables: list[Table], rc: ReproduceConfig, aggs=None) -> list
     return lines
 
 
+def _plain(x):
+    """``x`` with tuples as lists and NaN as None: strict JSON."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _interval(mean: float, half) -> tuple[float, float]:
+    """(low, high) of :func:`~bevnav.reproduce.report.row_results`' interval: a t half-width over
+    seeds, or already (low, high) for one seed's episode interval."""
+    return tuple(half) if isinstance(half, (tuple, list)) else (mean - half, mean + half)
+
+
+def summary_data(tables: list[Table], rc: ReproduceConfig, aggs=None, pairs=None) -> dict:
+    """What ``summary.md`` shows, as data (``summary.json``): every table row evaluated in either
+    collision model with each metric's mean, 95% interval (low, high: Student's t over seeds, or
+    with one seed its episode interval) and per-seed values beside the paper's numbers; the aggregates
+    (:func:`aggregates`); the paired comparisons (:func:`paired_summary`). NaN is null."""
+    aggs = aggregates(tables, rc) if aggs is None else aggs
+    pairs = paired_summary(tables, rc) if pairs is None else pairs
+    rows = []
+    for table in tables:
+        for row in table.rows:
+            for c in COLLISIONS:
+                reports = row_reports(row, dataclasses.replace(rc, collision=c))
+                if not reports:
+                    continue
+                res = row_results(reports)
+                rows.append({"table": table.name, "method": row.method, "k": row.k, "world": row.world,
+                             "pedestrians": row.pedestrians, "collision": c, "seeds": sorted(reports),
+                             "steps": res["steps"], "paper": row.paper or None,
+                             **{m: {"mean": res[m][0], "interval": _interval(*res[m]), "per_seed": res[f"{m}_per_seed"]}
+                                for m in METRICS}})
+    return _plain({
+        "preset": rc.preset, "steps": rc.steps, "episodes": rc.episodes, "episode_seed": rc.episode_seed,
+        "rows": rows,
+        "aggregates": [{"group": title, "collision": c, "settings": settings, **dataclasses.asdict(a)}
+                       for (title, c), (settings, found) in aggs.items() for a in found],
+        "paired": pairs})
+
+
 def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | pathlib.Path,
                   command: str) -> pathlib.Path:
     """Write ``<results_dir>/summary.md`` (:func:`summary_lines` with a header on how it was made)."""
@@ -316,4 +364,6 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
     path.write_text("\n".join(header + summary_lines(tables, rc) + middle + aggregate_lines(tables, rc, aggs)
                               + paired + paired_summary_lines(tables, rc, pairs) + compute + compute_lines(tables, rc)
                               + ["<!-- end of compute table -->"]) + "\n")
+    data = summary_data(tables, rc, aggs, pairs)
+    (path.parent / "summary.json").write_text(json.dumps({"command": command, **data}, indent=1) + "\n")
     return path
