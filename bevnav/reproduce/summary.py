@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import pathlib
 import re
 
@@ -259,17 +258,6 @@ def aggregate_lines(tables: list[Table], rc: ReproduceConfig, aggs=None) -> list
     return lines
 
 
-def _plain(x):
-    """``x`` with tuples as lists and NaN as None: strict JSON."""
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def _interval(mean: float, half) -> tuple[float, float]:
     """(low, high) of :func:`~bevnav.reproduce.report.row_results`' interval: a t half-width over
     seeds, or already (low, high) for one seed's episode interval."""
@@ -281,6 +269,8 @@ def summary_data(tables: list[Table], rc: ReproduceConfig, aggs=None, pairs=None
     collision model with each metric's mean, 95% interval (low, high: Student's t over seeds, or
     with one seed its episode interval) and per-seed values beside the paper's numbers; the aggregates
     (:func:`aggregates`); the paired comparisons (:func:`paired_summary`). NaN is null."""
+    from bevnav.evaluate import json_safe
+
     aggs = aggregates(tables, rc) if aggs is None else aggs
     pairs = paired_summary(tables, rc) if pairs is None else pairs
     rows = []
@@ -296,7 +286,7 @@ def summary_data(tables: list[Table], rc: ReproduceConfig, aggs=None, pairs=None
                              "steps": res["steps"], "paper": row.paper or None,
                              **{m: {"mean": res[m][0], "interval": _interval(*res[m]), "per_seed": res[f"{m}_per_seed"]}
                                 for m in METRICS}})
-    return _plain({
+    return json_safe({
         "preset": rc.preset, "steps": rc.steps, "episodes": rc.episodes, "episode_seed": rc.episode_seed,
         "rows": rows,
         "aggregates": [{"group": title, "collision": c, "settings": settings, **dataclasses.asdict(a)}
