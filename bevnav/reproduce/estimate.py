@@ -130,7 +130,7 @@ class Estimate:
         return None if self.rate is None else self.steps_left / self.rate / 3600
 
 
-def _configuration(name: str) -> str:
+def configuration_name(name: str) -> str:
     """A run's name without its seed: ``bevnav-k1-s2`` -> ``bevnav-k1``."""
     return re.sub(r"-s\d+$", "", name)
 
@@ -162,7 +162,7 @@ def estimate_trainings(trainings: list[tuple[RunSpec, int]], out: pathlib.Path) 
         rate, donors = logged.get(spec.name), [spec.name]
         if rate is None:  # borrow: the same configuration's seeds, else the method's runs, else its twins'
             donors = []
-            for same in (_configuration, _method, _cost_twins):
+            for same in (configuration_name, _method, _cost_twins):
                 key = same(spec.name)
                 donors = [n for n in logged if key is not None and same(n) == key]
                 if donors:

@@ -160,7 +160,7 @@ def compute_lines(tables: list[Table], rc: ReproduceConfig, parallel: int | None
     (``parallel`` trainings at once, default this machine's cores)."""
     import os
 
-    from bevnav.reproduce.estimate import logged_hours, median_rate, plan_estimate, run_machines
+    from bevnav.reproduce.estimate import configuration_name, logged_hours, median_rate, plan_estimate, run_machines
     from bevnav.reproduce.runner import logged_step, plan
     from bevnav.reproduce.tables import merge_tables
 
@@ -168,7 +168,7 @@ def compute_lines(tables: list[Table], rc: ReproduceConfig, parallel: int | None
     done = set(p.done_runs)
     configs: dict[str, list] = {}
     for spec in sorted(dict.fromkeys(s for t in tables for s in t.runs(rc.seeds)), key=lambda s: s.method_key()):
-        configs.setdefault(spec.name.rsplit("-s", 1)[0], []).append(spec)
+        configs.setdefault(configuration_name(spec.name), []).append(spec)
     lines = ["| configuration | seeds done | env steps | hours logged | median env steps/s | CPUs |",
              "| --- | ---: | --- | --- | --- | --- |"]
     for config, specs in configs.items():
