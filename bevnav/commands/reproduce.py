@@ -139,9 +139,14 @@ def check_history_trial(args: argparse.Namespace, table) -> None:
     from bevnav.cli import UserError
     from bevnav.rl.methods import METHODS
 
-    if args.cloud_history < 0 or args.history_stride < 1 or args.history_points < 0:
-        raise UserError(f"--cloud-history {args.cloud_history} --history-stride {args.history_stride} "
-                        f"--history-points {args.history_points}: need FRAMES >= 0, STEPS >= 1, N >= 0")
+    from bevnav.envs.history import HistoryConfig
+
+    try:  # the ranges HistoryConfig accepts; its message names the field ("history stride: ...")
+        HistoryConfig(args.cloud_history, args.history_stride, args.history_points)
+    except ValueError as exc:
+        field, _, why = str(exc).removeprefix("history ").partition(": ")
+        flag = {"frames": "cloud-history", "stride": "history-stride", "points": "history-points"}[field]
+        raise UserError(f"--{flag}: {why}") from None
     if pathlib.Path(args.out).resolve() == pathlib.Path(DEFAULT_OUT).resolve():
         raise UserError(f"--cloud-history: a trial beyond the paper; give it its own --out ({DEFAULT_OUT} holds "
                         "the paper's configuration), e.g. --out runs/memory")
