@@ -274,17 +274,23 @@ class CSVLog:
 
     def drop_after(self, step: int) -> int:
         """Remove the rows logged after ``step`` (a resumed run repeats them); returns how many."""
-        if not self.path.exists():
-            return 0
-        with self.path.open(newline="") as f:
-            rows = list(csv.reader(f))
-        keep = [rows[0]] + [r for r in rows[1:] if r and float(r[0]) <= step]
-        if len(keep) == len(rows):
-            return 0
-        text = io.StringIO(newline="")
-        csv.writer(text).writerows(keep)
-        atomic_write_text(self.path, text.getvalue())
-        return len(rows) - len(keep)
+        return drop_rows_after(self.path, step)
+
+
+def drop_rows_after(path: pathlib.Path, step: int) -> int:
+    """Remove the rows of a step-first CSV log (train.csv, eval.csv, losses.csv) after ``step``,
+    atomically; returns how many (0 for a missing file)."""
+    if not path.exists():
+        return 0
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    keep = rows[:1] + [r for r in rows[1:] if r and float(r[0]) <= step]
+    if len(keep) == len(rows):
+        return 0
+    text = io.StringIO(newline="")
+    csv.writer(text).writerows(keep)
+    atomic_write_text(path, text.getvalue())
+    return len(rows) - len(keep)
 
 
 def loss_fields() -> list[str]:

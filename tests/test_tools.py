@@ -90,6 +90,26 @@ def test_snapshot_runs_copies_what_a_resumed_reproduce_needs_and_not_the_replay(
     assert not (dest / "tiny-run" / "checkpoint.pt").exists()
 
 
+def test_snapshot_of_a_run_still_training_cuts_its_logs_to_the_checkpoint(fake_run, tmp_path):
+    # the tiny policy file reads as a checkpoint at step 4000; the logs went on to 6000
+    shutil.copy(TINY, fake_run / "checkpoint.pt")
+    for name, fields in (("train.csv", ["fps"]), ("eval.csv", ["sr", "spl", "reward", "collision_rate"]),
+                         ("losses.csv", ["critic_loss"])):
+        rows = [",".join([str(s)] + ["0.5"] * len(fields)) for s in range(1000, 7000, 1000)]
+        (fake_run / name).write_text("\n".join([",".join(["step", *fields]), *rows]) + "\n")
+    dest = tmp_path / "artifacts"
+    res = _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "checkpoint at step 4000; 6 log rows after it left out" in res.stdout
+    for name in ("train.csv", "eval.csv", "losses.csv"):
+        steps = [line.split(",")[0] for line in (dest / "tiny-run" / name).read_text().splitlines()[1:]]
+        assert steps == ["1000", "2000", "3000", "4000"], name
+    assert len((fake_run / "train.csv").read_text().splitlines()) == 7  # the run's own logs untouched
+    (fake_run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    res = _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path)
+    assert res.returncode != 0 and "checkpoint.pt: not a readable checkpoint" in res.stderr
+
+
 def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp_path):
     import json
 

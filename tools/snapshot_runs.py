@@ -9,7 +9,9 @@ done.json and eval/ (not the replay buffer, which is hundreds of MB) to artifact
 a finished run (done.json) goes without its checkpoint (12 MB, only needed to extend it) unless
 ``--with-checkpoint``, and the checkpoint an earlier snapshot left in ``--dest`` is removed
 (``--dest artifacts/runs/reproduce`` for reproduce runs: ``cp -r artifacts/runs/reproduce runs/``
-and the same ``bevnav reproduce`` command then resumes them). Resume with
+and the same ``bevnav reproduce`` command then resumes them). A run may be snapshotted while it
+trains: its latest periodic checkpoint (every ``checkpoint_every`` = 5k steps) is copied first and
+the copied logs are cut to that step, so the snapshot is one consistent state to resume from. Resume with
 ``cp -r artifacts/runs/<name> runs/ && bevnav train --resume runs/<name>``: the replay buffer
 refills from the resumed policy. ``--pretrained RUN`` also makes RUN's policy the one shipped
 in the package (``bevnav/pretrained/``, what ``bevnav eval --pretrained`` runs), with a card
@@ -26,7 +28,11 @@ import pathlib
 import shutil
 import sys
 
-FILES = ("config.toml", "eval.csv", "train.csv", "losses.csv", "checkpoint.pt", "policy.pt", "done.json", "machines.csv")
+# checkpoint.pt first: a run that is still training writes a new one every few thousand steps,
+# and its logs, copied after it, then reach at least its step (the rows past it are cut below)
+FILES = ("checkpoint.pt", "config.toml", "eval.csv", "train.csv", "losses.csv", "policy.pt", "done.json",
+         "machines.csv")
+LOGS = ("train.csv", "eval.csv", "losses.csv")  # step-first logs: a resume drops their rows past the checkpoint
 DIRS = ("eval",)  # bevnav reproduce's evaluations of the run: their JSONs (the PNGs are in docs/results)
 
 
@@ -57,7 +63,9 @@ def main() -> None:
             for f in sorted((run / d).glob("*.json")):
                 (dst / d).mkdir(exist_ok=True)
                 shutil.copy2(f, dst / d / f.name)
-        print(f"{run} -> {dst}")
+        training = not (run / "done.json").exists() and (dst / "checkpoint.pt").exists()
+        cut = cut_logs_to_checkpoint(dst) if training else ""
+        print(f"{run} -> {dst}{cut}")
     if args.curves:
         from bevnav.report import plot_curves
 
@@ -70,6 +78,20 @@ def main() -> None:
     print(f"{args.dest}: {size / 1e6:.1f} MB" + (" (the device tool sends at most 64 MiB of working tree: "
                                                   "tools/device_check.sh says how to leave artifacts/ out)"
                                                   if size > 45e6 else ""))
+
+
+def cut_logs_to_checkpoint(dst: pathlib.Path) -> str:
+    """Cut the copied logs of an unfinished run to its copied checkpoint's step, as a resume from
+    that checkpoint would (a run snapshotted while it trains has logged past its last checkpoint);
+    returns a note for the output line."""
+    from bevnav.train import CheckpointError, drop_rows_after, load_checkpoint
+
+    try:
+        step = int(load_checkpoint(dst / "checkpoint.pt")["step"])
+    except CheckpointError as exc:
+        sys.exit(f"snapshot_runs: error: {exc}")
+    dropped = sum(drop_rows_after(dst / f, step) for f in LOGS)
+    return f" (checkpoint at step {step}" + (f"; {dropped} log rows after it left out)" if dropped else ")")
 
 
 def run_table(runs) -> str:
