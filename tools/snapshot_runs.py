@@ -63,7 +63,7 @@ def main() -> None:
             for f in sorted((run / d).glob("*.json")):
                 (dst / d).mkdir(exist_ok=True)
                 shutil.copy2(f, dst / d / f.name)
-        training = not (run / "done.json").exists() and (dst / "checkpoint.pt").exists()
+        training = not (run / "done.json").exists() and (run / "checkpoint.pt").exists()
         cut = cut_logs_to_checkpoint(dst) if training else ""
         print(f"{run} -> {dst}{cut}")
     if args.curves:
