@@ -25,6 +25,8 @@ def test_every_command_has_a_module_whose_help_is_the_top_level_line(capsys):
     (["eval", "--pretrained", "--max-steps", "0"], "--max-steps: must be >= 1, got 0"),
     (["reproduce", "table1", "--episodes", "0", "--dry-run"], "--episodes: must be >= 1, got 0"),
     (["reproduce", "table1", "--num-cpus", "0", "--dry-run"], "--num-cpus: must be >= 1, got 0"),
+    (["reproduce", "table2", "--methods", "bevnav", "--out", "runs/memory", "--cloud-history", "2",
+      "--history-stride", "0", "--dry-run"], "--history-stride: must be >= 1, got 0"),
 ])
 def test_counts_out_of_range_are_one_line_errors(argv, message, capsys):
     assert main(argv) == 2
