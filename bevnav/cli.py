@@ -54,6 +54,17 @@ def require_positive(args: argparse.Namespace, *flags: str) -> None:
             raise UserError(f"--{flag.replace('_', '-')}: must be >= 1, got {value}")
 
 
+def field_as_flag(exc: Exception, args: argparse.Namespace, renames: dict[str, str] | None = None) -> UserError:
+    """A config check's ``"field: why"`` (e.g. TrainConfig's ``num_envs: must be >= 1``) as the
+    user typed it: ``"--num-envs: why"`` when ``field`` (or its flag in ``renames``, field ->
+    attribute) is one of ``args``' options; the message unchanged otherwise."""
+    field, sep, why = str(exc).partition(": ")
+    flag = (renames or {}).get(field, field)
+    if sep and hasattr(args, flag):
+        return UserError(f"--{flag.replace('_', '-')}: {why}")
+    return UserError(str(exc))
+
+
 def output_paths(**paths: str | None) -> None:
     """Make the folders of a command's output files (``flag=path``; None: not asked for) before
     the work that fills them, so that a bad path fails in one line now rather than after a long

@@ -60,3 +60,16 @@ def test_a_cuda_device_without_cuda_is_one_line_in_eval_too(capsys):
         pytest.skip("this machine has CUDA")
     assert main(["eval", "--pretrained", "--device", "cuda", "--episodes", "1"]) == 2
     assert capsys.readouterr().err.strip() == "bevnav eval: error: --device cuda: CUDA is not available on this machine"
+
+
+def test_field_as_flag_names_the_option_typed_and_leaves_other_messages_alone():
+    import argparse
+
+    from bevnav.cli import field_as_flag
+
+    args = argparse.Namespace(num_envs=0, max_episode_steps=0)
+    assert str(field_as_flag(ValueError("num_envs: must be >= 1, got 0"), args)) == "--num-envs: must be >= 1, got 0"
+    renamed = field_as_flag(ValueError("max_steps: must be >= 1"), args, {"max_steps": "max_episode_steps"})
+    assert str(renamed) == "--max-episode-steps: must be >= 1"
+    assert str(field_as_flag(ValueError("sensor: unknown sensor 'x'"), args)) == "sensor: unknown sensor 'x'"
+    assert str(field_as_flag(ValueError("no colon here"), args)) == "no colon here"

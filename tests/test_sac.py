@@ -410,9 +410,11 @@ def test_resume_refuses_options_it_would_not_apply_in_one_line(tmp_path, capsys)
 def test_train_refuses_counts_out_of_range_in_one_line_before_making_a_run_directory(tmp_path, capsys):
     from bevnav.cli import main
 
-    for argv, msg in ((["--steps", "-5"], "steps: must be >= 1, got -5"),
-                      (["--num-envs", "0"], "num_envs: must be >= 1, got 0"),
-                      (["--warmup", "-1"], "warmup: must be >= 0, got -1")):
+    for argv, msg in ((["--steps", "-5"], "--steps: must be >= 1, got -5"),
+                      (["--num-envs", "0"], "--num-envs: must be >= 1, got 0"),
+                      (["--warmup", "-1"], "--warmup: must be >= 0, got -1"),
+                      (["--max-episode-steps", "0"], "--max-episode-steps: must be >= 1, got 0"),
+                      (["--cloud-history", "2", "--history-stride", "0"], "--history-stride: must be >= 1, got 0")):
         assert main(["train", "--out", str(tmp_path / "run"), *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert err == [f"bevnav train: error: {msg}"]
@@ -420,7 +422,7 @@ def test_train_refuses_counts_out_of_range_in_one_line_before_making_a_run_direc
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.toml").write_text(f'out = "{tmp_path / "old"}"\n')  # a run's saved config
     assert main(["train", "--resume", str(tmp_path / "old"), "--steps", "0"]) == 2
-    assert "steps: must be >= 1, got 0" in capsys.readouterr().err
+    assert "--steps: must be >= 1, got 0" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, expected", [

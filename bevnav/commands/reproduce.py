@@ -136,17 +136,16 @@ def run(args: argparse.Namespace) -> int:
 def check_history_trial(args: argparse.Namespace, table) -> None:
     """A ``--cloud-history`` reproduce is a trial beside the paper's runs, never among them: it
     needs its own ``--out`` and point-cloud methods only (:class:`UserError` otherwise)."""
-    from bevnav.cli import UserError
+    from bevnav.cli import UserError, field_as_flag
     from bevnav.errors import BevnavError
     from bevnav.rl.methods import METHODS
     from bevnav.train import make_config
 
-    try:  # the ranges every run's TrainConfig checks; its fields are the flags' names ("history_stride: ...")
+    try:  # the ranges every run's TrainConfig checks
         make_config(cloud_history=args.cloud_history, history_stride=args.history_stride,
                     history_points=args.history_points)
     except BevnavError as exc:
-        field, _, why = str(exc).partition(": ")
-        raise UserError(f"--{field.replace('_', '-')}: {why}") from None
+        raise field_as_flag(exc, args) from None
     if pathlib.Path(args.out).resolve() == pathlib.Path(DEFAULT_OUT).resolve():
         raise UserError(f"--cloud-history: a trial beyond the paper; give it its own --out ({DEFAULT_OUT} holds "
                         "the paper's configuration), e.g. --out runs/memory")

@@ -107,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> dict:
+    from bevnav.cli import field_as_flag
     from bevnav.errors import BevnavError
     from bevnav.train import read_config, train
 
@@ -119,7 +120,10 @@ def _run(args: argparse.Namespace) -> dict:
         cfg = read_config(pathlib.Path(args.resume))
         cfg.out = str(args.resume)  # the run may have been moved or copied
         if args.steps is not None:
-            cfg = dataclasses.replace(cfg, steps=args.steps)  # extend (or shorten) the run; checked as new
+            try:  # extend (or shorten) the run; checked as new
+                cfg = dataclasses.replace(cfg, steps=args.steps)
+            except BevnavError as exc:
+                raise field_as_flag(exc, args) from None
         return train(cfg, resume=True, progress=not args.no_progress)
     return train(config_from_args(args), progress=not args.no_progress)
 
@@ -127,6 +131,8 @@ def _run(args: argparse.Namespace) -> dict:
 def config_from_args(args: argparse.Namespace):
     """The :class:`~bevnav.train.TrainConfig` of a new run: the options, with ``--recipe``'s
     values where ``--velocity-weight``, ``--progress-weight`` or ``--pool`` is not given."""
+    from bevnav.cli import field_as_flag
+    from bevnav.errors import BevnavError
     from bevnav.train import RECIPES, make_config
 
     recipe = {k: v if getattr(args, k) is None else getattr(args, k) for k, v in RECIPES[args.recipe].items()}
@@ -134,16 +140,18 @@ def config_from_args(args: argparse.Namespace):
                                   ("pool", recipe["pool"]), ("n_step", args.n_step),
                                   ("lr_decay_every", args.lr_decay_every)) if v is not None}
     out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
-    cfg = make_config(args.method, args.preset, world=args.world, pedestrians=args.pedestrians,
-                      steps=args.steps if args.steps is not None else 200_000,
-                      seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
-                      updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
-                      eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
-                      save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies,
-                      buffer_size=args.buffer_size,
-                      max_steps=args.max_episode_steps, threads=args.threads,
-                      velocity_weight=recipe["velocity_weight"], progress_weight=recipe["progress_weight"],
-                      sensor=args.sensor, collision=args.collision, cloud_history=args.cloud_history,
-                      history_stride=args.history_stride, history_points=args.history_points,
-                      sac_overrides=sac_over)
-    return cfg
+    fields = dict(world=args.world, pedestrians=args.pedestrians,
+                  steps=args.steps if args.steps is not None else 200_000,
+                  seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
+                  updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
+                  eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
+                  save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies,
+                  buffer_size=args.buffer_size,
+                  max_steps=args.max_episode_steps, threads=args.threads,
+                  velocity_weight=recipe["velocity_weight"], progress_weight=recipe["progress_weight"],
+                  sensor=args.sensor, collision=args.collision, cloud_history=args.cloud_history,
+                  history_stride=args.history_stride, history_points=args.history_points)
+    try:
+        return make_config(args.method, args.preset, sac_overrides=sac_over, **fields)
+    except BevnavError as exc:  # TrainConfig names its field ("num_envs: ..."); the user typed a flag
+        raise field_as_flag(exc, args, {"max_steps": "max_episode_steps"}) from None
