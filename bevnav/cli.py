@@ -45,13 +45,18 @@ class UserError(Exception):
     """A mistake in the user's input: printed as one line, exit code 2, no traceback."""
 
 
+def option(attr: str) -> str:
+    """The flag of an argparse attribute, as typed: ``num_envs`` -> ``--num-envs``."""
+    return f"--{attr.replace('_', '-')}"
+
+
 def require_positive(args: argparse.Namespace, *flags: str) -> None:
     """:class:`UserError` naming the first of ``flags`` (attribute names, e.g. ``num_envs``) whose
     value is below 1; None (not given) passes."""
     for flag in flags:
         value = getattr(args, flag)
         if value is not None and value < 1:
-            raise UserError(f"--{flag.replace('_', '-')}: must be >= 1, got {value}")
+            raise UserError(f"{option(flag)}: must be >= 1, got {value}")
 
 
 def field_as_flag(exc: Exception, args: argparse.Namespace, renames: dict[str, str] | None = None) -> UserError:
@@ -61,7 +66,7 @@ def field_as_flag(exc: Exception, args: argparse.Namespace, renames: dict[str, s
     field, sep, why = str(exc).partition(": ")
     flag = (renames or {}).get(field, field)
     if sep and hasattr(args, flag):
-        return UserError(f"--{flag.replace('_', '-')}: {why}")
+        return UserError(f"{option(flag)}: {why}")
     return UserError(str(exc))
 
 
@@ -76,11 +81,11 @@ def output_paths(**paths: str | None) -> None:
             continue
         p = pathlib.Path(path)
         if p.is_dir():
-            raise UserError(f"--{flag.replace('_', '-')} {path}: is a directory, not a file")
+            raise UserError(f"{option(flag)} {path}: is a directory, not a file")
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise UserError(f"--{flag.replace('_', '-')} {path}: cannot make its folder ({exc.strerror})") from None
+            raise UserError(f"{option(flag)} {path}: cannot make its folder ({exc.strerror})") from None
 
 
 def build_parser() -> argparse.ArgumentParser:

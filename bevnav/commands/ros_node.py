@@ -50,12 +50,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError
+    from bevnav.cli import UserError, option
     from bevnav.ros.node import run_node
 
     for name in ("rate", "watchdog", "max_v", "max_w"):
         if not getattr(args, name) > 0:
-            raise UserError(f"--{name.replace('_', '-')}: must be > 0, got {getattr(args, name)}")
+            raise UserError(f"{option(name)}: must be > 0, got {getattr(args, name)}")
     if args.goal_radius < 0:
         raise UserError(f"--goal-radius: must be >= 0, got {args.goal_radius}")
     return run_node(args)

@@ -74,10 +74,12 @@ RESUME_OPTIONS = ("resume", "steps", "no_progress", "time_limit")
 def ignored_on_resume(args: argparse.Namespace) -> list[str]:
     """The options given beside ``--resume`` that it would not apply (those differing from their
     defaults), as ``--flag`` names."""
+    from bevnav.cli import option
+
     p = argparse.ArgumentParser()
     add_arguments(p)
     defaults = vars(p.parse_args([]))
-    return [f"--{k.replace('_', '-')}" for k, v in vars(args).items()
+    return [option(k) for k, v in vars(args).items()
             if k in defaults and k not in RESUME_OPTIONS and v != defaults[k]]
 
 
