@@ -3,6 +3,8 @@
 import argparse
 import json
 
+import pytest
+
 from bevnav.bench import train as bench_train
 
 
@@ -27,3 +29,16 @@ def test_quick_train_bench_times_past_clouds_beside_none_and_skips_them_for_dept
                               "--history-stride", "3"])
     rows = [(r["method"], r["cloud_history"], r["history_stride"]) for r in bench_train.run(args)["methods"]]
     assert rows == [("sac-b", 0, None), ("sac-b", 2, 3), ("dmcl", 0, None)]
+
+
+def test_train_bench_checks_every_run_config_before_the_first_trains_and_names_the_flag():
+    from bevnav.cli import UserError
+
+    parser = argparse.ArgumentParser()
+    bench_train.add_arguments(parser)
+    for argv, message in ((["--cloud-history", "0", "-1"], "--cloud-history: must be >= 0, got -1"),
+                          (["--cloud-history", "0", "3", "--history-stride", "0"], "--history-stride: must be >= 1"),
+                          (["--steps", "0"], "--steps: must be >= 1, got 0")):
+        # the bad value belongs to a later run (or to all): no run trains first (this would take minutes)
+        with pytest.raises(UserError, match=message):
+            bench_train.run(parser.parse_args(["--methods", "sac-b", "bevnav", *argv]))

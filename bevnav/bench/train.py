@@ -42,13 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="tiny runs (a smoke run, not a measurement)")
 
 
-def time_method(method: str, args: argparse.Namespace, out_dir: str, history: int = 0) -> dict | None:
-    """Train ``method`` for ``args.steps`` env steps (with ``history`` past clouds); its median
-    rates after the warm-up (None: a depth-image method asked for past clouds)."""
+def bench_config(method: str, args: argparse.Namespace, out_dir: str, history: int = 0):
+    """The TrainConfig ``method`` is timed with: ``bevnav reproduce``'s recipe for ``args.steps``
+    env steps, with ``history`` past clouds (None: a depth-image method asked for past clouds)."""
     import dataclasses
 
     from bevnav.reproduce.runner import ReproduceConfig, RunSpec, run_config
-    from bevnav.train import train
 
     rc = ReproduceConfig(out=out_dir, preset=args.preset, steps=args.steps, device=args.device)
     rc.train.update(warmup=args.warmup, log_every=args.log_every, eval_every=10**9, checkpoint_every=10**9,
@@ -59,6 +58,13 @@ def time_method(method: str, args: argparse.Namespace, out_dir: str, history: in
     if history:
         cfg = dataclasses.replace(cfg, cloud_history=history, history_stride=args.history_stride,
                                   history_points=args.history_points, out=f"{cfg.out}-history{history}")
+    return cfg
+
+
+def time_run(cfg, args: argparse.Namespace) -> dict:
+    """Train ``cfg`` (a :func:`bench_config`); its median rates after the warm-up."""
+    from bevnav.train import train
+
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(sys.stderr):  # the run's own lines; stdout is the JSON
         train(cfg, progress=False)
@@ -66,14 +72,28 @@ def time_method(method: str, args: argparse.Namespace, out_dir: str, history: in
     with open(os.path.join(cfg.out, "losses.csv")) as f:
         rows = [r for r in csv.DictReader(f) if int(r["step"]) > args.warmup + args.log_every]
     if not rows:
-        raise SystemExit(f"bench train: {method}: no logging interval after the warm-up "
+        raise SystemExit(f"bench train: {cfg.method}: no logging interval after the warm-up "
                          f"(steps {args.steps}, warmup {args.warmup}, log every {args.log_every})")
     med = lambda k: round(statistics.median(float(r[k]) for r in rows), 2)
-    return {"method": method, "preset": args.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
+    history = cfg.cloud_history
+    return {"method": cfg.method, "preset": args.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
             "cloud_history": history, "history_stride": args.history_stride if history else None,
             "history_points": (args.history_points or None) if history else None,
             "env_steps_per_s": med("env_steps_per_s"), "updates_per_s": med("updates_per_s"),
             "intervals": len(rows), "wall_s": round(wall, 1)}
+
+
+def bench_configs(args: argparse.Namespace, out_dir: str) -> list:
+    """Every (method, past clouds) run's config, built before the first run trains so that a value
+    out of range (``--steps 0``, ``--history-stride 0``, a negative ``--cloud-history``) is a
+    one-line error naming its flag, not a failure minutes in. None for a skipped depth method."""
+    from bevnav.cli import field_as_flag
+    from bevnav.errors import BevnavError
+
+    try:
+        return [(m, h, bench_config(m, args, out_dir, h)) for m in args.methods for h in args.cloud_history]
+    except BevnavError as exc:
+        raise field_as_flag(exc, args) from None
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -84,16 +104,14 @@ def run(args: argparse.Namespace) -> dict:
     load = loadavg()
     rows = []
     with tempfile.TemporaryDirectory(prefix="bevnav-bench-train-") as tmp:
-        for m in args.methods:
-            for h in args.cloud_history:
-                row = time_method(m, args, tmp, h)
-                if row is None:
-                    print(f"bench train: {m}: no past clouds for a depth-image method, skipped", file=sys.stderr)
-                    continue
-                rows.append(row)
-                print(f"bench train: {m}" + (f" with {h} past clouds" if h else "") +
-                      f": {rows[-1]['env_steps_per_s']} env steps/s, {rows[-1]['updates_per_s']} updates/s",
-                      file=sys.stderr, flush=True)
+        for m, h, cfg in bench_configs(args, tmp):
+            if cfg is None:
+                print(f"bench train: {m}: no past clouds for a depth-image method, skipped", file=sys.stderr)
+                continue
+            rows.append(time_run(cfg, args))
+            print(f"bench train: {m}" + (f" with {h} past clouds" if h else "") +
+                  f": {rows[-1]['env_steps_per_s']} env steps/s, {rows[-1]['updates_per_s']} updates/s",
+                  file=sys.stderr, flush=True)
     return {
         "benchmark": "train",
         "machine": machine_info(torch_threads=1, numba_threads=numba.get_num_threads(),
