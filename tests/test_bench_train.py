@@ -6,6 +6,7 @@ import json
 import pytest
 
 from bevnav.bench import train as bench_train
+from bevnav.cli import UserError
 
 
 def test_quick_train_bench_reports_rates_after_the_warmup_with_the_reproduce_recipe():
@@ -32,8 +33,6 @@ def test_quick_train_bench_times_past_clouds_beside_none_and_skips_them_for_dept
 
 
 def test_train_bench_checks_every_run_config_before_the_first_trains_and_names_the_flag():
-    from bevnav.cli import UserError
-
     parser = argparse.ArgumentParser()
     bench_train.add_arguments(parser)
     for argv, message in ((["--cloud-history", "0", "-1"], "--cloud-history: must be >= 0, got -1"),

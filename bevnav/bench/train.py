@@ -61,7 +61,7 @@ def bench_config(method: str, args: argparse.Namespace, out_dir: str, history: i
     return cfg
 
 
-def time_run(cfg, args: argparse.Namespace) -> dict:
+def time_run(cfg) -> dict:
     """Train ``cfg`` (a :func:`bench_config`); its median rates after the warm-up."""
     from bevnav.train import train
 
@@ -70,15 +70,15 @@ def time_run(cfg, args: argparse.Namespace) -> dict:
         train(cfg, progress=False)
     wall = time.perf_counter() - t0
     with open(os.path.join(cfg.out, "losses.csv")) as f:
-        rows = [r for r in csv.DictReader(f) if int(r["step"]) > args.warmup + args.log_every]
+        rows = [r for r in csv.DictReader(f) if int(r["step"]) > cfg.warmup + cfg.log_every]
     if not rows:
         raise SystemExit(f"bench train: {cfg.method}: no logging interval after the warm-up "
-                         f"(steps {args.steps}, warmup {args.warmup}, log every {args.log_every})")
+                         f"(steps {cfg.steps}, warmup {cfg.warmup}, log every {cfg.log_every})")
     med = lambda k: round(statistics.median(float(r[k]) for r in rows), 2)
     history = cfg.cloud_history
-    return {"method": cfg.method, "preset": args.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
-            "cloud_history": history, "history_stride": args.history_stride if history else None,
-            "history_points": (args.history_points or None) if history else None,
+    return {"method": cfg.method, "preset": cfg.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
+            "cloud_history": history, "history_stride": cfg.history_stride if history else None,
+            "history_points": (cfg.history_points or None) if history else None,
             "env_steps_per_s": med("env_steps_per_s"), "updates_per_s": med("updates_per_s"),
             "intervals": len(rows), "wall_s": round(wall, 1)}
 
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> dict:
             if cfg is None:
                 print(f"bench train: {m}: no past clouds for a depth-image method, skipped", file=sys.stderr)
                 continue
-            rows.append(time_run(cfg, args))
+            rows.append(time_run(cfg))
             print(f"bench train: {m}" + (f" with {h} past clouds" if h else "") +
                   f": {rows[-1]['env_steps_per_s']} env steps/s, {rows[-1]['updates_per_s']} updates/s",
                   file=sys.stderr, flush=True)

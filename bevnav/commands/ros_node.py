@@ -57,5 +57,5 @@ def run(args: argparse.Namespace) -> int:
         if not getattr(args, name) > 0:
             raise UserError(f"{option(name)}: must be > 0, got {getattr(args, name)}")
     if args.goal_radius < 0:
-        raise UserError(f"--goal-radius: must be >= 0, got {args.goal_radius}")
+        raise UserError(f"{option('goal_radius')}: must be >= 0, got {args.goal_radius}")
     return run_node(args)
