@@ -11,7 +11,7 @@ import pytest
 from bevnav.errors import BevnavError
 from bevnav.reproduce import ReproduceConfig, Row, RunSpec, Table, execute, get_table, plan, run_config, write_table
 from bevnav.reproduce.runner import check_ray_address, eval_job, eval_paths, train_job
-from tests.net import free_ports
+from tests.net import port_answers, start_server, stop_server
 
 PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
 
@@ -539,49 +539,24 @@ def test_reproduce_joins_a_ray_cluster_started_with_token_authentication(tmp_pat
     a Ray of its own. The client runs in a process of its own (Ray reads its auth mode once per
     process)."""
     pytest.importorskip("ray")
-    import contextlib
     import os
     import pathlib
-    import signal
-    import socket
     import subprocess
     import sys
-    import time
 
     token = "bevnav-test-token-0123456789abcdef0123456789abcdef"
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     env["HOME"] = str(tmp_path / "home")  # no ~/.ray/auth_token of this machine's
     head_env = dict(env, RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=token)
     ray_bin = pathlib.Path(sys.executable).with_name("ray")
-    head_log = tmp_path / "head.log"
 
-    def start_head():
-        """`ray start --head` on fresh ports; (process, GCS port) once the GCS port answers, or
-        (None, port) if the head exited first (a port taken between picking and binding)."""
-        port, agent_port, client_port = free_ports(3)
-        with head_log.open("a") as log:
-            head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", f"--port={port}", "--num-cpus=1",
-                                     "--include-dashboard=false", "--disable-usage-stats",
-                                     f"--dashboard-agent-listen-port={agent_port}", f"--ray-client-server-port={client_port}"],
-                                    env=head_env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        for _ in range(300):
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    return head, port
-            if head.poll() is not None:
-                with contextlib.suppress(ProcessLookupError):  # whatever it left in its group
-                    os.killpg(head.pid, signal.SIGKILL)
-                return None, port
-            time.sleep(0.2)
-        return head, port
+    def head_command(port, agent_port, client_port):
+        return [str(ray_bin), "start", "--head", "--block", f"--port={port}", "--num-cpus=1", "--include-dashboard=false",
+                "--disable-usage-stats", f"--dashboard-agent-listen-port={agent_port}", f"--ray-client-server-port={client_port}"]
 
-    head = None
+    head, (port, _, _) = start_server(head_command, lambda port, *_: port_answers(port), log_path=tmp_path / "head.log",
+                                      env=head_env, ports=3)
     try:
-        for _ in range(3):
-            head, port = start_head()
-            if head is not None:
-                break
-        assert head is not None, "ray start --head exited three times:\n" + head_log.read_text()[-3000:]
         client = f"""
 import dataclasses, json, sys
 sys.path.insert(0, {str(pathlib.Path(__file__).parents[1])!r})
@@ -603,15 +578,9 @@ print(json.dumps([[r["job"], r["run"], r.get("setting")] for r in res]))
             ["train", "sac-b-s0", None], ["eval", "sac-b-s0", "square-p0"], ["eval", "sac-b-s0", "lobby-p0"]]
         assert json.loads((tmp_path / "runs" / "sac-b-s0" / "done.json").read_text())["step"] >= 60
     finally:
-        if head is not None:
-            # SIGTERM to `ray start --block` alone: it drains the node and stops the processes it
-            # started (a SIGTERM to its whole group stops the GCS first, and the drain waits 30 s
-            # for it); then SIGKILL whatever is left in the group.
-            head.terminate()
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                head.wait(60)
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(head.pid, signal.SIGKILL)
+        # SIGTERM to `ray start --block` alone: it drains the node and stops what it started (a
+        # SIGTERM to its whole group stops the GCS first, and the drain waits 30 s for it)
+        stop_server(head)
 
 
 def test_reproduce_all_report_only_writes_each_table(tmp_path, capsys):

@@ -26,7 +26,7 @@ import pytest
 
 from bevnav.cli import main
 from bevnav.ros.rosimport import RosUnavailable, import_ros_messages, import_rospy
-from tests.net import free_port
+from tests.net import start_server, stop_server
 
 try:
     rospy = import_rospy()
@@ -58,28 +58,19 @@ def master(tmp_path_factory):
     if not (uri and _master_online(uri)):
         if shutil.which("roscore") is None:
             pytest.skip("no ROS master at $ROS_MASTER_URI and no roscore to start one")
-        port = free_port()
-        uri = f"http://127.0.0.1:{port}"
         home = tmp_path_factory.mktemp("roscore")
-        env = dict(os.environ, ROS_MASTER_URI=uri, ROS_HOME=str(home), ROS_LOG_DIR=str(home))
-        proc = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, start_new_session=True)
-        end = time.monotonic() + 30
-        while not _master_online(uri):
-            if time.monotonic() > end or proc.poll() is not None:
-                proc.kill()
-                pytest.fail("roscore did not come up within 30 s")
-            time.sleep(0.2)
+        env = dict(os.environ, ROS_HOME=str(home), ROS_LOG_DIR=str(home))
+        proc, (port,) = start_server(
+            lambda port: ["env", f"ROS_MASTER_URI=http://127.0.0.1:{port}", "roscore", "-p", str(port)],
+            lambda port: _master_online(f"http://127.0.0.1:{port}"), log_path=home / "roscore.log", env=env,
+            timeout=30)
+        uri = f"http://127.0.0.1:{port}"
     os.environ["ROS_MASTER_URI"] = uri
     if not rospy.core.is_initialized():
         rospy.init_node("bevnav_tests", anonymous=True, disable_signals=True)
     yield uri
     if proc is not None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
+        stop_server(proc, signal.SIGINT, wait=10)  # roslaunch stops its master and rosout
 
 
 @contextlib.contextmanager
