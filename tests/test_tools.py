@@ -269,7 +269,12 @@ def test_pedestrian_hits_pools_the_seeds_crowd_collisions_by_where_and_when(tmp_
     assert (r["seeds"], r["episodes"], r["hits"]) == ([0, 1], 6, 5)
     assert dict(r["where"]) == {"front": 1, "side": 3, "rear": 1}
     assert dict(r["when"]) == {"last view": 1, "2-10 steps": 1, "never": 1, "> 10 steps": 1, "not recorded": 1}
-    assert "| bevnav | 2 | 6 | 5 | 1 / 3 / 1 | 1 / 1 / 1 / 1 / 1 |" in pedestrian_hits.markdown(rows)
+    write("sac-b-s0", "lobby-p10-footprint.json", [hit(20.0, False), goal])
+    rows = pedestrian_hits.pedestrian_hits(tmp_path, "footprint")
+    table = pedestrian_hits.markdown(rows).splitlines()
+    assert "| bevnav | 2 | 6 | 5 | 1 / 3 / 1 | 1 / 1 / 1 / 1 / 1 |" in table
+    # pooled: 6 collisions, 2 of them front and 2 never seen
+    assert table[-1] == "| all 2, shares | 3 runs | 8 | 6 | 0.33 / 0.50 / 0.17 | 0.33 / 0.17 / 0.17 / 0.17 / 0.17 |"
     assert pedestrian_hits.pedestrian_hits(tmp_path, "disc")["bevnav"]["hits"] == 1
     out = _tool(ROOT / "tools" / "pedestrian_hits.py", tmp_path, "--json", tmp_path / "h.json", "--plot",
                 tmp_path / "h.png", cwd=tmp_path)

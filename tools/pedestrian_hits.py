@@ -78,13 +78,29 @@ def pedestrian_hits(runs_dir: pathlib.Path, collision: str) -> dict[str, dict]:
     return {k: {**v, "seeds": sorted(v["seeds"])} for k, v in sorted(out.items())}
 
 
+def pooled(rows: dict[str, dict]) -> dict:
+    """All configurations' counts together (the seeds of each kept apart: ``seeds`` is the
+    number of runs)."""
+    return {"seeds": sum(len(r["seeds"]) for r in rows.values()), "episodes": sum(r["episodes"] for r in rows.values()),
+            "hits": sum(r["hits"] for r in rows.values()),
+            "where": sum((Counter(r["where"]) for r in rows.values()), Counter()),
+            "when": sum((Counter(r["when"]) for r in rows.values()), Counter())}
+
+
 def markdown(rows: dict[str, dict]) -> str:
+    """One line per configuration (counts), then a line of all of them pooled, as shares of
+    their pedestrian collisions."""
     lines = ["| configuration | seeds | episodes | pedestrian collisions | front / side / rear | last seen: never / "
              "last view / 2-10 steps / > 10 steps / not recorded |", "| --- | ---: | ---: | ---: | --- | --- |"]
     for name, r in rows.items():
         lines.append(f"| {name} | {len(r['seeds'])} | {r['episodes']} | {r['hits']} | "
                      + " / ".join(str(r["where"][w]) for w in WHERE) + " | "
                      + " / ".join(str(r["when"][w]) for w in WHEN) + " |")
+    a = pooled(rows)
+    if a["hits"]:
+        share = lambda counts, keys: " / ".join(f"{counts[k] / a['hits']:.2f}" for k in keys)
+        lines.append(f"| all {len(rows)}, shares | {a['seeds']} runs | {a['episodes']} | {a['hits']} | "
+                     f"{share(a['where'], WHERE)} | {share(a['when'], WHEN)} |")
     return "\n".join(lines)
 
 
