@@ -43,7 +43,7 @@ def start_server(command, ready, *, log_path, env=None, ports=1, tries=3, timeou
                 break
             time.sleep(0.2)
         stop_server(proc, signal.SIGKILL)
-    raise AssertionError(f"{command(*picked)[0]} did not come up in {tries} tries:\n"
+    raise AssertionError(f"`{' '.join(command(*picked))}` did not come up in {tries} tries:\n"
                          + pathlib.Path(log_path).read_text()[-3000:])
 
 

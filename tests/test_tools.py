@@ -274,7 +274,7 @@ def test_pedestrian_hits_pools_the_seeds_crowd_collisions_by_where_and_when(tmp_
     table = pedestrian_hits.markdown(rows).splitlines()
     assert "| bevnav | 2 | 6 | 5 | 1 / 3 / 1 | 1 / 1 / 1 / 1 / 1 |" in table
     # pooled: 6 collisions, 2 of them front and 2 never seen
-    assert table[-1] == "| all 2, shares | 3 runs | 8 | 6 | 0.33 / 0.50 / 0.17 | 0.33 / 0.17 / 0.17 / 0.17 / 0.17 |"
+    assert table[-1] == "| all 2 configurations, shares | 3 runs | 8 | 6 | 0.33 / 0.50 / 0.17 | 0.33 / 0.17 / 0.17 / 0.17 / 0.17 |"
     assert pedestrian_hits.pedestrian_hits(tmp_path, "disc")["bevnav"]["hits"] == 1
     out = _tool(ROOT / "tools" / "pedestrian_hits.py", tmp_path, "--json", tmp_path / "h.json", "--plot",
                 tmp_path / "h.png", cwd=tmp_path)

@@ -99,7 +99,7 @@ def markdown(rows: dict[str, dict]) -> str:
     a = pooled(rows)
     if a["hits"]:
         share = lambda counts, keys: " / ".join(f"{counts[k] / a['hits']:.2f}" for k in keys)
-        lines.append(f"| all {len(rows)}, shares | {a['seeds']} runs | {a['episodes']} | {a['hits']} | "
+        lines.append(f"| all {len(rows)} configurations, shares | {a['seeds']} runs | {a['episodes']} | {a['hits']} | "
                      f"{share(a['where'], WHERE)} | {share(a['when'], WHEN)} |")
     return "\n".join(lines)
 
