@@ -19,17 +19,13 @@ def free_ports(n: int) -> list[int]:
         return [s.getsockname()[1] for s in socks]
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now (the OS picks it)."""
-    return free_ports(1)[0]
-
-
 def start_server(command, ready, *, log_path, env=None, ports=1, tries=3, timeout=60.0):
     """Start the server ``command(*ports)`` on fresh ports (in a session of its own, output
     appended to ``log_path``) until ``ready(*ports)`` holds; (process, ports).
 
-    A start whose process exits before it is ready (a port taken between picking and binding)
-    is retried on new ports, up to ``tries`` times; then AssertionError with the log's tail."""
+    A start whose process exits before it is ready (a port taken between picking and binding),
+    or is not ready within ``timeout`` seconds, is killed and retried on new ports, up to
+    ``tries`` times; then AssertionError with the log's tail."""
     for _ in range(tries):
         picked = free_ports(ports)
         with open(log_path, "a") as log:

@@ -79,9 +79,8 @@ def pedestrian_hits(runs_dir: pathlib.Path, collision: str) -> dict[str, dict]:
 
 
 def pooled(rows: dict[str, dict]) -> dict:
-    """All configurations' counts together (the seeds of each kept apart: ``seeds`` is the
-    number of runs)."""
-    return {"seeds": sum(len(r["seeds"]) for r in rows.values()), "episodes": sum(r["episodes"] for r in rows.values()),
+    """All configurations' counts together; ``runs``: how many runs (configuration and seed)."""
+    return {"runs": sum(len(r["seeds"]) for r in rows.values()), "episodes": sum(r["episodes"] for r in rows.values()),
             "hits": sum(r["hits"] for r in rows.values()),
             "where": sum((Counter(r["where"]) for r in rows.values()), Counter()),
             "when": sum((Counter(r["when"]) for r in rows.values()), Counter())}
@@ -99,7 +98,7 @@ def markdown(rows: dict[str, dict]) -> str:
     a = pooled(rows)
     if a["hits"]:
         share = lambda counts, keys: " / ".join(f"{counts[k] / a['hits']:.2f}" for k in keys)
-        lines.append(f"| all {len(rows)} configurations, shares | {a['seeds']} runs | {a['episodes']} | {a['hits']} | "
+        lines.append(f"| all {len(rows)} configurations, shares | {a['runs']} runs | {a['episodes']} | {a['hits']} | "
                      f"{share(a['where'], WHERE)} | {share(a['when'], WHEN)} |")
     return "\n".join(lines)
 
