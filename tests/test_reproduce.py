@@ -133,6 +133,7 @@ def test_ray_runner_resumes_without_redoing_finished_runs(tmp_path):
         js, png = eval_paths(tmp_path / "runs" / "sac-b-s1", world, peds)
         report = json.loads(js.read_text())
         assert report["policy_step"] == done["step"] and report["num_episodes"] == 2 and png.exists()
+        assert report["wall_s"] > 0  # for the dry run's estimate of evaluations
     again = plan(table, rc)
     assert not again.train and not again.evaluate
 
@@ -673,7 +674,9 @@ def test_reproduce_time_limit_stops_the_training_with_its_checkpoint_and_exit_co
     assert not (tmp_path / "results").exists()  # no report from a stopped reproduce
     assert main([*argv, "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert "train sac-b-s0 (resume" in out and out.splitlines()[-1].startswith("training: ")  # the estimate
+    *_, training, evaluations = out.splitlines()
+    assert "train sac-b-s0 (resume" in out and training.startswith("training: ")  # the estimates
+    assert evaluations.startswith("evaluations: 2 to run; none ")  # the square and the lobby, none logged yet
 
 
 def test_a_closed_stdout_ends_the_command_without_a_traceback(tmp_path):
@@ -793,6 +796,30 @@ def test_logged_hours_sum_each_rows_steps_over_its_rate_and_the_plan_line_adds_w
     assert plan_line(spent, left, seeds=3) == \
         "plan: about 6.0 h of training in all (3.0 h logged by 2 runs, 3.0 h left), 2.0 h a seed"
     assert "no total" in plan_line(spent, [Estimate(RunSpec("sac-b", 2), 72_000, None, None)], seeds=3)
+
+
+def test_evaluations_are_estimated_from_the_wall_time_their_settings_logged_else_from_all(tmp_path):
+    from bevnav.reproduce.estimate import eval_line, logged_eval_seconds
+
+    def report(run, stem, **fields):
+        (tmp_path / run / "eval").mkdir(parents=True, exist_ok=True)
+        (tmp_path / run / "eval" / f"{stem}.json").write_text(json.dumps({"world": "lobby", **fields}))
+
+    assert "no estimate" in eval_line(["lobby-p20"], tmp_path, parallel=2)  # nothing logged yet
+    report("sac-b-s0", "lobby-p20", wall_s=30.0)
+    report("sac-b-s1", "lobby-p20", wall_s=50.0)
+    report("sac-b-s0", "square-p0", wall_s=10.0)
+    report("sac-b-s1", "square-p0")  # written before reports logged their time
+    (tmp_path / "sac-b-s2" / "eval").mkdir(parents=True)
+    (tmp_path / "sac-b-s2" / "eval" / "square-p0.json").write_text('{"wall_s": 9')  # cut short
+    assert logged_eval_seconds(tmp_path) == {"lobby-p20": [30.0, 50.0], "square-p0": [10.0]}
+    # lobby-p20: its own median 40 s, twice; square-p0: its own 10 s; lobby-p5: none of its own, all's 30 s
+    line = eval_line(["lobby-p20", "lobby-p20", "square-p0", "lobby-p5"], tmp_path, parallel=2)
+    assert line == ("evaluations: 4 to run, about 0.0 h one after another at the times logged by 3 "
+                    "(30 s each, median), at least 0.0 h with 2 at once")
+    many = eval_line(["lobby-p20"] * 360, tmp_path, parallel=None)
+    assert "about 4.0 h one after another" in many and "at once" not in many
+    assert eval_line([], tmp_path, parallel=2) is None
 
 
 def test_the_summary_has_a_line_per_configuration_and_both_collision_models(tmp_path):

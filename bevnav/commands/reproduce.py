@@ -166,7 +166,8 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
     """What a plan would train (with each run's estimated hours, :mod:`bevnav.reproduce.estimate`)
     and evaluate, then the totals; ``parallel``: trainings at once (None: unknown, a cluster);
     ``training=False`` (``--eval-only``): the evaluations alone."""
-    from bevnav.reproduce.estimate import plan_estimate
+    from bevnav.reproduce.estimate import eval_line, plan_estimate
+    from bevnav.reproduce.runner import eval_paths
 
     pe = plan_estimate(p, rc)
     pids = dict(p.busy)
@@ -181,9 +182,12 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
             print(f"  train {spec.name} ({state}{logged}{eta}{borrowed}{e.machine_note})")
     for spec, world, peds in p.evaluate:
         print(f"  eval  {spec.name} in {world}-p{peds}")
-    if not training:
-        return
-    for line in pe.lines(rc.seeds, parallel):
+    if training:
+        for line in pe.lines(rc.seeds, parallel):
+            print(line)
+    stems = [eval_paths(pathlib.Path(rc.out) / spec.name, world, peds, rc.collision)[0].stem
+             for spec, world, peds in p.evaluate]
+    if (line := eval_line(stems, pathlib.Path(rc.out), parallel)) is not None:
         print(line)
 
 

@@ -10,11 +10,14 @@ The rates are what the machine that logged them gave at the time, with whatever 
 them: a figure for planning (``bevnav reproduce --dry-run``), not a benchmark. Runs started since
 ``machines.csv`` existed say which machine that was (:func:`logged_here`); an estimate says when
 its rate came from another machine or one not recorded.
+Evaluations are estimated the same way, from the wall seconds their reports log (``wall_s``):
+the median of the same setting's, else of all (:func:`eval_line`).
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import os
 import pathlib
 import re
@@ -193,6 +196,38 @@ def total_line(estimates: list[Estimate], parallel: int | None) -> str:
     caveat = (f"; {elsewhere} of the {len(known)} rates come from another machine or one not recorded"
               if elsewhere else "")
     return f"training: about {hours:.1f} h one after another at the rates logged{at_once}{left_out}{caveat}"
+
+
+def logged_eval_seconds(out: pathlib.Path) -> dict[str, list[float]]:
+    """The wall seconds of each evaluation under ``out`` that logged them (``wall_s`` of its
+    report, which ``bevnav reproduce`` writes since 2026-12-21), by file name without its
+    suffix: ``{"lobby-p20": [...], "square-p0-footprint": [...]}``."""
+    logged: dict[str, list[float]] = {}
+    for js in sorted(out.glob("*/eval/*.json")) if out.is_dir() else []:
+        try:
+            seconds = json.loads(js.read_text()).get("wall_s")
+        except (OSError, ValueError, AttributeError):  # unreadable, half-written or not a report
+            continue
+        if isinstance(seconds, (int, float)) and seconds > 0:
+            logged.setdefault(js.stem, []).append(float(seconds))
+    return logged
+
+
+def eval_line(stems: list[str], out: pathlib.Path, parallel: int | None) -> str | None:
+    """One line on a plan's evaluations left (``stems``: each one's file name without suffix,
+    ``lobby-p20``): their hours at the median time logged for the same setting and collision
+    model, else over all logged; None with none left. Like the trainings' rates, the times are
+    what this folder's evaluations took beside whatever else ran then."""
+    if not stems:
+        return None
+    logged = logged_eval_seconds(out)
+    everything = [x for xs in logged.values() for x in xs]
+    if not everything:
+        return f"evaluations: {len(stems)} to run; none under the output folder logged its time yet, so no estimate"
+    seconds = sum(statistics.median(logged.get(stem) or everything) for stem in stems)
+    at_once = f", at least {seconds / parallel / 3600:.1f} h with {parallel} at once" if parallel and parallel > 1 else ""
+    return (f"evaluations: {len(stems)} to run, about {seconds / 3600:.1f} h one after another at the times "
+            f"logged by {len(everything)} ({statistics.median(everything):.0f} s each, median){at_once}")
 
 
 def plan_line(spent: dict[str, float | None], estimates: list[Estimate], seeds: int) -> str:

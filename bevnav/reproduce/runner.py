@@ -220,10 +220,12 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
     torch.set_num_threads(1)
     rc = ReproduceConfig(**rc_dict)
     run = pathlib.Path(run_dir)
+    t0 = time.time()
     report, eps, _, cfg = evaluate_policy(run / "policy.pt", world=world, pedestrians=pedestrians,
                                           episodes=rc.episodes, seed=rc.episode_seed, num_envs=rc.eval_envs,
                                           max_steps=rc.eval_max_steps, device=rc.device, collision=rc.collision)
     report["run"] = run.name
+    report["wall_s"] = round(time.time() - t0, 1)  # for the dry run's estimate (estimate.eval_line)
     js, png = eval_paths(run, world, pedestrians, rc.collision)
     js.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(js, json.dumps(report, indent=1) + "\n")
@@ -252,9 +254,11 @@ def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
         r = json.loads(path.read_text())
         if same_episode_set(r, rc):
             return r
+    t0 = time.time()
     report, *_ = evaluate_policy(SCRIPTED, world=world, pedestrians=pedestrians, episodes=rc.episodes,
                                  seed=rc.episode_seed, num_envs=rc.eval_envs, max_steps=rc.eval_max_steps,
                                  collision=rc.collision)
+    report["wall_s"] = round(time.time() - t0, 1)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(report, indent=1) + "\n")
     return report
