@@ -252,6 +252,37 @@ def test_same_code_redoes_the_evaluations_another_evaluation_code_wrote(tmp_path
         assert eval_done(run, "square", 0, strict) == reused_strict, extra
 
 
+def test_a_redone_evaluation_records_what_it_replaced_and_the_table_says_what_the_redo_moved(tmp_path):
+    from bevnav.evaluate import EPISODE_SET_VERSION
+    from bevnav.reproduce.report import code_line
+    from bevnav.reproduce.runner import ReproduceConfig, _replaced_note, replaced_report
+
+    rc = ReproduceConfig(episodes=3)
+    ending = lambda success, steps: {"success": success, "collision": not success, "timeout": False,
+                                      "steps": steps, "ret": 1.0}
+    old = {"policy_step": 1000, "num_episodes": 3, "episodes_seed": rc.episode_seed, "num_envs": rc.eval_envs,
+           "max_steps": rc.eval_max_steps, "episode_set_version": EPISODE_SET_VERSION, "eval_code": "000000000000",
+           "metrics": {"sr": 2 / 3}, "episodes": [ending(True, 50), ending(False, 20), ending(True, 70)]}
+    new = {**old, "eval_code": "111111111111", "metrics": {"sr": 1 / 3},
+           "episodes": [ending(True, 50), ending(False, 20), ending(False, 71)]}  # the last one ends otherwise
+    path = tmp_path / "square-p0.json"
+    assert replaced_report(path, new, rc) is None  # nothing there yet
+    path.write_text(json.dumps(old))
+    was = replaced_report(path, new, rc)
+    assert was == {"eval_code": "000000000000", "sr": 2 / 3, "episodes_changed": 1}
+    assert _replaced_note({"replaced": was}) == " (replaces eval code 000000000000's SR 0.67: 1 episode ends otherwise)"
+    assert _replaced_note({}) == ""
+    assert replaced_report(path, {**new, "policy_step": 2000}, rc) is None  # a later policy: not a redo
+    assert replaced_report(path, new, ReproduceConfig(episodes=100)) is None  # another episode set
+    path.write_text('{"policy_step": 10')  # cut short
+    assert replaced_report(path, new, rc) is None
+
+    redone = {**new, "replaced": was}
+    same = {**new, "replaced": {**was, "eval_code": "111111111111"}}  # redone by the same code: not counted
+    line = code_line([{0: redone, 1: same}, {0: {"eval_code": "111111111111", "episodes": []}}])
+    assert line.endswith("(3). 1 of them redid an evaluation of another code: 1 of their 3 episodes ends otherwise.")
+
+
 def test_eval_code_changes_with_the_simulator_and_agent_not_with_the_reports_and_names_a_commit_alike(tmp_path):
     import pathlib
     import shutil

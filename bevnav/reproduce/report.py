@@ -89,10 +89,24 @@ def code_line(evals: list[dict[int, dict]]) -> str:
     ranked = counts.most_common()
     what = "evaluation code (the fingerprint of `bevnav.machine.EVAL_CODE`'s files)"
     if len(ranked) == 1:
-        return f"Every evaluation ran with one {what}: {named(*ranked[0])}."
+        return f"Every evaluation ran with one {what}: {named(*ranked[0])}.{redone_note(evals)}"
     parts = ", ".join(named(k, n) for k, n in ranked)
     return (f"The evaluations ran with {len(ranked)} versions of the {what}: {parts}; float rounding may "
             f"differ between them, which moves a few episodes {see}")
+
+
+def redone_note(evals: list[dict[int, dict]]) -> str:
+    """`` N of them redid an evaluation of another code: K of their M episodes end otherwise.``
+    from the reports' ``replaced`` record (:func:`~bevnav.reproduce.runner.replaced_report`),
+    so a ``--same-code`` redo says what it moved; ``""`` when none did."""
+    redone = [r for reports in evals for r in reports.values()
+              if r.get("replaced") and r["replaced"].get("eval_code") != report_eval_code(r)]
+    if not redone:
+        return ""
+    changed = sum(r["replaced"].get("episodes_changed", 0) for r in redone)
+    episodes = sum(len(r.get("episodes", ())) for r in redone)
+    return (f" {len(redone)} of them redid an evaluation of another code: {changed} of their {episodes} "
+            f"episodes {'ends' if changed == 1 else 'end'} otherwise.")
 
 
 def row_results(reports: dict[int, dict]) -> dict:

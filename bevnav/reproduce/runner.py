@@ -227,11 +227,34 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
     report["run"] = run.name
     report["wall_s"] = round(time.time() - t0, 1)  # for the dry run's estimate (estimate.eval_line)
     js, png = eval_paths(run, world, pedestrians, rc.collision)
+    if (replaced := replaced_report(js, report, rc)) is not None:
+        report["replaced"] = replaced
     js.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(js, json.dumps(report, indent=1) + "\n")
     plot_trajectories(eps, world, png, title=f"{run.name} in {world}, {pedestrians} pedestrians: "
                                              f"SR {report['metrics']['sr']:.2f}")
-    return {"run": run.name, "setting": f"{world}-p{pedestrians}", "sr": report["metrics"]["sr"]}
+    return {"run": run.name, "setting": f"{world}-p{pedestrians}", "sr": report["metrics"]["sr"],
+            **({"replaced": replaced} if replaced else {})}
+
+
+#: what an episode's ending is, for comparing an evaluation with the one it replaces
+ENDING = ("success", "collision", "timeout", "steps")
+
+
+def replaced_report(path: pathlib.Path, report: dict, rc: ReproduceConfig) -> dict | None:
+    """What a new evaluation report replaces at ``path``: the old one's evaluation code and SR,
+    and in how many episodes the two differ (:data:`ENDING`), when the old one played the same
+    policy step on the same episode set (a ``--same-code`` redo); None otherwise (no old report,
+    an unreadable one, another policy or episode set: nothing to compare)."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(old, dict) and same_episode_set(old, rc) and old.get("policy_step") == report.get("policy_step")
+            and len(old.get("episodes", ())) == len(report["episodes"])):
+        return None
+    changed = sum(any(a.get(k) != b.get(k) for k in ENDING) for a, b in zip(old["episodes"], report["episodes"]))
+    return {"eval_code": report_eval_code(old), "sr": old.get("metrics", {}).get("sr"), "episodes_changed": changed}
 
 
 def train_and_eval_job(cfg_dict: dict, settings: list[tuple[str, int]], rc_dict: dict) -> list[dict]:
@@ -408,6 +431,20 @@ def _train_name(spec: RunSpec) -> str:
     return f"train job {spec.name}"
 
 
+def _replaced_note(r: dict) -> str:
+    """`` (replaces eval code X's SR 0.59: 0 episodes end otherwise)`` for a redone evaluation, else ``""``."""
+    was = r.get("replaced")
+    if not was:
+        return ""
+    sr = f"SR {was['sr']:.2f}" if isinstance(was.get("sr"), (int, float)) else "report"
+    return f" (replaces eval code {was['eval_code'] or '?'}'s {sr}: {episodes_end(was['episodes_changed'])} otherwise)"
+
+
+def episodes_end(n: int) -> str:
+    """``"1 episode ends"``, ``"3 episodes end"``."""
+    return f"{n} episode ends" if n == 1 else f"{n} episodes end"
+
+
 def _failure(what: str, exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
     return f"{what}: {lines[-1] if lines else type(exc).__name__}"
@@ -451,7 +488,7 @@ def execute(p: Plan, rc: ReproduceConfig, executor: str = "ray", ray_address: st
         for r in rs if isinstance(rs, list) else [{"job": "eval", **rs}]:
             results.append(r)
             what = (f"trained {r['run']} ({r['wall_s']:.0f} s)" if r["job"] == "train"
-                    else f"evaluated {r['run']} in {r['setting']}: SR {r['sr']:.2f}")
+                    else f"evaluated {r['run']} in {r['setting']}: SR {r['sr']:.2f}" + _replaced_note(r))
             log(f"[{len(results)}/{total}] {what}")
 
     if executor == "serial":
