@@ -283,6 +283,22 @@ def test_a_redone_evaluation_records_what_it_replaced_and_the_table_says_what_th
     assert line.endswith("(3). 1 of them redid an evaluation of another code: 1 of their 3 episodes ends otherwise.")
 
 
+def test_the_scripted_floor_is_redone_for_another_evaluation_code_only_with_same_code(tmp_path):
+    from bevnav.machine import eval_code
+    from bevnav.reproduce.runner import floor_eval
+
+    rc = tiny(tmp_path)
+    first = floor_eval("square", 0, rc)
+    path, _ = eval_paths(tmp_path / "runs" / "goal-seeker", "square", 0)
+    assert first["wall_s"] > 0 and "replaced" not in first
+    path.write_text(json.dumps({**first, "eval_code": "000000000000"}))  # as if an older code wrote it
+    assert floor_eval("square", 0, rc)["eval_code"] == "000000000000"  # kept by default
+    redone = floor_eval("square", 0, dataclasses.replace(rc, same_code=True))
+    assert redone["eval_code"] == eval_code() == json.loads(path.read_text())["eval_code"]
+    # the same scripted driver on the same episodes: nothing moves
+    assert redone["replaced"] == {"eval_code": "000000000000", "sr": first["metrics"]["sr"], "episodes_changed": 0}
+
+
 def test_eval_code_changes_with_the_simulator_and_agent_not_with_the_reports_and_names_a_commit_alike(tmp_path):
     import pathlib
     import shutil

@@ -268,20 +268,23 @@ def train_and_eval_job(cfg_dict: dict, settings: list[tuple[str, int]], rc_dict:
 def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
     """The scripted goal-seeker (turns to the goal, ignores obstacles) on the table's episode set
     for ``(world, pedestrians)``: the SR any learned policy should beat. Cached as JSON under
-    ``rc.out/goal-seeker/eval``; no training, so it runs here and not as a Ray task."""
+    ``rc.out/goal-seeker/eval`` (redone, like the runs' evaluations, for another episode set or,
+    with ``rc.same_code``, another evaluation code); no training, so it runs here and not as a Ray task."""
     from bevnav.evaluate import SCRIPTED, evaluate_policy
     from bevnav.atomic import atomic_write_text
 
     path, _ = eval_paths(pathlib.Path(rc.out) / SCRIPTED, world, pedestrians, rc.collision)
     if path.exists():
         r = json.loads(path.read_text())
-        if same_episode_set(r, rc):
+        if same_episode_set(r, rc) and (not rc.same_code or same_code(r)):
             return r
     t0 = time.time()
     report, *_ = evaluate_policy(SCRIPTED, world=world, pedestrians=pedestrians, episodes=rc.episodes,
                                  seed=rc.episode_seed, num_envs=rc.eval_envs, max_steps=rc.eval_max_steps,
                                  collision=rc.collision)
     report["wall_s"] = round(time.time() - t0, 1)
+    if (replaced := replaced_report(path, report, rc)) is not None:
+        report["replaced"] = replaced
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(report, indent=1) + "\n")
     return report
