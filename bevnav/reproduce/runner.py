@@ -215,7 +215,6 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
     import torch
 
     from bevnav.evaluate import evaluate_policy, plot_trajectories
-    from bevnav.atomic import atomic_write_text
 
     torch.set_num_threads(1)
     rc = ReproduceConfig(**rc_dict)
@@ -225,16 +224,26 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
                                           episodes=rc.episodes, seed=rc.episode_seed, num_envs=rc.eval_envs,
                                           max_steps=rc.eval_max_steps, device=rc.device, collision=rc.collision)
     report["run"] = run.name
-    report["wall_s"] = round(time.time() - t0, 1)  # for the dry run's estimate (estimate.eval_line)
     js, png = eval_paths(run, world, pedestrians, rc.collision)
-    if (replaced := replaced_report(js, report, rc)) is not None:
-        report["replaced"] = replaced
-    js.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(js, json.dumps(report, indent=1) + "\n")
+    replaced = save_report(js, report, rc, time.time() - t0)
     plot_trajectories(eps, world, png, title=f"{run.name} in {world}, {pedestrians} pedestrians: "
                                              f"SR {report['metrics']['sr']:.2f}")
     return {"run": run.name, "setting": f"{world}-p{pedestrians}", "sr": report["metrics"]["sr"],
             **({"replaced": replaced} if replaced else {})}
+
+
+def save_report(path: pathlib.Path, report: dict, rc: ReproduceConfig, seconds: float) -> dict | None:
+    """Write an evaluation report atomically with its wall ``seconds`` (``wall_s``, for the dry
+    run's estimate: :func:`bevnav.reproduce.estimate.eval_line`) and what it replaces
+    (``replaced``, :func:`replaced_report`); returns the latter."""
+    from bevnav.atomic import atomic_write_text
+
+    report["wall_s"] = round(seconds, 1)
+    if (replaced := replaced_report(path, report, rc)) is not None:
+        report["replaced"] = replaced
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(report, indent=1) + "\n")
+    return replaced
 
 
 #: what an episode's ending is, for comparing an evaluation with the one it replaces
@@ -271,7 +280,6 @@ def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
     ``rc.out/goal-seeker/eval`` (redone, like the runs' evaluations, for another episode set or,
     with ``rc.same_code``, another evaluation code); no training, so it runs here and not as a Ray task."""
     from bevnav.evaluate import SCRIPTED, evaluate_policy
-    from bevnav.atomic import atomic_write_text
 
     path, _ = eval_paths(pathlib.Path(rc.out) / SCRIPTED, world, pedestrians, rc.collision)
     if path.exists():
@@ -282,11 +290,7 @@ def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
     report, *_ = evaluate_policy(SCRIPTED, world=world, pedestrians=pedestrians, episodes=rc.episodes,
                                  seed=rc.episode_seed, num_envs=rc.eval_envs, max_steps=rc.eval_max_steps,
                                  collision=rc.collision)
-    report["wall_s"] = round(time.time() - t0, 1)
-    if (replaced := replaced_report(path, report, rc)) is not None:
-        report["replaced"] = replaced
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(report, indent=1) + "\n")
+    save_report(path, report, rc, time.time() - t0)
     return report
 
 
