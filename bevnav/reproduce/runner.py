@@ -135,8 +135,13 @@ def eval_done(run_dir: pathlib.Path, world: str, pedestrians: int, rc: Reproduce
         r = json.loads(path.read_text())
     except json.JSONDecodeError:
         return False
-    return (r.get("policy_step") == json.loads(done.read_text()).get("step") and same_episode_set(r, rc)
-            and (not rc.same_code or same_code(r)))
+    return r.get("policy_step") == json.loads(done.read_text()).get("step") and reusable(r, rc)
+
+
+def reusable(report: dict, rc: ReproduceConfig) -> bool:
+    """Whether an evaluation report can stand for ``rc``'s: played on its episode set
+    (:func:`same_episode_set`) and, with ``rc.same_code``, written by this code (:func:`same_code`)."""
+    return same_episode_set(report, rc) and (not rc.same_code or same_code(report))
 
 
 def report_eval_code(report: dict) -> str | None:
@@ -284,7 +289,7 @@ def floor_eval(world: str, pedestrians: int, rc: ReproduceConfig) -> dict:
     path, _ = eval_paths(pathlib.Path(rc.out) / SCRIPTED, world, pedestrians, rc.collision)
     if path.exists():
         r = json.loads(path.read_text())
-        if same_episode_set(r, rc) and (not rc.same_code or same_code(r)):
+        if reusable(r, rc):
             return r
     t0 = time.time()
     report, *_ = evaluate_policy(SCRIPTED, world=world, pedestrians=pedestrians, episodes=rc.episodes,
