@@ -15,6 +15,7 @@ resume: ``losses.csv``'s rates are that machine's) and TensorBoard events under 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -47,14 +48,21 @@ class CheckpointError(BevnavError):
     """A checkpoint that cannot be loaded (missing, corrupt or from another configuration)."""
 
 
-#: named recipes for ``bevnav train --recipe``: reward weights (TrainConfig) and BEV pooling
-#: (SACConfig.pool). ``paper``: eq. 1's reward and eq. 2's max pool as printed (the dataclasses'
-#: defaults). ``tuned``: what learns at the ``cpu`` preset here (docs/experiments.md, "Does it
-#: learn?": with the paper's weighting the agent does not learn to turn to the goal, with the max
-#: pool not to drive around obstacles); the long runs and ``bevnav reproduce`` use it.
-RECIPES: dict[str, dict] = {
-    "paper": {"velocity_weight": 1.0, "progress_weight": 1.0, "pool": "max"},
-    "tuned": {"velocity_weight": 0.5, "progress_weight": 10.0, "pool": "flatten"},
+#: named recipes for ``bevnav train --recipe`` and ``bevnav bench learning``: the TrainConfig
+#: fields (``train``) and SACConfig fields (``sac``) a recipe sets; the dataclasses' defaults
+#: stand for the rest, and a flag given on the command line wins over its recipe.
+#: ``paper``: eq. 1's reward and eq. 2's max pool as printed (the dataclasses' defaults).
+#: ``tuned``: what learns at the ``cpu`` preset here (docs/experiments.md, "Does it learn?": with
+#: the paper's weighting the agent does not learn to turn to the goal, with the max pool not to
+#: drive around obstacles); the long runs and ``bevnav reproduce`` use it (4 envs, 0.5 updates
+#: per env step, 1-step returns). ``fast``: ``tuned``'s reward and pooling with what learns
+#: fastest per wall-clock second here (docs/learning_speed.md): 3-step returns, more envs and
+#: fewer updates per env step.
+RECIPES: dict[str, dict[str, dict]] = {
+    "paper": {"train": {"velocity_weight": 1.0, "progress_weight": 1.0}, "sac": {"pool": "max"}},
+    "tuned": {"train": {"velocity_weight": 0.5, "progress_weight": 10.0}, "sac": {"pool": "flatten"}},
+    "fast": {"train": {"velocity_weight": 0.5, "progress_weight": 10.0, "num_envs": 8, "updates_per_step": 0.25},
+             "sac": {"pool": "flatten", "n_step": 3}},
 }
 
 
@@ -75,6 +83,9 @@ class TrainConfig:
     buffer_size: int = 100_000
     eval_every: int = 10_000
     eval_episodes: int = 20
+    eval_seed: int = 10_000  # episode set of the evaluations during training (unseen in training)
+    eval_every_s: float = 0.0  # also evaluate every this many seconds of training (evaluations excluded); 0: off
+    time_budget_s: float = 0.0  # stop (finished) after this many seconds of training, evaluations excluded; 0: off
     checkpoint_every: int = 5_000
     save_buffer: bool = True
     keep_policies: bool = True  # policies/step_NNNNNNN.pt at every evaluation
@@ -97,7 +108,8 @@ class TrainConfig:
                      "checkpoint_every", "log_every"):
             if getattr(self, name) < 1:
                 raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history", "history_points"):
+        for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history", "history_points",
+                     "eval_every_s", "time_budget_s"):
             if getattr(self, name) < 0:
                 raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.history_stride < 1:
@@ -264,7 +276,10 @@ class CSVLog:
 
     def __init__(self, path: pathlib.Path, fields: list[str]):
         self.path, self.fields = path, fields
-        if not path.exists():
+        if path.exists() and path.stat().st_size:  # a resumed run keeps its file's columns (older code wrote fewer)
+            with path.open(newline="") as f:
+                self.fields = next(csv.reader(f))
+        else:
             with path.open("w", newline="") as f:
                 csv.writer(f).writerow(fields)
 
@@ -298,11 +313,21 @@ def loss_fields() -> list[str]:
     from bevnav.rl.aux_losses import AUX_LOSSES
 
     return (["step", "updates", "critic_loss", "actor_loss", "alpha", "entropy", "q"]
-            + [f"{name}_loss" for name in AUX_LOSSES] + ["env_steps_per_s", "updates_per_s", "lr"])
+            + [f"{name}_loss" for name in AUX_LOSSES] + ["env_steps_per_s", "updates_per_s", "lr"]
+            + [f"{phase}_share" for phase in PHASES])
 
 
+#: the parts of a training iteration whose share of the interval's wall-clock losses.csv logs:
+#: replay sampling and gradient updates, the policy's forward pass, the envs' step (what an
+#: actor-learner split could overlap), and the replay insert
+PHASES = ("update", "act", "env", "store")
+
+
+#: ``wall_time``: seconds since the start, evaluations included; ``train_s``: seconds of training
+#: (evaluations excluded, summed over resumes: what ``eval_every_s`` and ``time_budget_s`` count);
+#: ``eval_s``: this evaluation's own seconds
 EVAL_FIELDS = ["step", "sr", "velocity", "spl", "reward", "collision_rate", "timeout_rate", "time_to_goal",
-               "wall_time"]
+               "wall_time", "train_s", "eval_s"]
 TRAIN_FIELDS = ["step", "return", "length", "success", "collision", "timeout"]
 
 
@@ -328,6 +353,16 @@ def read_config(out: pathlib.Path) -> TrainConfig:
         return TrainConfig.from_dict(tomllib.loads(path.read_text()))
     except tomllib.TOMLDecodeError as exc:
         raise BevnavError(f"{path}: not valid TOML ({exc})") from None
+
+
+def recipe_config(method="bevnav", recipe="tuned", preset="cpu", **kw) -> TrainConfig:
+    """:func:`make_config` with :data:`RECIPES` ``[recipe]``'s fields where ``kw`` (and its
+    ``sac_overrides``) does not give them."""
+    if recipe not in RECIPES:
+        raise BevnavError(f"recipe: unknown recipe {recipe!r} (choose from {', '.join(RECIPES)})")
+    r = RECIPES[recipe]
+    sac = {**r["sac"], **(kw.pop("sac_overrides", None) or {})}
+    return make_config(method, preset, sac_overrides=sac, **{**r["train"], **kw})
 
 
 def make_config(method="bevnav", preset="cpu", **kw) -> TrainConfig:
@@ -401,6 +436,7 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
     shapes = stored_shapes({k: v.shape[1:] for k, v in obs.items()}, depth)
     buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, shapes, 2)
     step, updates = 0, 0
+    train_s0 = 0.0  # training seconds (evaluations excluded) of the run's earlier starts
     refill_until = 0  # no updates before this step (the warm-up; a refill after resuming without replay)
     ckpt_path = out / "checkpoint.pt"
     if resume:
@@ -412,6 +448,7 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
         _set_np_rng_state(rng, ckpt["rng"]["numpy"])
         torch.set_rng_state(ckpt["rng"]["torch"])
         step, updates = int(ckpt["step"]), int(ckpt["updates"])
+        train_s0 = float(ckpt.get("extra", {}).get("train_s", 0.0))
         if (out / "replay.npz").exists():
             buffer.load(out / "replay.npz")
         else:  # e.g. a checkpoint copied to a new machine without its (large) replay buffer
@@ -447,7 +484,10 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
     next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
     next_log = (step // cfg.log_every + 1) * cfg.log_every
     t_start, t_log, s_log, u_log = time.time(), time.time(), step, updates
+    clock = TrainClock(train_s0)
+    next_eval_s = (clock.train_s() // cfg.eval_every_s + 1) * cfg.eval_every_s if cfg.eval_every_s else math.inf
     info_acc: dict[str, list[float]] = {}
+    phase_s = dict.fromkeys(PHASES, 0.0)  # seconds of each phase in the current logging interval
     stop = {"now": False}
 
     def _sigint(signum, frame):  # finish the iteration, checkpoint, exit cleanly
@@ -462,16 +502,18 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
         bar = tqdm(total=cfg.steps, initial=step, unit="step", dynamic_ncols=True, desc=cfg.method)
 
     def checkpoint():
-        save_checkpoint(ckpt_path, agent, cfg, step, updates, rng)
+        save_checkpoint(ckpt_path, agent, cfg, step, updates, rng, extra={"train_s": clock.train_s()})
         if cfg.save_buffer:
             buffer.save(out / "replay.npz")
         export_policy(out / "policy.pt", agent, cfg, step, last_eval)
 
+    budget_spent = False
     try:
-        while step < cfg.steps and not stop["now"]:
+        while step < cfg.steps and not stop["now"] and not budget_spent:
             # ---- 1. gradient updates due (the checkpoint boundary is just before these) ----
             if step >= max(cfg.warmup, refill_until) and len(buffer) > cfg.sac.batch_size:
                 update_debt += cfg.updates_per_step * E
+                t_phase = time.perf_counter()
                 while update_debt >= 1.0:
                     batch = buffer.sample(cfg.sac.batch_size, cfg.sac.horizon, rng, device, fs,
                                           sequence="mlr" in cfg.sac.aux, n_step=cfg.sac.n_step, gamma=cfg.sac.gamma)
@@ -480,15 +522,22 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
                     update_debt -= 1.0
                     for k, v in info.items():
                         info_acc.setdefault(k, []).append(v)
+                phase_s["update"] += time.perf_counter() - t_phase
             # ---- 2. act and step every env ----
+            t_phase = time.perf_counter()
             # (next_step autoreset: an env that ended last step is only reset by this one)
             if step < cfg.warmup:
                 actions = rng.uniform(-1.0, 1.0, (E, 2))
             else:
                 actions = agent.act(obs_to_torch(obs, device, stack, first_obs)).cpu().numpy()
+            t_env = time.perf_counter()
             next_obs, reward, term, trunc, info = envs.step(actions)
+            t_store = time.perf_counter()
             first_obs = resetting  # next_obs opens an episode for the envs reset by this step
             buffer.add(obs, actions, reward, term, trunc, ~resetting)
+            phase_s["act"] += t_env - t_phase
+            phase_s["env"] += t_store - t_env
+            phase_s["store"] += time.perf_counter() - t_store
             ep_ret = np.where(resetting, 0.0, ep_ret + reward)
             ep_len = np.where(resetting, 0, ep_len + 1)
             for e in np.flatnonzero(term | trunc):
@@ -509,21 +558,29 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
                 now = time.time()
                 row = {k: float(np.mean(v)) for k, v in info_acc.items()}
                 row.update(step=step, updates=updates, env_steps_per_s=(step - s_log) / (now - t_log),
-                           updates_per_s=(updates - u_log) / (now - t_log), lr=agent.critic_opt.param_groups[0]["lr"])
+                           updates_per_s=(updates - u_log) / (now - t_log), lr=agent.critic_opt.param_groups[0]["lr"],
+                           **{f"{k}_share": v / (now - t_log) for k, v in phase_s.items()})
                 loss_log.write({k: (round(v, 5) if isinstance(v, float) else v) for k, v in row.items()})
                 if writer:
                     for k, v in row.items():
                         if k != "step":
                             writer.add_scalar(f"loss/{k}" if k.endswith("loss") else f"train/{k}", v, step)
                 t_log, s_log, u_log, info_acc = now, step, updates, {}
+                phase_s = dict.fromkeys(PHASES, 0.0)
                 if bar:
                     bar.set_postfix(sr_train=f"{np.mean(recent_success):.2f}" if recent_success else "-",
                                     sr_eval=f"{last_eval['sr']:.2f}" if last_eval else "-",
                                     ups=f"{row['updates_per_s']:.1f}")
-            if step >= next_eval:
-                next_eval += cfg.eval_every
-                last_eval = evaluate_agent(agent, cfg, device)
-                last_eval["wall_time"] = round(time.time() - t_start, 1)
+            train_s = clock.train_s()
+            if step >= next_eval or train_s >= next_eval_s:
+                if step >= next_eval:
+                    next_eval += cfg.eval_every
+                if train_s >= next_eval_s:
+                    next_eval_s = (train_s // cfg.eval_every_s + 1) * cfg.eval_every_s
+                with clock.excluded() as took:
+                    last_eval = evaluate_agent(agent, cfg, device, seed=cfg.eval_seed)
+                last_eval.update(wall_time=round(time.time() - t_start, 1), train_s=round(train_s, 1),
+                                 eval_s=round(took["s"], 1))
                 eval_log.write({"step": step, **{k: _round(v) for k, v in last_eval.items()}})
                 if cfg.keep_policies:
                     export_policy(policy_snapshot_path(out, step), agent, cfg, step, last_eval)
@@ -533,6 +590,7 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
             if step >= next_ckpt:
                 next_ckpt += cfg.checkpoint_every
                 checkpoint()
+            budget_spent = bool(cfg.time_budget_s) and clock.train_s() >= cfg.time_budget_s
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, old_handler)
@@ -547,13 +605,36 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
               f"(continue with --resume {out})")
         if reraise_interrupt:
             raise KeyboardInterrupt
-    elif step >= cfg.steps:  # the step budget is spent: mark the run finished (bevnav reproduce reads it)
-        atomic_write_text(out / "done.json", json.dumps({"step": step, "updates": updates}) + "\n")
+    elif step >= cfg.steps or budget_spent:  # the step or time budget is spent: finished (bevnav reproduce reads it)
+        atomic_write_text(out / "done.json", json.dumps({"step": step, "updates": updates,
+                                                          "train_s": round(clock.train_s(), 1)}) + "\n")
     return last_eval
 
 
+class TrainClock:
+    """Seconds of training: wall-clock since the start plus ``offset`` (earlier starts), less the
+    spans run inside :meth:`excluded` (evaluations), so a wall-clock budget or evaluation mark
+    measures learning, not the cost of measuring it."""
+
+    def __init__(self, offset: float = 0.0):
+        self.t0, self.offset, self.paused = time.perf_counter(), offset, 0.0
+
+    def train_s(self) -> float:
+        return self.offset + time.perf_counter() - self.t0 - self.paused
+
+    @contextlib.contextmanager
+    def excluded(self):
+        """Time the block apart: ``with clock.excluded() as took: ...``, then ``took["s"]``."""
+        took, t = {"s": 0.0}, time.perf_counter()
+        try:
+            yield took
+        finally:
+            took["s"] = time.perf_counter() - t
+            self.paused += took["s"]
+
+
 def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | None = None, seed: int = 10_000) -> dict:
-    """Deterministic-policy evaluation on a fixed episode set (seed 10000, unseen in training)."""
+    """Deterministic-policy evaluation on a fixed episode set (default seed 10000, unseen in training)."""
     agent.eval()
     eps = run_episodes(agent_policy(agent), world=cfg.world, pedestrians=cfg.pedestrians,
                        episodes=episodes or cfg.eval_episodes, seed=seed, num_envs=10, max_steps=cfg.max_steps,

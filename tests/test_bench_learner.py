@@ -24,7 +24,10 @@ def test_quick_learner_bench_times_every_method_and_reports_targets():
     assert rows["sac-b"]["pool"] == rows["bevnav"]["pool"] == "flatten"  # the training recipe's pooling
     assert rows["sac-p"]["pool"] is None
     for r in rows.values():
-        assert r["update_ms"] > 0 and r["sample_ms"] > 0 and r["act1_ms"] > 0
+        assert r["update_ms"] > 0 and r["sample_ms"] > 0 and r["act1_ms"] > 0 and r["update_gflop"] > 0
+    # bevnav's update adds SCL's second view and TCL's target pass to sac-b's encoder passes
+    assert rows["bevnav"]["update_gflop"] > 1.2 * rows["sac-b"]["update_gflop"]
+    assert rows["bevnav-n3"]["update_gflop"] < rows["bevnav"]["update_gflop"]  # TCL reuses the TD target's pass
     assert result["targets"]["cpu.bevnav_over_sac_b"] > 0 and result["targets"]["cpu.sac_p_over_sac_p_allpoints"] > 0
     assert isinstance(result["targets"]["cpu.bevnav_over_sac_b_ok"], bool)
     if have_sb3:

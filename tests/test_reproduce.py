@@ -699,9 +699,10 @@ def test_reproduce_trains_with_bevnav_trains_default_recipe():
 
     rc = ReproduceConfig()
     tuned = RECIPES["tuned"]
-    assert {k: rc.train[k] for k in ("velocity_weight", "progress_weight")} == \
-        {k: tuned[k] for k in ("velocity_weight", "progress_weight")}
-    assert rc.sac["pool"] == tuned["pool"]
+    assert {k: rc.train[k] for k in tuned["train"]} == tuned["train"]
+    assert {k: rc.sac[k] for k in tuned["sac"]} == tuned["sac"]
+    # the dataclass defaults the recipe leaves: 4 envs, 0.5 updates per env step, 1-step returns
+    assert (rc.train["num_envs"], rc.train["updates_per_step"], rc.sac.get("n_step", 1)) == (4, 0.5, 1)
 
 
 def table1_sac_b_argv(tmp_path) -> list[str]:

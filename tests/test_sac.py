@@ -442,6 +442,22 @@ def test_train_recipe_sets_the_reward_weights_and_pooling_that_flags_do_not(argv
     assert cfg.sac.aux == ("curl",)  # the method's own settings untouched
 
 
+@pytest.mark.parametrize("argv, expected", [
+    ([], (4, 0.5, 1)),  # tuned: the long runs' 4 envs, 0.5 updates per env step, 1-step returns
+    (["--recipe", "fast"], (8, 0.25, 3)),
+    (["--recipe", "fast", "--num-envs", "16", "--n-step", "1"], (16, 0.25, 1)),  # flags win
+])
+def test_train_recipe_sets_envs_update_ratio_and_n_step_that_flags_do_not(argv, expected):
+    import argparse
+
+    from bevnav.commands.train import add_arguments, config_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    cfg = config_from_args(parser.parse_args(argv))
+    assert (cfg.num_envs, cfg.updates_per_step, cfg.sac.n_step) == expected
+
+
 def test_the_sensor_is_part_of_a_run_and_its_evaluations(tmp_path, open_world):
     from bevnav.errors import BevnavError
     from bevnav.evaluate import evaluate_policy

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The GPU checks, as one short script for a lent device machine (15 minutes of device time per
 # session in all): the CUDA tests of the perception and the learner, the learner benchmark on
-# CUDA (cpu and paper presets), and a short `paper`-preset training run's throughput.
+# CUDA (cpu and paper presets), and the learning-speed benchmark (`bevnav bench learning`) with
+# the `paper` preset: 4 minutes of training, about 5.5 minutes with its evaluations.
 # Prepare here with tools/device_wheels.sh, then call the device tool's run with
-#   command: tools/device_check.sh   carry: [".whl"]   timeout_s: 420
-# Results land in $OUT (learner_cuda.json, train_paper.csv, log.txt). DEVICE=cpu runs the same
+#   command: tools/device_check.sh   carry: [".whl"]   timeout_s: 600
+# Results land in $OUT (learner_cuda.json, learning_cuda.json, learning_cuda.png, train_paper.csv,
+# log.txt). DEVICE=cpu runs the same
 # steps on a CPU machine (a rehearsal, with smaller settings).
 # The tool sends at most 64 MiB of working tree, and artifacts/ grows with every finished run
 # (check: git ls-files -z | xargs -0 du -cb | tail -1). The checks need none of it: untrack it
@@ -27,18 +29,19 @@ PY=${PY:-python3}
 $PY -c "import torch, bevnav; print('torch', torch.__version__, 'cuda', torch.cuda.is_available())"
 if [ "$DEVICE" = cuda ]; then
   echo "== CUDA tests (perception backends, SAC update on cuda)"
-  timeout 150 $PY -m pytest -q -x -p no:cacheprovider tests/test_perception_encoders.py -k "cuda or backend" || echo "TESTS FAILED"
-  REPS=(--reps 30 --paper-reps 10); STEPS=6000
+  timeout 100 $PY -m pytest -q -x -p no:cacheprovider tests/test_perception_encoders.py -k "cuda or backend" || echo "TESTS FAILED"
+  REPS=(--reps 30 --paper-reps 10); BUDGET=4; MARK=1; EPISODES=50
 else
-  REPS=(--quick); STEPS=1200
+  REPS=(--quick); BUDGET=1; MARK=0.5; EPISODES=10
 fi
 echo "== learner benchmark on $DEVICE"
-timeout 200 $PY -m bevnav.cli bench learner --device "$DEVICE" --methods sac-b bevnav --no-sb3 "${REPS[@]}" \
+timeout 120 $PY -m bevnav.cli bench learner --device "$DEVICE" --methods sac-b bevnav --no-sb3 "${REPS[@]}" \
   --json "$OUT/learner_$DEVICE.json" || echo "BENCH FAILED"
-echo "== paper-preset bevnav training, $STEPS env steps"
-timeout 200 $PY -m bevnav.cli train --method bevnav --preset paper --device "$DEVICE" --steps "$STEPS" --warmup 1000 \
-  --num-envs 4 --updates-per-step 0.5 --eval-every 1000000 --log-every 500 --pool flatten \
-  --velocity-weight 0.5 --progress-weight 10 --no-save-buffer --no-keep-policies --no-progress \
-  --out /tmp/device_run || echo "TRAIN FAILED"
-cp /tmp/device_run/losses.csv "$OUT/train_paper.csv" 2>/dev/null
+echo "== learning speed on $DEVICE: bevnav, fast recipe, paper preset, $BUDGET min of training"
+# one seed; validation marks every $MARK min (their own time excluded); the final and the
+# validation-selected policies on Table 1's test set; curves in learning_$DEVICE.png
+timeout 330 $PY -m bevnav.cli bench learning --cases bevnav:fast --seeds 0 --preset paper --device "$DEVICE" \
+  --budget "$BUDGET" --mark "$MARK" --val-episodes "$EPISODES" --test-episodes "$EPISODES" --out /tmp/device_runs \
+  --plot "$OUT/learning_$DEVICE.png" --json "$OUT/learning_$DEVICE.json" || echo "LEARNING BENCH FAILED"
+cp /tmp/device_runs/bevnav-fast-s0/losses.csv "$OUT/train_paper.csv" 2>/dev/null
 tail -n 3 "$OUT/train_paper.csv" 2>/dev/null

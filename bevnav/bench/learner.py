@@ -141,6 +141,21 @@ class _Case:
                 self.times["actor"].append(update_ms[0])
                 self.times["critic"].append(update_ms[1])
 
+    def gflop(self) -> float:
+        """GFLOP of one update, the mean of a pair (actor and targets step every 2nd), as
+        ``torch.utils.flop_counter`` counts them: matrix products and convolutions, forward and
+        backward; the numba pillar and rulebook kernels are not counted (they do no GEMM)."""
+        from torch.utils.flop_counter import FlopCounterMode
+
+        total = 0
+        for _ in range(2):
+            batch = self.sample()
+            with FlopCounterMode(display=False) as counter:
+                self.agent.update(batch, self.step)
+            self.step += 1
+            total += counter.get_total_flops()
+        return round(total / 2e9, 3)
+
     def act_ms(self, reps: int) -> float:
         obs = {k: v[:1] for k, v in self.sample()["obs"].items()}
         threads = torch.get_num_threads()
@@ -156,6 +171,7 @@ class _Case:
                 "aux": list(self.cfg.aux), "augment_critic": self.cfg.augment_critic,
                 "pool": self.cfg.pool if self.cfg.encoder == "bev" else None,
                 "params": sum(p.numel() for p in self.agent.parameters() if p.requires_grad),
+                "update_gflop": self.gflop(),
                 "update_ms": med("update"), "update_ms_actor": med("actor"), "update_ms_critic": med("critic"),
                 "sample_ms": med("sample"), "step_ms": round(med("update") + med("sample"), 2),
                 "act1_ms": self.act_ms(act_reps), "pairs": len(self.times["update"])}

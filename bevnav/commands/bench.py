@@ -11,8 +11,8 @@ import importlib
 import json
 import sys
 
-HELP = "run a benchmark (sim, crowd, encoders, learner, train) and print its JSON"
-BENCHMARKS = ("sim", "crowd", "encoders", "learner", "train")
+HELP = "run a benchmark (sim, crowd, encoders, learner, train, learning) and print its JSON"
+BENCHMARKS = ("sim", "crowd", "encoders", "learner", "train", "learning")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

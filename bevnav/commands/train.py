@@ -12,6 +12,7 @@ HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continu
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from bevnav.rl.methods import METHODS
+    from bevnav.train import RECIPES
 
     p.add_argument("--method", default="bevnav", choices=sorted(METHODS), help="method to train (default bevnav)")
     p.add_argument("--world", default="square", help="square, lobby or a scenario TOML path (default square)")
@@ -22,8 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="run directory (default runs/METHOD-WORLD-sSEED)")
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="network sizes (default cpu)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda[:N] (default auto)")
-    p.add_argument("--num-envs", type=int, default=4, help="parallel envs (one batched vector env; default 4)")
-    p.add_argument("--updates-per-step", type=float, default=0.5, help="gradient updates per env step (default 0.5)")
+    p.add_argument("--num-envs", type=int, default=None,
+                   help="parallel envs (one batched vector env; default from --recipe: 4, fast 8)")
+    p.add_argument("--updates-per-step", type=float, default=None,
+                   help="gradient updates per env step, all envs together (default from --recipe: 0.5, fast 0.25)")
     p.add_argument("--warmup", type=int, default=1000, help="random-action env steps first (default 1000)")
     p.add_argument("--eval-every", type=int, default=10_000, help="env steps between evaluations (default 10000)")
     p.add_argument("--eval-episodes", type=int, default=20, help="episodes per evaluation (default 20)")
@@ -38,11 +41,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--aux-rows", type=int, default=None,
                    help="batch rows the SCL/TCL/CURL losses use, sequences for MLR (default 0: all; "
                         "32 at batch 64 halves their cost)")
-    p.add_argument("--n-step", type=int, default=None, help="n-step returns for the critic (default 1, the paper's)")
-    p.add_argument("--recipe", default="tuned", choices=["tuned", "paper"],
-                   help="defaults of --velocity-weight, --progress-weight and --pool: tuned (0.5, 10, flatten; "
-                        "what learns here, the default) or paper (1, 1, max: eq. 1 and eq. 2 as printed); "
-                        "see docs/experiments.md")
+    p.add_argument("--n-step", type=int, default=None,
+                   help="n-step returns for the critic (default from --recipe: 1, the paper's; fast 3)")
+    p.add_argument("--recipe", default="tuned", choices=sorted(RECIPES),
+                   help="defaults of the reward weights, pooling, envs, update ratio and n-step: tuned (0.5, 10, "
+                        "flatten, 4 envs, 0.5, 1; what the long runs used, the default), fast (tuned's reward "
+                        "and pooling, 8 envs, 0.25, 3-step returns: docs/learning_speed.md) or paper (1, 1, max: "
+                        "eq. 1 and eq. 2 as printed); flags win; see docs/experiments.md")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling: max (the paper's eq. 2) or flatten (keeps where obstacles are); "
                         "default from --recipe")
@@ -132,28 +137,27 @@ def _run(args: argparse.Namespace) -> dict:
 
 def config_from_args(args: argparse.Namespace):
     """The :class:`~bevnav.train.TrainConfig` of a new run: the options, with ``--recipe``'s
-    values where ``--velocity-weight``, ``--progress-weight`` or ``--pool`` is not given."""
+    values (:data:`bevnav.train.RECIPES`) where an option that defaults to it is not given."""
     from bevnav.cli import field_as_flag
     from bevnav.errors import BevnavError
-    from bevnav.train import RECIPES, make_config
+    from bevnav.train import recipe_config
 
-    recipe = {k: v if getattr(args, k) is None else getattr(args, k) for k, v in RECIPES[args.recipe].items()}
     sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift),
-                                  ("pool", recipe["pool"]), ("n_step", args.n_step),
+                                  ("pool", args.pool), ("n_step", args.n_step),
                                   ("lr_decay_every", args.lr_decay_every)) if v is not None}
     out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
     fields = dict(world=args.world, pedestrians=args.pedestrians,
                   steps=args.steps if args.steps is not None else 200_000,
-                  seed=args.seed, out=out, device=args.device, num_envs=args.num_envs,
-                  updates_per_step=args.updates_per_step, warmup=args.warmup, eval_every=args.eval_every,
+                  seed=args.seed, out=out, device=args.device, warmup=args.warmup, eval_every=args.eval_every,
                   eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
                   save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies,
                   buffer_size=args.buffer_size,
                   max_steps=args.max_episode_steps, threads=args.threads,
-                  velocity_weight=recipe["velocity_weight"], progress_weight=recipe["progress_weight"],
                   sensor=args.sensor, collision=args.collision, cloud_history=args.cloud_history,
                   history_stride=args.history_stride, history_points=args.history_points)
+    fields.update({k: getattr(args, k) for k in ("num_envs", "updates_per_step", "velocity_weight", "progress_weight")
+                   if getattr(args, k) is not None})  # else the recipe's (or the dataclass default)
     try:
-        return make_config(args.method, args.preset, sac_overrides=sac_over, **fields)
+        return recipe_config(args.method, args.recipe, args.preset, sac_overrides=sac_over, **fields)
     except BevnavError as exc:  # TrainConfig names its field ("num_envs: ..."); the user typed a flag
         raise field_as_flag(exc, args, {"max_steps": "max_episode_steps"}) from None
