@@ -5,11 +5,22 @@ Quick start::
     import bevnav
     env = bevnav.make_env("square", pedestrians=0, seed=0)
     obs, info = env.reset()
+
+``import bevnav`` loads nothing heavy: ``make_env`` and ``make_vec_env`` import the simulator
+and gymnasium when first used, so the robot side (:mod:`bevnav.deploy`, ``bevnav ros-node``)
+runs without them.
 """
 
 __version__ = "0.1.0"
 
-from bevnav.envs import make_env, make_vec_env  # noqa: E402
 from bevnav.errors import BevnavError, ScenarioError  # noqa: E402
 
 __all__ = ["make_env", "make_vec_env", "BevnavError", "ScenarioError", "__version__"]
+
+
+def __getattr__(name: str):  # PEP 562: the env constructors on first use
+    if name in ("make_env", "make_vec_env"):
+        from bevnav import envs
+
+        return getattr(envs, name)
+    raise AttributeError(f"module 'bevnav' has no attribute {name!r}")

@@ -25,6 +25,7 @@ import torch
 
 from bevnav.deploy.policy import GoalSeeker
 from bevnav.machine import code_version, eval_code
+from bevnav.runs import history_kwargs, load_policy, resolve_device
 from bevnav.sim.sensors import get_sensor
 from bevnav.sim.world import robot_config
 
@@ -158,7 +159,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy.
     ``frames``: a list that receives the rendered frames of episode 0 as it is played (the
     very rollout the results describe, batched with the other envs). ``history``: the env's past
-    clouds (:class:`bevnav.envs.history.HistoryConfig`), as the policy was trained with."""
+    clouds (:class:`bevnav.robot.history.HistoryConfig`), as the policy was trained with."""
     from bevnav.envs import make_vec_env
 
     num_envs = max(1, min(num_envs, episodes))
@@ -401,10 +402,6 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     collision model (``"disc"`` or ``"footprint"``, :data:`bevnav.sim.world.COLLISION_MODELS`).
     ``frames``: see :func:`run_episodes`.
     """
-    import torch
-
-    from bevnav.train import history_kwargs, load_policy, resolve_device
-
     device = resolve_device(device)  # "auto" -> cuda or cpu; cuda without CUDA: one line
     if str(checkpoint) == SCRIPTED:
         agent, cfg = ScriptedAgent(), scripted_config(world or "square")

@@ -9,13 +9,14 @@ import time
 import pytest
 
 from bevnav.bench import learning
-from bevnav.train import load_checkpoint, make_config, train
+from bevnav.runs import load_checkpoint, make_config
+from bevnav.train import train
 
 
 def tiny(out, world, **kw):
     return make_config("sac-b", "cpu", world=str(world), out=str(out), steps=10**9, warmup=40, num_envs=2,
                        updates_per_step=0.25, eval_every=10**9, eval_episodes=2, checkpoint_every=10**9,
-                       buffer_size=2000, max_steps=30, save_buffer=False, keep_policies=False, threads=1,
+                       buffer_size=2000, max_steps=30, save_buffer=False, keep_policies=False, threads=1, log_every=40,
                        sac_overrides={"hidden_dim": 32, "batch_size": 8}, **kw)
 
 
@@ -61,6 +62,12 @@ def test_resumed_run_keeps_counting_its_training_seconds(tmp_path, open_world):
     (row,) = eval_rows(out)  # the evaluation at step 200, after the resume
     assert float(row["train_s"]) > first
     assert json.loads((out / "done.json").read_text())["train_s"] > float(row["train_s"]) - 1e-6
+    with (out / "losses.csv").open(newline="") as f:  # where each logging interval's time went
+        logged = list(csv.DictReader(f))
+    for r in logged:
+        shares = [float(r[f"{phase}_share"]) for phase in ("update", "act", "env", "store")]
+        assert all(x >= 0 for x in shares) and 0.3 < sum(shares) <= 1.0 + 1e-6, r
+    assert float(logged[0]["update_share"]) == 0.0 and float(logged[-1]["update_share"]) > 0.0  # warm-up: no updates
 
 
 def test_marks_thresholds_selection_and_case_medians():

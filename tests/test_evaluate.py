@@ -105,7 +105,8 @@ def test_recorded_frames_are_episode_0_as_evaluated():
 
 @pytest.fixture(scope="module")
 def tiny_policy(tmp_path_factory):
-    from bevnav.train import make_config, train
+    from bevnav.train import train
+    from bevnav.runs import make_config
 
     out = tmp_path_factory.mktemp("run")
     cfg = make_config("sac-b", "cpu", world="square", steps=40, warmup=40, num_envs=2, eval_every=10**9,

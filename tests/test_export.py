@@ -12,7 +12,7 @@ from bevnav.perception.pillars import dense_pillar_canvas
 from bevnav.perception.pointnet import PointNetEncoder
 from bevnav.perception.synthetic import synthetic_batch
 from bevnav.rl.sac import SACAgent
-from bevnav.train import export_policy, make_config
+from bevnav.runs import export_policy, make_config
 
 pytest.importorskip("onnxruntime", reason="ONNX tests need onnxruntime (pip install onnx onnxruntime)")
 pytest.importorskip("onnx", reason="ONNX tests need onnx (pip install onnx onnxruntime)")

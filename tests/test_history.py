@@ -1,4 +1,4 @@
-"""Past clouds in the current frame (bevnav.envs.history): frames, padding, resets, training."""
+"""Past clouds in the current frame (bevnav.robot.history): frames, padding, resets, training."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bevnav.envs import make_env, make_vec_env
-from bevnav.envs.history import CloudHistory, HistoryConfig, to_base, to_world
+from bevnav.robot.body import to_base, to_world
+from bevnav.robot.history import CloudHistory, HistoryConfig
 from bevnav.sim.geometry import box_sdf
 
 N = 1024
@@ -82,7 +83,8 @@ def test_past_points_of_static_obstacles_stay_on_them_while_the_robot_turns_and_
 
 def test_a_policy_trained_with_past_clouds_evaluates_with_them(tmp_path):
     from bevnav.evaluate import evaluate_policy
-    from bevnav.train import load_policy, make_config, train
+    from bevnav.train import train
+    from bevnav.runs import load_policy, make_config
 
     cfg = make_config("sac-b", world="square", steps=160, num_envs=2, warmup=80, eval_every=10_000, eval_episodes=1,
                       checkpoint_every=10_000, log_every=80, out=str(tmp_path / "run"), device="cpu", threads=1,
@@ -143,7 +145,7 @@ def test_the_ros_node_moves_the_past_clouds_with_the_odometry_and_forgets_them_a
 
 def test_past_clouds_are_refused_for_depth_methods_and_a_stride_below_one():
     from bevnav.errors import BevnavError
-    from bevnav.train import make_config
+    from bevnav.runs import make_config
 
     with pytest.raises(BevnavError, match="cloud_history: dmcl sees depth images"):
         make_config("dmcl", cloud_history=2)

@@ -7,7 +7,9 @@ import pytest
 
 from tests.tiny import tiny_goal_ahead_config
 
-from bevnav.train import evaluate_agent, load_policy, train
+from bevnav.train import evaluate_agent, train
+
+from bevnav.runs import load_policy
 
 
 @pytest.mark.parametrize("method, seed", [

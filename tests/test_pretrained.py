@@ -4,7 +4,7 @@ import json
 
 from bevnav.cli import main
 from bevnav.pretrained import pretrained_card, pretrained_path
-from bevnav.train import load_policy
+from bevnav.runs import load_policy
 
 
 def test_pretrained_policy_is_small_and_described_by_its_card():

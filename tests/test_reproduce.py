@@ -338,7 +338,7 @@ def test_ctrl_c_during_a_reproduce_leaves_each_running_training_checkpointed(tmp
     import threading
     import time
 
-    from bevnav.train import load_checkpoint
+    from bevnav.runs import load_checkpoint
 
     table = Table("tiny", "tiny table", [Row("sac-b", "square", 0, PAPER)])
     rc = dataclasses.replace(tiny(tmp_path, steps=10**6), seeds=1)
@@ -695,7 +695,7 @@ def test_eval_only_keeps_the_evaluations_of_finished_runs_alone(tmp_path, capsys
 
 
 def test_reproduce_trains_with_bevnav_trains_default_recipe():
-    from bevnav.train import RECIPES
+    from bevnav.runs import RECIPES
 
     rc = ReproduceConfig()
     tuned = RECIPES["tuned"]
@@ -966,7 +966,7 @@ def test_the_compute_table_gives_each_seeds_steps_hours_rate_and_cpus_then_the_p
 def test_a_cloud_history_trial_needs_its_own_out_and_point_cloud_methods_and_reaches_the_runs(tmp_path, capsys):
     from bevnav.cli import main
     from bevnav.reproduce.runner import run_config
-    from bevnav.train import write_config
+    from bevnav.runs import write_config
 
     trial = ["--cloud-history", "2", "--history-stride", "3", "--dry-run"]
     assert main(["reproduce", "table2", "--methods", "bevnav", *trial]) == 2  # the default --out

@@ -1,7 +1,6 @@
 """The ROS bridge's pieces that need no ROS: cloud preparation (the sensor's rules), PointCloud2
 decoding, frames, tf chains and the node's safety logic."""
 
-import math
 import subprocess
 import sys
 from types import SimpleNamespace

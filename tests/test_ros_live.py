@@ -198,7 +198,7 @@ def onnx_policy(tmp_path_factory):
 
     from bevnav.deploy.export import export_onnx
     from bevnav.rl.sac import SACAgent
-    from bevnav.train import make_config
+    from bevnav.runs import make_config
 
     torch.manual_seed(0)
     cfg = make_config("sac-b", "cpu", sac_overrides={"hidden_dim": 32})
@@ -325,7 +325,7 @@ def test_ros_nav_env_passes_check_env_and_matches_nav_env_rewards_against_ros_si
     from gymnasium.utils.env_checker import check_env
 
     from bevnav.envs import RosNavEnv, make_env
-    from bevnav.envs.history import HistoryConfig
+    from bevnav.robot.history import HistoryConfig
     from bevnav.sim.world import to_base, to_world
 
     ns = _ns()

@@ -9,7 +9,8 @@ import torch
 
 from bevnav.rl.methods import METHODS, method_config
 from bevnav.rl.sac import SACAgent, soft_update
-from bevnav.train import CheckpointError, load_checkpoint, load_policy, make_config, train
+from bevnav.train import train
+from bevnav.runs import CheckpointError, load_checkpoint, load_policy, make_config
 
 B = 16
 

@@ -157,7 +157,7 @@ def test_aux_difficulty_reports_each_aux_loss_against_its_chance_level(tmp_path)
 
     import aux_difficulty
 
-    from bevnav.train import make_config, write_config
+    from bevnav.runs import make_config, write_config
 
     run = tmp_path / "bevnav-run"
     run.mkdir()

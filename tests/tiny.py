@@ -3,7 +3,7 @@
 
 import pathlib
 
-from bevnav.train import make_config
+from bevnav.runs import make_config
 
 GOAL_AHEAD = pathlib.Path(__file__).parent / "data" / "goal_ahead.toml"
 

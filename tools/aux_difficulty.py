@@ -27,7 +27,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from bevnav.train import read_config  # noqa: E402
+from bevnav.runs import read_config  # noqa: E402
 
 
 def chance_level(name: str, sac) -> float:

@@ -25,7 +25,7 @@ from bevnav.errors import BevnavError
 from bevnav.evaluate import agent_policy, run_episodes, summarize_with_ci
 from bevnav.reproduce import ReproduceConfig
 from bevnav.sim.world import robot_config
-from bevnav.train import history_kwargs, load_policy
+from bevnav.runs import history_kwargs, load_policy
 
 TABLES = ReproduceConfig()  # the tables' evaluation settings: the same episode set as bevnav reproduce
 

@@ -90,7 +90,7 @@ def line(name: str, world: str, report: dict, paper: str) -> str:
 def resolve(spec: str) -> tuple[str, str, pathlib.Path]:
     """``RUN`` or ``RUN@STEP`` -> (row name, checkpoint path, run directory); exits with one line if missing."""
     from bevnav.errors import BevnavError
-    from bevnav.train import resolve_policy
+    from bevnav.runs import resolve_policy
 
     try:
         run, step, path = resolve_policy(spec)

@@ -39,7 +39,7 @@ RANDOM = {"random-max": "max", "random-flatten": "flatten"}
 def encoder_of(spec: str):
     """``NAME=PATH``, ``PATH`` or ``random-max`` / ``random-flatten`` -> (name, encoder, step)."""
     from bevnav.rl.networks import Encoder
-    from bevnav.train import load_policy
+    from bevnav.runs import load_policy
 
     if spec in RANDOM:
         torch.manual_seed(0)

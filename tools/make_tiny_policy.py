@@ -18,7 +18,9 @@ sys.path.insert(0, str(ROOT))
 
 from tests.tiny import tiny_goal_ahead_config  # noqa: E402
 
-from bevnav.train import evaluate_agent, load_policy, train  # noqa: E402
+from bevnav.train import evaluate_agent, train  # noqa: E402
+
+from bevnav.runs import load_policy
 
 
 def main() -> None:

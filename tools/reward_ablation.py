@@ -36,7 +36,8 @@ CONFIGS = [(1.0, 1.0), (0.5, 1.0), (0.0, 1.0), (0.5, 10.0)]
 
 
 def run(vw: float, pw: float, seed: int, steps: int, tmp: pathlib.Path) -> dict:
-    from bevnav.train import evaluate_agent, load_policy, make_config, train
+    from bevnav.train import evaluate_agent, train
+    from bevnav.runs import load_policy, make_config
 
     world = tmp / "world.toml"
     world.write_text(WORLD)

@@ -30,7 +30,7 @@ def _summary(report: dict) -> dict:
 def main() -> None:
     from bevnav.evaluate import evaluate_policy
     from bevnav.sim.world import COLLISION_MODELS
-    from bevnav.train import kept_policies
+    from bevnav.runs import kept_policies
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", help="run directory with a policies/ folder")

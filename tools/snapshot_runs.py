@@ -84,7 +84,8 @@ def cut_logs_to_checkpoint(dst: pathlib.Path) -> str:
     """Cut the copied logs of an unfinished run to its copied checkpoint's step, as a resume from
     that checkpoint would (a run snapshotted while it trains has logged past its last checkpoint);
     returns a note for the output line."""
-    from bevnav.train import CheckpointError, drop_rows_after, load_checkpoint
+    from bevnav.train import drop_rows_after
+    from bevnav.runs import CheckpointError, load_checkpoint
 
     try:
         step = int(load_checkpoint(dst / "checkpoint.pt")["step"])
@@ -136,7 +137,7 @@ def ship_pretrained(spec: str, episodes: int) -> None:
     from bevnav.pretrained import CARD_FILE, POLICY_FILE
     from bevnav.report import read_csv
     from bevnav.errors import BevnavError
-    from bevnav.train import resolve_policy
+    from bevnav.runs import resolve_policy
 
     try:
         run, _, src = resolve_policy(spec)

@@ -65,7 +65,7 @@ def parse_case(text: str) -> tuple[str, str]:
     """``"bevnav:fast"`` -> ``("bevnav", "fast")``; a bad method or recipe is a one-line error."""
     from bevnav.errors import BevnavError
     from bevnav.rl.methods import METHODS
-    from bevnav.train import RECIPES
+    from bevnav.runs import RECIPES
 
     method, _, recipe = text.partition(":")
     if method not in METHODS:
@@ -78,7 +78,7 @@ def parse_case(text: str) -> tuple[str, str]:
 
 def run_config(method: str, recipe: str, seed: int, args: argparse.Namespace):
     """The TrainConfig of one benchmark run: the recipe, a wall-clock budget, validation marks."""
-    from bevnav.train import recipe_config
+    from bevnav.runs import recipe_config
 
     sac = {"hidden_dim": 32, "batch_size": 16} if args.quick else {}
     return recipe_config(method, recipe, args.preset, sac_overrides=sac, world="square", seed=seed,
@@ -132,7 +132,7 @@ def test_sr(policy: pathlib.Path, args: argparse.Namespace) -> dict:
 
 def run_row(method: str, recipe: str, seed: int, cfg, args: argparse.Namespace) -> dict:
     """One finished run's figures (reads its logs and evaluates its policies on the test set)."""
-    from bevnav.train import policy_snapshot_path
+    from bevnav.runs import policy_snapshot_path
 
     out = pathlib.Path(cfg.out)
     marks = read_marks(out)

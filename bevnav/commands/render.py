@@ -87,7 +87,7 @@ class _Drive:
 
     def __init__(self, args: argparse.Namespace):
         from bevnav.envs import make_env
-        from bevnav.envs.history import history_config
+        from bevnav.robot.history import history_config
         from bevnav.sim.render import Renderer
 
         self.env = make_env(args.world, pedestrians=args.pedestrians, sensor=args.sensor, max_steps=args.max_steps,

@@ -139,7 +139,7 @@ def check_history_trial(args: argparse.Namespace, table) -> None:
     from bevnav.cli import UserError, field_as_flag
     from bevnav.errors import BevnavError
     from bevnav.rl.methods import METHODS
-    from bevnav.train import make_config
+    from bevnav.runs import make_config
 
     try:  # the ranges every run's TrainConfig checks
         make_config(cloud_history=args.cloud_history, history_stride=args.history_stride,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from bevnav.deploy.cloud import CloudConfig
-from bevnav.sim.world import RobotConfig
+from bevnav.robot.body import RobotConfig
 
 HELP = "drive a ROS robot with a trained policy (PointCloud2 + Odometry + goal -> Twist)"
 

@@ -12,7 +12,7 @@ HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continu
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from bevnav.rl.methods import METHODS
-    from bevnav.train import RECIPES
+    from bevnav.runs import RECIPES
 
     p.add_argument("--method", default="bevnav", choices=sorted(METHODS), help="method to train (default bevnav)")
     p.add_argument("--world", default="square", help="square, lobby or a scenario TOML path (default square)")
@@ -116,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> dict:
     from bevnav.cli import field_as_flag
     from bevnav.errors import BevnavError
-    from bevnav.train import read_config, train
+    from bevnav.train import train
+    from bevnav.runs import read_config
 
     if args.resume:
         ignored = ignored_on_resume(args)
@@ -136,11 +137,11 @@ def _run(args: argparse.Namespace) -> dict:
 
 
 def config_from_args(args: argparse.Namespace):
-    """The :class:`~bevnav.train.TrainConfig` of a new run: the options, with ``--recipe``'s
-    values (:data:`bevnav.train.RECIPES`) where an option that defaults to it is not given."""
+    """The :class:`~bevnav.runs.TrainConfig` of a new run: the options, with ``--recipe``'s
+    values (:data:`bevnav.runs.RECIPES`) where an option that defaults to it is not given."""
     from bevnav.cli import field_as_flag
     from bevnav.errors import BevnavError
-    from bevnav.train import recipe_config
+    from bevnav.runs import recipe_config
 
     sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift),
                                   ("pool", args.pool), ("n_step", args.n_step),

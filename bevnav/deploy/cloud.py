@@ -26,12 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bevnav.sim.sensors import D435, SensorConfig
+from bevnav.robot.sensors import D435, SensorConfig
 
 
 @dataclass(frozen=True)
 class CloudConfig:
-    """The rules of :func:`prepare_cloud` (defaults: the simulated D435, :data:`bevnav.sim.D435`)."""
+    """The rules of :func:`prepare_cloud` (defaults: the simulated D435, :data:`bevnav.robot.D435`)."""
 
     num_points: int = D435.num_points
     min_range: float = D435.min_range

@@ -34,7 +34,7 @@ class TorchPolicy:
     def __init__(self, path, threads: int = 1):
         import torch
 
-        from bevnav.train import history_kwargs, load_policy
+        from bevnav.runs import history_kwargs, load_policy
 
         if threads > 0:
             torch.set_num_threads(threads)
@@ -81,7 +81,7 @@ class OnnxPolicy:
             raise BevnavError(f"{path}: not a bevnav policy (inputs {list(names)}, expected {list(INPUTS)})")
         self.metadata = meta
         self.config = json.loads(meta["config"]) if "config" in meta else {}
-        from bevnav.envs.history import history_config
+        from bevnav.robot.history import history_config
 
         # past clouds the node adds (bevnav.ros.node), as TorchPolicy.history
         self.history = history_config(self.config.get("cloud_history", 0), self.config.get("history_stride", 1),

@@ -4,7 +4,7 @@ Action, observation and reward follow DESIGN.md:
 
 * action ``a`` in [-1, 1]^2 -> linear ``v = (a0 + 1) / 2 * max_v``, angular ``w = a1 * max_w``;
 * observation ``points`` (N, 3) base_link cloud (followed by past clouds with ``history``:
-  :mod:`bevnav.envs.history`), ``goal`` = (distance, heading error),
+  :mod:`bevnav.robot.history`), ``goal`` = (distance, heading error),
   ``prev_action`` = last (v, w), optional ``depth`` (H, W) metres (0 = no return);
 * reward (paper eq. 1): ``+80`` when the goal distance < 0.2 m, else ``-100`` on collision,
   else ``v - |w| + (d_prev - d)``; goal and collision terminate, the step limit truncates.
@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
-from bevnav.sim.world import BatchedWorld, goal_polar as world_goal_polar
+from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_action  # noqa: F401 - re-exported
+from bevnav.sim.world import BatchedWorld
 
 
 @dataclass(frozen=True)
@@ -45,27 +46,6 @@ class RewardConfig:
 
 INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_length",
              "min_obstacle_distance", "min_pedestrian_distance", "time")
-
-
-def action_to_velocity(actions: np.ndarray, max_v: float, max_w: float) -> tuple[np.ndarray, np.ndarray]:
-    """Actions ``(..., 2)`` in [-1, 1] -> linear ``v = (a0 + 1) / 2 * max_v`` and angular
-    ``w = a1 * max_w`` (DESIGN.md); the env and the ROS node both map actions with this."""
-    a = np.asarray(actions, dtype=np.float64)
-    return (a[..., 0] + 1.0) / 2.0 * max_v, a[..., 1] * max_w
-
-
-def velocity_to_action(v, w, max_v: float, max_w: float) -> np.ndarray:
-    """The inverse of :func:`action_to_velocity`, clipped to [-1, 1] (``(..., 2)`` actions)."""
-    a = np.stack([2.0 * np.asarray(v, np.float64) / max_v - 1.0, np.asarray(w, np.float64) / max_w], axis=-1)
-    return np.clip(a, -1.0, 1.0)
-
-
-def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """The observation's ``goal``: :func:`bevnav.sim.world.goal_polar` (distance, heading error)
-    of goals ``(E, 2)`` from poses ``(E, 3)``, as float32."""
-    out = world_goal_polar(pose, goal).astype(np.float32)
-    out[:, 1] = np.clip(out[:, 1], -math.pi, math.pi)  # float32 rounding may step past pi
-    return out
 
 
 def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig):
@@ -111,9 +91,9 @@ class NavCore:
         if max_steps < 1:
             raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
         self.world = world
-        self.history = None  # past clouds: a bevnav.envs.history.HistoryConfig
+        self.history = None  # past clouds: a bevnav.robot.history.HistoryConfig
         if history is not None:
-            from bevnav.envs.history import CloudHistory
+            from bevnav.robot.history import CloudHistory
 
             self.history = CloudHistory(world.num_envs, world.sensor.cfg.num_points, history)
         self.max_steps = int(max_steps)
@@ -181,7 +161,7 @@ class NavCore:
         points, depth = w.observe(seeds, self.depth_image, None if ids is None else sel)
         if self.history is not None:
             points = self.history(points, w.pose[sel], sel)
-        obs = {"points": points, "goal": goal_polar(w.pose[sel], w.goal[sel]),
+        obs = {"points": points, "goal": goal_observation(w.pose[sel], w.goal[sel]),
                "prev_action": w.vel[sel].astype(np.float32)}
         if self.depth_image:
             obs["depth"] = depth

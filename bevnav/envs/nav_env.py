@@ -25,7 +25,7 @@ class NavEnv(gym.Env):
             the k-th episode after a seeded reset does not depend on the actions taken before it.
         render_mode: ``None`` or ``"rgb_array"`` (top-down view beside the cloud seen from above).
         history: past clouds to append to each observation's, moved into the current frame
-            (a :class:`bevnav.envs.history.HistoryConfig`); None: none.
+            (a :class:`bevnav.robot.history.HistoryConfig`); None: none.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

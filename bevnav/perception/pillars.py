@@ -178,7 +178,7 @@ def dense_pillar_canvas(pfn: PillarFeatureNet, points: torch.Tensor):
     if points.dim() == 2:
         points = points.unsqueeze(0)
     grid, C = pfn.grid, pfn.channels
-    B, N = points.shape[0], points.shape[1]
+    B = points.shape[0]
     H, W = grid.shape
     ix, iy, valid = pillar_index(points, grid)
     b = torch.arange(B, device=points.device).unsqueeze(1).expand_as(ix)

@@ -48,10 +48,10 @@ WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS
 class ReproduceConfig:
     """What `bevnav reproduce` trains and evaluates; shared by every run of a table.
 
-    ``train`` holds :class:`bevnav.train.TrainConfig` fields and ``sac`` SACConfig fields that
+    ``train`` holds :class:`bevnav.runs.TrainConfig` fields and ``sac`` SACConfig fields that
     override the defaults (tests use tiny ones). The defaults match the long runs (docs/experiments.md):
     4 envs, 0.5 updates per env step, one thread, and ``bevnav train``'s ``tuned`` recipe
-    (:data:`bevnav.train.RECIPES`): the training reward weighting (0.5, 10) and flattened BEV
+    (:data:`bevnav.runs.RECIPES`): the training reward weighting (0.5, 10) and flattened BEV
     pooling (``pool="flatten"``: with the paper's max pool the ``cpu`` preset learns no obstacle
     avoidance, docs/perception.md "Pooling"; ``--pool max`` restores it). Written out here, not
     read from there: a finished run is reused only while its config matches these values.
@@ -75,7 +75,7 @@ class ReproduceConfig:
 
 def run_config(spec: RunSpec, rc: ReproduceConfig):
     """The :class:`TrainConfig` of one run: ``spec``'s method, seed and K in Square-World."""
-    from bevnav.train import make_config
+    from bevnav.runs import make_config
 
     sac = dict(rc.sac)
     if spec.k is not None:
@@ -99,7 +99,7 @@ def check_run_dir(cfg) -> str:
 
     A run directory trained with another configuration raises :class:`BevnavError` (a
     different method or K must not be mixed into a table)."""
-    from bevnav.train import read_config
+    from bevnav.runs import read_config
 
     out = pathlib.Path(cfg.out)
     if not (out / "config.toml").exists():
@@ -196,7 +196,8 @@ def train_job(cfg_dict: dict) -> dict:
     """Train (or resume) one run to its step budget and mark it done."""
     for k, v in WORKER_ENV.items():
         os.environ.setdefault(k, v)
-    from bevnav.train import TrainConfig, load_checkpoint, train
+    from bevnav.train import train
+    from bevnav.runs import TrainConfig, load_checkpoint
 
     cfg = TrainConfig.from_dict(cfg_dict)
     out = pathlib.Path(cfg.out)

@@ -2,7 +2,7 @@
 
 Observation, action and reward are :class:`bevnav.envs.NavEnv`'s, built by the same functions
 as the ROS node: the cloud through :func:`bevnav.deploy.cloud.prepare_cloud`, the goal
-through :func:`bevnav.envs.core.goal_polar` from odometry, ``prev_action`` = the last
+through :func:`bevnav.robot.body.goal_observation` from odometry, ``prev_action`` = the last
 commanded (v, w), reward :func:`bevnav.envs.core.eq1_reward` (paper eq. 1).
 
 * ``step(a)`` publishes the Twist of ``a``, waits ``control_period`` s (0.1, the env's), then
@@ -18,7 +18,7 @@ commanded (v, w), reward :func:`bevnav.envs.core.eq1_reward` (paper eq. 1).
   them). The goal is ``options["goal"]``, else ``goal_sampler(np_random)``, else the next
   ``PoseStamped`` on ``goal_topic`` (``ros-sim`` publishes each episode's goal there); goals are
   in the odometry frame.
-* ``history`` (a :class:`bevnav.envs.history.HistoryConfig`) appends past clouds to each
+* ``history`` (a :class:`bevnav.robot.history.HistoryConfig`) appends past clouds to each
   observation's, moved into the current base_link with the odometry, as ``NavEnv(history=...)``
   does with the simulator's pose (a policy trained with ``--cloud-history``); forgotten at reset.
 * Collisions come from ``collision_topic`` (``std_msgs/Bool``; ``ros-sim`` publishes
@@ -42,8 +42,9 @@ import numpy as np
 from gymnasium import spaces
 
 from bevnav.deploy.cloud import CloudConfig, camera_to_base, parse_pose, prepare_cloud
-from bevnav.envs.core import RewardConfig, action_to_velocity, check_actions, eq1_reward, goal_polar
-from bevnav.envs.history import CloudHistory, HistoryConfig
+from bevnav.envs.core import RewardConfig, check_actions, eq1_reward
+from bevnav.robot.body import action_to_velocity, goal_observation
+from bevnav.robot.history import CloudHistory, HistoryConfig
 from bevnav.errors import BevnavError
 from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
 from bevnav.sim.world import RobotConfig
@@ -191,7 +192,7 @@ class RosNavEnv(gym.Env):
         points = prepare_cloud(pts, self.to_base, self.np_random, self.cloud_cfg)
         if self._history is not None:  # this step's cloud, then the past ones in its frame
             points = self._history(points[None], self.pose[None], np.zeros(1, np.int64))[0]
-        return {"points": points, "goal": goal_polar(self.pose, self.goal)[0], "prev_action": self.prev.astype(np.float32)}
+        return {"points": points, "goal": goal_observation(self.pose, self.goal)[0], "prev_action": self.prev.astype(np.float32)}
 
     # --- Gymnasium API ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

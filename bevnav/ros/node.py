@@ -4,12 +4,12 @@ In: ``sensor_msgs/PointCloud2`` (the depth camera), ``nav_msgs/Odometry`` (the r
 its odometry frame) and a ``geometry_msgs/PoseStamped`` goal (rviz's "2D Nav Goal" publishes
 ``/move_base_simple/goal``). Out: ``geometry_msgs/Twist`` at 10 Hz.
 
-The observation is the env's (:mod:`bevnav.envs.core`): the cloud goes through
+The observation is the env's (:mod:`bevnav.envs.core`; built here from :mod:`bevnav.robot` alone, without the simulator): the cloud goes through
 :func:`bevnav.deploy.cloud.prepare_cloud` (NaN, range and floor filtering in the sensor's rules,
 transform into base_link, sampling to 1024 points; for a policy trained with past clouds, the
 latest cloud of each tick is kept and the past ones follow it, moved with the odometry), the goal through
-:func:`bevnav.envs.core.goal_polar` from the odometry pose, and ``prev_action`` is the last
-commanded (v, w); actions map to velocities with :func:`bevnav.envs.core.action_to_velocity`.
+:func:`bevnav.robot.body.goal_observation` from the odometry pose, and ``prev_action`` is the last
+commanded (v, w); actions map to velocities with :func:`bevnav.robot.body.action_to_velocity`.
 
 Safety (:class:`NodeCore`): a zero Twist when there is no goal, when the goal is reached
 (then it waits for a new goal), when no cloud or no odometry arrived for ``watchdog`` s
@@ -28,9 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bevnav.deploy.cloud import CloudConfig, prepare_cloud
-from bevnav.envs.core import action_to_velocity, goal_polar
-from bevnav.envs.history import CloudHistory, HistoryConfig
-from bevnav.sim.world import RobotConfig
+from bevnav.robot.body import RobotConfig, action_to_velocity, goal_observation
+from bevnav.robot.history import CloudHistory, HistoryConfig
 
 WATCHDOG_HZ = 50.0
 
@@ -118,7 +117,7 @@ class NodeCore:
     def observation(self, goal: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The env-shaped observation from the latest inputs (needs cloud, odometry and goal);
         ``goal``: the goal observation when the caller has computed it already."""
-        return {"points": self.points, "goal": goal_polar(self.pose, self.goal)[0] if goal is None else goal,
+        return {"points": self.points, "goal": goal_observation(self.pose, self.goal)[0] if goal is None else goal,
                 "prev_action": self.prev.astype(np.float32)}
 
     def tick(self, now: float) -> Command:
@@ -127,7 +126,7 @@ class NodeCore:
             reason = self.stale(now)
             if reason is None and self.goal is None:
                 reason = "no goal"
-            goal = goal_polar(self.pose, self.goal)[0] if reason is None else None
+            goal = goal_observation(self.pose, self.goal)[0] if reason is None else None
             if goal is not None and goal[0] < self.cfg.goal_radius:
                 reason, self.goal = "goal reached", None
             if reason is not None:

@@ -28,7 +28,7 @@ import threading
 import numpy as np
 
 from bevnav.deploy.cloud import OPTICAL_RPY, rpy_matrix, transform_matrix
-from bevnav.envs.core import goal_polar, velocity_to_action
+from bevnav.robot.body import goal_observation, velocity_to_action
 
 
 def sensor_to_base(sensor_cfg) -> np.ndarray:
@@ -107,7 +107,7 @@ class SimCore:
             if np.allclose(self.world.goal[0], xy, atol=1e-6):
                 return False
             self.world.goal[0] = xy
-            self.env.core.prev_dist[0] = goal_polar(self.world.pose[0], xy)[0, 0]
+            self.env.core.prev_dist[0] = goal_observation(self.world.pose[0], xy)[0, 0]
             if self.status == "success":
                 self.status = "running"
             return True

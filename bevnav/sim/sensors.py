@@ -10,58 +10,13 @@ y left, z up), floor returns removed, randomly downsampled to a fixed number of 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange  # noqa: F401 - prange runs serially in the serial compilation
 
+from bevnav.robot.sensors import D435, SENSORS, VLP16, SensorConfig, get_sensor  # noqa: F401 - re-exported
 from bevnav.sim.geometry import PARALLEL_MIN_ENVS, cast_rays
-
-
-@dataclass(frozen=True)
-class SensorConfig:
-    """A range sensor. ``kind="camera"``: pinhole, ``columns x rows`` pixels over ``hfov x vfov``,
-    range limits on depth. ``kind="lidar"``: ``columns`` azimuths over ``hfov`` and ``rows``
-    beams over ``vfov``, range limits on the beam range."""
-
-    name: str
-    kind: str  # "camera" | "lidar"
-    columns: int
-    rows: int
-    hfov: float  # radians
-    vfov: float
-    min_range: float
-    max_range: float
-    mount: tuple[float, float, float]  # sensor origin in base_link
-    noise_std: float  # Gaussian noise on the measured depth / range, metres
-    num_points: int = 1024
-    floor_z: float = 0.05  # points below this height (base_link z) are floor returns, dropped
-
-    def with_(self, **kw) -> "SensorConfig":
-        return replace(self, **kw)
-
-
-# RealSense D435i depth stream: 85.2 x 58 deg, 0.3-10 m (the paper); mount (0, 0, 0.35) as in
-# BEVNav's pioneer3dx.xacro. 80 x 60 rays by default (the real stream is 848 x 480 and is
-# downsampled to 1024 points anyway); noise ~1 cm.
-D435 = SensorConfig(name="d435", kind="camera", columns=80, rows=60, hfov=math.radians(85.2),
-                    vfov=math.radians(58.0), min_range=0.3, max_range=10.0, mount=(0.0, 0.0, 0.35),
-                    noise_std=0.01)
-# The official code's Velodyne VLP-16 model: 16 beams over +-15 deg, 360 samples over the front
-# 180 deg, mounted 0.25 m high, noise std 0.008, min range 0.3. Max range capped at 30 m (the
-# model says 130, our worlds are smaller; the cap only shortens the cast).
-VLP16 = SensorConfig(name="vlp16", kind="lidar", columns=360, rows=16, hfov=math.radians(180.0),
-                     vfov=math.radians(30.0), min_range=0.3, max_range=30.0, mount=(0.0, 0.0, 0.25),
-                     noise_std=0.008)
-SENSORS = {"d435": D435, "vlp16": VLP16}
-
-
-def get_sensor(sensor: str | SensorConfig) -> SensorConfig:
-    if isinstance(sensor, SensorConfig):
-        return sensor
-    if sensor not in SENSORS:
-        raise ValueError(f"sensor: unknown sensor {sensor!r} (choose from {', '.join(SENSORS)})")
-    return SENSORS[sensor]
 
 
 @dataclass(frozen=True)

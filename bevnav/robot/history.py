@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bevnav.sim.world import to_base, to_world
+from bevnav.robot.body import to_base, to_world
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,286 @@
+"""A training run as data: its configuration (:class:`TrainConfig`, the named recipes), the
+files of its directory (``config.toml``, ``checkpoint.pt``, ``policy.pt``, ``policies/``) and
+loading a trained policy back.
+
+The training loop (:mod:`bevnav.train`), evaluation (:mod:`bevnav.evaluate`), ``bevnav
+reproduce`` and the robot side (:mod:`bevnav.deploy`) all read runs through this module; it
+imports neither the simulator nor the loop, so a robot loads a policy without them.
+Checkpoints hold plain tensors, dicts and numbers only, so ``torch.load(weights_only=True)``
+reads them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from bevnav.errors import BevnavError
+from bevnav.rl.methods import method_config
+from bevnav.rl.sac import SACAgent, SACConfig
+from bevnav.robot.body import COLLISION_MODELS
+from bevnav.robot.history import history_config
+from bevnav.robot.sensors import SENSORS
+
+
+class CheckpointError(BevnavError):
+    """A checkpoint that cannot be loaded (missing, corrupt or from another configuration)."""
+
+
+#: named recipes for ``bevnav train --recipe`` and ``bevnav bench learning``: the TrainConfig
+#: fields (``train``) and SACConfig fields (``sac``) a recipe sets; the dataclasses' defaults
+#: stand for the rest, and a flag given on the command line wins over its recipe.
+#: ``paper``: eq. 1's reward and eq. 2's max pool as printed (the dataclasses' defaults).
+#: ``tuned``: what learns at the ``cpu`` preset here (docs/experiments.md, "Does it learn?": with
+#: the paper's weighting the agent does not learn to turn to the goal, with the max pool not to
+#: drive around obstacles); the long runs and ``bevnav reproduce`` use it (4 envs, 0.5 updates
+#: per env step, 1-step returns). ``fast``: ``tuned``'s reward and pooling with what learns
+#: fastest per wall-clock second here (docs/learning_speed.md): 3-step returns, more envs and
+#: fewer updates per env step.
+RECIPES: dict[str, dict[str, dict]] = {
+    "paper": {"train": {"velocity_weight": 1.0, "progress_weight": 1.0}, "sac": {"pool": "max"}},
+    "tuned": {"train": {"velocity_weight": 0.5, "progress_weight": 10.0}, "sac": {"pool": "flatten"}},
+    "fast": {"train": {"velocity_weight": 0.5, "progress_weight": 10.0, "num_envs": 8, "updates_per_step": 0.25},
+             "sac": {"pool": "flatten", "n_step": 3}},
+}
+
+
+@dataclass
+class TrainConfig:
+    method: str = "bevnav"
+    world: str = "square"
+    pedestrians: int = 0
+    steps: int = 200_000  # env steps, all envs together
+    seed: int = 0
+    out: str = "runs/bevnav"
+    preset: str = "cpu"
+    device: str = "auto"
+    num_envs: int = 4
+    max_steps: int = 500  # episode limit
+    warmup: int = 1000  # random-action env steps before learning
+    updates_per_step: float = 0.5  # gradient updates per env step (all envs together)
+    buffer_size: int = 100_000
+    eval_every: int = 10_000
+    eval_episodes: int = 20
+    eval_seed: int = 10_000  # episode set of the evaluations during training (unseen in training)
+    eval_every_s: float = 0.0  # also evaluate every this many seconds of training (evaluations excluded); 0: off
+    time_budget_s: float = 0.0  # stop (finished) after this many seconds of training, evaluations excluded; 0: off
+    checkpoint_every: int = 5_000
+    save_buffer: bool = True
+    keep_policies: bool = True  # policies/step_NNNNNNN.pt at every evaluation
+    log_every: int = 1_000
+    threads: int = 0  # torch threads (0: all cores)
+    velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
+    progress_weight: float = 1.0  # reward's d_prev - d weight (paper and official code 1.0)
+    sensor: str = "d435"  # the robot's sensor (bevnav.sim.sensors.SENSORS): the paper's D435 or a VLP-16
+    collision: str = "disc"  # collision model (bevnav.sim.world.COLLISION_MODELS): the 0.3 m disc or the P3-DX rectangle
+    cloud_history: int = 0  # past clouds appended to each observation's, in the current frame (bevnav.robot.history)
+    history_stride: int = 1  # steps between those past clouds
+    history_points: int = 0  # points kept of each past cloud (0: all)
+    sac: SACConfig = field(default_factory=SACConfig)
+
+    def __post_init__(self):
+        # counts that must be positive (or not negative): a clear error before any run directory is made
+        for name in ("steps", "num_envs", "max_steps", "buffer_size", "eval_every", "eval_episodes",
+                     "checkpoint_every", "log_every"):
+            if getattr(self, name) < 1:
+                raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
+        for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history", "history_points",
+                     "eval_every_s", "time_budget_s"):
+            if getattr(self, name) < 0:
+                raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.history_stride < 1:
+            raise BevnavError(f"history_stride: must be >= 1, got {self.history_stride}")
+        if self.cloud_history and self.sac.encoder == "depth":
+            raise BevnavError(f"cloud_history: {self.method} sees depth images, not clouds (it has frame_stack)")
+        if self.sensor not in SENSORS:
+            raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
+        if self.collision not in COLLISION_MODELS:
+            raise BevnavError(f"collision: unknown collision model {self.collision!r} "
+                              f"(choose from {', '.join(COLLISION_MODELS)})")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["sac"] = self.sac.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        d = dict(d)
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise BevnavError(f"config: unknown keys {sorted(unknown)}")
+        sac = SACConfig.from_dict(d.pop("sac", {}))
+        return cls(sac=sac, **d)
+
+
+def resolve_device(device: str | torch.device) -> torch.device:
+    """``auto`` -> CUDA when there is one, else CPU; a CUDA device on a machine without CUDA is a
+    one-line error."""
+    device = str(device)
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise BevnavError(f"--device {device}: CUDA is not available on this machine")
+    return torch.device(device)
+
+
+def _atomic_torch_save(obj, path: pathlib.Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _np_rng_state(rng: np.random.Generator) -> dict:
+    st = rng.bit_generator.state
+    return {"bit_generator": st["bit_generator"], "state": {k: int(v) for k, v in st["state"].items()},
+            "has_uint32": int(st["has_uint32"]), "uinteger": int(st["uinteger"])}
+
+
+def _set_np_rng_state(rng: np.random.Generator, st: dict) -> None:
+    rng.bit_generator.state = st
+
+
+def save_checkpoint(path, agent: SACAgent, cfg: TrainConfig, step: int, updates: int, rng: np.random.Generator,
+                    extra: dict | None = None) -> None:
+    ckpt = {
+        "format": "bevnav-checkpoint-1",
+        "config": cfg.to_dict(),
+        "step": step,
+        "updates": updates,
+        "model": agent.state_dict(),
+        "optimizers": {k: o.state_dict() for k, o in agent.optimizers.items()},
+        "rng": {"numpy": _np_rng_state(rng), "torch": torch.get_rng_state()},
+        "extra": extra or {},
+    }
+    _atomic_torch_save(ckpt, pathlib.Path(path))
+
+
+def load_checkpoint(path) -> dict:
+    """Load a checkpoint with ``weights_only=True``; a missing, corrupt or foreign file raises
+    :class:`CheckpointError` with one line."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise CheckpointError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") not in ("bevnav-checkpoint-1", "bevnav-policy-1"):
+        raise CheckpointError(f"{path}: not a bevnav checkpoint")
+    return ckpt
+
+
+def load_agent_state(agent: SACAgent, state: dict, path) -> None:
+    try:
+        agent.load_state_dict(state)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise CheckpointError(f"{path}: checkpoint does not match this configuration ({first})") from None
+
+
+def export_policy(path, agent: SACAgent, cfg: TrainConfig, step: int, metrics: dict | None = None) -> None:
+    """Encoder + actor only (what evaluation and deployment need)."""
+    model = {k: v for k, v in agent.state_dict().items() if k.startswith(("encoder.", "actor."))}
+    _atomic_torch_save({"format": "bevnav-policy-1", "config": cfg.to_dict(), "step": step, "model": model,
+                        "metrics": metrics or {}}, pathlib.Path(path))
+
+
+def policy_snapshot_path(out, step: int) -> pathlib.Path:
+    """Where the policy evaluated at env step ``step`` is kept: ``OUT/policies/step_NNNNNNN.pt``."""
+    return pathlib.Path(out) / "policies" / f"step_{step:07d}.pt"
+
+
+def kept_policies(out) -> list[tuple[int, pathlib.Path]]:
+    """(step, path) of every policy kept under ``OUT/policies/``, by step."""
+    found = pathlib.Path(out).glob("policies/step_*.pt")
+    return sorted((int(p.stem.split("_")[1]), p) for p in found)
+
+
+def resolve_policy(spec: str) -> tuple[pathlib.Path, int | None, pathlib.Path]:
+    """``RUN`` or ``RUN@STEP`` -> (run directory, step or None, policy file): ``RUN/policy.pt``
+    or the policy kept at STEP. A malformed STEP or a missing file is a one-line error naming
+    the kept steps."""
+    run_s, _, step_s = spec.partition("@")
+    run = pathlib.Path(run_s)
+    if step_s and not step_s.isdigit():
+        raise BevnavError(f"{spec}: STEP must be an env step, e.g. {run_s}@150000")
+    step = int(step_s) if step_s else None
+    path = run / "policy.pt" if step is None else policy_snapshot_path(run, step)
+    if not path.exists():
+        kept = [s for s, _ in kept_policies(run)]
+        raise BevnavError(f"{path} does not exist"
+                          + (f" (kept steps: {', '.join(map(str, kept))})" if step is not None and kept else ""))
+    return run, step, path
+
+
+def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
+    """An agent ready to ``act`` from a policy or training checkpoint; ``agent.step`` is the
+    env step the checkpoint was written at."""
+    ckpt = load_checkpoint(path)
+    try:
+        cfg = TrainConfig.from_dict(ckpt["config"])
+    except (TypeError, ValueError, BevnavError) as exc:
+        raise CheckpointError(f"{path}: bad config in checkpoint ({exc})") from None
+    agent = SACAgent(cfg.sac, device=resolve_device(device))
+    model = ckpt["model"]
+    if ckpt["format"] == "bevnav-policy-1":
+        missing = agent.load_state_dict(model, strict=False).missing_keys
+        bad = [k for k in missing if k.startswith(("encoder.", "actor."))]
+        if bad:
+            raise CheckpointError(f"{path}: checkpoint lacks {bad[0]}")
+    else:
+        load_agent_state(agent, model, path)
+    agent.eval()
+    agent.step = int(ckpt.get("step", -1))
+    return agent, cfg
+
+
+def write_config(cfg: TrainConfig, out: pathlib.Path) -> None:
+    import tomli_w
+
+    (out / "config.toml").write_text(tomli_w.dumps(cfg.to_dict()))
+
+
+def history_kwargs(cfg) -> dict:
+    """The env's past-cloud option of a run's config (``history=None`` for configs without)."""
+    return {"history": history_config(getattr(cfg, "cloud_history", 0), getattr(cfg, "history_stride", 1),
+                                      getattr(cfg, "history_points", 0))}
+
+
+def read_config(out: pathlib.Path) -> TrainConfig:
+    path = out / "config.toml"
+    if not path.exists():
+        raise BevnavError(f"{out}: no config.toml (is this a bevnav run directory?)")
+    try:
+        return TrainConfig.from_dict(tomllib.loads(path.read_text()))
+    except tomllib.TOMLDecodeError as exc:
+        raise BevnavError(f"{path}: not valid TOML ({exc})") from None
+
+
+def recipe_config(method="bevnav", recipe="tuned", preset="cpu", **kw) -> TrainConfig:
+    """:func:`make_config` with :data:`RECIPES` ``[recipe]``'s fields where ``kw`` (and its
+    ``sac_overrides``) does not give them."""
+    if recipe not in RECIPES:
+        raise BevnavError(f"recipe: unknown recipe {recipe!r} (choose from {', '.join(RECIPES)})")
+    r = RECIPES[recipe]
+    sac = {**r["sac"], **(kw.pop("sac_overrides", None) or {})}
+    return make_config(method, preset, sac_overrides=sac, **{**r["train"], **kw})
+
+
+def make_config(method="bevnav", preset="cpu", **kw) -> TrainConfig:
+    """A TrainConfig for ``method`` at ``preset``; ``sac_overrides`` (dict) tunes the SAC part."""
+    sac_over = kw.pop("sac_overrides", {}) or {}
+    try:
+        sac = method_config(method, preset, **sac_over)
+    except (ValueError, TypeError) as exc:
+        raise BevnavError(str(exc)) from None
+    return TrainConfig(method=method, preset=preset, sac=sac, **kw)
