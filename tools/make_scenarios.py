@@ -124,9 +124,12 @@ def lobby(src: dict) -> str:
                                   "thickness": th, "height": s["gazebo_height"]}))
     t = src["training"]
     out.append("# Starts: DRL-VO's 19 training start poses (Gazebo frame); goal 4.2-7.0 m away with 0.8 m of\n"
-               "# clearance to the robot centre (drl_nav_env.py), and reachable (checked by the planner).\n")
+               "# clearance to the robot centre (drl_nav_env.py), and reachable (checked by the planner).\n"
+               "# The heading is drawn from yaw_range, not the starts' yaws (start_yaw = \"random\"): the\n"
+               "# reproduced tables' Lobby-World episode sets were made so, before start_yaw existed.\n")
     out.append(table("spawn", {
         "region": [b[0] + 0.3, b[1] - 0.3, b[2] + 0.3, b[3] - 0.3],
+        "start_yaw": "random",
         "starts": [list(s["gazebo"]) for s in src["training_start"]],
         "yaw_range": [-math.pi, math.pi], "clearance": 0.3 - 0.292 + 0.5, "goal_distance": t["goal_distance_range"],
         "max_tries": 1000,

@@ -28,7 +28,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--collision", default=None, choices=["disc", "footprint"],
                    help="collision model: the 0.3 m disc about base_link or the P3-DX rectangle (default: the "
-                        "policy's training model)")
+                        "policy's training model; footprint for --benchmark barn)")
+    p.add_argument("--benchmark", default=None, choices=["barn"],
+                   help="barn: one fixed episode in each BARN world of --worlds (the challenge's start, goal and "
+                        "100 s), SR, collision and timeout rates and the BARN score (bevnav/barn.py)")
+    p.add_argument("--worlds", default="0-199", help="BARN world ids for --benchmark barn (default 0-199), e.g. 0-49")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
         from bevnav.pretrained import pretrained_path
 
         checkpoint = pretrained_path()
+    if args.benchmark == "barn":
+        return run_barn(checkpoint, args)
     frames = [] if args.video else None  # episode 0 as it is evaluated
     report, eps, agent, cfg = evaluate_policy(checkpoint, world=args.world, pedestrians=args.pedestrians,
                                               episodes=args.episodes, seed=args.seed, num_envs=args.num_envs,
@@ -64,4 +70,20 @@ def run(args: argparse.Namespace) -> int:
 
         imageio.mimsave(args.video, frames, **({"fps": 10} if str(args.video).endswith((".mp4", ".gif")) else {}))
         print(f"wrote {args.video} (episode 0: {len(frames) - 1} steps)")
+    return 0
+
+
+def run_barn(checkpoint, args: argparse.Namespace) -> int:
+    """``--benchmark barn``: the summary on stdout, the whole report in ``--json``."""
+    from bevnav.barn import evaluate_barn, parse_worlds
+    from bevnav.cli import UserError
+
+    if args.plot or args.video or args.world:
+        raise UserError("--benchmark barn plays its own worlds (--worlds) and writes no --plot or --video")
+    report = evaluate_barn(checkpoint, parse_worlds(args.worlds), collision=args.collision or "footprint",
+                           device=args.device, progress=True)
+    print(json.dumps({k: v for k, v in report.items() if k != "per_world"}, indent=2))
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
     return 0

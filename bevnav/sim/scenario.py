@@ -19,6 +19,8 @@ A scenario is plain data. Built-in ones live in ``bevnav/sim/scenarios/`` (``squ
     count = 2  size = [0.5, 0.4, 0.3]  region = [1, 9, -1, 1]  min_dist_start = 1.5  min_dist_goal = 1.5
     [spawn]
     region = [0.5, 9.5, -1.0, 1.0]  goal_distance = [3.0, 9.0]  clearance = 0.1
+    # or fixed poses: starts = [[x, y, yaw], ...] (start_yaw = "random" draws yaw_range instead
+    # of the written yaw), goals = [[x, y], ...]
     [[waypoint]]
     id = "a"  x = 1.0  y = 0.0  r = 0.5
     [[pedestrian_group]]
@@ -65,10 +67,14 @@ class Spawn:
     region: tuple[float, float, float, float]
     forbidden: np.ndarray  # (K, 4) rectangles x_min, x_max, y_min, y_max; strictly inside = invalid
     starts: np.ndarray | None  # (S, 3) fixed start poses x, y, yaw, or None for uniform starts
-    yaw_range: tuple[float, float]
+    yaw_range: tuple[float, float]  # headings drawn for uniform starts (and for fixed ones with start_yaw "random")
     clearance: float  # free space required between the footprint and any obstacle
     goal_distance: tuple[float, float]  # straight-line start-goal distance range
     max_tries: int
+    #: a fixed start's heading: "given" (its yaw, the default) or "random" (drawn from
+    #: yaw_range, as the built-in Lobby-World's episode sets were made)
+    start_yaw: str = "given"
+    goals: np.ndarray | None = None  # (G, 2) fixed goals x, y (one drawn per episode), or None: drawn in region
 
 
 @dataclass(frozen=True)
@@ -124,7 +130,8 @@ _SCHEMA: dict[str, dict[str, tuple[str, bool, object]]] = {
                      "min_dist_start": ("nonneg", False, 1.5), "min_dist_goal": ("nonneg", False, 1.5)},
     "spawn": {"region": ("vec4", True, None), "forbidden": ("rects", False, []), "starts": ("poses", False, None),
               "yaw_range": ("vec2", False, [-math.pi, math.pi]), "clearance": ("nonneg", False, 0.1),
-              "goal_distance": ("vec2", False, [1.0, 1e9]), "max_tries": ("count", False, 1000)},
+              "goal_distance": ("vec2", False, [1.0, 1e9]), "max_tries": ("count", False, 1000),
+              "start_yaw": ("yawmode", False, "given"), "goals": ("points", False, None)},
     "waypoint": {"id": ("str", True, None), "x": ("float", True, None), "y": ("float", True, None),
                  "r": ("pos", True, None)},
     "pedestrian_group": {"x": ("float", True, None), "y": ("float", True, None), "n": ("count", True, None),
@@ -173,11 +180,13 @@ def _check(file: str, key: str, kind: str, v):
         if kind == "vec2" and v[0] > v[1]:
             bad("expected [min, max] with min <= max")
         return [float(x) for x in v]
-    if kind in ("rects", "poses"):
-        n = 4 if kind == "rects" else 3
+    if kind == "yawmode":
+        return v if v in ("given", "random") else bad('expected "given" or "random"')
+    if kind in ("rects", "poses", "points"):
+        n = {"rects": 4, "poses": 3, "points": 2}[kind]
         if not (isinstance(v, list) and all(isinstance(r, list) and len(r) == n and all(_is_num(x) for x in r)
                                             for r in v)):
-            bad(f"expected a list of [{', '.join(['x_min', 'x_max', 'y_min', 'y_max'] if n == 4 else ['x', 'y', 'yaw'])}] lists")
+            bad(f"expected a list of [{', '.join({4: ['x_min', 'x_max', 'y_min', 'y_max'], 3: ['x', 'y', 'yaw'], 2: ['x', 'y']}[n])}] lists")
         return np.asarray(v, dtype=np.float64).reshape(-1, n)
     if kind == "strs":
         if not (isinstance(v, list) and v and all(isinstance(s, str) for s in v)):
@@ -205,7 +214,8 @@ def _table(file: str, name: str, raw: dict, kind: str | None = None) -> dict:
 
 
 def resolve_path(world: str | pathlib.Path) -> pathlib.Path:
-    """``"square"`` / ``"lobby"`` -> the built-in file; anything else is a path."""
+    """``"square"`` / ``"lobby"`` -> the built-in file; anything else is a path (``barn:N``
+    names are built by :func:`load_scenario`, not read from a file)."""
     p = pathlib.Path(world)
     if p.suffix != ".toml" and (SCENARIO_DIR / f"{world}.toml").exists():
         return SCENARIO_DIR / f"{world}.toml"
@@ -216,13 +226,24 @@ def resolve_path(world: str | pathlib.Path) -> pathlib.Path:
 
 
 def load_scenario(world: str | pathlib.Path) -> Scenario:
-    """Load and validate a scenario by built-in name or path."""
+    """Load and validate a scenario by built-in name (``square``, ``lobby``, ``barn:N`` for BARN
+    world N: :mod:`bevnav.sim.barn`) or path."""
+    if isinstance(world, str) and world.startswith("barn:"):
+        from bevnav.sim.barn import barn_scenario_dict
+
+        return scenario_from_dict(barn_scenario_dict(world), world, pathlib.Path(world))
     path = resolve_path(world)
     file = path.name
     try:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, "<toml>", f"not valid TOML ({exc})") from None
+    return scenario_from_dict(raw, file, path)
+
+
+def scenario_from_dict(raw: dict, file: str, path: pathlib.Path) -> Scenario:
+    """Validate a scenario's tables (a parsed TOML file, or one built in code) into a
+    :class:`Scenario`; ``file`` names it in errors, ``path`` gives its default name."""
     for k in raw:
         if k not in _SCHEMA:
             raise ScenarioError(file, k, f"unknown table (expected one of: {', '.join(_SCHEMA)})")
@@ -261,7 +282,8 @@ def load_scenario(world: str | pathlib.Path) -> Scenario:
     sp = tabs["spawn"]
     spawn = Spawn(region=tuple(sp["region"]), forbidden=sp["forbidden"], starts=sp["starts"],
                   yaw_range=tuple(sp["yaw_range"]), clearance=sp["clearance"],
-                  goal_distance=tuple(sp["goal_distance"]), max_tries=max(1, sp["max_tries"]))
+                  goal_distance=tuple(sp["goal_distance"]), max_tries=max(1, sp["max_tries"]),
+                  start_yaw=sp["start_yaw"], goals=sp["goals"])
     rb = None
     if "random_boxes" in tabs:
         r = tabs["random_boxes"]

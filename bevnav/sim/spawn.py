@@ -76,7 +76,7 @@ class Spawner:
         yaw = rng.uniform(*sp.yaw_range)
         if sp.starts is not None:
             s = sp.starts[rng.integers(len(sp.starts))]
-            return np.array([s[0], s[1], yaw])
+            return np.array([s[0], s[1], s[2] if sp.start_yaw == "given" else yaw])
         for _ in range(sp.max_tries):
             x, y = self._uniform(rng, sp.region)
             if self._valid_point(x, y):
@@ -86,6 +86,8 @@ class Spawner:
 
     def _goal(self, rng, start) -> np.ndarray | None:
         sp = self.sc.spawn
+        if sp.goals is not None:
+            return sp.goals[rng.integers(len(sp.goals))].copy()
         lo, hi = sp.goal_distance
         for _ in range(sp.max_tries):
             x, y = self._uniform(rng, sp.region)

@@ -1,0 +1,111 @@
+"""BARN's worlds in the simulator (``barn:N``), the challenge's score, ``bevnav eval --benchmark
+barn``, and fixed starts keeping the heading they were written with."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from bevnav.errors import BevnavError, ScenarioError
+from bevnav.sim.barn import barn_data, barn_score, barn_world, reference_path_length
+from bevnav.sim.scenario import load_scenario
+
+
+def test_a_barn_world_is_its_cylinders_with_the_challenges_start_and_goal():
+    import bevnav
+
+    sc = load_scenario("barn:17")
+    cyl = barn_world(17)["cylinders"]
+    assert sc.cylinders.shape == (len(cyl), 5) and np.allclose(sc.cylinders[:, :2], cyl)
+    assert np.allclose(sc.cylinders[:, 2:], [0.075, 0.0, 1.0])  # radius, z0, z1
+    env = bevnav.make_env("barn:17", seed=0, max_steps=1000)
+    obs, _ = env.reset()
+    pose = env.unwrapped.core.world.pose[0]
+    assert np.allclose(pose, barn_data()["start"])  # facing +y, as the challenge starts
+    assert obs["goal"][0] == pytest.approx(10.0) and abs(obs["goal"][1]) < 0.01  # 10 m straight ahead
+    env.close()
+
+
+@pytest.mark.parametrize("name, msg", [("barn:abc", "a BARN world is barn:N"),
+                                       ("barn:250", "no such BARN world (shipped: 0-199; 200-299 are held out)")])
+def test_a_bad_barn_name_is_a_one_line_error(name, msg):
+    with pytest.raises(ScenarioError, match=msg.replace("(", r"\(").replace(")", r"\)")):
+        load_scenario(name)
+
+
+def test_barn_score_is_the_challenges():
+    t_opt = reference_path_length(0) / 2.0
+    assert reference_path_length(0) > 10.0  # start -> reference path -> goal, never shorter than the 10 m gap
+    assert barn_score(True, 0.5 * t_opt, 0) == pytest.approx(0.5)  # faster than 2 t_opt is clipped there
+    assert barn_score(True, 4.0 * t_opt, 0) == pytest.approx(0.25)
+    assert barn_score(True, 100.0 * t_opt, 0) == pytest.approx(0.125)
+    assert barn_score(False, 3.0 * t_opt, 0) == 0.0
+
+
+def test_barn_worlds_spec():
+    from bevnav.barn import parse_worlds
+
+    assert parse_worlds("0-3,17") == [0, 1, 2, 3, 17]
+    with pytest.raises(BevnavError, match="BARN world 200 is not shipped"):
+        parse_worlds("199-250")
+    with pytest.raises(BevnavError, match="expected ids and ranges"):
+        parse_worlds("a-b")
+
+
+def test_eval_benchmark_barn_reports_rates_scores_and_every_world(tmp_path, capsys):
+    from bevnav.cli import main
+
+    out = tmp_path / "barn.json"
+    assert main(["eval", "--scripted", "--benchmark", "barn", "--worlds", "0,5", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["benchmark"] == "barn" and report["worlds"] == [0, 5] and report["collision_model"] == "footprint"
+    rows = report["per_world"]
+    assert [r["world"] for r in rows] == [0, 5]
+    for r in rows:  # every episode ends one way, within the challenge's 100 s
+        assert r["success"] + r["collision"] + r["timeout"] == 1 and 0 < r["time_s"] <= 100.0
+        assert r["score"] == pytest.approx(barn_score(r["success"], r["time_s"], r["world"]), abs=1e-4)
+    m = report["metrics"]
+    assert m["sr"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0)
+    assert m["sr_ci"][0] <= m["sr"] <= m["sr_ci"][1]
+    assert main(["eval", "--scripted", "--benchmark", "barn", "--worlds", "300"]) == 2
+    assert "BARN world 300 is not shipped" in capsys.readouterr().err
+
+
+FIXED_STARTS = """
+[bounds]
+extent = [-6.0, 6.0, -6.0, 6.0]
+[spawn]
+region = [-4.0, 4.0, -4.0, 4.0]
+starts = [[1.0, -2.0, 1.25]]
+goal_distance = [1.0, 6.0]
+"""
+
+
+def test_a_fixed_start_keeps_the_heading_it_was_written_with(tmp_path):
+    import bevnav
+
+    world = tmp_path / "fixed.toml"
+    world.write_text(FIXED_STARTS)
+    for seed in range(3):
+        env = bevnav.make_env(str(world), seed=seed)
+        env.reset()
+        assert np.allclose(env.unwrapped.core.world.pose[0], [1.0, -2.0, 1.25])
+        env.close()
+    world.write_text(FIXED_STARTS.replace("[spawn]", '[spawn]\nstart_yaw = "random"'))
+    yaws = set()
+    for seed in range(3):  # drawn from yaw_range instead
+        env = bevnav.make_env(str(world), seed=seed)
+        env.reset()
+        yaws.add(round(float(env.unwrapped.core.world.pose[0, 2]), 6))
+        env.close()
+    assert len(yaws) == 3 and 1.25 not in yaws
+    world.write_text(FIXED_STARTS.replace("[spawn]", '[spawn]\nstart_yaw = "sideways"'))
+    with pytest.raises(ScenarioError, match='spawn.start_yaw: expected "given" or "random"'):
+        load_scenario(world)
+
+
+def test_lobby_keeps_the_headings_its_reproduced_episode_sets_were_drawn_with():
+    sp = load_scenario("lobby").spawn
+    assert sp.start_yaw == "random" and sp.starts is not None
+    assert load_scenario("square").spawn.starts is None and not math.isnan(load_scenario("square").spawn.yaw_range[0])
