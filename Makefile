@@ -17,10 +17,11 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# writes under demo/ (ignored by git): the tracked pictures in docs/ stay as they are
 demo: $(STAMP)
 	$(BIN)/bevnav eval --pretrained --world square --episodes 20 --num-envs 10 \
-		--plot docs/pretrained_square.png --video docs/pretrained_square.mp4 --json docs/pretrained_square.json
-	$(BIN)/bevnav render --world lobby --pedestrians 20 --out docs/lobby.png
+		--plot demo/pretrained_square.png --video demo/pretrained_square.mp4 --json demo/pretrained_square.json
+	$(BIN)/bevnav render --world lobby --pedestrians 20 --out demo/lobby.png
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow" --durations=15

@@ -195,9 +195,13 @@ def test_readme_results_copies_the_summary_tables_and_check_spots_a_difference(t
                                   "<!-- end of results table -->\nmiddle\n"
                                   "<!-- aggregate table -->\n| iqm |\n<!-- end of aggregate table -->\noutro\n")
     assert _tool(ROOT / "tools" / "readme_results.py", *args, "--check", cwd=tmp_path).returncode == 0
-    readme.write_text("intro\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n<!-- end of results table -->\n")
-    res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)  # the summary has a table it lacks
-    assert res.returncode == 1 and "no '<!-- aggregate table -->'" in res.stderr
+    readme.write_text("intro\n<!-- results table -->\n| old |\n<!-- end of results table -->\n")
+    res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)  # a README with the results table only
+    assert res.returncode == 0 and readme.read_text() == ("intro\n<!-- results table -->\n| a | b |\n| 1 | 2 |\n"
+                                                          "<!-- end of results table -->\n")
+    readme.write_text("intro\n")
+    res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)  # that one it must have
+    assert res.returncode == 1 and "no '<!-- results table -->'" in res.stderr
     readme.write_text("no markers\n")
     res = _tool(ROOT / "tools" / "readme_results.py", *args, cwd=tmp_path)
     assert res.returncode == 1 and "no '<!-- results table -->'" in res.stderr

@@ -2,8 +2,8 @@
 
 `bevnav reproduce all ... --report-only` writes docs/results/summary.md; this puts each of its
 tables between the README's lines of the same markers (`<!-- results table -->` ...
-`<!-- end of results table -->`, then the aggregate, paired and compute tables'), so the README's numbers are the
-command's. `--check` only says whether they agree (exit 1 if not); tests/test_tools.py runs
+`<!-- end of results table -->`, which the README must have; the aggregate, paired and compute
+tables' where it has their markers), so the README's numbers are the command's. `--check` only says whether they agree (exit 1 if not); tests/test_tools.py runs
 that check on the repository.
 
     python tools/readme_results.py [--summary docs/results/summary.md] [--readme README.md] [--check]
@@ -53,7 +53,9 @@ def main(argv=None) -> int:
             continue
         dst = block(readme, str(args.readme), name)
         if dst is None:
-            raise SystemExit(f"readme_results: {args.readme}: no '{markers(name)[0]}' ... '{markers(name)[1]}' block")
+            if name == BLOCKS[0]:  # the README carries the results table; the other tables where it has their markers
+                raise SystemExit(f"readme_results: {args.readme}: no '{markers(name)[0]}' ... '{markers(name)[1]}' block")
+            continue
         if readme[dst[0]:dst[1]] != summary[src[0]:src[1]]:
             differ.append(name)
             readme = readme[:dst[0]] + summary[src[0]:src[1]] + readme[dst[1]:]
