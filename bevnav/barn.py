@@ -11,7 +11,8 @@ the P3-DX (collision by its footprint unless asked otherwise) with the policy's 
 
 from __future__ import annotations
 
-from bevnav.evaluate import bootstrap_interval, evaluate_policy, json_safe, wilson_interval
+from bevnav.analysis.stats import bootstrap_interval, wilson_interval
+from bevnav.evaluate import evaluate_policy, json_safe
 from bevnav.sim.barn import barn_data, barn_ids, barn_score, reference_path_length
 
 BARN_STEPS = 1000  # the challenge's 100 s at our 0.1 s control period

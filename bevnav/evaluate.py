@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from bevnav.analysis.stats import bootstrap_interval, wilson_interval
 from bevnav.deploy.policy import GoalSeeker
 from bevnav.machine import code_version, eval_code
 from bevnav.runs import history_kwargs, load_policy, resolve_device
@@ -251,32 +252,6 @@ def episode_dicts(episodes: list[EpisodeResult], with_trajectory: bool = False) 
     return out
 
 
-# ------------------------------------------------------------------------------------------
-# Uncertainty: Wilson interval for success rates, percentile bootstrap for the rest
-# ------------------------------------------------------------------------------------------
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion (well-behaved at 0 and n)."""
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def bootstrap_interval(values, stat=np.mean, n_boot: int = 2000, seed: int = 0,
-                       level: float = 0.95) -> tuple[float, float]:
-    """Percentile bootstrap interval of ``stat`` over ``values`` (NaN for fewer than 2 values)."""
-    x = np.asarray([v for v in values if np.isfinite(v)], np.float64)
-    if len(x) < 2:
-        return (float("nan"), float("nan"))
-    rng = np.random.default_rng(seed)
-    stats = np.array([stat(x[rng.integers(0, len(x), len(x))]) for _ in range(n_boot)])
-    lo, hi = np.quantile(stats, [(1 - level) / 2, 1 - (1 - level) / 2])
-    return (float(lo), float(hi))
-
-
 def summarize_with_ci(episodes: list[EpisodeResult], seed: int = 0) -> dict:
     """:func:`summarize` plus 95% intervals (``<metric>_ci``) and pedestrian distances."""
     out = summarize(episodes)
@@ -298,53 +273,6 @@ def summarize_with_ci(episodes: list[EpisodeResult], seed: int = 0) -> dict:
     out["pedestrian_collision_rate"] = hit / n if ped and n else float("nan")
     out["pedestrian_collision_rate_ci"] = wilson_interval(hit, n) if ped else (float("nan"), float("nan"))
     return out
-
-
-def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "") -> None:
-    """Top-down map of the world with every episode's path, coloured by outcome."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Polygon
-
-    from bevnav.sim.scenario import load_scenario
-
-    sc = load_scenario(world)
-    fig, ax = plt.subplots(figsize=(7, 7 * (sc.extent[3] - sc.extent[2]) / (sc.extent[1] - sc.extent[0]) + 0.5))
-    def box_patch(b, **kw):
-        c, s = math.cos(b[2]), math.sin(b[2])
-        corners = [(b[0] + c * dx * b[3] - s * dy * b[4], b[1] + s * dx * b[3] + c * dy * b[4])
-                   for dx, dy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-        return Polygon(corners, closed=True, **kw)
-
-    for b in sc.boxes:
-        if b[5] < 0.4:  # what the robot can hit
-            ax.add_patch(box_patch(b, color="0.35"))
-    for cy in sc.cylinders:
-        ax.add_patch(Circle(cy[:2], cy[2], color="0.35"))
-    for e in episodes:  # every episode's random boxes, faintly
-        for b in e.boxes or []:
-            ax.add_patch(box_patch(b, color="tab:brown", alpha=0.15))
-    colours = {"success": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
-    for e in episodes:
-        kind = "success" if e.success else "collision" if e.collision else "timeout"
-        t = np.asarray(e.trajectory)
-        if len(t):
-            ax.plot(t[:, 0], t[:, 1], color=colours[kind], lw=1, alpha=0.7)
-            ax.plot(*t[0], "o", color=colours[kind], ms=3)
-            ax.plot(*t[-1], "x" if kind == "collision" else ".", color=colours[kind], ms=5)
-        if e.goal is not None:  # the goal, joined to where the episode ended
-            ax.plot(*e.goal, "*", color=colours[kind], ms=7, mec="k", mew=0.4)
-            if len(t) and kind != "success":
-                ax.plot([t[-1][0], e.goal[0]], [t[-1][1], e.goal[1]], ":", color=colours[kind], lw=0.6)
-    for k, c in colours.items():
-        ax.plot([], [], color=c, label=f"{k} ({sum(1 for e in episodes if (e.success if k == 'success' else e.collision if k == 'collision' else e.timeout))})")
-    ax.set(xlim=sc.extent[:2], ylim=sc.extent[2:], aspect="equal", xlabel="x (m)", ylabel="y (m)", title=title)
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 # ------------------------------------------------------------------------------------------

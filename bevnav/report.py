@@ -46,7 +46,7 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from bevnav.evaluate import wilson_interval
+    from bevnav.analysis.stats import wilson_interval
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
     (ax_sr, ax_ret), (ax_train, ax_loss) = axes

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from bevnav.cli import main
-from bevnav.evaluate import EpisodeResult, bootstrap_interval, spl, summarize, summarize_with_ci, wilson_interval
+from bevnav.analysis.stats import bootstrap_interval, wilson_interval
+from bevnav.evaluate import EpisodeResult, spl, summarize, summarize_with_ci
 from bevnav.machine import code_version
 
 

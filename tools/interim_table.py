@@ -42,7 +42,8 @@ def stem(world: str, pedestrians: int) -> str:
 
 def evaluate(name: str, checkpoint: str, world: str, pedestrians: int, episodes: int, out: pathlib.Path,
              reuse: bool = False, collision: str = "disc") -> dict:
-    from bevnav.evaluate import evaluate_policy, plot_trajectories
+    from bevnav.analysis.figures import plot_trajectories
+    from bevnav.evaluate import evaluate_policy
 
     path = out / f"{name}-{stem(world, pedestrians)}{'' if collision == 'disc' else '-' + collision}.json"
     if reuse and path.exists():

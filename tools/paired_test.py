@@ -24,7 +24,8 @@ import json
 import pathlib
 import sys
 
-from bevnav.reproduce.paired import UnpairedReports, mcnemar_exact, outcomes, paired_counts
+from bevnav.analysis.stats import mcnemar_exact
+from bevnav.reproduce.paired import UnpairedReports, outcomes, paired_counts
 
 
 def main() -> None:

@@ -37,7 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from bevnav.cli import UserError, output_paths, require_positive
-    from bevnav.evaluate import SCRIPTED, evaluate_policy, plot_trajectories
+    from bevnav.analysis.figures import plot_trajectories
+    from bevnav.evaluate import SCRIPTED, evaluate_policy
 
     require_positive(args, "episodes", "num_envs", "max_steps")
     output_paths(json=args.json, plot=args.plot, video=args.video)

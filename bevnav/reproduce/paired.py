@@ -14,6 +14,8 @@ import json
 import pathlib
 import re
 
+from bevnav.analysis.stats import mcnemar_exact
+
 
 class UnpairedReports(ValueError):
     """The two evaluations were not played on the same episodes."""
@@ -35,14 +37,6 @@ def paired_counts(a_reports: list[dict], b_reports: list[dict]) -> dict:
             key = ("both" if y["success"] else "a_only") if x["success"] else ("b_only" if y["success"] else "neither")
             counts[key] += 1
     return counts
-
-
-def mcnemar_exact(a_only: int, b_only: int) -> float:
-    """Two-sided exact McNemar p-value (binomial test of the discordant pairs at 1/2)."""
-    from scipy.stats import binomtest
-
-    n = a_only + b_only
-    return 1.0 if n == 0 else float(binomtest(a_only, n, 0.5).pvalue)
 
 
 def difference_interval(counts: dict, level: float = 0.95, reps: int = 10_000, seed: int = 0) -> tuple[float, float]:

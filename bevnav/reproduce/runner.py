@@ -220,7 +220,8 @@ def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
         os.environ.setdefault(k, v)
     import torch
 
-    from bevnav.evaluate import evaluate_policy, plot_trajectories
+    from bevnav.analysis.figures import plot_trajectories
+    from bevnav.evaluate import evaluate_policy
 
     torch.set_num_threads(1)
     rc = ReproduceConfig(**rc_dict)
