@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bevnav.cli import main
-from bevnav.commands.render import goal_driver
+from bevnav.deploy.policy import GoalSeeker
 from bevnav.envs import make_env, make_vec_env
 from bevnav.sim.geometry import clearance
 from bevnav.sim.render import ROBOT_COLOUR, Renderer
@@ -79,7 +79,8 @@ def test_sensor_points_drawn_in_the_world_lie_on_obstacle_surfaces():
     assert np.median(np.abs(d)) < 0.02 and np.abs(d).max() < 0.1  # 1 cm sensor noise
 
 
-def test_goal_driver_turns_toward_the_goal_and_slows_near_it():
+def test_the_goal_seeker_render_drives_with_turns_toward_the_goal_and_slows_near_it():
+    goal_driver = lambda goal: GoalSeeker()(None, goal, None)  # render --driver goal, eval --scripted, ros-node --scripted
     far = goal_driver(np.array([5.0, 0.0]))
     near = goal_driver(np.array([0.3, 0.0]))
     left = goal_driver(np.array([5.0, 1.0]))

@@ -15,13 +15,13 @@ actions. An episode that ends (goal, collision, timeout) is reset and the drive 
 from __future__ import annotations
 
 import argparse
-import math
 import pathlib
 import sys
 
 import numpy as np
 
 from bevnav.cli import UserError, require_positive
+from bevnav.deploy.policy import GoalSeeker
 
 HELP = "draw a world (top-down + point cloud) to PNG, or drive it and record a video"
 IMAGE_EXTS = (".png", ".jpg", ".jpeg")
@@ -48,15 +48,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=10.0, help="video frame rate (default 10 = real time)")
     parser.add_argument("--size", type=int, nargs=2, default=(1280, 640), metavar=("W", "H"),
                         help="frame size in pixels (default 1280 640)")
-
-
-def goal_driver(goal: np.ndarray) -> np.ndarray:
-    """Action in [-1, 1]^2 from the observation's goal (distance, heading error): turn toward
-    the goal, drive forward when roughly facing it, slow down within a metre of it."""
-    dist, head = float(goal[0]), float(goal[1])
-    w = float(np.clip(1.5 * head, -1.0, 1.0))
-    v = max(0.0, math.cos(head)) ** 2 * min(1.0, 0.2 + dist)  # m/s, 0..1
-    return np.array([2.0 * v - 1.0, w], dtype=np.float32)
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -95,13 +86,14 @@ class _Drive:
         self.renderer = Renderer(self.env.world, size=tuple(args.size),
                                  goal_radius=self.env.core.reward_cfg.goal_radius)
         self.driver = args.driver
+        self.seeker = GoalSeeker()  # --driver goal: the scripted goal-seeker of evaluation and ros-node
         self.rng = np.random.default_rng(args.seed)
         self.obs, _ = self.env.reset()
         self.episodes = {"success": 0, "collision": 0, "timeout": 0}
 
     def step(self) -> None:
         if self.driver == "goal":
-            action = goal_driver(self.obs["goal"])
+            action = self.seeker(None, self.obs["goal"], None).astype(np.float32)
         else:
             action = self.rng.uniform(-1.0, 1.0, 2).astype(np.float32)
         self.obs, _, terminated, truncated, info = self.env.step(action)
