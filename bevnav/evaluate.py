@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
+from bevnav.deploy.dwa import DWAPlanner
 from bevnav.deploy.policy import GoalSeeker
 from bevnav.machine import code_version, eval_code
 from bevnav.runs import history_kwargs, load_policy, resolve_device
@@ -289,31 +290,35 @@ def json_safe(v):
     return v
 
 
-SCRIPTED = GoalSeeker.name  # "goal-seeker": what evaluate_policy takes (and reports as the method) for ScriptedAgent
+SCRIPTED = GoalSeeker.name  # "goal-seeker": what evaluate_policy takes (and reports as the method) for it
+#: planners that need no training, by the name evaluate_policy takes in place of a checkpoint:
+#: the goal-seeker (turns to the goal, ignores the cloud: a floor for SR, whatever it reaches had
+#: nothing in the way) and the DWA local planner on the same cloud (the classical baseline)
+PLANNERS = {GoalSeeker.name: GoalSeeker, DWAPlanner.name: DWAPlanner}
 
 
-class ScriptedAgent:
-    """:class:`bevnav.deploy.policy.GoalSeeker` (turns to the goal, ignores the cloud) behind the
-    agent interface, as a floor for the learned policies: whatever SR it gets comes from goals
-    with no obstacle in the way."""
+class PlannerAgent:
+    """A planner of :data:`PLANNERS` (``planner(points, goal, prev_action) -> action``, as on
+    the robot) behind the agent interface: one call per env of the batch."""
 
     step = 0
 
-    def __init__(self):
-        self.seeker = GoalSeeker()
+    def __init__(self, planner):
+        self.planner = planner
 
     def act(self, obs: dict, deterministic: bool = True):
         import torch
 
-        goals = obs["goal"].cpu().numpy()
-        return torch.as_tensor(np.stack([self.seeker(None, g, None) for g in goals]), dtype=torch.float32)
+        points, goals, prev = (obs[k].cpu().numpy() for k in ("points", "goal", "prev_action"))
+        actions = [self.planner(p, g, a) for p, g, a in zip(points, goals, prev)]
+        return torch.as_tensor(np.stack(actions), dtype=torch.float32)
 
 
-def scripted_config(world: str = "square"):
+def scripted_config(world: str = "square", method: str = SCRIPTED):
     """A minimal stand-in for a run's config: what evaluation reads from it."""
     from types import SimpleNamespace
 
-    return SimpleNamespace(method=SCRIPTED, world=world, sensor="d435",
+    return SimpleNamespace(method=method, world=world, sensor="d435",
                            sac=SimpleNamespace(encoder="scripted", frame_stack=1))
 
 
@@ -323,7 +328,8 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     """Run a trained policy on the fixed episode set ``(world, pedestrians, episodes, seed,
     num_envs)`` and return ``(report, episodes, agent, cfg)``.
 
-    ``checkpoint=SCRIPTED`` (``"goal-seeker"``) evaluates :class:`ScriptedAgent` instead of a trained policy.
+    ``checkpoint`` a name of :data:`PLANNERS` (``"goal-seeker"``, ``"dwa"``) evaluates that planner instead of a
+    trained policy.
     ``report`` is JSON-ready: checkpoint, method, world, training step, the set's definition,
     ``metrics`` (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode).
     ``world=None`` evaluates in the training world, ``collision=None`` with the training
@@ -331,8 +337,8 @@ def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int 
     ``frames``: see :func:`run_episodes`.
     """
     device = resolve_device(device)  # "auto" -> cuda or cpu; cuda without CUDA: one line
-    if str(checkpoint) == SCRIPTED:
-        agent, cfg = ScriptedAgent(), scripted_config(world or "square")
+    if str(checkpoint) in PLANNERS:
+        agent, cfg = PlannerAgent(PLANNERS[str(checkpoint)]()), scripted_config(world or "square", str(checkpoint))
     else:
         agent, cfg = load_policy(checkpoint, device=device)
     world = world or cfg.world

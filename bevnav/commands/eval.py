@@ -14,7 +14,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pretrained", action="store_true",
                    help="evaluate the policy shipped with bevnav (bevnav/pretrained/) instead of a CHECKPOINT")
     p.add_argument("--scripted", action="store_true",
-                   help="evaluate the scripted goal-seeker (turns to the goal, ignores obstacles): a floor for SR")
+                   help="evaluate the scripted goal-seeker (turns to the goal, ignores obstacles): a floor for SR "
+                        "(the same as --planner goal-seeker)")
+    p.add_argument("--planner", default=None, choices=["dwa", "goal-seeker"],
+                   help="evaluate a planner that needs no training: dwa, a Dynamic Window Approach local planner on "
+                        "the same cloud and action limits (the classical baseline; bevnav/deploy/dwa.py), or the "
+                        "goal-seeker")
     p.add_argument("--world", default=None, help="square, lobby or a scenario path (default: the training world)")
     p.add_argument("--pedestrians", type=int, default=0)
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100, as the paper)")
@@ -42,9 +47,9 @@ def run(args: argparse.Namespace) -> int:
 
     require_positive(args, "episodes", "num_envs", "max_steps")
     output_paths(json=args.json, plot=args.plot, video=args.video)
-    if sum([args.checkpoint is not None, args.pretrained, args.scripted]) != 1:
-        raise UserError("give exactly one of CHECKPOINT, --pretrained and --scripted")
-    checkpoint = SCRIPTED if args.scripted else args.checkpoint
+    if sum([args.checkpoint is not None, args.pretrained, args.scripted, args.planner is not None]) != 1:
+        raise UserError("give exactly one of CHECKPOINT, --pretrained, --scripted and --planner")
+    checkpoint = SCRIPTED if args.scripted else args.planner or args.checkpoint
     if args.pretrained:
         from bevnav.pretrained import pretrained_path
 

@@ -110,13 +110,18 @@ class GoalSeeker:
         return np.array([2.0 * speed - 1.0, w])
 
 
-def load_runner(checkpoint=None, onnx=None, scripted: bool = False, threads: int = 1):
-    """The runner of exactly one of ``checkpoint`` (torch), ``onnx`` or ``scripted``."""
-    chosen = [x for x in (checkpoint, onnx, scripted or None) if x]
+def load_runner(checkpoint=None, onnx=None, scripted: bool = False, threads: int = 1, planner: str | None = None):
+    """The runner of exactly one of ``checkpoint`` (torch), ``onnx``, ``scripted`` (the
+    goal-seeker) or ``planner`` (``"dwa"``: :class:`bevnav.deploy.dwa.DWAPlanner`)."""
+    chosen = [x for x in (checkpoint, onnx, scripted or None, planner) if x]
     if len(chosen) != 1:
-        raise BevnavError("give exactly one of --checkpoint, --onnx and --scripted")
+        raise BevnavError("give exactly one of --checkpoint, --onnx, --scripted and --planner")
     if checkpoint:
         return TorchPolicy(checkpoint, threads)
     if onnx:
         return OnnxPolicy(onnx, threads)
+    if planner == "dwa":
+        from bevnav.deploy.dwa import DWAPlanner
+
+        return DWAPlanner()
     return GoalSeeker()

@@ -193,7 +193,7 @@ def run_node(args) -> int:
         raise BevnavError(str(exc)) from None
     if args.tf and m.tf2 is None:
         raise BevnavError("--tf needs tf2_msgs (apt-get install python3-tf2-msgs)")
-    policy = load_runner(args.checkpoint, args.onnx, args.scripted, args.threads)
+    policy = load_runner(args.checkpoint, args.onnx, args.scripted, args.threads, planner=args.planner)
     cfg = NodeConfig(rate=args.rate, watchdog=args.watchdog, goal_radius=args.goal_radius, max_v=args.max_v,
                      max_w=args.max_w, cloud=cloud_cfg, history=getattr(policy, "history", None))
     core = NodeCore(policy, cfg, seed=args.seed)
