@@ -32,7 +32,7 @@ HELPS = {
     "eval": "evaluate a policy: SR, velocity, SPL, reward (+ CIs) on a fixed episode set; JSON, plot, video",
     "plot": "plot learning curves (eval SR and return, training success, losses) of run directories",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
-    "bench": "run a benchmark (sim, crowd, encoders, learner, train) and print its JSON",
+    "bench": "run a benchmark (sim, crowd, encoders, learner, train, learning) and print its JSON",
     "reproduce": "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)",
     "compare": "compare two groups of runs on the same fixed episodes: paired successes, exact McNemar p",
     "export": "export a trained policy to ONNX (cloud, goal, previous action -> action; onnxruntime, no torch)",

@@ -120,3 +120,7 @@ def test_quick_learning_bench_reports_marks_test_sr_and_a_plot_and_reuses_finish
     again = json.loads((tmp_path / "l.json").read_text())["runs"][0]
     assert policy.stat().st_mtime_ns == stamp
     assert again["env_steps"] == run["env_steps"] and again["marks"] == run["marks"] and again["test"] == run["test"]
+    assert main([*argv, "--budget", "0.75"]) == 0  # a longer budget continues the finished run
+    longer = json.loads((tmp_path / "l.json").read_text())["runs"][0]
+    assert longer["train_minutes"] >= 0.75 and longer["env_steps"] > run["env_steps"]
+    assert longer["marks"][:len(run["marks"])] == run["marks"] and len(longer["marks"]) > len(run["marks"])

@@ -22,4 +22,4 @@ def test_eval_pretrained_runs_and_writes_json(tmp_path, capsys):
     report = json.loads(out.read_text())
     assert report["num_episodes"] == 2 and len(report["episodes"]) == 2 and 0.0 <= report["metrics"]["sr"] <= 1.0
     assert main(["eval", "--pretrained", "some.pt"]) == 2  # both a file and --pretrained: one-line error
-    assert "exactly one of CHECKPOINT, --pretrained and --scripted" in capsys.readouterr().err
+    assert "exactly one of CHECKPOINT, --pretrained, --scripted and --planner" in capsys.readouterr().err

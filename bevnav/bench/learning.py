@@ -45,7 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cases", nargs="+", default=list(DEFAULT_CASES), metavar="METHOD:RECIPE",
                         help=f"(method, recipe) pairs to train (default: {' '.join(DEFAULT_CASES)})")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds (default 0 1 2)")
-    parser.add_argument("--budget", type=float, default=30.0, help="training minutes per run (default 30)")
+    parser.add_argument("--budget", type=float, default=None,
+                        help="training minutes per run (default 30; 0.5 with --quick); a finished run with a shorter "
+                             "budget is continued to this one")
     parser.add_argument("--mark", type=float, default=5.0, help="training minutes between validations (default 5)")
     parser.add_argument("--threshold", type=float, default=0.8, help="validation SR to reach (default 0.8)")
     parser.add_argument("--val-seed", type=int, default=1, help="episode seed of the validation set (default 1)")
@@ -85,17 +87,21 @@ def run_config(method: str, recipe: str, seed: int, args: argparse.Namespace):
                          out=str(pathlib.Path(args.out) / f"{method}-{recipe}-s{seed}"), steps=10**9,
                          device=args.device, threads=args.threads, time_budget_s=60.0 * args.budget,
                          eval_every_s=60.0 * args.mark, eval_every=10**9, eval_seed=args.val_seed,
-                         eval_episodes=args.val_episodes, checkpoint_every=25_000, save_buffer=False,
+                         eval_episodes=args.val_episodes, checkpoint_every=25_000, save_buffer=not args.quick,
                          keep_policies=True, **({"warmup": 200, "buffer_size": 5000} if args.quick else {}))
 
 
 def train_run(cfg) -> None:
-    """Train ``cfg`` to its budget: a new run, a resumed part-done one, or nothing if finished."""
+    """Train ``cfg`` to its budget: a new run, a resumed part-done one (Ctrl-C, ``kill``), one
+    finished with a shorter budget continued from its last checkpoint, or nothing if finished."""
     from bevnav.train import train
 
     out = pathlib.Path(cfg.out)
-    if (out / "done.json").exists():
-        return
+    done = out / "done.json"
+    if done.exists():
+        if json.loads(done.read_text()).get("train_s", 0.0) >= cfg.time_budget_s - 1.0:
+            return
+        done.unlink()  # a longer budget than it finished: go on from its final checkpoint
     with contextlib.redirect_stdout(sys.stderr):  # the run's own lines; stdout is the JSON
         train(cfg, resume=(out / "checkpoint.pt").exists(), progress=sys.stderr.isatty())
 
@@ -207,7 +213,9 @@ def run(args: argparse.Namespace) -> dict:
     from bevnav.errors import BevnavError
 
     if args.quick:
-        args.budget, args.mark, args.val_episodes, args.test_episodes = 0.5, 0.25, 10, 10
+        args.mark, args.val_episodes, args.test_episodes = 0.25, 10, 10
+    if args.budget is None:
+        args.budget = 0.5 if args.quick else 30.0
     cases = [parse_case(c) for c in args.cases]
     try:  # every config first: a bad value is a one-line error before hours of training
         configs = [(m, r, s, run_config(m, r, s, args)) for m, r in cases for s in args.seeds]
