@@ -58,6 +58,37 @@ class EpisodeResult:
     # steps before the contact the last such one came (1: the observation of the last action)
     collision_pedestrian_seen: bool | None = None
     collision_pedestrian_steps_since_seen: int | None = None
+    #: with pedestrians: steps the nearest one was in each proxemic zone, and entries into the
+    #: intimate and personal zones (:data:`PROXEMIC_ZONES`)
+    proxemics: dict | None = None
+    motion: dict | None = None  # the robot's own motion: :func:`motion_metrics`
+
+
+#: Hall's proxemic zones (Hall 1966, as social navigation benchmarks score them: Francis et al.
+#: 2023, SocNavBench), on the free distance between the robot's body and the nearest
+#: pedestrian's: intimate < 0.45 m, personal 0.45-1.2 m, social 1.2-3.6 m
+PROXEMIC_ZONES = {"intimate": (0.0, 0.45), "personal": (0.45, 1.2), "social": (1.2, 3.6)}
+STOPPED_SPEED = 0.05  # m/s: slower than this counts as stopped
+
+
+def motion_metrics(trajectory, dt: float) -> dict:
+    """The robot's motion from its positions every ``dt`` s: mean |acceleration| (m/s^2) and
+    |jerk| (m/s^3) of the position's finite differences, path irregularity (rad/m: the turning of
+    the direction of travel per metre, SocNavBench's), and the share of steps slower than
+    :data:`STOPPED_SPEED`. NaN where the episode is too short for a difference."""
+    p = np.asarray(trajectory, np.float64).reshape(-1, 2)
+    vel = np.diff(p, axis=0) / dt
+    acc = np.diff(vel, axis=0) / dt
+    jerk = np.diff(acc, axis=0) / dt
+    speed = np.hypot(*vel.T) if len(vel) else np.zeros(0)
+    moving = vel[speed > STOPPED_SPEED]
+    heading = np.arctan2(moving[:, 1], moving[:, 0])
+    turns = np.abs((np.diff(heading) + math.pi) % (2 * math.pi) - math.pi)
+    length = float(speed.sum() * dt)
+    mean_norm = lambda x: float(np.mean(np.hypot(*x.T))) if len(x) else float("nan")
+    return {"acceleration": mean_norm(acc), "jerk": mean_norm(jerk),
+            "path_irregularity": float(turns.sum() / length) if length > 0.1 else float("nan"),
+            "stopped_share": float(np.mean(speed < STOPPED_SPEED)) if len(speed) else float("nan")}
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -188,6 +219,10 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     n_now = env.world.sensor.cfg.num_points  # the current cloud (past clouds follow it with a history)
     last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"][:, :n_now]), 0, -1)
     obs_index = np.zeros(num_envs, np.int64)
+    zone_steps = np.zeros((num_envs, len(PROXEMIC_ZONES)), np.int64)  # steps the nearest pedestrian was in each zone
+    entries = np.zeros((num_envs, 2), np.int64)  # entries into the intimate and the personal zone (or closer)
+    was_inside = np.zeros((num_envs, 2), bool)
+    dt = env.world.robot.dt
     bar = None
     if progress:
         from tqdm import tqdm
@@ -203,6 +238,16 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
         min_ped = np.where(resetting, np.inf, np.minimum(min_ped, info["min_pedestrian_distance"]))
         obs_index = np.where(resetting, 0, obs_index + 1)
         last_seen[resetting] = -1
+        zone_steps[resetting] = 0
+        entries[resetting] = 0
+        was_inside[resetting] = False
+        if P:  # this step's nearest pedestrian, for the proxemic metrics
+            d = info["min_pedestrian_distance"][:, None]
+            live = ~resetting[:, None]  # a reset's step opens the next episode: not this one's
+            zone_steps += live & np.stack([(d[:, 0] >= lo) & (d[:, 0] < hi) for lo, hi in PROXEMIC_ZONES.values()], 1)
+            inside = live & (d < np.array([PROXEMIC_ZONES["intimate"][1], PROXEMIC_ZONES["personal"][1]]))
+            entries += inside & ~was_inside
+            was_inside = inside
         for e in np.flatnonzero(term | trunc):
             if len(done_eps[e]) < share[e]:
                 hit = {}  # what a collision hit, where, and for a pedestrian whether it was seen
@@ -218,6 +263,8 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     optimal_path_length=float(info["optimal_path_length"][e]),
                     min_obstacle_distance=float(min_obs[e]), min_pedestrian_distance=float(min_ped[e]),
                     trajectory=list(env.core.trajectories[e]),
+                    proxemics=_proxemics(zone_steps[e], entries[e], int(env.core.steps[e])) if P else None,
+                    motion=motion_metrics(env.core.trajectories[e], dt),
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
                     goal=env.world.goal[e].tolist(), **hit))
                 if bar:
@@ -235,6 +282,13 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     return [done_eps[j % num_envs][j // num_envs] for j in range(episodes)]
 
 
+def _proxemics(zone_steps: np.ndarray, entries: np.ndarray, steps: int) -> dict:
+    """One episode's proxemic record: each zone's share of its steps, and zone entries."""
+    out = {f"{z}_share": float(k) / max(steps, 1) for z, k in zip(PROXEMIC_ZONES, zone_steps)}
+    out.update(intimate_entries=int(entries[0]), personal_entries=int(entries[1]))
+    return out
+
+
 def agent_policy(agent, deterministic: bool = True):
     def policy(obs):
         return agent.act(obs, deterministic=deterministic)
@@ -248,8 +302,7 @@ def episode_dicts(episodes: list[EpisodeResult], with_trajectory: bool = False) 
         if not with_trajectory:
             d.pop("trajectory")
             d.pop("boxes")
-        d = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
-        out.append(d)
+        out.append(json_safe(d))
     return out
 
 
@@ -273,6 +326,25 @@ def summarize_with_ci(episodes: list[EpisodeResult], seed: int = 0) -> dict:
     hit = sum(e.collision and e.min_pedestrian_distance < 0.0 for e in episodes)
     out["pedestrian_collision_rate"] = hit / n if ped and n else float("nan")
     out["pedestrian_collision_rate_ci"] = wilson_interval(hit, n) if ped else (float("nan"), float("nan"))
+    out.update(social_metrics(episodes))
+    return out
+
+
+def social_metrics(episodes: list[EpisodeResult]) -> dict:
+    """Means over the episodes of the proxemic shares and zone entries (with pedestrians), the
+    robot's acceleration, jerk, path irregularity and stopped share, and the path-length ratio
+    (path / planner's shortest path) of the successful episodes. Definitions and sources:
+    docs/reference.md, "Social-navigation metrics"."""
+    mean = lambda xs: float(np.nanmean(xs)) if len(xs) and not np.all(np.isnan(xs)) else float("nan")
+    out = {}
+    prox = [e.proxemics for e in episodes if e.proxemics]
+    for key in ([f"{z}_share" for z in PROXEMIC_ZONES] + ["intimate_entries", "personal_entries"]):
+        out[f"proxemic_{key}"] = mean(np.array([p[key] for p in prox], np.float64))
+    motion = [e.motion for e in episodes if e.motion]
+    for key in ("acceleration", "jerk", "path_irregularity", "stopped_share"):
+        out[key] = mean(np.array([m[key] for m in motion], np.float64))
+    ratio = [e.path_length / e.optimal_path_length for e in episodes if e.success and e.optimal_path_length > 0]
+    out["path_length_ratio"] = mean(np.array(ratio, np.float64))
     return out
 
 

@@ -232,3 +232,37 @@ def test_a_pedestrian_collision_says_whether_and_when_the_policy_last_saw_that_p
     unseen = sum(e.collision_pedestrian_seen is False for e in hits) / len(eps)
     assert report["metrics"]["collision_pedestrian_unseen_rate"] == pytest.approx(unseen)
     assert all("collision_pedestrian_seen" in d for d in report["episodes"])
+
+
+def test_motion_metrics_of_known_paths():
+    from bevnav.evaluate import motion_metrics
+
+    straight = [(0.1 * t, 0.0) for t in range(30)]  # 1 m/s along x, dt 0.1
+    m = motion_metrics(straight, 0.1)
+    assert m["acceleration"] == pytest.approx(0.0, abs=1e-9) and m["jerk"] == pytest.approx(0.0, abs=1e-9)
+    assert m["path_irregularity"] == pytest.approx(0.0) and m["stopped_share"] == 0.0
+    # 1 m along x, a stop of 5 steps, then 1 m along y: one 90 deg turn over 2 m of path
+    corner = [(0.1 * t, 0.0) for t in range(11)] + [(1.0, 0.0)] * 5 + [(1.0, 0.1 * t) for t in range(1, 11)]
+    m = motion_metrics(corner, 0.1)
+    assert m["path_irregularity"] == pytest.approx((math.pi / 2) / 2.0, rel=1e-6)
+    assert m["stopped_share"] == pytest.approx(5 / 25)
+    assert m["acceleration"] > 0 and m["jerk"] > m["acceleration"]
+    assert math.isnan(motion_metrics([(0.0, 0.0)], 0.1)["acceleration"])  # too short for a difference
+
+
+def test_reports_carry_proxemics_where_pedestrians_walk_and_motion_everywhere():
+    from bevnav.evaluate import PROXEMIC_ZONES, evaluate_policy
+
+    report, eps, *_ = evaluate_policy("goal-seeker", world="lobby", pedestrians=20, episodes=4, num_envs=2,
+                                      max_steps=120)
+    for e in eps:
+        shares = [e.proxemics[f"{z}_share"] for z in PROXEMIC_ZONES]
+        assert all(0.0 <= x <= 1.0 for x in shares) and sum(shares) <= 1.0 + 1e-9
+        assert min(e.proxemics["intimate_entries"], e.proxemics["personal_entries"]) >= 0
+        if e.min_pedestrian_distance < PROXEMIC_ZONES["personal"][1]:  # it came that close: it entered the zone
+            assert e.proxemics["personal_entries"] >= 1
+    m = report["metrics"]
+    assert 0.0 <= m["proxemic_social_share"] <= 1.0 and m["stopped_share"] >= 0.0
+    alone, eps0, *_ = evaluate_policy("goal-seeker", world="square", episodes=2, num_envs=2, max_steps=60)
+    assert all(e.proxemics is None for e in eps0) and alone["metrics"]["proxemic_social_share"] is None
+    assert alone["metrics"]["acceleration"] is not None
