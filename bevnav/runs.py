@@ -145,7 +145,7 @@ def _np_rng_state(rng: np.random.Generator) -> dict:
             "has_uint32": int(st["has_uint32"]), "uinteger": int(st["uinteger"])}
 
 
-def _set_np_rng_state(rng: np.random.Generator, st: dict) -> None:
+def set_np_rng_state(rng: np.random.Generator, st: dict) -> None:
     rng.bit_generator.state = st
 
 

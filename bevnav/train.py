@@ -10,7 +10,10 @@ evaluation and deployment), ``policies/step_NNNNNNN.pt`` (the same, kept at ever
 unless ``keep_policies`` is off: ~2 MB each with the cpu preset, so a later 100-episode
 evaluation can compare runs at equal steps or re-check the step a 20-episode evaluation
 liked), ``train.csv`` / ``eval.csv`` / ``losses.csv``, ``machines.csv`` (the CPU of each start or
-resume: ``losses.csv``'s rates are that machine's) and TensorBoard events under ``tb/``.
+resume: ``losses.csv``'s rates are that machine's) and TensorBoard events under ``tb/``; their
+formats and readers live in :mod:`bevnav.runs`. With ``time_budget_s`` a run ends after that many
+seconds of training (:class:`TrainClock`: evaluations excluded), and ``eval_every_s`` adds
+evaluations at wall-clock marks (``bevnav bench learning``).
 """
 
 from __future__ import annotations
@@ -36,9 +39,9 @@ from bevnav.rl.replay import ReplayBuffer, stored_shapes
 from bevnav.rl.sac import SACAgent
 from bevnav.robot.body import robot_config
 from bevnav.runlock import run_lock
-from bevnav.runs import (TrainConfig, _set_np_rng_state, export_policy, history_kwargs,
-                         load_agent_state, load_checkpoint, policy_snapshot_path, read_config, resolve_device,
-                         save_checkpoint, write_config)
+from bevnav.runs import (TrainConfig, export_policy, history_kwargs, load_agent_state, load_checkpoint,
+                         policy_snapshot_path, read_config, resolve_device, save_checkpoint, set_np_rng_state,
+                         write_config)
 
 
 def reward_config(cfg: TrainConfig):
@@ -178,7 +181,7 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
         for k, o in agent.optimizers.items():
             o.load_state_dict(ckpt["optimizers"][k])
         agent.set_lr(int(ckpt["updates"]))
-        _set_np_rng_state(rng, ckpt["rng"]["numpy"])
+        set_np_rng_state(rng, ckpt["rng"]["numpy"])
         torch.set_rng_state(ckpt["rng"]["torch"])
         step, updates = int(ckpt["step"]), int(ckpt["updates"])
         train_s0 = float(ckpt.get("extra", {}).get("train_s", 0.0))
