@@ -175,8 +175,9 @@ def case_summary(rows: list[dict], budget_min: float) -> dict:
             "median_updates_per_s": statistics.median(r["updates_per_s"] for r in rows)}
 
 
-def plot(rows: list[dict], threshold: float, path: str) -> None:
-    """Validation SR against training minutes (left) and env steps (right), one line a run."""
+def plot(rows: list[dict], threshold: float, path: str, events: list[tuple[float, str]] = ()) -> None:
+    """Validation SR against training minutes (left) and env steps (right), one line a run;
+    ``events`` (minutes, label) are marked on the left."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -196,6 +197,9 @@ def plot(rows: list[dict], threshold: float, path: str) -> None:
         ax.axhline(threshold, color="grey", ls="--", lw=0.8)
         ax.set_xlabel(xl)
         ax.grid(alpha=0.3)
+    for minutes, label in events:
+        axes[0].axvline(minutes, color="k", lw=0.8, ls=":")
+        axes[0].text(minutes, 0.02, f" {label}", fontsize=8, rotation=90, va="bottom")
     axes[0].set_ylabel("validation SR (100 episodes, Square-World, disc)")
     axes[0].set_ylim(0, 1)
     axes[0].legend(fontsize=8, loc="lower right")
