@@ -44,7 +44,8 @@ TEST_SET = {"episodes": 100, "seed": 0, "num_envs": 10, "max_steps": 500}  # Tab
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cases", nargs="+", default=list(DEFAULT_CASES), metavar="METHOD:RECIPE",
                         help=f"(method, recipe) pairs to train (default: {' '.join(DEFAULT_CASES)})")
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[100, 101, 102],
+                        help="training seeds (default 100 101 102: fresh ones, not the development runs' 0)")
     parser.add_argument("--budget", type=float, default=None,
                         help="training minutes per run (default 30; 0.5 with --quick); a finished run with a shorter "
                              "budget is continued to this one")
