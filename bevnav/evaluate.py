@@ -24,9 +24,9 @@ import numpy as np
 import torch
 
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
-from bevnav.deploy.dwa import DWAPlanner
-from bevnav.deploy.policy import GoalSeeker
+from bevnav.deploy.policy import GoalSeeker, planners
 from bevnav.machine import code_version, eval_code
+from bevnav.robot.body import wrap_angle
 from bevnav.runs import history_kwargs, load_policy, resolve_device
 from bevnav.sim.sensors import get_sensor
 from bevnav.sim.world import robot_config
@@ -83,7 +83,7 @@ def motion_metrics(trajectory, dt: float) -> dict:
     speed = np.hypot(*vel.T) if len(vel) else np.zeros(0)
     moving = vel[speed > STOPPED_SPEED]
     heading = np.arctan2(moving[:, 1], moving[:, 0])
-    turns = np.abs((np.diff(heading) + math.pi) % (2 * math.pi) - math.pi)
+    turns = np.abs(wrap_angle(np.diff(heading)))
     length = float(speed.sum() * dt)
     mean_norm = lambda x: float(np.mean(np.hypot(*x.T))) if len(x) else float("nan")
     return {"acceleration": mean_norm(acc), "jerk": mean_norm(jerk),
@@ -242,10 +242,11 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
         entries[resetting] = 0
         was_inside[resetting] = False
         if P:  # this step's nearest pedestrian, for the proxemic metrics
-            d = info["min_pedestrian_distance"][:, None]
+            d = info["min_pedestrian_distance"][:, None]  # (E, 1)
             live = ~resetting[:, None]  # a reset's step opens the next episode: not this one's
-            zone_steps += live & np.stack([(d[:, 0] >= lo) & (d[:, 0] < hi) for lo, hi in PROXEMIC_ZONES.values()], 1)
-            inside = live & (d < np.array([PROXEMIC_ZONES["intimate"][1], PROXEMIC_ZONES["personal"][1]]))
+            lo, hi = np.array(list(PROXEMIC_ZONES.values())).T  # (zones,) each
+            zone_steps += live & (d >= lo) & (d < hi)
+            inside = live & (d < hi[:2])  # inside the intimate, the personal zone (or closer)
             entries += inside & ~was_inside
             was_inside = inside
         for e in np.flatnonzero(term | trunc):
@@ -366,7 +367,7 @@ SCRIPTED = GoalSeeker.name  # "goal-seeker": what evaluate_policy takes (and rep
 #: planners that need no training, by the name evaluate_policy takes in place of a checkpoint:
 #: the goal-seeker (turns to the goal, ignores the cloud: a floor for SR, whatever it reaches had
 #: nothing in the way) and the DWA local planner on the same cloud (the classical baseline)
-PLANNERS = {GoalSeeker.name: GoalSeeker, DWAPlanner.name: DWAPlanner}
+PLANNERS = planners()
 
 
 class PlannerAgent:

@@ -43,11 +43,12 @@ class CheckpointError(BevnavError):
 #: per env step, 1-step returns). ``fast``: ``tuned``'s reward and pooling with what learns
 #: fastest per wall-clock second here (docs/learning_speed.md): 3-step returns, more envs and
 #: fewer updates per env step.
+_TUNED = {"train": {"velocity_weight": 0.5, "progress_weight": 10.0}, "sac": {"pool": "flatten"}}
 RECIPES: dict[str, dict[str, dict]] = {
     "paper": {"train": {"velocity_weight": 1.0, "progress_weight": 1.0}, "sac": {"pool": "max"}},
-    "tuned": {"train": {"velocity_weight": 0.5, "progress_weight": 10.0}, "sac": {"pool": "flatten"}},
-    "fast": {"train": {"velocity_weight": 0.5, "progress_weight": 10.0, "num_envs": 8, "updates_per_step": 0.25},
-             "sac": {"pool": "flatten", "n_step": 3}},
+    "tuned": _TUNED,
+    "fast": {"train": {**_TUNED["train"], "num_envs": 8, "updates_per_step": 0.25},
+             "sac": {**_TUNED["sac"], "n_step": 3}},
 }
 
 

@@ -216,12 +216,11 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
     last_eval: dict = {}
     recent_success: list[float] = []
     update_debt = 0.0
-    next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-    next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
-    next_log = (step // cfg.log_every + 1) * cfg.log_every
+    next_ckpt, next_eval, next_log = (next_mark(step, every) for every in
+                                      (cfg.checkpoint_every, cfg.eval_every, cfg.log_every))
     t_start, t_log, s_log, u_log = time.time(), time.time(), step, updates
     clock = TrainClock(train_s0)
-    next_eval_s = (clock.train_s() // cfg.eval_every_s + 1) * cfg.eval_every_s if cfg.eval_every_s else math.inf
+    next_eval_s = next_mark(clock.train_s(), cfg.eval_every_s) if cfg.eval_every_s else math.inf
     info_acc: dict[str, list[float]] = {}
     phase_s = dict.fromkeys(PHASES, 0.0)  # seconds of each phase in the current logging interval
     stop = {"now": False}
@@ -309,10 +308,8 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
                                     ups=f"{row['updates_per_s']:.1f}")
             train_s = clock.train_s()
             if step >= next_eval or train_s >= next_eval_s:
-                if step >= next_eval:
-                    next_eval += cfg.eval_every
-                if train_s >= next_eval_s:
-                    next_eval_s = (train_s // cfg.eval_every_s + 1) * cfg.eval_every_s
+                next_eval = next_mark(step, cfg.eval_every) if step >= next_eval else next_eval
+                next_eval_s = next_mark(train_s, cfg.eval_every_s) if train_s >= next_eval_s else next_eval_s
                 with clock.excluded() as took:
                     last_eval = evaluate_agent(agent, cfg, device, seed=cfg.eval_seed)
                 last_eval.update(wall_time=round(time.time() - t_start, 1), train_s=round(train_s, 1),
@@ -345,6 +342,11 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
         atomic_write_text(out / "done.json", json.dumps({"step": step, "updates": updates,
                                                           "train_s": round(clock.train_s(), 1)}) + "\n")
     return last_eval
+
+
+def next_mark(x: float, every: float) -> float:
+    """The first multiple of ``every`` after ``x`` (the next log, evaluation or checkpoint)."""
+    return (x // every + 1) * every
 
 
 class TrainClock:

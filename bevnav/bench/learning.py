@@ -147,6 +147,9 @@ def run_row(method: str, recipe: str, seed: int, cfg, args: argparse.Namespace) 
     train_s = done.get("train_s") or marks[-1]["train_s"]
     hit = first_reaching(marks, args.threshold)
     pick = selected_mark(marks)
+    test = test_sr(out / "policy.pt", args)
+    # the selected policy is often the final one: its test set is then played once
+    selected = test if pick["step"] == done["step"] else test_sr(policy_snapshot_path(out, pick["step"]), args)
     return {
         "method": method, "recipe": recipe, "seed": seed, "run": str(out),
         "minutes_to_threshold": round(hit["train_s"] / 60, 2) if hit else None,
@@ -156,9 +159,7 @@ def run_row(method: str, recipe: str, seed: int, cfg, args: argparse.Namespace) 
         "eval_s_total": round(sum(m["eval_s"] or 0.0 for m in marks), 1),
         "marks": [{"minutes": round(m["train_s"] / 60, 2), "step": m["step"], "val_sr": m["sr"],
                    "eval_s": m["eval_s"]} for m in marks],
-        "test": test_sr(out / "policy.pt", args),
-        "selected_step": pick["step"],
-        "test_selected": test_sr(policy_snapshot_path(out, pick["step"]), args),
+        "test": test, "selected_step": pick["step"], "test_selected": selected,
     }
 
 

@@ -16,7 +16,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scripted", action="store_true",
                    help="evaluate the scripted goal-seeker (turns to the goal, ignores obstacles): a floor for SR "
                         "(the same as --planner goal-seeker)")
-    p.add_argument("--planner", default=None, choices=["dwa", "goal-seeker"],
+    from bevnav.deploy.policy import planners
+
+    p.add_argument("--planner", default=None, choices=sorted(planners()),
                    help="evaluate a planner that needs no training: dwa, a Dynamic Window Approach local planner on "
                         "the same cloud and action limits (the classical baseline; bevnav/deploy/dwa.py), or the "
                         "goal-seeker")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from bevnav.deploy.cloud import CloudConfig
+from bevnav.deploy.policy import planners
 from bevnav.robot.body import RobotConfig
 
 HELP = "drive a ROS robot with a trained policy (PointCloud2 + Odometry + goal -> Twist)"
@@ -16,8 +17,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--onnx", help="graph of `bevnav export --onnx` (runs with onnxruntime, no torch)")
     src.add_argument("--scripted", action="store_true",
                      help="a goal seeker that ignores obstacles: for testing the wiring only")
-    src.add_argument("--planner", choices=["dwa"], default=None,
-                     help="dwa: the Dynamic Window Approach local planner on the same cloud (no training)")
+    src.add_argument("--planner", choices=sorted(planners()), default=None,
+                     help="a planner that needs no training: dwa, the Dynamic Window Approach local planner on the "
+                          "same cloud, or the goal-seeker (as --scripted)")
     io = p.add_argument_group("topics and frames")
     io.add_argument("--cloud-topic", default="/camera/depth/points", help="sensor_msgs/PointCloud2 in")
     io.add_argument("--odom-topic", default="/odom", help="nav_msgs/Odometry in")

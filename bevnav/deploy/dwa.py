@@ -22,12 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bevnav.robot.body import RobotConfig
+from bevnav.robot.body import RobotConfig, integrate_unicycle, wrap_angle
 
 
 @dataclass(frozen=True)
 class DWAConfig:
-    """The planner's settings; defaults tuned on Square-World's training episodes (seed 1)."""
+    """The planner's settings (first choices, not tuned yet)."""
 
     v_samples: int = 9
     w_samples: int = 21
@@ -67,15 +67,11 @@ class DWAPlanner:
         return v.ravel(), w.ravel()
 
     def arcs(self, v: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Poses ``(K, T, 3)`` (x, y, yaw in base_link) of constant (v, w) arcs from the origin."""
-        t = self.t[None, :]
-        v, w = v[:, None], w[:, None]
-        th = w * t
-        straight = np.abs(w) < 1e-6
-        w_safe = np.where(straight, 1.0, w)
-        x = np.where(straight, v * t, v / w_safe * np.sin(th))
-        y = np.where(straight, 0.0, v / w_safe * (1.0 - np.cos(th)))
-        return np.stack([x, y, np.broadcast_to(th, x.shape)], axis=-1)
+        """Poses ``(K, T, 3)`` (x, y, yaw in base_link) of constant (v, w) arcs from the origin,
+        by the simulator's own kinematics (:func:`~bevnav.robot.body.integrate_unicycle`)."""
+        K, T = len(v), len(self.t)
+        poses = integrate_unicycle(np.zeros((K * T, 3)), np.repeat(v, T), np.repeat(w, T), np.tile(self.t, K))
+        return poses.reshape(K, T, 3)
 
     def obstacles(self, points: np.ndarray) -> np.ndarray:
         """The cloud's obstacle points within the arcs' reach in 2D, merged into ``cell``-sized
@@ -107,14 +103,12 @@ class DWAPlanner:
         braking = v * v / (2.0 * c.acc_v)
         ok = (clearance > c.margin) & (braking <= free)
         gx, gy = float(goal[0]) * math.cos(float(goal[1])), float(goal[0]) * math.sin(float(goal[1]))
-        end = poses[:, -1]
-        bearing = np.arctan2(gy - end[:, 1], gx - end[:, 0]) - end[:, 2]
-        bearing = np.abs((bearing + math.pi) % (2 * math.pi) - math.pi)
-        near = math.hypot(gx, gy) < v.max() * c.horizon  # the goal within reach: aim at it, not past it
-        if near:  # score by the closest approach to the goal along the arc instead
+        if math.hypot(gx, gy) < v.max() * c.horizon:  # the goal within reach: score the closest approach
             gap = np.hypot(poses[..., 0] - gx, poses[..., 1] - gy).min(axis=1)
             heading = 1.0 - np.minimum(gap, 2.0) / 2.0
-        else:
+        else:  # the bearing of the goal from the arc's end
+            end = poses[:, -1]
+            bearing = np.abs(wrap_angle(np.arctan2(gy - end[:, 1], gx - end[:, 0]) - end[:, 2]))
             heading = (math.pi - bearing) / math.pi
         score = (c.heading_weight * heading + c.clearance_weight * np.minimum(clearance, 1.0)
                  + c.speed_weight * v / r.max_v)

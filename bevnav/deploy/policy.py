@@ -110,9 +110,18 @@ class GoalSeeker:
         return np.array([2.0 * speed - 1.0, w])
 
 
+def planners() -> dict:
+    """Planners that need no training, by name: the goal-seeker and the DWA local planner
+    (:mod:`bevnav.deploy.dwa`). ``bevnav eval --planner``, ``bevnav ros-node --planner`` and
+    evaluation's agent adapter all read this one registry."""
+    from bevnav.deploy.dwa import DWAPlanner
+
+    return {GoalSeeker.name: GoalSeeker, DWAPlanner.name: DWAPlanner}
+
+
 def load_runner(checkpoint=None, onnx=None, scripted: bool = False, threads: int = 1, planner: str | None = None):
     """The runner of exactly one of ``checkpoint`` (torch), ``onnx``, ``scripted`` (the
-    goal-seeker) or ``planner`` (``"dwa"``: :class:`bevnav.deploy.dwa.DWAPlanner`)."""
+    goal-seeker) or ``planner`` (a name of :func:`planners`)."""
     chosen = [x for x in (checkpoint, onnx, scripted or None, planner) if x]
     if len(chosen) != 1:
         raise BevnavError("give exactly one of --checkpoint, --onnx, --scripted and --planner")
@@ -120,8 +129,4 @@ def load_runner(checkpoint=None, onnx=None, scripted: bool = False, threads: int
         return TorchPolicy(checkpoint, threads)
     if onnx:
         return OnnxPolicy(onnx, threads)
-    if planner == "dwa":
-        from bevnav.deploy.dwa import DWAPlanner
-
-        return DWAPlanner()
-    return GoalSeeker()
+    return planners()[planner or GoalSeeker.name]()

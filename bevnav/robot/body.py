@@ -43,6 +43,11 @@ def robot_config(collision: str = "disc") -> RobotConfig:
     return COLLISION_MODELS[collision]
 
 
+def wrap_angle(a):
+    """Angles (radians, scalar or array) into [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
 def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
     """Exact unicycle motion over dt with constant (v, w): arcs, straight lines when w ~ 0."""
     x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
@@ -51,8 +56,7 @@ def integrate_unicycle(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float
     th1 = th + w * dt
     dx = np.where(straight, v * dt * np.cos(th), v / w_safe * (np.sin(th1) - np.sin(th)))
     dy = np.where(straight, v * dt * np.sin(th), -v / w_safe * (np.cos(th1) - np.cos(th)))
-    th1 = (th1 + math.pi) % (2 * math.pi) - math.pi
-    return np.stack([x + dx, y + dy, th1], axis=1)
+    return np.stack([x + dx, y + dy, wrap_angle(th1)], axis=1)
 
 
 def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -61,7 +65,7 @@ def goal_polar(pose: np.ndarray, goal: np.ndarray) -> np.ndarray:
     pose, goal = np.atleast_2d(np.asarray(pose, np.float64)), np.atleast_2d(np.asarray(goal, np.float64))
     d = goal - pose[:, :2]
     head = np.arctan2(d[:, 1], d[:, 0]) - pose[:, 2]
-    head = (head + math.pi) % (2 * math.pi) - math.pi
+    head = wrap_angle(head)
     return np.stack([np.hypot(d[:, 0], d[:, 1]), head], axis=1)
 
 

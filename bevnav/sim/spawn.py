@@ -73,7 +73,7 @@ class Spawner:
 
     def _start(self, rng) -> np.ndarray:
         sp = self.sc.spawn
-        yaw = rng.uniform(*sp.yaw_range)
+        yaw = rng.uniform(*sp.yaw_range)  # drawn even for a given yaw: the episode's other draws stay the same
         if sp.starts is not None:
             s = sp.starts[rng.integers(len(sp.starts))]
             return np.array([s[0], s[1], s[2] if sp.start_yaw == "given" else yaw])
