@@ -50,6 +50,12 @@ RECIPES: dict[str, dict[str, dict]] = {
     "fast": {"train": {**_TUNED["train"], "num_envs": 8, "updates_per_step": 0.25},
              "sac": {**_TUNED["sac"], "n_step": 3}},
 }
+#: ``frozen``: ``fast`` until env step 20,000 (about 10 minutes here), then SEER's frozen encoder
+#: (:meth:`~bevnav.rl.sac.SACAgent.freeze_encoder`): actor and critic on stored latents, one
+#: update per env step at batch 128
+RECIPES["frozen"] = {"train": {**RECIPES["fast"]["train"], "freeze_encoder_at": 20_000,
+                               "frozen_updates_per_step": 1.0, "frozen_batch_size": 128},
+                     "sac": dict(RECIPES["fast"]["sac"])}
 
 
 @dataclass
@@ -77,6 +83,12 @@ class TrainConfig:
     keep_policies: bool = True  # policies/step_NNNNNNN.pt at every evaluation
     log_every: int = 1_000
     threads: int = 0  # torch threads (0: all cores)
+    # SEER (SACAgent.freeze_encoder): from this env step on, the encoder is frozen, the replay
+    # keeps each observation's latent, and actor and critic train on those at their own ratio
+    # and batch size (MLP passes only); 0: never
+    freeze_encoder_at: int = 0
+    frozen_updates_per_step: float = 1.0  # gradient updates per env step once frozen
+    frozen_batch_size: int = 256  # batch size once frozen
     velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
     progress_weight: float = 1.0  # reward's d_prev - d weight (paper and official code 1.0)
     sensor: str = "d435"  # the robot's sensor (bevnav.sim.sensors.SENSORS): the paper's D435 or a VLP-16
@@ -93,9 +105,14 @@ class TrainConfig:
             if getattr(self, name) < 1:
                 raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
         for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history", "history_points",
-                     "eval_every_s", "time_budget_s"):
+                     "eval_every_s", "time_budget_s", "freeze_encoder_at", "frozen_updates_per_step"):
             if getattr(self, name) < 0:
                 raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if 0 < self.freeze_encoder_at < self.warmup:
+            raise BevnavError(f"freeze_encoder_at: must be 0 (never) or >= warmup ({self.warmup}), "
+                              f"got {self.freeze_encoder_at}")
+        if self.frozen_batch_size < 2:
+            raise BevnavError(f"frozen_batch_size: must be >= 2, got {self.frozen_batch_size}")
         if self.history_stride < 1:
             raise BevnavError(f"history_stride: must be >= 1, got {self.history_stride}")
         if self.cloud_history and self.sac.encoder == "depth":

@@ -160,7 +160,7 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
 
     device = resolve_device(cfg.device)
     if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+        set_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     depth = cfg.sac.encoder == "depth"
@@ -245,13 +245,18 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
     budget_spent = False
     try:
         while step < cfg.steps and not stop["now"] and not budget_spent:
+            if cfg.freeze_encoder_at and step >= cfg.freeze_encoder_at and not agent.frozen:
+                freeze_encoder(agent, buffer, device, fs)
+                print(f"bevnav train: encoder frozen at step {step}; actor and critic train on stored latents",
+                      flush=True)
             # ---- 1. gradient updates due (the checkpoint boundary is just before these) ----
-            if step >= max(cfg.warmup, refill_until) and len(buffer) > cfg.sac.batch_size:
-                update_debt += cfg.updates_per_step * E
+            ratio, sample_kw = update_plan(cfg, agent.frozen, buffer)
+            if step >= max(cfg.warmup, refill_until) and len(buffer) > sample_kw["batch_size"]:
+                update_debt += ratio * E
                 t_phase = time.perf_counter()
                 while update_debt >= 1.0:
-                    batch = buffer.sample(cfg.sac.batch_size, cfg.sac.horizon, rng, device, fs,
-                                          sequence="mlr" in cfg.sac.aux, n_step=cfg.sac.n_step, gamma=cfg.sac.gamma)
+                    batch = buffer.sample(rng=rng, device=device, frame_stack=fs, n_step=cfg.sac.n_step,
+                                          gamma=cfg.sac.gamma, **sample_kw)
                     info = agent.update(batch, updates)
                     updates += 1
                     update_debt -= 1.0
@@ -263,6 +268,9 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
             # (next_step autoreset: an env that ended last step is only reset by this one)
             if step < cfg.warmup:
                 actions = rng.uniform(-1.0, 1.0, (E, 2))
+            elif agent.frozen:  # the replay keeps the latent the policy acted on
+                actions, latent = agent.act(obs_to_torch(obs, device, stack, first_obs), return_latent=True)
+                obs, actions = {**obs, "latent": latent.cpu().numpy()}, actions.cpu().numpy()
             else:
                 actions = agent.act(obs_to_torch(obs, device, stack, first_obs)).cpu().numpy()
             t_env = time.perf_counter()
@@ -344,6 +352,20 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
     return last_eval
 
 
+def set_threads(n: int) -> None:
+    """Use ``n`` threads for torch and for numba's parallel kernels (the ray cast of 4+ envs).
+
+    Both must be capped: numba's parallel kernels run on the OpenMP pool torch loaded, and with
+    their default of one thread per core a run capped at one torch thread still kept a second
+    thread spinning at OpenMP barriers. Two such runs on the 2-core machine made 6.7 and 13 env
+    steps/s instead of 28 and 37 (docs/learning_speed.md, "Two runs at once").
+    """
+    import numba
+
+    torch.set_num_threads(n)
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+
+
 def next_mark(x: float, every: float) -> float:
     """The first multiple of ``every`` after ``x`` (the next log, evaluation or checkpoint)."""
     return (x // every + 1) * every
@@ -369,6 +391,32 @@ class TrainClock:
         finally:
             took["s"] = time.perf_counter() - t
             self.paused += took["s"]
+
+
+def update_plan(cfg: TrainConfig, frozen: bool, buffer: ReplayBuffer) -> tuple[float, dict]:
+    """Updates per env step and the replay-sample arguments: the method's, or once the encoder
+    is frozen (SEER) the stored latents' (no clouds or images, no sequences: the auxiliary
+    losses train only the encoder)."""
+    if frozen:
+        latents = tuple(k for k in buffer.obs if k not in ("points", "depth"))
+        return cfg.frozen_updates_per_step, {"batch_size": cfg.frozen_batch_size, "horizon": 0, "entries": latents}
+    return cfg.updates_per_step, {"batch_size": cfg.sac.batch_size, "horizon": cfg.sac.horizon,
+                                  "sequence": "mlr" in cfg.sac.aux}
+
+
+@torch.no_grad()
+def freeze_encoder(agent: SACAgent, buffer: ReplayBuffer, device, frame_stack: dict | None = None,
+                   chunk: int = 256) -> None:
+    """Freeze the agent's encoder (:meth:`~bevnav.rl.sac.SACAgent.freeze_encoder`) and give every
+    written replay row its observation's latent (a replay saved after the freeze has them)."""
+    agent.freeze_encoder()
+    if "latent" in buffer.obs:
+        return
+    store = buffer.add_entry("latent", (agent.cfg.feature_dim,))
+    rows, envs = (a.ravel() for a in np.meshgrid(buffer.written_rows(), np.arange(buffer.num_envs), indexing="ij"))
+    for i in range(0, len(rows), chunk):
+        r, e = rows[i:i + chunk], envs[i:i + chunk]
+        store[r, e] = agent.encoder(buffer.gather(r, e, device, frame_stack)).cpu().numpy()
 
 
 def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | None = None, seed: int = 10_000) -> dict:

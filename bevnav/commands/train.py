@@ -43,10 +43,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "32 at batch 64 halves their cost)")
     p.add_argument("--n-step", type=int, default=None,
                    help="n-step returns for the critic (default from --recipe: 1, the paper's; fast 3)")
+    p.add_argument("--freeze-encoder-at", type=int, default=None, metavar="STEP",
+                   help="freeze the encoder at this env step and train actor and critic on stored latents "
+                        "(SEER; default from --recipe: never, frozen 20000; 0: never)")
+    p.add_argument("--frozen-updates-per-step", type=float, default=None,
+                   help="gradient updates per env step once frozen (default 1.0)")
+    p.add_argument("--frozen-batch-size", type=int, default=None, help="batch size once frozen (default from "
+                   "--recipe: 256, frozen 128)")
     p.add_argument("--recipe", default="tuned", choices=sorted(RECIPES),
                    help="defaults of the reward weights, pooling, envs, update ratio and n-step: tuned (0.5, 10, "
                         "flatten, 4 envs, 0.5, 1; what the long runs used, the default), fast (tuned's reward "
-                        "and pooling, 8 envs, 0.25, 3-step returns: docs/learning_speed.md) or paper (1, 1, max: "
+                        "and pooling, 8 envs, 0.25, 3-step returns: docs/learning_speed.md), frozen (fast, then "
+                        "the encoder frozen at step 20000) or paper (1, 1, max: "
                         "eq. 1 and eq. 2 as printed); flags win; see docs/experiments.md")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling: max (the paper's eq. 2) or flatten (keeps where obstacles are); "
@@ -156,7 +164,8 @@ def config_from_args(args: argparse.Namespace):
                   max_steps=args.max_episode_steps, threads=args.threads,
                   sensor=args.sensor, collision=args.collision, cloud_history=args.cloud_history,
                   history_stride=args.history_stride, history_points=args.history_points)
-    fields.update({k: getattr(args, k) for k in ("num_envs", "updates_per_step", "velocity_weight", "progress_weight")
+    fields.update({k: getattr(args, k) for k in ("num_envs", "updates_per_step", "velocity_weight", "progress_weight",
+                                                 "freeze_encoder_at", "frozen_updates_per_step", "frozen_batch_size")
                    if getattr(args, k) is not None})  # else the recipe's (or the dataclass default)
     try:
         return recipe_config(args.method, args.recipe, args.preset, sac_overrides=sac_over, **fields)

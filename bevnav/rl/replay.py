@@ -159,7 +159,8 @@ class ReplayBuffer:
 
     def sample(self, batch_size: int, horizon: int = 0, rng: np.random.Generator | None = None,
                device: torch.device | str = "cpu", frame_stack: dict[str, int] | None = None,
-               sequence: bool = False, n_step: int = 1, gamma: float = 0.99) -> dict:
+               sequence: bool = False, n_step: int = 1, gamma: float = 0.99,
+               entries: tuple[str, ...] | None = None) -> dict:
         """A batch of transitions plus, for ``horizon = K >= 1``, sequences for the auxiliary losses
         (``horizon = 0``: transitions only).
 
@@ -173,20 +174,16 @@ class ReplayBuffer:
         predecessors in the episode (repeating the first frame at episode starts).
         ``n_step > 1``: n-step returns (module docstring); ``reward`` is then the discounted sum,
         ``next_obs`` the observation m steps on, and ``discount`` (B,) is ``gamma^m``.
+        ``entries``: the observation entries to gather (default all; e.g. the stored latents
+        without the clouds once the encoder is frozen).
         """
         rng = rng if rng is not None else np.random.default_rng()
         t, e = self.sample_indices(batch_size, 1, rng)
         R = self.rows
-
         stack = frame_stack or {}
 
         def obs_at(rows, envs):
-            out = {}
-            for k, buf in self.obs.items():
-                n = stack.get(k, 0)
-                x = buf[self._stack_rows(rows, envs, n), envs[:, None]] if n > 1 else buf[rows, envs]
-                out[k] = _float_tensor(x, device)
-            return out
+            return self.gather(rows, envs, device, stack, entries)
 
         reward, last, m = self._n_step(t, e, n_step, gamma)
         batch = {
@@ -209,6 +206,30 @@ class ReplayBuffer:
             if sequence:
                 batch["sequence_obs"] = self._sequence_obs(ts, es, seq, stack, device)
         return batch
+
+    def gather(self, rows: np.ndarray, envs: np.ndarray, device="cpu", frame_stack: dict[str, int] | None = None,
+               entries: tuple[str, ...] | None = None) -> dict[str, torch.Tensor]:
+        """The observations at ``(rows, envs)`` as float32 tensors (the ``entries`` named, default
+        all), image entries named in ``frame_stack`` stacked with their predecessors."""
+        stack = frame_stack or {}
+        out = {}
+        for k in entries or self.obs:
+            buf, n = self.obs[k], stack.get(k, 0)
+            x = buf[self._stack_rows(rows, envs, n), envs[:, None]] if n > 1 else buf[rows, envs]
+            out[k] = _float_tensor(x, device)
+        return out
+
+    def add_entry(self, name: str, shape: tuple[int, ...], dtype=np.float32) -> np.ndarray:
+        """A new observation entry (zeros) in every row, e.g. the latents of a frozen encoder;
+        :meth:`add` then needs it in every observation. Returns its ``(rows, envs, *shape)`` array."""
+        if name in self.obs:
+            raise ValueError(f"replay buffer: entry {name!r} exists")
+        self.obs[name] = np.zeros((self.rows, self.num_envs, *shape), dtype)
+        return self.obs[name]
+
+    def written_rows(self) -> np.ndarray:
+        """Indices of the rows written so far (every row once the ring has wrapped)."""
+        return np.arange(self.count)
 
     def _stack_rows(self, rows: np.ndarray, envs: np.ndarray, n: int) -> np.ndarray:
         """(B, n) rows of the ``n`` frames that end at ``rows``, oldest first: row r - j where it
@@ -257,12 +278,17 @@ class ReplayBuffer:
         os.replace(tmp, path)
 
     def load(self, path: str | os.PathLike) -> None:
-        """Restore a buffer written by :meth:`save` (same capacity, envs and shapes)."""
+        """Restore a buffer written by :meth:`save` (same capacity, envs and shapes); entries the
+        file holds beyond this buffer's (:meth:`add_entry`) are added."""
         with np.load(path) as z:
             for k in self.obs:
                 if f"obs/{k}" not in z or z[f"obs/{k}"].shape != self.obs[k].shape:
                     raise ValueError(f"{path}: replay buffer does not match (obs/{k})")
                 self.obs[k][...] = z[f"obs/{k}"]
+            for name in z.files:  # entries added during the run (add_entry: a frozen encoder's latents)
+                k = name[len("obs/"):]
+                if name.startswith("obs/") and k not in self.obs:
+                    self.obs[k] = np.array(z[name])
             for name in ("action", "reward", "terminated", "truncated", "is_transition", "episode"):
                 getattr(self, name)[...] = z[name]
             self.pos, self.count, self._episode_counter = (int(x) for x in z["meta"])

@@ -120,6 +120,9 @@ class SACAgent(nn.Module):
         self.target_entropy = -float(action_dim)
         aux = {name: build(cfg, action_dim) for name, build in AUX_LOSSES.items() if name in cfg.aux}
         self.aux = nn.ModuleDict({name: m for name, m in aux.items() if m is not None})
+        #: after :meth:`freeze_encoder`: the encoders no longer train, and the update reads the
+        #: latents of ``obs["latent"]`` where the batch has them (stored in the replay)
+        self.frozen = False
         self.to(device)
         self.device = torch.device(device)
 
@@ -140,11 +143,39 @@ class SACAgent(nn.Module):
 
     # ----------------------------------------------------------------------------------
     @torch.no_grad()
-    def act(self, obs: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
-        """Actions (B, 2) in [-1, 1] for a batch of observations (torch tensors on the agent's device)."""
+    def act(self, obs: dict[str, torch.Tensor], deterministic: bool = False, return_latent: bool = False):
+        """Actions (B, 2) in [-1, 1] for a batch of observations (torch tensors on the agent's
+        device); with ``return_latent`` also the encoder's latents (B, feature_dim)."""
         feat = self.encoder(obs)
         action, _, mean = self.actor(feat, state_vector(obs), deterministic)
-        return mean if deterministic else action
+        action = mean if deterministic else action
+        return (action, feat) if return_latent else action
+
+    # ----------------------------------------------------------------------------------
+    def freeze_encoder(self) -> None:
+        """Stop training the encoder; from now on the update may read stored latents.
+
+        SEER (Chen et al. 2021, "Improving Computational Efficiency in Visual Reinforcement
+        Learning via Stored Embeddings"): once the encoder has learned what control needs, freeze
+        it, keep each observation's latent in the replay and train actor and critic on those.
+        An update then costs MLP passes only (no encoder forward or backward, no auxiliary loss:
+        they train only the encoder), so many more fit in a second. The target encoder becomes
+        the encoder, so a stored latent serves the TD target too.
+        """
+        self.encoder.requires_grad_(False)
+        self.encoder_target.load_state_dict(self.encoder.state_dict())
+        self.frozen = True
+
+    def features(self, obs: dict[str, torch.Tensor], target: bool = False, shift: float = 0.0) -> torch.Tensor:
+        """The latent of a batch of observations: the stored ``obs["latent"]`` once frozen (where
+        given), else the online or (``target``) target encoder's, with a random shift."""
+        if self.frozen and "latent" in obs:
+            return obs["latent"]
+        encoder = self.encoder_target if target else self.encoder
+        if self.frozen:
+            with torch.no_grad():
+                return encoder(obs)
+        return encoder(obs, shift=shift)
 
     # ----------------------------------------------------------------------------------
     def update(self, batch: dict, step: int) -> dict[str, float]:
@@ -156,7 +187,8 @@ class SACAgent(nn.Module):
         info["alpha"] = self.alpha.item()
         if step % cfg.target_update_every == 0:
             soft_update(self.critic_target, self.critic, cfg.tau)
-            soft_update(self.encoder_target, self.encoder, cfg.encoder_tau)
+            if not self.frozen:
+                soft_update(self.encoder_target, self.encoder, cfg.encoder_tau)
         self.set_lr(step + 1)
         return info
 
@@ -186,7 +218,7 @@ class SACAgent(nn.Module):
         next_state = state_vector(nxt)
         # one encoder pass: the target encoder's latent feeds both a' ~ pi and Q' (the official
         # code also uses one trunk pass here; the online encoder would cost another forward)
-        next_feat = self.encoder_target(nxt, shift=shift)
+        next_feat = self.features(nxt, target=True, shift=shift)
         if ctx is not None and shift == 0.0:
             ctx["next_feat_target"] = next_feat
         next_action, next_logp, _ = self.actor(next_feat, next_state)
@@ -203,19 +235,21 @@ class SACAgent(nn.Module):
         ctx: dict = {}  # what the auxiliary losses may reuse of this update
         y = self.td_target(batch, ctx)
         view_shift = cfg.shift if (cfg.augment_critic or "scl" in cfg.aux) else 0.0
-        feat = self.encoder(obs, shift=view_shift)  # trains the encoder through the critic
+        feat = self.features(obs, shift=view_shift)  # trains the encoder through the critic (until frozen)
         q1, q2 = self.critic(feat, state, batch["action"])
         critic_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
         # auxiliary losses on the encoder: SCL (eq. 3), TCL (eq. 7), CURL, MLR
         ctx["feat"] = feat
-        aux_losses = {name: module.loss(self, batch, ctx) for name, module in self.aux.items()}
+        aux = {} if self.frozen else self.aux  # they train only the encoder
+        aux_losses = {name: module.loss(self, batch, ctx) for name, module in aux.items()}
         total = critic_loss + sum(cfg.aux_weight.get(n, 1.0) * l for n, l in aux_losses.items())
         self.critic_opt.zero_grad(set_to_none=True)
-        if self.aux_opt is not None:
+        train_aux = self.aux_opt is not None and not self.frozen
+        if train_aux:
             self.aux_opt.zero_grad(set_to_none=True)
         total.backward()
         self.critic_opt.step()
-        if self.aux_opt is not None:
+        if train_aux:
             self.aux_opt.step()
         info = {"critic_loss": critic_loss.item(), "q": q1.mean().item()}
         info.update({f"{n}_loss": l.item() for n, l in aux_losses.items()})
