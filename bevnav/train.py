@@ -331,7 +331,9 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
             if step >= next_ckpt:
                 next_ckpt += cfg.checkpoint_every
                 checkpoint()
-            budget_spent = bool(cfg.time_budget_s) and clock.train_s() >= cfg.time_budget_s
+            # the clock read before the evaluation decides, so the mark at the budget's end is
+            # always evaluated (a checkpoint written since may have pushed the clock past it)
+            budget_spent = bool(cfg.time_budget_s) and train_s >= cfg.time_budget_s
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, old_handler)

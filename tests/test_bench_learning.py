@@ -14,9 +14,10 @@ from bevnav.train import train
 
 
 def tiny(out, world, **kw):
+    kw = {"checkpoint_every": 10**9, **kw}
     return make_config("sac-b", "cpu", world=str(world), out=str(out), steps=10**9, warmup=40, num_envs=2,
-                       updates_per_step=0.25, eval_every=10**9, eval_episodes=2, checkpoint_every=10**9,
-                       buffer_size=2000, max_steps=30, save_buffer=False, keep_policies=False, threads=1, log_every=40,
+                       updates_per_step=0.25, eval_every=10**9, eval_episodes=2, buffer_size=2000, max_steps=30,
+                       save_buffer=False, keep_policies=False, threads=1, log_every=40,
                        sac_overrides={"hidden_dim": 32, "batch_size": 8}, **kw)
 
 
@@ -49,6 +50,23 @@ def test_time_budget_ends_a_run_as_finished_and_evaluations_do_not_count_against
     # the wall clock paid for the evaluations; the training clock did not
     assert wall >= done["train_s"] + sum(float(r["eval_s"]) for r in rows) - 0.5
     assert float(rows[-1]["wall_time"]) > float(rows[-1]["train_s"]) + 1.5 * (len(rows) - 1)
+
+
+def test_the_mark_at_the_end_of_the_budget_is_evaluated_when_a_checkpoint_passes_it(tmp_path, open_world,
+                                                                                   monkeypatch):
+    import bevnav.train as train_mod
+
+    real = train_mod.save_checkpoint
+
+    def slow_checkpoint(*a, **kw):  # a checkpoint that takes 1.5 s (a large replay being written)
+        time.sleep(1.5)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(train_mod, "save_checkpoint", slow_checkpoint)
+    out = tmp_path / "run"
+    train(tiny(out, open_world, time_budget_s=2.0, eval_every_s=2.0, checkpoint_every=40), progress=False)
+    (row,) = eval_rows(out)
+    assert float(row["train_s"]) >= 2.0  # the 2-s mark, evaluated although the clock passed it in a checkpoint
 
 
 def test_resumed_run_keeps_counting_its_training_seconds(tmp_path, open_world):
@@ -96,7 +114,7 @@ def test_bad_case_is_a_one_line_error():
     assert learning.parse_case("drq-b") == ("drq-b", "fast")
 
 
-def test_quick_learning_bench_reports_marks_test_sr_and_a_plot_and_reuses_finished_runs(tmp_path):
+def test_quick_learning_bench_reports_marks_test_sr_and_a_plot_and_reuses_finished_runs(tmp_path, monkeypatch):
     from bevnav.cli import main
 
     argv = ["bench", "learning", "--quick", "--cases", "sac-b:fast", "--seeds", "0", "--threads", "1",
@@ -116,11 +134,16 @@ def test_quick_learning_bench_reports_marks_test_sr_and_a_plot_and_reuses_finish
     assert case["method"] == "sac-b" and case["recipe"] == "fast" and case["seeds"] == [0]
     policy = tmp_path / "runs" / "sac-b-fast-s0" / "policy.pt"
     stamp = policy.stat().st_mtime_ns
-    assert main(argv) == 0  # a finished run is read again, not retrained
+    played = []
+    real_play = learning._play_test_set
+    monkeypatch.setattr(learning, "_play_test_set", lambda *a: played.append(a) or real_play(*a))
+    assert main(argv) == 0  # a finished run is read again, not retrained, and its test set not played again
+    assert played == []
     again = json.loads((tmp_path / "l.json").read_text())["runs"][0]
     assert policy.stat().st_mtime_ns == stamp
     assert again["env_steps"] == run["env_steps"] and again["marks"] == run["marks"] and again["test"] == run["test"]
     assert main([*argv, "--budget", "0.75"]) == 0  # a longer budget continues the finished run
     longer = json.loads((tmp_path / "l.json").read_text())["runs"][0]
+    assert played  # the longer run's final policy is a new one: played
     assert longer["train_minutes"] >= 0.75 and longer["env_steps"] > run["env_steps"]
     assert longer["marks"][:len(run["marks"])] == run["marks"] and len(longer["marks"]) > len(run["marks"])

@@ -21,7 +21,8 @@ Runs live under ``--out`` (one directory each); a run already finished there is 
 trained again, and a part-done one resumes, so an interrupted benchmark continues.
 
 Run: ``bevnav bench learning --json benchmarks/results/learning.json --plot docs/learning_speed.png``
-(4 cases x 3 seeds x 30 minutes: about 6.5 h); ``--quick`` for a smoke run of a minute or two.
+(6 cases x 3 seeds x 30 minutes and their evaluations: about 10 h); ``--quick`` for a smoke run of a
+minute or two.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import sys
 
 from bevnav.machine import loadavg, machine_info
 
-DEFAULT_CASES = ("bevnav:fast", "drq-b:fast", "bevnav:tuned", "drq-b:tuned")
+DEFAULT_CASES = ("bevnav:frozen", "drq-b:frozen", "bevnav:fast", "drq-b:fast", "bevnav:tuned", "drq-b:tuned")
 TEST_SET = {"episodes": 100, "seed": 0, "num_envs": 10, "max_steps": 500}  # Table 1's (bevnav reproduce)
 
 
@@ -125,8 +126,25 @@ def selected_mark(marks: list[dict]) -> dict:
     return max(reversed(marks), key=lambda m: m["sr"])
 
 
-def test_sr(policy: pathlib.Path, args: argparse.Namespace) -> dict:
-    """The policy on Table 1's test set (disc): SR, its Wilson interval, collision and timeout rates."""
+def test_sr(out: pathlib.Path, step: int, policy: pathlib.Path, args: argparse.Namespace) -> dict:
+    """The run's policy of env step ``step`` (file ``policy``) on Table 1's test set (disc): SR,
+    its Wilson interval, collision and timeout rates.
+
+    Kept in ``OUT/test_sets.json`` (keyed by step, episodes and device), so a later benchmark
+    that reads the finished run (e.g. one JSON for runs trained in two processes) does not play
+    the set again; the evaluation is deterministic.
+    """
+    from bevnav.atomic import atomic_write_text
+
+    cache, key = out / "test_sets.json", f"{step}:{args.test_episodes}:{args.device}"
+    known = json.loads(cache.read_text()) if cache.exists() else {}
+    if key not in known:
+        known[key] = _play_test_set(policy, args)
+        atomic_write_text(cache, json.dumps(known, indent=1) + "\n")
+    return known[key]
+
+
+def _play_test_set(policy: pathlib.Path, args: argparse.Namespace) -> dict:
     from bevnav.evaluate import evaluate_policy
 
     report, *_ = evaluate_policy(policy, world="square", episodes=args.test_episodes, seed=TEST_SET["seed"],
@@ -147,9 +165,10 @@ def run_row(method: str, recipe: str, seed: int, cfg, args: argparse.Namespace) 
     train_s = done.get("train_s") or marks[-1]["train_s"]
     hit = first_reaching(marks, args.threshold)
     pick = selected_mark(marks)
-    test = test_sr(out / "policy.pt", args)
+    test = test_sr(out, done["step"], out / "policy.pt", args)
     # the selected policy is often the final one: its test set is then played once
-    selected = test if pick["step"] == done["step"] else test_sr(policy_snapshot_path(out, pick["step"]), args)
+    selected = (test if pick["step"] == done["step"]
+                else test_sr(out, pick["step"], policy_snapshot_path(out, pick["step"]), args))
     return {
         "method": method, "recipe": recipe, "seed": seed, "run": str(out),
         "minutes_to_threshold": round(hit["train_s"] / 60, 2) if hit else None,
