@@ -227,12 +227,17 @@ def resolve_path(world: str | pathlib.Path) -> pathlib.Path:
 
 def load_scenario(world: str | pathlib.Path) -> Scenario:
     """Load and validate a scenario by built-in name (``square``, ``lobby``, ``barn:N`` for BARN
-    world N: :mod:`bevnav.sim.barn`) or path: a scenario TOML, or a ROS map_server map's YAML
+    world N: :mod:`bevnav.sim.barn`, ``proc:FAMILY:SEED`` for a procedural world:
+    :mod:`bevnav.sim.procedural`) or path: a scenario TOML, or a ROS map_server map's YAML
     (:mod:`bevnav.sim.occupancy`)."""
     if isinstance(world, str) and world.startswith("barn:"):
         from bevnav.sim.barn import barn_scenario_dict
 
         return scenario_from_dict(barn_scenario_dict(world), world, pathlib.Path(world))
+    if isinstance(world, str) and world.startswith("proc:"):
+        from bevnav.sim.procedural import procedural_scenario_dict
+
+        return scenario_from_dict(procedural_scenario_dict(world), world, pathlib.Path(world.replace(":", "-")))
     path = resolve_path(world)
     if path.suffix.lower() in (".yaml", ".yml"):  # a ROS map_server map
         from bevnav.sim.occupancy import map_scenario_dict

@@ -1,0 +1,217 @@
+"""Seeded procedural worlds: ``make_env("proc:clutter:17")`` is world 17 of the clutter family.
+
+A world is a function of its family and seed only (``numpy``'s generator seeded with both),
+so ``proc:rooms:5`` is the same layout on every machine; train on some seeds, test on others
+(:data:`HELD_OUT`). Every world is checked solvable for the 0.3 m disc before it is returned
+(the env's own planner, :class:`~bevnav.sim.planner.GridMap`, on the obstacles inflated by the
+radius and a margin); a draw that is not is made again with less clutter, deterministically.
+
+Families (:data:`FAMILIES`):
+
+* ``clutter``: a BARN-like field. A corridor 4-5 m wide, walled on all sides, a field 4.5-8 m
+  long of 1 m cylinders of radius 0.075 m on a 0.15 m lattice, grown by a cellular automaton
+  (2-4 majority passes) from a random fill of 40-50 %, the way BARN's worlds are made (Perille
+  et al. 2020, 30 x 30 cells). One
+  fixed episode, as BARN runs it: the start 1 m before the field facing along the corridor,
+  the goal 1.5 m beyond it.
+* ``rooms``: 2 x 2, 2 x 3 or 3 x 2 rooms of 3-4.5 m, each inner wall with a door of 0.9-1.3 m
+  or none (the doors always connect every room), and up to two pieces of furniture per room.
+  Starts and goals drawn anywhere free, 3-12 m apart, so many goals lie in another room.
+* ``pillars``: an 8-12 m hall with 6-20 pillars (0.3-0.6 m, 2 m tall) and 2-6 low obstacles
+  (0.15-0.35 m tall, which a sensor looking ahead can miss close by). Starts and goals drawn
+  anywhere free, 3-10 m apart.
+
+Pedestrian lanes are not generated yet (issue #40).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bevnav.errors import ScenarioError
+
+FAMILIES = ("clutter", "rooms", "pillars")
+#: seeds kept out of training for testing: ``proc:FAMILY:N`` with N >= 1_000_000
+HELD_OUT = 1_000_000
+WALL = {"thickness": 0.15, "height": 2.0}
+ROBOT_RADIUS, ROBOT_HEIGHT = 0.3, 0.4  # the disc the solvability check inflates by (RobotConfig's)
+CHECK_MARGIN = 0.05  # extra clearance the check asks for (m)
+CHECK_RESOLUTION = 0.05  # grid cell of the check (m): BARN's gaps are a few cells of 0.15 m
+MAX_REDRAWS = 30
+
+
+def parse_proc_name(name: str) -> tuple[str, int]:
+    """``"proc:rooms:5"`` -> ``("rooms", 5)``; anything else is a one-line :class:`ScenarioError`."""
+    parts = name.split(":")
+    if len(parts) != 3 or parts[1] not in FAMILIES or not parts[2].isdigit():
+        raise ScenarioError(name, "world", f"a procedural world is proc:FAMILY:SEED, FAMILY one of "
+                                           f"{', '.join(FAMILIES)}, e.g. proc:clutter:17")
+    return parts[1], int(parts[2])
+
+
+def procedural_scenario_dict(name: str) -> dict:
+    """The scenario tables (as a TOML file would give them) of world ``proc:FAMILY:SEED``."""
+    family, seed = parse_proc_name(name)
+    make = {"clutter": _clutter, "rooms": _rooms, "pillars": _pillars}[family]
+    for attempt in range(MAX_REDRAWS):
+        rng = np.random.default_rng([seed, FAMILIES.index(family), attempt])
+        tables = make(rng, sparser=0.85 ** attempt)
+        if _solvable(tables):
+            held = " (a held-out seed)" if seed >= HELD_OUT else ""
+            tables["meta"] = {"name": name, "description": f"procedural {family} world, seed {seed}{held}"
+                                                           + (f", draw {attempt + 1}" if attempt else "")}
+            return tables
+    raise ScenarioError(name, "world", f"no solvable draw in {MAX_REDRAWS} tries")  # not seen for any seed tested
+
+
+# ------------------------------------------------------------------------------------------
+def _walls_around(x0: float, x1: float, y0: float, y1: float) -> list[dict]:
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    return [{"x1": a[0], "y1": a[1], "x2": b[0], "y2": b[1], **WALL} for a, b in zip(corners, corners[1:] + corners[:1])]
+
+
+def _clutter(rng: np.random.Generator, sparser: float = 1.0) -> dict:
+    width, length = rng.uniform(4.0, 5.0), rng.uniform(4.5, 8.0)
+    cell = 0.15  # BARN's lattice: one 0.075 m cylinder per filled cell, so filled blobs are solid
+    nx, ny = int(width // cell) - 4, int(length // cell)  # keep two cells free along each side wall
+    grid = rng.random((nx, ny)) < rng.uniform(0.40, 0.50) * sparser
+    for _ in range(int(rng.integers(2, 5))):  # cellular-automaton smoothing: blobs and open channels
+        padded = np.pad(grid, 1).astype(np.int64)
+        count = sum(padded[1 + di:1 + di + nx, 1 + dj:1 + dj + ny] for di in (-1, 0, 1) for dj in (-1, 0, 1))
+        grid = count >= 5
+    x_left, y_field = -width / 2 + cell * 2.5, 2.0
+    cyl = [{"x": float(x_left + i * cell), "y": float(y_field + (j + 0.5) * cell), "radius": 0.075, "height": 1.0}
+           for i, j in zip(*np.nonzero(grid))]
+    y_goal = y_field + length + 1.5
+    extent = [-width / 2 - 0.5, width / 2 + 0.5, -0.5, y_goal + 1.5]
+    return {
+        "bounds": {"extent": extent},
+        "wall": _walls_around(-width / 2, width / 2, 0.0, y_goal + 1.0),
+        "cylinder": cyl,
+        "spawn": {"region": [-width / 2 + 0.4, width / 2 - 0.4, 0.4, y_goal + 0.6], "starts": [[0.0, 1.0, math.pi / 2]],
+                  "start_yaw": "given", "goals": [[0.0, y_goal]], "clearance": 0.0, "max_tries": 1},
+    }
+
+
+def _rooms(rng: np.random.Generator, sparser: float = 1.0) -> dict:
+    rows, cols = [(2, 2), (2, 3), (3, 2)][int(rng.integers(3))]
+    xs = np.concatenate([[0.0], np.cumsum(rng.uniform(3.0, 4.5, cols))])
+    ys = np.concatenate([[0.0], np.cumsum(rng.uniform(3.0, 4.5, rows))])
+    walls = _walls_around(xs[0], xs[-1], ys[0], ys[-1])
+    doors = _spanning_doors(rng, rows, cols)
+    # an inner wall between rooms (r, c) and its neighbour: vertical at xs[c + 1] or horizontal at ys[r + 1]
+    for r in range(rows):
+        for c in range(cols):
+            for dr, dc in ((0, 1), (1, 0)):
+                if r + dr >= rows or c + dc >= cols:
+                    continue
+                if dc:  # vertical wall at x = xs[c + 1], from ys[r] to ys[r + 1]
+                    a, b, fixed, vertical = ys[r], ys[r + 1], xs[c + 1], True
+                else:
+                    a, b, fixed, vertical = xs[c], xs[c + 1], ys[r + 1], False
+                walls += _wall_with_door(rng, a, b, fixed, vertical, ((r, c), (r + dr, c + dc)) in doors)
+    boxes = []
+    for r in range(rows):
+        for c in range(cols):
+            for _ in range(int(rng.integers(0, 3) * min(1.0, sparser + 0.3))):
+                sx, sy = rng.uniform(0.4, 1.0, 2)
+                # 0.8 m from the room's walls: the disc passes behind, so no pocket is walled in
+                x = rng.uniform(xs[c] + 0.8 + sx / 2, xs[c + 1] - 0.8 - sx / 2)
+                y = rng.uniform(ys[r] + 0.8 + sy / 2, ys[r + 1] - 0.8 - sy / 2)
+                boxes.append({"x": float(x), "y": float(y), "yaw": float(rng.uniform(0, math.pi)),
+                              "size": [float(sx), float(sy), float(rng.uniform(0.4, 1.0))]})
+    return {
+        "bounds": {"extent": [xs[0] - 0.5, xs[-1] + 0.5, ys[0] - 0.5, ys[-1] + 0.5]},
+        "wall": walls, "box": boxes,
+        "spawn": {"region": [xs[0] + 0.4, xs[-1] - 0.4, ys[0] + 0.4, ys[-1] - 0.4], "goal_distance": [3.0, 12.0],
+                  "clearance": 0.1},
+    }
+
+
+def _spanning_doors(rng: np.random.Generator, rows: int, cols: int) -> set:
+    """Pairs of neighbouring rooms joined by a door: a random spanning tree (every room reachable)
+    plus each other wall with probability 0.3."""
+    rooms = [(r, c) for r in range(rows) for c in range(cols)]
+    pairs = [((r, c), (r + dr, c + dc)) for r, c in rooms for dr, dc in ((0, 1), (1, 0))
+             if r + dr < rows and c + dc < cols]
+    order = rng.permutation(len(pairs))
+    parent = {room: room for room in rooms}
+
+    def root(x):
+        while parent[x] != x:
+            x = parent[x]
+        return x
+
+    doors = set()
+    for k in order:  # Kruskal on random weights
+        a, b = pairs[k]
+        if root(a) != root(b):
+            parent[root(a)] = root(b)
+            doors.add(pairs[k])
+        elif rng.random() < 0.3:
+            doors.add(pairs[k])
+    return doors
+
+
+def _wall_with_door(rng, a: float, b: float, fixed: float, vertical: bool, door: bool) -> list[dict]:
+    """The wall from ``a`` to ``b`` along one axis at ``fixed`` on the other, with a door gap."""
+    spans = [(a, b)]
+    if door:
+        w = rng.uniform(0.9, 1.3)
+        lo = rng.uniform(a + 0.3, b - 0.3 - w)
+        spans = [(a, lo), (lo + w, b)]
+    out = []
+    for s, e in spans:
+        if e - s > 0.05:
+            p, q = ((fixed, s), (fixed, e)) if vertical else ((s, fixed), (e, fixed))
+            out.append({"x1": float(p[0]), "y1": float(p[1]), "x2": float(q[0]), "y2": float(q[1]), **WALL})
+    return out
+
+
+def _pillars(rng: np.random.Generator, sparser: float = 1.0) -> dict:
+    sx, sy = rng.uniform(8.0, 12.0, 2)
+    boxes = []
+    for _ in range(int(rng.integers(6, 21) * sparser)):
+        s = rng.uniform(0.3, 0.6)
+        boxes.append({"x": float(rng.uniform(0.5, sx - 0.5)), "y": float(rng.uniform(0.5, sy - 0.5)),
+                      "yaw": float(rng.uniform(0, math.pi / 2)), "size": [float(s), float(s), 2.0]})
+    for _ in range(int(rng.integers(2, 7) * sparser)):
+        a, b = rng.uniform(0.3, 0.8, 2)
+        boxes.append({"x": float(rng.uniform(0.8, sx - 0.8)), "y": float(rng.uniform(0.8, sy - 0.8)),
+                      "yaw": float(rng.uniform(0, math.pi)), "size": [float(a), float(b), float(rng.uniform(0.15, 0.35))]})
+    return {
+        "bounds": {"extent": [-0.5, sx + 0.5, -0.5, sy + 0.5]},
+        "wall": _walls_around(0.0, sx, 0.0, sy), "box": boxes,
+        "spawn": {"region": [0.4, sx - 0.4, 0.4, sy - 0.4], "goal_distance": [3.0, 10.0], "clearance": 0.1},
+    }
+
+
+# ------------------------------------------------------------------------------------------
+def _solvable(tables: dict) -> bool:
+    """Every room or region reachable: for a fixed episode, a path from its start to its goal;
+    otherwise every free cell of the spawn region in one connected piece (so any drawn start
+    reaches any drawn goal), on the grid inflated by the disc's radius and :data:`CHECK_MARGIN`."""
+    import pathlib
+
+    from bevnav.sim.planner import GridMap
+    from bevnav.sim.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(tables, "<procedural>", pathlib.Path("procedural"))
+    grid = GridMap.from_prisms(sc.extent, CHECK_RESOLUTION, sc.boxes, sc.cylinders, ROBOT_RADIUS + CHECK_MARGIN, ROBOT_HEIGHT)
+    sp = sc.spawn
+    if sp.starts is not None and sp.goals is not None:
+        return all(math.isfinite(grid.path_length(s[:2], g)) for s in sp.starts for g in sp.goals)
+    return _one_free_piece(grid, sp.region)
+
+
+def _one_free_piece(grid, region) -> bool:
+    from scipy import ndimage
+
+    x0, x1, y0, y1 = region
+    i0, j0 = grid.cell(x0, y0)
+    i1, j1 = grid.cell(x1, y1)
+    free = ~grid.blocked[max(i0, 0):i1 + 1, max(j0, 0):j1 + 1]
+    _, pieces = ndimage.label(free, structure=np.ones((3, 3)))
+    return pieces == 1  # a pocket walled in by furniture would hold starts or goals that nothing reaches
