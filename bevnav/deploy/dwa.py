@@ -35,8 +35,7 @@ class DWAConfig:
     step: float = 0.2  # s between the arc's checked poses
     acc_v: float = 2.0  # m/s^2: the window is +- acc * dt around the last command
     acc_w: float = 4.0  # rad/s^2
-    radius: float = 0.3  # m, the robot's disc (RobotConfig.radius)
-    margin: float = 0.05  # m of clearance kept beyond the radius
+    margin: float = 0.05  # m of clearance kept beyond the robot's radius (RobotConfig.radius)
     max_z: float = 1.9  # points above this (base_link z) are not obstacles (the 2.1 m grid top)
     cell: float = 0.1  # m: points are merged into cells this size before the distance checks
     heading_weight: float = 0.8
@@ -77,7 +76,7 @@ class DWAPlanner:
         """The cloud's obstacle points within the arcs' reach in 2D, merged into ``cell``-sized
         cells: ``(M, 2)``."""
         p = np.asarray(points, np.float64).reshape(-1, 3)
-        reach = self.robot.max_v * self.cfg.horizon + self.cfg.radius + self.cfg.margin + self.cfg.cell
+        reach = self.robot.max_v * self.cfg.horizon + self.robot.radius + self.cfg.margin + self.cfg.cell
         keep = (np.abs(p).sum(1) > 0) & (p[:, 2] <= self.cfg.max_z)  # (0, 0, 0) rows are padding
         p = p[keep & (np.hypot(p[:, 0], p[:, 1]) <= reach)]  # what no arc can reach cannot block one
         if not len(p):
@@ -91,9 +90,9 @@ class DWAPlanner:
         obs = self.obstacles(points)
         if len(obs):
             d = np.linalg.norm(poses[:, :, None, :2] - obs[None, None], axis=-1).min(axis=2)  # (K, T)
-            clearance = d.min(axis=1) - c.radius  # (K,)
+            clearance = d.min(axis=1) - self.robot.radius  # (K,)
             # the first checked pose that touches: the arc length free before it
-            touch = d < c.radius + c.margin
+            touch = d < self.robot.radius + c.margin
             first = np.where(touch.any(1), touch.argmax(1), len(self.t))
             free = v * np.where(first > 0, self.t[np.maximum(first - 1, 0)], 0.0)
             free = np.where(touch.any(1), free, np.inf)
