@@ -360,7 +360,7 @@ def set_threads(n: int) -> None:
     Both must be capped: numba's parallel kernels run on the OpenMP pool torch loaded, and with
     their default of one thread per core a run capped at one torch thread still kept a second
     thread spinning at OpenMP barriers. Two such runs on the 2-core machine made 6.7 and 13 env
-    steps/s instead of 28 and 37 (docs/learning_speed.md, "Two runs at once").
+    steps/s (bevnav, drq-b) instead of 25-28 and 30-34 (docs/learning_speed.md, "Two runs at once").
     """
     import numba
 
