@@ -193,17 +193,29 @@ def _solvable(tables: dict) -> bool:
     """Every room or region reachable: for a fixed episode, a path from its start to its goal;
     otherwise every free cell of the spawn region in one connected piece (so any drawn start
     reaches any drawn goal), on the grid inflated by the disc's radius and :data:`CHECK_MARGIN`."""
-    import pathlib
-
     from bevnav.sim.planner import GridMap
-    from bevnav.sim.scenario import scenario_from_dict
 
-    sc = scenario_from_dict(tables, "<procedural>", pathlib.Path("procedural"))
-    grid = GridMap.from_prisms(sc.extent, CHECK_RESOLUTION, sc.boxes, sc.cylinders, ROBOT_RADIUS + CHECK_MARGIN, ROBOT_HEIGHT)
-    sp = sc.spawn
-    if sp.starts is not None and sp.goals is not None:
-        return all(math.isfinite(grid.path_length(s[:2], g)) for s in sp.starts for g in sp.goals)
-    return _one_free_piece(grid, sp.region)
+    boxes, cyls = _prisms(tables)
+    grid = GridMap.from_prisms(tables["bounds"]["extent"], CHECK_RESOLUTION, boxes, cyls,
+                               ROBOT_RADIUS + CHECK_MARGIN, ROBOT_HEIGHT)
+    sp = tables["spawn"]
+    if "starts" in sp and "goals" in sp:
+        return all(math.isfinite(grid.path_length(s[:2], g)) for s in sp["starts"] for g in sp["goals"])
+    return _one_free_piece(grid, sp["region"])
+
+
+def _prisms(tables: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The generated tables' boxes (walls included) and cylinders as prism rows
+    (:data:`~bevnav.sim.scenario.BOX_COLS`, ``CYL_COLS``; every prism here stands on the floor).
+    Read here, not through :func:`~bevnav.sim.scenario.scenario_from_dict`, which loads this
+    module: the generator stays below the scenario loader."""
+    boxes = [[(w["x1"] + w["x2"]) / 2, (w["y1"] + w["y2"]) / 2, math.atan2(w["y2"] - w["y1"], w["x2"] - w["x1"]),
+              math.hypot(w["x2"] - w["x1"], w["y2"] - w["y1"]) / 2, w["thickness"] / 2, 0.0, w["height"]]
+             for w in tables.get("wall", [])]
+    boxes += [[b["x"], b["y"], b["yaw"], b["size"][0] / 2, b["size"][1] / 2, 0.0, b["size"][2]]
+              for b in tables.get("box", [])]
+    cyls = [[c["x"], c["y"], c["radius"], 0.0, c["height"]] for c in tables.get("cylinder", [])]
+    return np.asarray(boxes, np.float64).reshape(-1, 7), np.asarray(cyls, np.float64).reshape(-1, 5)
 
 
 def _one_free_piece(grid, region) -> bool:
