@@ -44,18 +44,17 @@ class CheckpointError(BevnavError):
 #: fastest per wall-clock second here (docs/learning_speed.md): 3-step returns, more envs and
 #: fewer updates per env step.
 _TUNED = {"train": {"velocity_weight": 0.5, "progress_weight": 10.0}, "sac": {"pool": "flatten"}}
-RECIPES: dict[str, dict[str, dict]] = {
-    "paper": {"train": {"velocity_weight": 1.0, "progress_weight": 1.0}, "sac": {"pool": "max"}},
-    "tuned": _TUNED,
-    "fast": {"train": {**_TUNED["train"], "num_envs": 8, "updates_per_step": 0.25},
-             "sac": {**_TUNED["sac"], "n_step": 3}},
-}
+_FAST = {"train": {**_TUNED["train"], "num_envs": 8, "updates_per_step": 0.25}, "sac": {**_TUNED["sac"], "n_step": 3}}
 #: ``frozen``: ``fast`` until env step 20,000 (about 10 minutes here), then SEER's frozen encoder
 #: (:meth:`~bevnav.rl.sac.SACAgent.freeze_encoder`): actor and critic on stored latents, one
 #: update per env step at batch 128
-RECIPES["frozen"] = {"train": {**RECIPES["fast"]["train"], "freeze_encoder_at": 20_000,
-                               "frozen_updates_per_step": 1.0, "frozen_batch_size": 128},
-                     "sac": dict(RECIPES["fast"]["sac"])}
+RECIPES: dict[str, dict[str, dict]] = {
+    "paper": {"train": {"velocity_weight": 1.0, "progress_weight": 1.0}, "sac": {"pool": "max"}},
+    "tuned": _TUNED,
+    "fast": _FAST,
+    "frozen": {"train": {**_FAST["train"], "freeze_encoder_at": 20_000, "frozen_updates_per_step": 1.0,
+                         "frozen_batch_size": 128}, "sac": _FAST["sac"]},
+}
 
 
 @dataclass

@@ -243,14 +243,15 @@ def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, re
         export_policy(out / "policy.pt", agent, cfg, step, last_eval)
 
     budget_spent = False
+    ratio, sample_kw = update_plan(cfg, agent.frozen, buffer)  # changes once: at the freeze
     try:
         while step < cfg.steps and not stop["now"] and not budget_spent:
             if cfg.freeze_encoder_at and step >= cfg.freeze_encoder_at and not agent.frozen:
                 freeze_encoder(agent, buffer, device, fs)
+                ratio, sample_kw = update_plan(cfg, agent.frozen, buffer)
                 print(f"bevnav train: encoder frozen at step {step}; actor and critic train on stored latents",
                       flush=True)
             # ---- 1. gradient updates due (the checkpoint boundary is just before these) ----
-            ratio, sample_kw = update_plan(cfg, agent.frozen, buffer)
             if step >= max(cfg.warmup, refill_until) and len(buffer) > sample_kw["batch_size"]:
                 update_debt += ratio * E
                 t_phase = time.perf_counter()
@@ -418,7 +419,8 @@ def freeze_encoder(agent: SACAgent, buffer: ReplayBuffer, device, frame_stack: d
     rows, envs = (a.ravel() for a in np.meshgrid(buffer.written_rows(), np.arange(buffer.num_envs), indexing="ij"))
     for i in range(0, len(rows), chunk):
         r, e = rows[i:i + chunk], envs[i:i + chunk]
-        store[r, e] = agent.encoder(buffer.gather(r, e, device, frame_stack)).cpu().numpy()
+        obs = buffer.gather(r, e, device, frame_stack, entries=(agent.encoder.modality,))  # the encoder's input only
+        store[r, e] = agent.encoder(obs).cpu().numpy()
 
 
 def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | None = None, seed: int = 10_000) -> dict:

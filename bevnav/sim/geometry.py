@@ -32,6 +32,13 @@ INF = np.inf
 # --------------------------------------------------------------------------------------
 # Signed distances in 2D (negative inside)
 # --------------------------------------------------------------------------------------
+def wall_box(x1: float, y1: float, x2: float, y2: float, thickness: float, z0: float, height: float) -> list:
+    """A wall segment as a box row (:data:`~bevnav.sim.scenario.BOX_COLS`): centre, the segment's
+    heading, half length and half thickness, bottom and top."""
+    return [(x1 + x2) / 2, (y1 + y2) / 2, math.atan2(y2 - y1, x2 - x1), math.hypot(x2 - x1, y2 - y1) / 2,
+            thickness / 2, z0, z0 + height]
+
+
 @njit(cache=True, inline="always")
 def box_sdf(px, py, cx, cy, yaw, hx, hy):
     """Signed distance from (px, py) to an oriented rectangle's boundary (negative inside)."""

@@ -102,16 +102,13 @@ def _rooms(rng: np.random.Generator, sparser: float = 1.0) -> dict:
     walls = _walls_around(xs[0], xs[-1], ys[0], ys[-1])
     doors = _spanning_doors(rng, rows, cols)
     # an inner wall between rooms (r, c) and its neighbour: vertical at xs[c + 1] or horizontal at ys[r + 1]
-    for r in range(rows):
-        for c in range(cols):
-            for dr, dc in ((0, 1), (1, 0)):
-                if r + dr >= rows or c + dc >= cols:
-                    continue
-                if dc:  # vertical wall at x = xs[c + 1], from ys[r] to ys[r + 1]
-                    a, b, fixed, vertical = ys[r], ys[r + 1], xs[c + 1], True
-                else:
-                    a, b, fixed, vertical = xs[c], xs[c + 1], ys[r + 1], False
-                walls += _wall_with_door(rng, a, b, fixed, vertical, ((r, c), (r + dr, c + dc)) in doors)
+    for pair in _neighbour_pairs(rows, cols):
+        (r, c), (_, c2) = pair
+        if c2 != c:  # vertical wall at x = xs[c + 1], from ys[r] to ys[r + 1]
+            a, b, fixed, vertical = ys[r], ys[r + 1], xs[c + 1], True
+        else:
+            a, b, fixed, vertical = xs[c], xs[c + 1], ys[r + 1], False
+        walls += _wall_with_door(rng, a, b, fixed, vertical, pair in doors)
     boxes = []
     for r in range(rows):
         for c in range(cols):
@@ -134,8 +131,7 @@ def _spanning_doors(rng: np.random.Generator, rows: int, cols: int) -> set:
     """Pairs of neighbouring rooms joined by a door: a random spanning tree (every room reachable)
     plus each other wall with probability 0.3."""
     rooms = [(r, c) for r in range(rows) for c in range(cols)]
-    pairs = [((r, c), (r + dr, c + dc)) for r, c in rooms for dr, dc in ((0, 1), (1, 0))
-             if r + dr < rows and c + dc < cols]
+    pairs = _neighbour_pairs(rows, cols)
     order = rng.permutation(len(pairs))
     parent = {room: room for room in rooms}
 
@@ -153,6 +149,12 @@ def _spanning_doors(rng: np.random.Generator, rows: int, cols: int) -> set:
         elif rng.random() < 0.3:
             doors.add(pairs[k])
     return doors
+
+
+def _neighbour_pairs(rows: int, cols: int) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """Each room with its right-hand and upper neighbour, row by row: the inner walls, in order."""
+    return [((r, c), (r + dr, c + dc)) for r in range(rows) for c in range(cols) for dr, dc in ((0, 1), (1, 0))
+            if r + dr < rows and c + dc < cols]
 
 
 def _wall_with_door(rng, a: float, b: float, fixed: float, vertical: bool, door: bool) -> list[dict]:
@@ -207,11 +209,12 @@ def _solvable(tables: dict) -> bool:
 def _prisms(tables: dict) -> tuple[np.ndarray, np.ndarray]:
     """The generated tables' boxes (walls included) and cylinders as prism rows
     (:data:`~bevnav.sim.scenario.BOX_COLS`, ``CYL_COLS``; every prism here stands on the floor).
-    Read here, not through :func:`~bevnav.sim.scenario.scenario_from_dict`, which loads this
-    module: the generator stays below the scenario loader."""
-    boxes = [[(w["x1"] + w["x2"]) / 2, (w["y1"] + w["y2"]) / 2, math.atan2(w["y2"] - w["y1"], w["x2"] - w["x1"]),
-              math.hypot(w["x2"] - w["x1"], w["y2"] - w["y1"]) / 2, w["thickness"] / 2, 0.0, w["height"]]
-             for w in tables.get("wall", [])]
+    Read here (walls by the loader's own :func:`~bevnav.sim.geometry.wall_box`), not through
+    :func:`~bevnav.sim.scenario.scenario_from_dict`, which loads this module: the generator stays
+    below the scenario loader."""
+    from bevnav.sim.geometry import wall_box
+
+    boxes = [wall_box(w["x1"], w["y1"], w["x2"], w["y2"], w["thickness"], 0.0, w["height"]) for w in tables.get("wall", [])]
     boxes += [[b["x"], b["y"], b["yaw"], b["size"][0] / 2, b["size"][1] / 2, 0.0, b["size"][2]]
               for b in tables.get("box", [])]
     cyls = [[c["x"], c["y"], c["radius"], 0.0, c["height"]] for c in tables.get("cylinder", [])]

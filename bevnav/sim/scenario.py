@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bevnav.errors import ScenarioError
+from bevnav.sim.geometry import wall_box
 
 SCENARIO_DIR = pathlib.Path(__file__).parent / "scenarios"
 
@@ -274,12 +275,9 @@ def scenario_from_dict(raw: dict, file: str, path: pathlib.Path) -> Scenario:
 
     boxes, box_names, cyls, cyl_names = [], [], [], []
     for i, w in enumerate(tabs["wall"]):
-        dx, dy = w["x2"] - w["x1"], w["y2"] - w["y1"]
-        length = math.hypot(dx, dy)
-        if length == 0:
+        if (w["x1"], w["y1"]) == (w["x2"], w["y2"]):
             raise ScenarioError(file, f"wall[{i}]", "wall has zero length (x1, y1) == (x2, y2)")
-        boxes.append([(w["x1"] + w["x2"]) / 2, (w["y1"] + w["y2"]) / 2, math.atan2(dy, dx),
-                      length / 2, w["thickness"] / 2, w["z0"], w["z0"] + w["height"]])
+        boxes.append(wall_box(w["x1"], w["y1"], w["x2"], w["y2"], w["thickness"], w["z0"], w["height"]))
         box_names.append(w["name"] or f"wall[{i}]")
     for i, b in enumerate(tabs["box"]):
         sx, sy, sz = b["size"]
