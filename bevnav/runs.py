@@ -47,13 +47,19 @@ _TUNED = {"train": {"velocity_weight": 0.5, "progress_weight": 10.0}, "sac": {"p
 _FAST = {"train": {**_TUNED["train"], "num_envs": 8, "updates_per_step": 0.25}, "sac": {**_TUNED["sac"], "n_step": 3}}
 #: ``frozen``: ``fast`` until env step 20,000 (about 10 minutes here), then SEER's frozen encoder
 #: (:meth:`~bevnav.rl.sac.SACAgent.freeze_encoder`): actor and critic on stored latents, one
-#: update per env step at batch 128
+#: update per env step at batch 128. ``frozen-memory``: ``frozen`` with 3 past clouds (0.3 s
+#: apart, 256 points each) in every observation (:mod:`bevnav.robot.history`): most of
+#: ``frozen``'s collisions hit a box beside the robot, outside the camera's view
+#: (docs/learning_speed.md, "Where frozen fails")
+_FROZEN = {"train": {**_FAST["train"], "freeze_encoder_at": 20_000, "frozen_updates_per_step": 1.0,
+                     "frozen_batch_size": 128}, "sac": _FAST["sac"]}
 RECIPES: dict[str, dict[str, dict]] = {
     "paper": {"train": {"velocity_weight": 1.0, "progress_weight": 1.0}, "sac": {"pool": "max"}},
     "tuned": _TUNED,
     "fast": _FAST,
-    "frozen": {"train": {**_FAST["train"], "freeze_encoder_at": 20_000, "frozen_updates_per_step": 1.0,
-                         "frozen_batch_size": 128}, "sac": _FAST["sac"]},
+    "frozen": _FROZEN,
+    "frozen-memory": {"train": {**_FROZEN["train"], "cloud_history": 3, "history_stride": 3, "history_points": 256},
+                      "sac": _FROZEN["sac"]},
 }
 
 
