@@ -12,7 +12,7 @@ the P3-DX (collision by its footprint unless asked otherwise) with the policy's 
 from __future__ import annotations
 
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
-from bevnav.evaluate import evaluate_policy, json_safe
+from bevnav.evaluate import evaluate_policy, json_safe, open_any_policy
 from bevnav.sim.barn import barn_data, barn_ids, barn_score, reference_path_length
 
 BARN_STEPS = 1000  # the challenge's 100 s at our 0.1 s control period
@@ -40,15 +40,16 @@ def evaluate_barn(checkpoint, worlds: list[int], collision: str = "footprint", d
                   progress: bool = False) -> dict:
     """``checkpoint`` (a policy file or ``"goal-seeker"``) on each BARN world in ``worlds``; a
     JSON-ready report (see the module docstring)."""
-    rows, cfg = [], None
+    policy = open_any_policy(checkpoint, device=device)
+    rows = []
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(worlds), desc="barn", unit="world", leave=False)
     for w in worlds:
-        report, eps, _, cfg = evaluate_policy(checkpoint, world=f"barn:{w}", episodes=1, seed=0, num_envs=1,
-                                              max_steps=BARN_STEPS, device=device, collision=collision)
+        spec = policy.env.for_evaluation(world=f"barn:{w}", max_steps=BARN_STEPS, collision=collision)
+        report, eps = evaluate_policy(policy, spec, episodes=1, seed=0, num_envs=1, device=device)
         e = eps[0]
         rows.append({"world": w, "success": e.success, "collision": e.collision, "timeout": e.timeout,
                      "time_s": round(e.time, 2), "path_length": round(e.path_length, 2),
@@ -66,7 +67,7 @@ def evaluate_barn(checkpoint, worlds: list[int], collision: str = "footprint", d
                "timeout_rate": count("timeout") / n, "timeout_rate_ci": wilson_interval(count("timeout"), n),
                "score": sum(scores) / n, "score_ci": bootstrap_interval(scores)}
     return json_safe({
-        "benchmark": "barn", "checkpoint": str(checkpoint), "method": cfg.method, "sensor": cfg.sensor,
+        "benchmark": "barn", "checkpoint": str(checkpoint), "method": policy.method, "sensor": policy.env.sensor,
         "collision_model": collision, "worlds": worlds, "num_worlds": n, "max_steps": BARN_STEPS,
         "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal",
         "score_rule": barn_data()["score"], "metrics": metrics, "per_world": rows,

@@ -32,7 +32,7 @@ HELPS = {
     "eval": "evaluate a policy: SR, velocity, SPL, reward (+ CIs) on a fixed episode set; JSON, plot, video",
     "plot": "plot learning curves (eval SR and return, training success, losses) of run directories",
     "render": "draw a world (top-down + point cloud) to PNG, or drive it and record a video",
-    "bench": "run a benchmark (sim, crowd, encoders, learner, train, learning) and print its JSON",
+    "bench": "run a benchmark (sim, crowd, encoders, learner, train, learning, onnx) and print its JSON",
     "reproduce": "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)",
     "compare": "compare two groups of runs on the same fixed episodes: paired successes, exact McNemar p",
     "export": "export a trained policy to ONNX (cloud, goal, previous action -> action; onnxruntime, no torch)",
@@ -48,6 +48,50 @@ class UserError(Exception):
 def option(attr: str) -> str:
     """The flag of an argparse attribute, as typed: ``num_envs`` -> ``--num-envs``."""
     return f"--{attr.replace('_', '-')}"
+
+
+def add_spec_arguments(p: argparse.ArgumentParser, names=None, defaults: dict | None = None,
+                       aliases: dict | None = None) -> None:
+    """One ``--flag`` per field of :class:`bevnav.task.EnvSpec` (``names``: those fields; default:
+    every field with a help text), generated from the dataclass: type from the field's default,
+    help and choices (read from the registries: sensors, collision models) from its metadata.
+    Flags default to None, so :func:`given_spec_fields` knows which were given; the help names
+    the field's default, or ``defaults[name]`` (a phrase, e.g. "the policy's training world").
+    ``aliases``: extra spellings of a flag (field -> option strings)."""
+    import dataclasses
+
+    from bevnav.task import EnvSpec
+
+    for f in dataclasses.fields(EnvSpec):
+        meta = f.metadata
+        if (names is None and "help" not in meta) or (names is not None and f.name not in names):
+            continue
+        default = (defaults or {}).get(f.name, f.default)
+        kw = {"type": type(f.default), "default": None, "help": f"{meta.get('help', f.name)} (default {default})"}
+        if "choices" in meta:
+            kw["choices"] = meta["choices"]()
+        if "metavar" in meta:
+            kw["metavar"] = meta["metavar"]
+        p.add_argument(option(f.name), *(aliases or {}).get(f.name, ()), dest=f.name, **kw)
+
+
+def given_spec_fields(args: argparse.Namespace) -> dict:
+    """The :class:`~bevnav.task.EnvSpec` fields among ``args`` that were given (not None)."""
+    from bevnav.task import SPEC_FIELDS
+
+    return {k: getattr(args, k) for k in SPEC_FIELDS if getattr(args, k, None) is not None}
+
+
+def spec_from_args(args: argparse.Namespace, base=None):
+    """``base`` (a :class:`~bevnav.task.EnvSpec`; default EnvSpec()) with the task's flags given in
+    ``args``; a bad value is a :class:`UserError` naming its flag."""
+    from bevnav.errors import BevnavError
+    from bevnav.task import EnvSpec
+
+    try:
+        return (base or EnvSpec()).replace(**given_spec_fields(args))
+    except BevnavError as exc:  # EnvSpec names its field ("cloud_history: ..."); the user typed a flag
+        raise field_as_flag(exc, args) from None
 
 
 def require_positive(args: argparse.Namespace, *flags: str) -> None:

@@ -23,13 +23,15 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from bevnav.analysis.social import PROXEMIC_ZONES, ProxemicCounter, motion_metrics, social_metrics  # noqa: F401
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
 from bevnav.deploy.policy import GoalSeeker, planners
+from bevnav.envs import make_vec_env
 from bevnav.machine import code_version, eval_code
-from bevnav.robot.body import wrap_angle
-from bevnav.runs import history_kwargs, load_policy, resolve_device
-from bevnav.sim.sensors import get_sensor
-from bevnav.sim.world import robot_config
+from bevnav.rl.acting import FrameStack, agent_policy, obs_to_torch
+from bevnav.robot.sensors import get_sensor
+from bevnav.runs import Policy, open_policy, resolve_device
+from bevnav.task import EnvSpec
 
 code_version()  # read the commit and the evaluation code now, as this process loads its code, not at the first report
 eval_code()
@@ -62,33 +64,6 @@ class EpisodeResult:
     #: intimate and personal zones (:data:`PROXEMIC_ZONES`)
     proxemics: dict | None = None
     motion: dict | None = None  # the robot's own motion: :func:`motion_metrics`
-
-
-#: Hall's proxemic zones (Hall 1966, as social navigation benchmarks score them: Francis et al.
-#: 2023, SocNavBench), on the free distance between the robot's body and the nearest
-#: pedestrian's: intimate < 0.45 m, personal 0.45-1.2 m, social 1.2-3.6 m
-PROXEMIC_ZONES = {"intimate": (0.0, 0.45), "personal": (0.45, 1.2), "social": (1.2, 3.6)}
-STOPPED_SPEED = 0.05  # m/s: slower than this counts as stopped
-
-
-def motion_metrics(trajectory, dt: float) -> dict:
-    """The robot's motion from its positions every ``dt`` s: mean |acceleration| (m/s^2) and
-    |jerk| (m/s^3) of the position's finite differences, path irregularity (rad/m: the turning of
-    the direction of travel per metre, SocNavBench's), and the share of steps slower than
-    :data:`STOPPED_SPEED`. NaN where the episode is too short for a difference."""
-    p = np.asarray(trajectory, np.float64).reshape(-1, 2)
-    vel = np.diff(p, axis=0) / dt
-    acc = np.diff(vel, axis=0) / dt
-    jerk = np.diff(acc, axis=0) / dt
-    speed = np.hypot(*vel.T) if len(vel) else np.zeros(0)
-    moving = vel[speed > STOPPED_SPEED]
-    heading = np.arctan2(moving[:, 1], moving[:, 0])
-    turns = np.abs(wrap_angle(np.diff(heading)))
-    length = float(speed.sum() * dt)
-    mean_norm = lambda x: float(np.mean(np.hypot(*x.T))) if len(x) else float("nan")
-    return {"acceleration": mean_norm(acc), "jerk": mean_norm(jerk),
-            "path_irregularity": float(turns.sum() / length) if length > 0.1 else float("nan"),
-            "stopped_share": float(np.mean(speed < STOPPED_SPEED)) if len(speed) else float("nan")}
 
 
 def spl(episodes: list[EpisodeResult]) -> float:
@@ -141,28 +116,14 @@ def _pedestrian_seen(world, e: int, last_seen: np.ndarray, obs_index: int) -> di
             "collision_pedestrian_steps_since_seen": int(obs_index) - seen_at if seen_at >= 0 else None}
 
 
-class FrameStack:
-    """Keeps the last ``n`` depth frames of each env for acting (the replay buffer rebuilds the
-    same stacks from its rows); the first frame of an episode is repeated."""
-
-    def __init__(self, n: int):
-        self.n = n
-        self.frames = None
-
-    def __call__(self, depth: np.ndarray, new_episode: np.ndarray) -> np.ndarray:
-        if self.frames is None:
-            self.frames = np.repeat(depth[:, None], self.n, axis=1)
-        else:
-            self.frames = np.concatenate([self.frames[:, 1:], depth[:, None]], axis=1)
-            self.frames[new_episode] = np.repeat(depth[new_episode][:, None], self.n, axis=1)
-        return self.frames
-
-
-def obs_to_torch(obs: dict, device, stack: FrameStack | None = None, new_episode=None) -> dict:
-    out = {k: torch.as_tensor(np.asarray(v, np.float32), device=device) for k, v in obs.items()}
-    if stack is not None and "depth" in obs:
-        out["depth"] = torch.as_tensor(stack(obs["depth"], new_episode).astype(np.float32), device=device)
-    return out
+def _hit(world, e: int, min_pedestrian_distance: float, last_seen: np.ndarray, obs_index: int) -> dict:
+    """What env ``e``'s collision hit, where, and for a pedestrian whether (and when) the policy
+    had seen it: :class:`EpisodeResult`'s collision fields."""
+    hit = dict(zip(("collided_with", "collision_bearing", "collision_body_clearance"),
+                   _collision(world, e, min_pedestrian_distance)))
+    if hit["collided_with"] == "pedestrian":
+        hit.update(_pedestrian_seen(world, e, last_seen, obs_index))
+    return hit
 
 
 #: Version of what an episode set ``(world, pedestrians, episodes, seed, num_envs)`` contains.
@@ -182,25 +143,18 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
             for i in range(num_envs)]
 
 
-def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 20, seed: int = 0,
-                 num_envs: int = 10, max_steps: int = 500, depth_image: bool = False, frame_stack: int = 1,
-                 device="cpu", progress: bool = False, sensor="d435", reward=None,
-                 frames: list | None = None, robot=None, history=None) -> list[EpisodeResult]:
-    """Play ``episodes`` episodes with ``policy(obs_torch) -> actions (E, 2)``; returns them in order.
+def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_envs: int = 10, frame_stack: int = 1,
+                 device="cpu", progress: bool = False, frames: list | None = None) -> list[EpisodeResult]:
+    """Play ``episodes`` episodes of the task ``spec`` with ``policy(obs_torch) -> actions (E, 2)``;
+    returns them in order.
 
     The set is ``episodes`` split over ``num_envs`` envs seeded by :func:`episode_env_seeds`:
     episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy.
-    ``frames``: a list that receives the rendered frames of episode 0 as it is played (the
-    very rollout the results describe, batched with the other envs). ``history``: the env's past
-    clouds (:class:`bevnav.robot.history.HistoryConfig`), as the policy was trained with."""
-    from bevnav.envs import make_vec_env
-
+    ``frame_stack``: depth frames the policy stacks. ``frames``: a list that receives the
+    rendered frames of episode 0 as it is played (the very rollout the results describe,
+    batched with the other envs)."""
     num_envs = max(1, min(num_envs, episodes))
-    kw = {"reward": reward} if reward is not None else {}
-    if robot is not None:  # a bevnav.sim.world.RobotConfig (the collision model)
-        kw["robot"] = robot
-    env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, max_steps=max_steps,
-                       depth_image=depth_image, sensor=sensor, history=history, **kw)
+    env = make_vec_env(spec, num_envs=num_envs)
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
     done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
     obs, info = env.reset(seed=episode_env_seeds(seed, num_envs))
@@ -219,9 +173,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     n_now = env.world.sensor.cfg.num_points  # the current cloud (past clouds follow it with a history)
     last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"][:, :n_now]), 0, -1)
     obs_index = np.zeros(num_envs, np.int64)
-    zone_steps = np.zeros((num_envs, len(PROXEMIC_ZONES)), np.int64)  # steps the nearest pedestrian was in each zone
-    entries = np.zeros((num_envs, 2), np.int64)  # entries into the intimate and the personal zone (or closer)
-    was_inside = np.zeros((num_envs, 2), bool)
+    zones = ProxemicCounter(num_envs)
     dt = env.world.robot.dt
     bar = None
     if progress:
@@ -238,25 +190,11 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
         min_ped = np.where(resetting, np.inf, np.minimum(min_ped, info["min_pedestrian_distance"]))
         obs_index = np.where(resetting, 0, obs_index + 1)
         last_seen[resetting] = -1
-        zone_steps[resetting] = 0
-        entries[resetting] = 0
-        was_inside[resetting] = False
         if P:  # this step's nearest pedestrian, for the proxemic metrics
-            d = info["min_pedestrian_distance"][:, None]  # (E, 1)
-            live = ~resetting[:, None]  # a reset's step opens the next episode: not this one's
-            lo, hi = np.array(list(PROXEMIC_ZONES.values())).T  # (zones,) each
-            zone_steps += live & (d >= lo) & (d < hi)
-            inside = live & (d < hi[:2])  # inside the intimate, the personal zone (or closer)
-            entries += inside & ~was_inside
-            was_inside = inside
+            zones.step(info["min_pedestrian_distance"], resetting)
         for e in np.flatnonzero(term | trunc):
             if len(done_eps[e]) < share[e]:
-                hit = {}  # what a collision hit, where, and for a pedestrian whether it was seen
-                if info["collision"][e]:
-                    hit = dict(zip(("collided_with", "collision_bearing", "collision_body_clearance"),
-                                   _collision(env.world, e, min_ped[e])))
-                    if hit["collided_with"] == "pedestrian":
-                        hit.update(_pedestrian_seen(env.world, e, last_seen[e], obs_index[e]))
+                hit = _hit(env.world, e, min_ped[e], last_seen[e], obs_index[e]) if info["collision"][e] else {}
                 done_eps[e].append(EpisodeResult(
                     success=bool(info["is_success"][e]), collision=bool(info["collision"][e]),
                     timeout=bool(info["timeout"][e]), ret=float(ret[e]), steps=int(env.core.steps[e]),
@@ -264,7 +202,7 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
                     optimal_path_length=float(info["optimal_path_length"][e]),
                     min_obstacle_distance=float(min_obs[e]), min_pedestrian_distance=float(min_ped[e]),
                     trajectory=list(env.core.trajectories[e]),
-                    proxemics=_proxemics(zone_steps[e], entries[e], int(env.core.steps[e])) if P else None,
+                    proxemics=zones.record(e, int(env.core.steps[e])) if P else None,
                     motion=motion_metrics(env.core.trajectories[e], dt),
                     boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
                     goal=env.world.goal[e].tolist(), **hit))
@@ -281,19 +219,6 @@ def run_episodes(policy, world="square", pedestrians: int = 0, episodes: int = 2
     env.close()
     # episode j was played by env j % num_envs as its (j // num_envs)-th episode
     return [done_eps[j % num_envs][j // num_envs] for j in range(episodes)]
-
-
-def _proxemics(zone_steps: np.ndarray, entries: np.ndarray, steps: int) -> dict:
-    """One episode's proxemic record: each zone's share of its steps, and zone entries."""
-    out = {f"{z}_share": float(k) / max(steps, 1) for z, k in zip(PROXEMIC_ZONES, zone_steps)}
-    out.update(intimate_entries=int(entries[0]), personal_entries=int(entries[1]))
-    return out
-
-
-def agent_policy(agent, deterministic: bool = True):
-    def policy(obs):
-        return agent.act(obs, deterministic=deterministic)
-    return policy
 
 
 def episode_dicts(episodes: list[EpisodeResult], with_trajectory: bool = False) -> list[dict]:
@@ -331,24 +256,6 @@ def summarize_with_ci(episodes: list[EpisodeResult], seed: int = 0) -> dict:
     return out
 
 
-def social_metrics(episodes: list[EpisodeResult]) -> dict:
-    """Means over the episodes of the proxemic shares and zone entries (with pedestrians), the
-    robot's acceleration, jerk, path irregularity and stopped share, and the path-length ratio
-    (path / planner's shortest path) of the successful episodes. Definitions and sources:
-    docs/reference.md, "Social-navigation metrics"."""
-    mean = lambda xs: float(np.nanmean(xs)) if len(xs) and not np.all(np.isnan(xs)) else float("nan")
-    out = {}
-    prox = [e.proxemics for e in episodes if e.proxemics]
-    for key in ([f"{z}_share" for z in PROXEMIC_ZONES] + ["intimate_entries", "personal_entries"]):
-        out[f"proxemic_{key}"] = mean(np.array([p[key] for p in prox], np.float64))
-    motion = [e.motion for e in episodes if e.motion]
-    for key in ("acceleration", "jerk", "path_irregularity", "stopped_share"):
-        out[key] = mean(np.array([m[key] for m in motion], np.float64))
-    ratio = [e.path_length / e.optimal_path_length for e in episodes if e.success and e.optimal_path_length > 0]
-    out["path_length_ratio"] = mean(np.array(ratio, np.float64))
-    return out
-
-
 # ------------------------------------------------------------------------------------------
 # One call from a policy file to the metrics JSON (used by `bevnav eval` and `bevnav reproduce`)
 # ------------------------------------------------------------------------------------------
@@ -363,10 +270,10 @@ def json_safe(v):
     return v
 
 
-SCRIPTED = GoalSeeker.name  # "goal-seeker": what evaluate_policy takes (and reports as the method) for it
-#: planners that need no training, by the name evaluate_policy takes in place of a checkpoint:
-#: the goal-seeker (turns to the goal, ignores the cloud: a floor for SR, whatever it reaches had
-#: nothing in the way) and the DWA local planner on the same cloud (the classical baseline)
+SCRIPTED = GoalSeeker.name  # "goal-seeker": the name planner_policy takes (and reports as the method) for it
+#: planners that need no training, by the name :func:`planner_policy` takes: the goal-seeker
+#: (turns to the goal, ignores the cloud: a floor for SR, whatever it reaches had nothing in
+#: the way) and the DWA local planner on the same cloud (the classical baseline)
 PLANNERS = planners()
 
 
@@ -380,61 +287,56 @@ class PlannerAgent:
         self.planner = planner
 
     def act(self, obs: dict, deterministic: bool = True):
-        import torch
-
         points, goals, prev = (obs[k].cpu().numpy() for k in ("points", "goal", "prev_action"))
         actions = [self.planner(p, g, a) for p, g, a in zip(points, goals, prev)]
         return torch.as_tensor(np.stack(actions), dtype=torch.float32)
 
 
-def scripted_config(world: str = "square", method: str = SCRIPTED):
-    """A minimal stand-in for a run's config: what evaluation reads from it."""
-    from types import SimpleNamespace
-
-    return SimpleNamespace(method=method, world=world, sensor="d435",
-                           sac=SimpleNamespace(encoder="scripted", frame_stack=1))
+def planner_policy(name: str, world="square") -> Policy:
+    """The planner ``name`` of :data:`PLANNERS` as a :class:`~bevnav.runs.Policy` (``world``: the
+    world it is evaluated in by default)."""
+    return Policy(PlannerAgent(PLANNERS[name]()), name, EnvSpec(world=world), source=name)
 
 
-def evaluate_policy(checkpoint, world=None, pedestrians: int = 0, episodes: int = 100, seed: int = 0,
-                    num_envs: int = 10, max_steps: int = 500, deterministic: bool = True, device="cpu",
-                    progress: bool = False, frames: list | None = None, collision: str | None = None):
-    """Run a trained policy on the fixed episode set ``(world, pedestrians, episodes, seed,
-    num_envs)`` and return ``(report, episodes, agent, cfg)``.
+def open_any_policy(source, device="cpu", world="square") -> Policy:
+    """A planner's name (:data:`PLANNERS`) or a policy file (:func:`bevnav.runs.open_policy`)."""
+    if str(source) in PLANNERS:
+        return planner_policy(str(source), world)
+    return open_policy(source, device=resolve_device(device))
 
-    ``checkpoint`` a name of :data:`PLANNERS` (``"goal-seeker"``, ``"dwa"``) evaluates that planner instead of a
-    trained policy.
-    ``report`` is JSON-ready: checkpoint, method, world, training step, the set's definition,
-    ``metrics`` (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode).
-    ``world=None`` evaluates in the training world, ``collision=None`` with the training
-    collision model (``"disc"`` or ``"footprint"``, :data:`bevnav.sim.world.COLLISION_MODELS`).
-    ``frames``: see :func:`run_episodes`.
+
+def evaluate_policy(policy: Policy, spec: EnvSpec | None = None, episodes: int = 100, seed: int = 0,
+                    num_envs: int = 10, deterministic: bool = True, device="cpu", progress: bool = False,
+                    frames: list | None = None) -> tuple[dict, list[EpisodeResult]]:
+    """Run ``policy`` on the fixed episode set ``(spec, episodes, seed, num_envs)`` and return
+    ``(report, episodes)``.
+
+    ``spec=None``: the policy's training task as evaluation poses it
+    (:meth:`~bevnav.task.EnvSpec.for_evaluation`: its world, sensor, collision model and past
+    clouds; the paper's reward, no pedestrians, 500 steps). ``report`` is JSON-ready:
+    checkpoint, method, world, training step, the set's definition, ``metrics``
+    (:func:`summarize_with_ci`) and ``episodes`` (one dict per episode). ``frames``: see
+    :func:`run_episodes`.
     """
     device = resolve_device(device)  # "auto" -> cuda or cpu; cuda without CUDA: one line
-    if str(checkpoint) in PLANNERS:
-        agent, cfg = PlannerAgent(PLANNERS[str(checkpoint)]()), scripted_config(world or "square", str(checkpoint))
-    else:
-        agent, cfg = load_policy(checkpoint, device=device)
-    world = world or cfg.world
-    collision = collision or getattr(cfg, "collision", "disc")  # default: the model it was trained with
+    spec = spec or policy.env.for_evaluation()
     with torch.inference_mode():
-        eps = run_episodes(agent_policy(agent, deterministic=deterministic), world=world, pedestrians=pedestrians,
-                           episodes=episodes, seed=seed, num_envs=num_envs, max_steps=max_steps,
-                           depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                           progress=progress, frames=frames, sensor=cfg.sensor, robot=robot_config(collision),
-                           **history_kwargs(cfg))
+        eps = run_episodes(agent_policy(policy.agent, deterministic=deterministic), spec, episodes=episodes, seed=seed,
+                           num_envs=num_envs, frame_stack=policy.frame_stack, device=device, progress=progress,
+                           frames=frames)
     metrics = summarize_with_ci(eps, seed=seed)
     # collisions whose contact lay outside the sensor's horizontal field of view at that step
-    half_fov = math.degrees(get_sensor(cfg.sensor).hfov) / 2
+    half_fov = math.degrees(get_sensor(spec.sensor).hfov) / 2
     blind = sum(e.collision_bearing is not None and abs(e.collision_bearing) > half_fov for e in eps)
     metrics["collision_outside_fov_rate"] = blind / len(eps) if eps else float("nan")
     # pedestrian collisions whose pedestrian no observation the policy acted on had shown
     unseen = sum(e.collision_pedestrian_seen is False for e in eps)
     metrics["collision_pedestrian_unseen_rate"] = unseen / len(eps) if eps else float("nan")
-    report = {"checkpoint": str(checkpoint), "method": cfg.method, "world": str(world), "pedestrians": pedestrians,
-              "sensor": cfg.sensor, "collision_model": collision,
-              "policy_step": agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
-              "num_envs": num_envs, "num_episodes": episodes, "max_steps": max_steps,
+    report = {"checkpoint": policy.source, "method": policy.method, "world": str(spec.world),
+              "pedestrians": spec.pedestrians, "sensor": spec.sensor, "collision_model": spec.collision,
+              "policy_step": policy.agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
+              "num_envs": num_envs, "num_episodes": episodes, "max_steps": spec.max_steps,
               "deterministic": deterministic, "code": code_version(), "eval_code": eval_code(),
               "torch": torch.__version__, "metrics": json_safe(metrics),
               "episodes": episode_dicts(eps)}
-    return report, eps, agent, cfg
+    return report, eps

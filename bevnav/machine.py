@@ -69,7 +69,8 @@ def code_version() -> str:
 #: encoders, the agent, the episode loop and policy loading. Nothing else (commands, reports,
 #: benchmarks, ROS, docs) can move an evaluation, so two commits with these files alike evaluate
 #: alike: :func:`eval_code` names them, and ``--same-code`` compares that, not the commit.
-EVAL_CODE = ("bevnav/sim", "bevnav/envs", "bevnav/perception", "bevnav/rl", "bevnav/evaluate.py", "bevnav/train.py")
+EVAL_CODE = ("bevnav/sim", "bevnav/envs", "bevnav/perception", "bevnav/rl", "bevnav/task.py", "bevnav/evaluate.py",
+             "bevnav/train.py")
 EVAL_CODE_SUFFIXES = (".py", ".toml")
 
 

@@ -17,6 +17,7 @@ import pathlib
 import tempfile
 import tomllib
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -24,9 +25,7 @@ import torch
 from bevnav.errors import BevnavError
 from bevnav.rl.methods import method_config
 from bevnav.rl.sac import SACAgent, SACConfig
-from bevnav.robot.body import COLLISION_MODELS
-from bevnav.robot.history import history_config
-from bevnav.robot.sensors import SENSORS
+from bevnav.task import SPEC_FIELDS, EnvSpec
 
 
 class CheckpointError(BevnavError):
@@ -66,15 +65,12 @@ RECIPES: dict[str, dict[str, dict]] = {
 @dataclass
 class TrainConfig:
     method: str = "bevnav"
-    world: str = "square"
-    pedestrians: int = 0
     steps: int = 200_000  # env steps, all envs together
     seed: int = 0
     out: str = "runs/bevnav"
     preset: str = "cpu"
     device: str = "auto"
     num_envs: int = 4
-    max_steps: int = 500  # episode limit
     warmup: int = 1000  # random-action env steps before learning
     updates_per_step: float = 0.5  # gradient updates per env step (all envs together)
     buffer_size: int = 100_000
@@ -94,23 +90,21 @@ class TrainConfig:
     freeze_encoder_at: int = 0
     frozen_updates_per_step: float = 1.0  # gradient updates per env step once frozen
     frozen_batch_size: int = 256  # batch size once frozen
-    velocity_weight: float = 1.0  # reward's v - |w| weight (paper 1.0, official code 0.5)
-    progress_weight: float = 1.0  # reward's d_prev - d weight (paper and official code 1.0)
-    sensor: str = "d435"  # the robot's sensor (bevnav.sim.sensors.SENSORS): the paper's D435 or a VLP-16
-    collision: str = "disc"  # collision model (bevnav.sim.world.COLLISION_MODELS): the 0.3 m disc or the P3-DX rectangle
-    cloud_history: int = 0  # past clouds appended to each observation's, in the current frame (bevnav.robot.history)
-    history_stride: int = 1  # steps between those past clouds
-    history_points: int = 0  # points kept of each past cloud (0: all)
+    env: EnvSpec = field(default_factory=EnvSpec)  # the task (world, pedestrians, sensor, reward weights, ...)
     sac: SACConfig = field(default_factory=SACConfig)
 
     def __post_init__(self):
+        if isinstance(self.env, dict):  # from a config file
+            self.env = EnvSpec(**self.env)
+        # the observation carries a depth image exactly when the method's encoder reads one
+        if self.env.depth_image != (self.sac.encoder == "depth"):
+            self.env = self.env.replace(depth_image=self.sac.encoder == "depth")
         # counts that must be positive (or not negative): a clear error before any run directory is made
-        for name in ("steps", "num_envs", "max_steps", "buffer_size", "eval_every", "eval_episodes",
+        for name in ("steps", "num_envs", "buffer_size", "eval_every", "eval_episodes",
                      "checkpoint_every", "log_every"):
             if getattr(self, name) < 1:
                 raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("pedestrians", "warmup", "updates_per_step", "threads", "cloud_history", "history_points",
-                     "eval_every_s", "time_budget_s", "freeze_encoder_at", "frozen_updates_per_step"):
+        for name in ("warmup", "updates_per_step", "threads", "eval_every_s", "time_budget_s", "freeze_encoder_at", "frozen_updates_per_step"):
             if getattr(self, name) < 0:
                 raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if 0 < self.freeze_encoder_at < self.warmup:
@@ -118,29 +112,26 @@ class TrainConfig:
                               f"got {self.freeze_encoder_at}")
         if self.frozen_batch_size < 2:
             raise BevnavError(f"frozen_batch_size: must be >= 2, got {self.frozen_batch_size}")
-        if self.history_stride < 1:
-            raise BevnavError(f"history_stride: must be >= 1, got {self.history_stride}")
-        if self.cloud_history and self.sac.encoder == "depth":
+        if self.env.cloud_history and self.sac.encoder == "depth":
             raise BevnavError(f"cloud_history: {self.method} sees depth images, not clouds (it has frame_stack)")
-        if self.sensor not in SENSORS:
-            raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
-        if self.collision not in COLLISION_MODELS:
-            raise BevnavError(f"collision: unknown collision model {self.collision!r} "
-                              f"(choose from {', '.join(COLLISION_MODELS)})")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
+        d["env"] = self.env.to_dict()
         d["sac"] = self.sac.to_dict()
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
+        """From :meth:`to_dict`'s form; EnvSpec's fields may also stand at the top level (configs
+        written before the ``[env]`` table, and :func:`make_config`'s keywords)."""
         d = dict(d)
+        env = {**{k: d.pop(k) for k in SPEC_FIELDS if k in d}, **d.pop("env", {})}
         unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
             raise BevnavError(f"config: unknown keys {sorted(unknown)}")
         sac = SACConfig.from_dict(d.pop("sac", {}))
-        return cls(sac=sac, **d)
+        return cls(sac=sac, env=EnvSpec(**env), **d)
 
 
 def resolve_device(device: str | torch.device) -> torch.device:
@@ -267,16 +258,30 @@ def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
     return agent, cfg
 
 
+@dataclass
+class Policy:
+    """A policy ready to act and what an evaluation reports of it: ``agent`` (``act(obs,
+    deterministic) -> (E, 2)`` actions and ``step``, the env step it was saved at), its
+    ``method``, the task it was trained on (``env``: its sensor, collision model and past clouds
+    are the policy's own), the depth frames it stacks and where it came from (``source``)."""
+
+    agent: Any
+    method: str
+    env: EnvSpec
+    frame_stack: int = 1
+    source: str = ""
+
+
+def open_policy(path, device="cpu") -> Policy:
+    """:func:`load_policy` as a :class:`Policy`."""
+    agent, cfg = load_policy(path, device=device)
+    return Policy(agent, cfg.method, cfg.env, cfg.sac.frame_stack, str(path))
+
+
 def write_config(cfg: TrainConfig, out: pathlib.Path) -> None:
     import tomli_w
 
     (out / "config.toml").write_text(tomli_w.dumps(cfg.to_dict()))
-
-
-def history_kwargs(cfg) -> dict:
-    """The env's past-cloud option of a run's config (``history=None`` for configs without)."""
-    return {"history": history_config(getattr(cfg, "cloud_history", 0), getattr(cfg, "history_stride", 1),
-                                      getattr(cfg, "history_points", 0))}
 
 
 def read_config(out: pathlib.Path) -> TrainConfig:
@@ -306,4 +311,6 @@ def make_config(method="bevnav", preset="cpu", **kw) -> TrainConfig:
         sac = method_config(method, preset, **sac_over)
     except (ValueError, TypeError) as exc:
         raise BevnavError(str(exc)) from None
-    return TrainConfig(method=method, preset=preset, sac=sac, **kw)
+    env = {k: kw.pop(k) for k in SPEC_FIELDS if k in kw}  # the task's fields, given flat
+    base = kw.pop("env", None) or EnvSpec()
+    return TrainConfig(method=method, preset=preset, sac=sac, env=base.replace(**env), **kw)

@@ -18,9 +18,6 @@ evaluations at wall-clock marks (``bevnav bench learning``).
 
 from __future__ import annotations
 
-import contextlib
-import csv
-import io
 import json
 import math
 import pathlib
@@ -33,82 +30,17 @@ import torch
 
 from bevnav.atomic import atomic_write_text
 from bevnav.errors import BevnavError
-from bevnav.evaluate import FrameStack, agent_policy, obs_to_torch, run_episodes, summarize
+from bevnav.evaluate import run_episodes, summarize
+from bevnav.rl.acting import FrameStack, agent_policy, obs_to_torch
 from bevnav.machine import log_machine
 from bevnav.rl.replay import ReplayBuffer, stored_shapes
 from bevnav.rl.sac import SACAgent
-from bevnav.robot.body import robot_config
 from bevnav.runlock import run_lock
-from bevnav.runs import (TrainConfig, export_policy, history_kwargs, load_agent_state, load_checkpoint,
+from bevnav.runlog import (EVAL_FIELDS, PHASES, TRAIN_FIELDS, CSVLog, TrainClock, drop_rows_after, loss_fields,  # noqa: F401
+                           next_mark, round_log, tensorboard_writer)
+from bevnav.runs import (TrainConfig, export_policy, load_agent_state, load_checkpoint,
                          policy_snapshot_path, read_config, resolve_device, save_checkpoint, set_np_rng_state,
                          write_config)
-
-
-def reward_config(cfg: TrainConfig):
-    from bevnav.envs.core import RewardConfig
-
-    return RewardConfig(velocity_weight=cfg.velocity_weight, progress_weight=cfg.progress_weight)
-
-
-# ------------------------------------------------------------------------------------------
-class CSVLog:
-    """Appends rows to a CSV file, writing the header once."""
-
-    def __init__(self, path: pathlib.Path, fields: list[str]):
-        self.path, self.fields = path, fields
-        if path.exists() and path.stat().st_size:  # a resumed run keeps its file's columns (older code wrote fewer)
-            with path.open(newline="") as f:
-                self.fields = next(csv.reader(f))
-        else:
-            with path.open("w", newline="") as f:
-                csv.writer(f).writerow(fields)
-
-    def write(self, row: dict) -> None:
-        with self.path.open("a", newline="") as f:
-            csv.writer(f).writerow([row.get(k, "") for k in self.fields])
-
-    def drop_after(self, step: int) -> int:
-        """Remove the rows logged after ``step`` (a resumed run repeats them); returns how many."""
-        return drop_rows_after(self.path, step)
-
-
-def drop_rows_after(path: pathlib.Path, step: int) -> int:
-    """Remove the rows of a step-first CSV log (train.csv, eval.csv, losses.csv) after ``step``,
-    atomically; returns how many (0 for a missing file)."""
-    if not path.exists():
-        return 0
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    keep = rows[:1] + [r for r in rows[1:] if r and float(r[0]) <= step]
-    if len(keep) == len(rows):
-        return 0
-    text = io.StringIO(newline="")
-    csv.writer(text).writerows(keep)
-    atomic_write_text(path, text.getvalue())
-    return len(rows) - len(keep)
-
-
-def loss_fields() -> list[str]:
-    """Columns of losses.csv: one ``<name>_loss`` per registered auxiliary loss."""
-    from bevnav.rl.aux_losses import AUX_LOSSES
-
-    return (["step", "updates", "critic_loss", "actor_loss", "alpha", "entropy", "q"]
-            + [f"{name}_loss" for name in AUX_LOSSES] + ["env_steps_per_s", "updates_per_s", "lr"]
-            + [f"{phase}_share" for phase in PHASES])
-
-
-#: the parts of a training iteration whose share of the interval's wall-clock losses.csv logs:
-#: replay sampling and gradient updates, the policy's forward pass, the envs' step (what an
-#: actor-learner split could overlap), and the replay insert
-PHASES = ("update", "act", "env", "store")
-
-
-#: ``wall_time``: seconds since the start, evaluations included; ``train_s``: seconds of training
-#: (evaluations excluded, summed over resumes: what ``eval_every_s`` and ``time_budget_s`` count);
-#: ``eval_s``: this evaluation's own seconds
-EVAL_FIELDS = ["step", "sr", "velocity", "spl", "reward", "collision_rate", "timeout_rate", "time_to_goal",
-               "wall_time", "train_s", "eval_s"]
-TRAIN_FIELDS = ["step", "return", "length", "success", "collision", "timeout"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -156,203 +88,250 @@ def refuse_trained(out: pathlib.Path) -> None:
 
 
 def _train(cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool, reraise_interrupt: bool) -> dict:
-    from bevnav.envs import make_vec_env
-
-    device = resolve_device(cfg.device)
-    if cfg.threads:
-        set_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    depth = cfg.sac.encoder == "depth"
-    envs = make_vec_env(cfg.world, pedestrians=cfg.pedestrians, num_envs=cfg.num_envs, max_steps=cfg.max_steps,
-                        sensor=cfg.sensor, robot=robot_config(cfg.collision), seed=cfg.seed, depth_image=depth,
-                        reward=reward_config(cfg), **history_kwargs(cfg))
-    agent = SACAgent(cfg.sac, device=device)
-    obs, _ = envs.reset()
-    shapes = stored_shapes({k: v.shape[1:] for k, v in obs.items()}, depth)
-    buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, shapes, 2)
-    step, updates = 0, 0
-    train_s0 = 0.0  # training seconds (evaluations excluded) of the run's earlier starts
-    refill_until = 0  # no updates before this step (the warm-up; a refill after resuming without replay)
-    ckpt_path = out / "checkpoint.pt"
-    if resume:
-        ckpt = load_checkpoint(ckpt_path)
-        load_agent_state(agent, ckpt["model"], ckpt_path)
-        for k, o in agent.optimizers.items():
-            o.load_state_dict(ckpt["optimizers"][k])
-        agent.set_lr(int(ckpt["updates"]))
-        set_np_rng_state(rng, ckpt["rng"]["numpy"])
-        torch.set_rng_state(ckpt["rng"]["torch"])
-        step, updates = int(ckpt["step"]), int(ckpt["updates"])
-        train_s0 = float(ckpt.get("extra", {}).get("train_s", 0.0))
-        if (out / "replay.npz").exists():
-            buffer.load(out / "replay.npz")
-        else:  # e.g. a checkpoint copied to a new machine without its (large) replay buffer
-            refill_until = step + cfg.warmup
-            print(f"bevnav train: {out}: no replay.npz; refilling the replay with {cfg.warmup} env steps "
-                  f"of the current policy before updating again", flush=True)
-        # fresh episodes for the envs, seeded from the run's seed and step
-        obs, _ = envs.reset(seed=cfg.seed + 1000 * (step // max(1, cfg.num_envs) + 1))
-    write_config(cfg, out)  # on resume too: --steps may have been extended
-    log_machine(out, step)  # the rates this start logs are this machine's
-    print(f"bevnav train: {cfg.method} on {cfg.world} ({cfg.pedestrians} pedestrians), preset {cfg.preset}, "
-          f"device {device}, {cfg.num_envs} envs; replay buffer {buffer.capacity} rows = "
-          f"{buffer.nbytes / 2**20:.0f} MiB; {sum(p.numel() for p in agent.parameters()) / 1e6:.2f} M parameters"
-          + (f"; resuming at step {step}" if resume else ""), flush=True)
-
-    loss_log = CSVLog(out / "losses.csv", loss_fields())
-    eval_log = CSVLog(out / "eval.csv", EVAL_FIELDS)
-    train_log = CSVLog(out / "train.csv", TRAIN_FIELDS)
-    if resume:  # rows logged after the checkpoint will be logged again
-        for log in (loss_log, eval_log, train_log):
-            log.drop_after(step)
-    writer = _tensorboard(out / "tb")
-    fs = {"depth": cfg.sac.frame_stack} if depth and cfg.sac.frame_stack > 1 else None
-    stack = FrameStack(cfg.sac.frame_stack) if fs else None
-    E = cfg.num_envs
-    resetting = np.zeros(E, bool)
-    first_obs = np.ones(E, bool)
-    ep_ret, ep_len = np.zeros(E), np.zeros(E, np.int64)
-    last_eval: dict = {}
-    recent_success: list[float] = []
-    update_debt = 0.0
-    next_ckpt, next_eval, next_log = (next_mark(step, every) for every in
-                                      (cfg.checkpoint_every, cfg.eval_every, cfg.log_every))
-    t_start, t_log, s_log, u_log = time.time(), time.time(), step, updates
-    clock = TrainClock(train_s0)
-    next_eval_s = next_mark(clock.train_s(), cfg.eval_every_s) if cfg.eval_every_s else math.inf
-    info_acc: dict[str, list[float]] = {}
-    phase_s = dict.fromkeys(PHASES, 0.0)  # seconds of each phase in the current logging interval
-    stop = {"now": False}
-
-    def _sigint(signum, frame):  # finish the iteration, checkpoint, exit cleanly
-        stop["now"] = True
-
-    main_thread = threading.current_thread() is threading.main_thread()  # signals: main thread only
-    old_handler = signal.signal(signal.SIGINT, _sigint) if main_thread else None
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=cfg.steps, initial=step, unit="step", dynamic_ncols=True, desc=cfg.method)
-
-    def checkpoint():
-        save_checkpoint(ckpt_path, agent, cfg, step, updates, rng, extra={"train_s": clock.train_s()})
-        if cfg.save_buffer:
-            buffer.save(out / "replay.npz")
-        export_policy(out / "policy.pt", agent, cfg, step, last_eval)
-
-    budget_spent = False
-    ratio, sample_kw = update_plan(cfg, agent.frozen, buffer)  # changes once: at the freeze
-    try:
-        while step < cfg.steps and not stop["now"] and not budget_spent:
-            if cfg.freeze_encoder_at and step >= cfg.freeze_encoder_at and not agent.frozen:
-                freeze_encoder(agent, buffer, device, fs)
-                ratio, sample_kw = update_plan(cfg, agent.frozen, buffer)
-                print(f"bevnav train: encoder frozen at step {step}; actor and critic train on stored latents",
-                      flush=True)
-            # ---- 1. gradient updates due (the checkpoint boundary is just before these) ----
-            if step >= max(cfg.warmup, refill_until) and len(buffer) > sample_kw["batch_size"]:
-                update_debt += ratio * E
-                t_phase = time.perf_counter()
-                while update_debt >= 1.0:
-                    batch = buffer.sample(rng=rng, device=device, frame_stack=fs, n_step=cfg.sac.n_step,
-                                          gamma=cfg.sac.gamma, **sample_kw)
-                    info = agent.update(batch, updates)
-                    updates += 1
-                    update_debt -= 1.0
-                    for k, v in info.items():
-                        info_acc.setdefault(k, []).append(v)
-                phase_s["update"] += time.perf_counter() - t_phase
-            # ---- 2. act and step every env ----
-            t_phase = time.perf_counter()
-            # (next_step autoreset: an env that ended last step is only reset by this one)
-            if step < cfg.warmup:
-                actions = rng.uniform(-1.0, 1.0, (E, 2))
-            elif agent.frozen:  # the replay keeps the latent the policy acted on
-                actions, latent = agent.act(obs_to_torch(obs, device, stack, first_obs), return_latent=True)
-                obs, actions = {**obs, "latent": latent.cpu().numpy()}, actions.cpu().numpy()
-            else:
-                actions = agent.act(obs_to_torch(obs, device, stack, first_obs)).cpu().numpy()
-            t_env = time.perf_counter()
-            next_obs, reward, term, trunc, info = envs.step(actions)
-            t_store = time.perf_counter()
-            first_obs = resetting  # next_obs opens an episode for the envs reset by this step
-            buffer.add(obs, actions, reward, term, trunc, ~resetting)
-            phase_s["act"] += t_env - t_phase
-            phase_s["env"] += t_store - t_env
-            phase_s["store"] += time.perf_counter() - t_store
-            ep_ret = np.where(resetting, 0.0, ep_ret + reward)
-            ep_len = np.where(resetting, 0, ep_len + 1)
-            for e in np.flatnonzero(term | trunc):
-                train_log.write({"step": step, "return": round(float(ep_ret[e]), 3), "length": int(ep_len[e]),
-                                 "success": int(info["is_success"][e]), "collision": int(info["collision"][e]),
-                                 "timeout": int(info["timeout"][e])})
-                recent_success = (recent_success + [float(info["is_success"][e])])[-100:]
-                if writer:
-                    writer.add_scalar("train/return", ep_ret[e], step)
-            resetting = term | trunc
-            obs = next_obs
-            step += E
-            if bar:
-                bar.update(E)
-            # ---- 3. logs, evaluation, checkpoints ----
-            if step >= next_log:
-                next_log += cfg.log_every
-                now = time.time()
-                row = {k: float(np.mean(v)) for k, v in info_acc.items()}
-                row.update(step=step, updates=updates, env_steps_per_s=(step - s_log) / (now - t_log),
-                           updates_per_s=(updates - u_log) / (now - t_log), lr=agent.critic_opt.param_groups[0]["lr"],
-                           **{f"{k}_share": v / (now - t_log) for k, v in phase_s.items()})
-                loss_log.write({k: (round(v, 5) if isinstance(v, float) else v) for k, v in row.items()})
-                if writer:
-                    for k, v in row.items():
-                        if k != "step":
-                            writer.add_scalar(f"loss/{k}" if k.endswith("loss") else f"train/{k}", v, step)
-                t_log, s_log, u_log, info_acc = now, step, updates, {}
-                phase_s = dict.fromkeys(PHASES, 0.0)
-                if bar:
-                    bar.set_postfix(sr_train=f"{np.mean(recent_success):.2f}" if recent_success else "-",
-                                    sr_eval=f"{last_eval['sr']:.2f}" if last_eval else "-",
-                                    ups=f"{row['updates_per_s']:.1f}")
-            train_s = clock.train_s()
-            if step >= next_eval or train_s >= next_eval_s:
-                next_eval = next_mark(step, cfg.eval_every) if step >= next_eval else next_eval
-                next_eval_s = next_mark(train_s, cfg.eval_every_s) if train_s >= next_eval_s else next_eval_s
-                with clock.excluded() as took:
-                    last_eval = evaluate_agent(agent, cfg, device, seed=cfg.eval_seed)
-                last_eval.update(wall_time=round(time.time() - t_start, 1), train_s=round(train_s, 1),
-                                 eval_s=round(took["s"], 1))
-                eval_log.write({"step": step, **{k: _round(v) for k, v in last_eval.items()}})
-                if cfg.keep_policies:
-                    export_policy(policy_snapshot_path(out, step), agent, cfg, step, last_eval)
-                if writer:
-                    for k, v in last_eval.items():
-                        writer.add_scalar(f"eval/{k}", v, step)
-            if step >= next_ckpt:
-                next_ckpt += cfg.checkpoint_every
-                checkpoint()
-            # the clock read before the evaluation decides, so the mark at the budget's end is
-            # always evaluated (a checkpoint written since may have pushed the clock past it)
-            budget_spent = bool(cfg.time_budget_s) and train_s >= cfg.time_budget_s
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGINT, old_handler)
-        if bar:
-            bar.close()
-        checkpoint()
-        envs.close()
-        if writer:
-            writer.close()
-    if stop["now"]:
-        print(f"bevnav train: interrupted at step {step}; checkpoint written to {ckpt_path} "
+    loop = TrainLoop(cfg, out, resume, progress)
+    stopped = loop.run()
+    if stopped:
+        print(f"bevnav train: interrupted at step {loop.step}; checkpoint written to {loop.ckpt_path} "
               f"(continue with --resume {out})")
         if reraise_interrupt:
             raise KeyboardInterrupt
-    elif step >= cfg.steps or budget_spent:  # the step or time budget is spent: finished (bevnav reproduce reads it)
-        atomic_write_text(out / "done.json", json.dumps({"step": step, "updates": updates,
-                                                          "train_s": round(clock.train_s(), 1)}) + "\n")
-    return last_eval
+    elif loop.step >= cfg.steps or loop.budget_spent:  # finished (bevnav reproduce reads it)
+        atomic_write_text(out / "done.json", json.dumps({"step": loop.step, "updates": loop.updates,
+                                                          "train_s": round(loop.clock.train_s(), 1)}) + "\n")
+    return loop.last_eval
+
+
+class TrainLoop:
+    """One run's state and its iteration. :meth:`run` repeats, until the step or time budget is
+    spent or Ctrl-C: :meth:`update` (the gradient updates due), :meth:`collect` (act and step
+    every env, store the transitions), :meth:`log`, :meth:`evaluate` and :meth:`checkpoint`."""
+
+    def __init__(self, cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool):
+        from bevnav.envs import make_vec_env
+
+        self.cfg, self.out = cfg, out
+        self.device = resolve_device(cfg.device)
+        if cfg.threads:
+            set_threads(cfg.threads)
+        torch.manual_seed(cfg.seed)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.envs = make_vec_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed)
+        self.agent = SACAgent(cfg.sac, device=self.device)
+        self.obs, _ = self.envs.reset()
+        depth = cfg.env.depth_image
+        self.buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs,
+                                   stored_shapes({k: v.shape[1:] for k, v in self.obs.items()}, depth), 2)
+        self.step, self.updates = 0, 0
+        self.refill_until = 0  # no updates before this step (the warm-up; a refill after resuming without replay)
+        self.ckpt_path = out / "checkpoint.pt"
+        train_s0 = self._restore() if resume else 0.0  # training seconds of the run's earlier starts
+        write_config(cfg, out)  # on resume too: --steps may have been extended
+        log_machine(out, self.step)  # the rates this start logs are this machine's
+        print(f"bevnav train: {cfg.method} on {cfg.env.world} ({cfg.env.pedestrians} pedestrians), preset "
+              f"{cfg.preset}, device {self.device}, {cfg.num_envs} envs; replay buffer {self.buffer.capacity} rows = "
+              f"{self.buffer.nbytes / 2**20:.0f} MiB; {sum(p.numel() for p in self.agent.parameters()) / 1e6:.2f} M "
+              "parameters" + (f"; resuming at step {self.step}" if resume else ""), flush=True)
+        self.loss_log = CSVLog(out / "losses.csv", loss_fields())
+        self.eval_log = CSVLog(out / "eval.csv", EVAL_FIELDS)
+        self.train_log = CSVLog(out / "train.csv", TRAIN_FIELDS)
+        if resume:  # rows logged after the checkpoint will be logged again
+            for log in (self.loss_log, self.eval_log, self.train_log):
+                log.drop_after(self.step)
+        self.writer = tensorboard_writer(out / "tb")
+        self.fs = {"depth": cfg.sac.frame_stack} if depth and cfg.sac.frame_stack > 1 else None
+        self.stack = FrameStack(cfg.sac.frame_stack) if self.fs else None
+        E = cfg.num_envs
+        self.resetting, self.first_obs = np.zeros(E, bool), np.ones(E, bool)
+        self.ep_ret, self.ep_len = np.zeros(E), np.zeros(E, np.int64)
+        self.last_eval: dict = {}
+        self.recent_success: list[float] = []
+        self.update_debt = 0.0
+        self.next_ckpt, self.next_eval, self.next_log = (next_mark(self.step, every) for every in
+                                                         (cfg.checkpoint_every, cfg.eval_every, cfg.log_every))
+        self.t_start = time.time()
+        self.t_log, self.s_log, self.u_log = time.time(), self.step, self.updates
+        self.clock = TrainClock(train_s0)
+        self.next_eval_s = next_mark(self.clock.train_s(), cfg.eval_every_s) if cfg.eval_every_s else math.inf
+        self.info_acc: dict[str, list[float]] = {}
+        self.phase_s = dict.fromkeys(PHASES, 0.0)  # seconds of each phase in the current logging interval
+        self.budget_spent = False
+        self.bar = None
+        if progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=cfg.steps, initial=self.step, unit="step", dynamic_ncols=True, desc=cfg.method)
+
+    def _restore(self) -> float:
+        """Load the checkpoint (agent, optimisers, RNGs, counters, replay); returns its training seconds."""
+        cfg, out, agent = self.cfg, self.out, self.agent
+        ckpt = load_checkpoint(self.ckpt_path)
+        load_agent_state(agent, ckpt["model"], self.ckpt_path)
+        for k, o in agent.optimizers.items():
+            o.load_state_dict(ckpt["optimizers"][k])
+        agent.set_lr(int(ckpt["updates"]))
+        set_np_rng_state(self.rng, ckpt["rng"]["numpy"])
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        self.step, self.updates = int(ckpt["step"]), int(ckpt["updates"])
+        if (out / "replay.npz").exists():
+            self.buffer.load(out / "replay.npz")
+        else:  # e.g. a checkpoint copied to a new machine without its (large) replay buffer
+            self.refill_until = self.step + cfg.warmup
+            print(f"bevnav train: {out}: no replay.npz; refilling the replay with {cfg.warmup} env steps "
+                  f"of the current policy before updating again", flush=True)
+        # fresh episodes for the envs, seeded from the run's seed and step
+        self.obs, _ = self.envs.reset(seed=cfg.seed + 1000 * (self.step // max(1, cfg.num_envs) + 1))
+        return float(ckpt.get("extra", {}).get("train_s", 0.0))
+
+    def run(self) -> bool:
+        """Train to the end of the budget; True when Ctrl-C stopped it (the iteration finishes and
+        the checkpoint is written first)."""
+        cfg = self.cfg
+        stop = {"now": False}
+
+        def _sigint(signum, frame):
+            stop["now"] = True
+
+        main_thread = threading.current_thread() is threading.main_thread()  # signals: main thread only
+        old_handler = signal.signal(signal.SIGINT, _sigint) if main_thread else None
+        self.ratio, self.sample_kw = update_plan(cfg, self.agent.frozen, self.buffer)  # changes once: at the freeze
+        try:
+            while self.step < cfg.steps and not stop["now"] and not self.budget_spent:
+                if cfg.freeze_encoder_at and self.step >= cfg.freeze_encoder_at and not self.agent.frozen:
+                    self.freeze()
+                self.update()  # (the checkpoint boundary is just before these)
+                self.collect()
+                if self.step >= self.next_log:
+                    self.log()
+                train_s = self.clock.train_s()
+                if self.step >= self.next_eval or train_s >= self.next_eval_s:
+                    self.evaluate(train_s)
+                if self.step >= self.next_ckpt:
+                    self.next_ckpt += cfg.checkpoint_every
+                    self.checkpoint()
+                # the clock read before the evaluation decides, so the mark at the budget's end is
+                # always evaluated (a checkpoint written since may have pushed the clock past it)
+                self.budget_spent = bool(cfg.time_budget_s) and train_s >= cfg.time_budget_s
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGINT, old_handler)
+            self.close()
+        return stop["now"]
+
+    def freeze(self) -> None:
+        """SEER: freeze the encoder, store every replay row's latent, switch to the frozen update plan."""
+        freeze_encoder(self.agent, self.buffer, self.device, self.fs)
+        self.ratio, self.sample_kw = update_plan(self.cfg, self.agent.frozen, self.buffer)
+        print(f"bevnav train: encoder frozen at step {self.step}; actor and critic train on stored latents",
+              flush=True)
+
+    def update(self) -> None:
+        """The gradient updates this iteration owes (``ratio`` per env step, all envs together)."""
+        cfg = self.cfg
+        if self.step < max(cfg.warmup, self.refill_until) or len(self.buffer) <= self.sample_kw["batch_size"]:
+            return
+        self.update_debt += self.ratio * cfg.num_envs
+        t_phase = time.perf_counter()
+        while self.update_debt >= 1.0:
+            batch = self.buffer.sample(rng=self.rng, device=self.device, frame_stack=self.fs, n_step=cfg.sac.n_step,
+                                       gamma=cfg.sac.gamma, **self.sample_kw)
+            info = self.agent.update(batch, self.updates)
+            self.updates += 1
+            self.update_debt -= 1.0
+            for k, v in info.items():
+                self.info_acc.setdefault(k, []).append(v)
+        self.phase_s["update"] += time.perf_counter() - t_phase
+
+    def collect(self) -> None:
+        """Act (random actions in the warm-up), step every env once, store the transitions and
+        log the episodes that ended."""
+        cfg, agent, E = self.cfg, self.agent, self.cfg.num_envs
+        t_phase = time.perf_counter()
+        # (next_step autoreset: an env that ended last step is only reset by this one)
+        obs = self.obs
+        if self.step < cfg.warmup:
+            actions = self.rng.uniform(-1.0, 1.0, (E, 2))
+        elif agent.frozen:  # the replay keeps the latent the policy acted on
+            actions, latent = agent.act(obs_to_torch(obs, self.device, self.stack, self.first_obs), return_latent=True)
+            obs, actions = {**obs, "latent": latent.cpu().numpy()}, actions.cpu().numpy()
+        else:
+            actions = agent.act(obs_to_torch(obs, self.device, self.stack, self.first_obs)).cpu().numpy()
+        t_env = time.perf_counter()
+        next_obs, reward, term, trunc, info = self.envs.step(actions)
+        t_store = time.perf_counter()
+        self.first_obs = self.resetting  # next_obs opens an episode for the envs reset by this step
+        self.buffer.add(obs, actions, reward, term, trunc, ~self.resetting)
+        self.phase_s["act"] += t_env - t_phase
+        self.phase_s["env"] += t_store - t_env
+        self.phase_s["store"] += time.perf_counter() - t_store
+        self.ep_ret = np.where(self.resetting, 0.0, self.ep_ret + reward)
+        self.ep_len = np.where(self.resetting, 0, self.ep_len + 1)
+        for e in np.flatnonzero(term | trunc):
+            self.train_log.write({"step": self.step, "return": round(float(self.ep_ret[e]), 3),
+                                  "length": int(self.ep_len[e]), "success": int(info["is_success"][e]),
+                                  "collision": int(info["collision"][e]), "timeout": int(info["timeout"][e])})
+            self.recent_success = (self.recent_success + [float(info["is_success"][e])])[-100:]
+            if self.writer:
+                self.writer.add_scalar("train/return", self.ep_ret[e], self.step)
+        self.resetting = term | trunc
+        self.obs = next_obs
+        self.step += E
+        if self.bar:
+            self.bar.update(E)
+
+    def log(self) -> None:
+        """A losses.csv row: the interval's mean losses, rates and phase shares."""
+        self.next_log += self.cfg.log_every
+        now = time.time()
+        dt = now - self.t_log
+        row = {k: float(np.mean(v)) for k, v in self.info_acc.items()}
+        row.update(step=self.step, updates=self.updates, env_steps_per_s=(self.step - self.s_log) / dt,
+                   updates_per_s=(self.updates - self.u_log) / dt, lr=self.agent.critic_opt.param_groups[0]["lr"],
+                   **{f"{k}_share": v / dt for k, v in self.phase_s.items()})
+        self.loss_log.write({k: (round(v, 5) if isinstance(v, float) else v) for k, v in row.items()})
+        if self.writer:
+            for k, v in row.items():
+                if k != "step":
+                    self.writer.add_scalar(f"loss/{k}" if k.endswith("loss") else f"train/{k}", v, self.step)
+        self.t_log, self.s_log, self.u_log, self.info_acc = now, self.step, self.updates, {}
+        self.phase_s = dict.fromkeys(PHASES, 0.0)
+        if self.bar:
+            recent, last = self.recent_success, self.last_eval
+            self.bar.set_postfix(sr_train=f"{np.mean(recent):.2f}" if recent else "-",
+                                 sr_eval=f"{last['sr']:.2f}" if last else "-", ups=f"{row['updates_per_s']:.1f}")
+
+    def evaluate(self, train_s: float) -> None:
+        """The deterministic policy on the training evaluation set (its time kept off the clock)."""
+        cfg = self.cfg
+        self.next_eval = next_mark(self.step, cfg.eval_every) if self.step >= self.next_eval else self.next_eval
+        if train_s >= self.next_eval_s:
+            self.next_eval_s = next_mark(train_s, cfg.eval_every_s)
+        with self.clock.excluded() as took:
+            self.last_eval = evaluate_agent(self.agent, cfg, self.device, seed=cfg.eval_seed)
+        self.last_eval.update(wall_time=round(time.time() - self.t_start, 1), train_s=round(train_s, 1),
+                              eval_s=round(took["s"], 1))
+        self.eval_log.write({"step": self.step, **{k: round_log(v) for k, v in self.last_eval.items()}})
+        if cfg.keep_policies:
+            export_policy(policy_snapshot_path(self.out, self.step), self.agent, cfg, self.step, self.last_eval)
+        if self.writer:
+            for k, v in self.last_eval.items():
+                self.writer.add_scalar(f"eval/{k}", v, self.step)
+
+    def checkpoint(self) -> None:
+        """checkpoint.pt (atomic), the replay (``save_buffer``) and policy.pt."""
+        save_checkpoint(self.ckpt_path, self.agent, self.cfg, self.step, self.updates, self.rng,
+                        extra={"train_s": self.clock.train_s()})
+        if self.cfg.save_buffer:
+            self.buffer.save(self.out / "replay.npz")
+        export_policy(self.out / "policy.pt", self.agent, self.cfg, self.step, self.last_eval)
+
+    def close(self) -> None:
+        """The last checkpoint, then the progress bar, the envs and TensorBoard closed."""
+        if self.bar:
+            self.bar.close()
+        self.checkpoint()
+        self.envs.close()
+        if self.writer:
+            self.writer.close()
 
 
 def set_threads(n: int) -> None:
@@ -367,33 +346,6 @@ def set_threads(n: int) -> None:
 
     torch.set_num_threads(n)
     numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-
-
-def next_mark(x: float, every: float) -> float:
-    """The first multiple of ``every`` after ``x`` (the next log, evaluation or checkpoint)."""
-    return (x // every + 1) * every
-
-
-class TrainClock:
-    """Seconds of training: wall-clock since the start plus ``offset`` (earlier starts), less the
-    spans run inside :meth:`excluded` (evaluations), so a wall-clock budget or evaluation mark
-    measures learning, not the cost of measuring it."""
-
-    def __init__(self, offset: float = 0.0):
-        self.t0, self.offset, self.paused = time.perf_counter(), offset, 0.0
-
-    def train_s(self) -> float:
-        return self.offset + time.perf_counter() - self.t0 - self.paused
-
-    @contextlib.contextmanager
-    def excluded(self):
-        """Time the block apart: ``with clock.excluded() as took: ...``, then ``took["s"]``."""
-        took, t = {"s": 0.0}, time.perf_counter()
-        try:
-            yield took
-        finally:
-            took["s"] = time.perf_counter() - t
-            self.paused += took["s"]
 
 
 def update_plan(cfg: TrainConfig, frozen: bool, buffer: ReplayBuffer) -> tuple[float, dict]:
@@ -426,22 +378,7 @@ def freeze_encoder(agent: SACAgent, buffer: ReplayBuffer, device, frame_stack: d
 def evaluate_agent(agent: SACAgent, cfg: TrainConfig, device, episodes: int | None = None, seed: int = 10_000) -> dict:
     """Deterministic-policy evaluation on a fixed episode set (default seed 10000, unseen in training)."""
     agent.eval()
-    eps = run_episodes(agent_policy(agent), world=cfg.world, pedestrians=cfg.pedestrians,
-                       episodes=episodes or cfg.eval_episodes, seed=seed, num_envs=10, max_steps=cfg.max_steps,
-                       depth_image=cfg.sac.encoder == "depth", frame_stack=cfg.sac.frame_stack, device=device,
-                       reward=reward_config(cfg), sensor=cfg.sensor, robot=robot_config(cfg.collision),
-                       **history_kwargs(cfg))
+    eps = run_episodes(agent_policy(agent), cfg.env, episodes=episodes or cfg.eval_episodes, seed=seed, num_envs=10,
+                       frame_stack=cfg.sac.frame_stack, device=device)
     agent.train()
     return summarize(eps)
-
-
-def _round(v):
-    return round(v, 4) if isinstance(v, float) and math.isfinite(v) else v
-
-
-def _tensorboard(path: pathlib.Path):
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:  # tensorboard is optional: CSV logs are always written
-        return None
-    return SummaryWriter(str(path))

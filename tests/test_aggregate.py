@@ -59,7 +59,8 @@ def test_aggregate_compares_every_configuration_with_the_reference():
 
 
 def test_the_summary_aggregates_each_configuration_seen_in_every_setting(tmp_path):
-    from bevnav.reproduce.runner import ReproduceConfig, eval_paths
+    from bevnav.reproduce.cache import eval_paths
+    from bevnav.reproduce.config import ReproduceConfig
     from bevnav.reproduce.summary import aggregate_lines
     from bevnav.reproduce.tables import Row, Table
 

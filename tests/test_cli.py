@@ -67,7 +67,7 @@ def test_field_as_flag_names_the_option_typed_and_leaves_other_messages_alone():
 
     from bevnav.cli import field_as_flag
 
-    args = argparse.Namespace(num_envs=0, max_episode_steps=0)
+    args = argparse.Namespace(num_envs=0, max_episode_steps=0)  # a renamed field: its flag's attribute
     assert str(field_as_flag(ValueError("num_envs: must be >= 1, got 0"), args)) == "--num-envs: must be >= 1, got 0"
     renamed = field_as_flag(ValueError("max_steps: must be >= 1"), args, {"max_steps": "max_episode_steps"})
     assert str(renamed) == "--max-episode-steps: must be >= 1"

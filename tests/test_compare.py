@@ -71,7 +71,7 @@ def test_the_compare_command_prints_a_table_and_errors_in_one_line(tmp_path, cap
 
 
 def test_the_summary_pairs_each_configuration_with_bevnav_pooling_crowds_and_shared_seeds(tmp_path):
-    from bevnav.reproduce.runner import ReproduceConfig
+    from bevnav.reproduce.config import ReproduceConfig
     from bevnav.reproduce.summary import paired_summary_lines
     from bevnav.reproduce.tables import Row, Table
 

@@ -41,9 +41,7 @@ def test_reaching_the_goal_gives_plus_80(open_world):
 
 @pytest.mark.parametrize("vw, pw", [(1.0, 1.0), (0.5, 10.0)])
 def test_shaping_term_equals_v_minus_abs_w_plus_progress(open_world, vw, pw):
-    from bevnav.envs.core import RewardConfig
-
-    env = make_env(open_world, reward=RewardConfig(velocity_weight=vw, progress_weight=pw))
+    env = make_env(open_world, velocity_weight=vw, progress_weight=pw)
     obs, _ = env.reset(seed=1, options={"start": (0.0, 0.0, 0.3), "goal": (-3.0, -3.0)})
     rng = np.random.default_rng(0)
     d_prev = obs["goal"][0]
@@ -240,10 +238,7 @@ def test_contact_bearing_is_the_direction_of_the_nearest_obstacle_point_from_the
 
 @pytest.mark.parametrize("footprint, collides", [(None, True), ("p3dx", False)])
 def test_driving_along_a_wall_collides_with_the_disc_but_not_with_the_p3dx_footprint(open_world, footprint, collides):
-    from bevnav.sim.world import P3DX_FOOTPRINT, RobotConfig
-
-    robot = RobotConfig(footprint=P3DX_FOOTPRINT if footprint else None)
-    env = make_env(open_world, robot=robot)
+    env = make_env(open_world, collision="footprint" if footprint else "disc")
     # heading east, base_link 0.25 m below the wall's face (y = 4.9): inside the 0.3 m disc, but
     # 0.06 m clear of the 0.19 m half-width of the real robot
     env.reset(seed=0, options={"start": (0.0, 3.0, 0.0), "goal": (3.0, 0.0)})

@@ -6,9 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from bevnav.cli import main
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
+from bevnav.cli import main
+from bevnav.errors import BevnavError
 from bevnav.evaluate import EpisodeResult, spl, summarize, summarize_with_ci
+from bevnav.task import EnvSpec
 from bevnav.machine import code_version
 
 
@@ -81,8 +83,9 @@ def test_every_policy_meets_the_same_episodes_and_none_of_training():
     forward = lambda obs: torch.tensor([[1.0, 0.0]]).repeat(len(obs["goal"]), 1)
     g = torch.Generator().manual_seed(0)
     wander = lambda obs: torch.rand(len(obs["goal"]), 2, generator=g) * 2 - 1
-    a = run_episodes(forward, episodes=6, num_envs=2, max_steps=30, seed=0)
-    b = run_episodes(wander, episodes=6, num_envs=2, max_steps=30, seed=0)
+    spec = EnvSpec("square", max_steps=30)
+    a = run_episodes(forward, spec, episodes=6, num_envs=2, seed=0)
+    b = run_episodes(wander, spec, episodes=6, num_envs=2, seed=0)
     assert [e.steps for e in a] != [e.steps for e in b]  # the policies differ ...
     assert [e.goal for e in a] == [e.goal for e in b]  # ... the episodes do not
     assert [e.boxes for e in a] == [e.boxes for e in b]
@@ -98,7 +101,7 @@ def test_recorded_frames_are_episode_0_as_evaluated():
 
     frames = []
     turn = lambda obs: torch.tensor([[0.6, 0.4]]).repeat(len(obs["goal"]), 1)  # arcs: a few dozen steps
-    eps = run_episodes(turn, episodes=4, num_envs=2, max_steps=40, seed=3, frames=frames)
+    eps = run_episodes(turn, EnvSpec("square", max_steps=40), episodes=4, num_envs=2, seed=3, frames=frames)
     assert len(frames) == eps[0].steps + 1  # the reset frame, then one per step of episode 0 only
     assert frames[0].ndim == 3 and frames[0].shape[2] == 3 and frames[0].dtype == np.uint8
     assert not np.array_equal(frames[0], frames[-1])
@@ -184,9 +187,9 @@ def test_scripted_goal_seeker_reaches_an_unobstructed_goal_and_is_refused_beside
 
 
 def test_each_collision_says_what_it_hit_and_where_and_the_report_counts_the_unseen_ones():
-    from bevnav.evaluate import SCRIPTED, evaluate_policy
+    from bevnav.evaluate import SCRIPTED, evaluate_policy, planner_policy
 
-    report, eps, *_ = evaluate_policy(SCRIPTED, world="square", episodes=10, num_envs=5, max_steps=200)
+    report, eps = evaluate_policy(planner_policy(SCRIPTED), EnvSpec("square", max_steps=200), episodes=10, num_envs=5)
     hits = [e for e in eps if e.collision]
     assert hits, "the goal-seeker ignores obstacles: some of its episodes end on one"
     assert all(e.collided_with in ("static", "box") and -180 <= e.collision_bearing <= 180 for e in hits)
@@ -200,24 +203,25 @@ def test_each_collision_says_what_it_hit_and_where_and_the_report_counts_the_uns
 
 
 def test_eval_reports_its_collision_model_and_the_footprint_counts_fewer_collisions():
-    from bevnav.evaluate import SCRIPTED, evaluate_policy
+    from bevnav.evaluate import SCRIPTED, evaluate_policy, planner_policy
 
-    disc, *_ = evaluate_policy(SCRIPTED, world="square", episodes=10, num_envs=5, max_steps=200)
-    rect, *_ = evaluate_policy(SCRIPTED, world="square", episodes=10, num_envs=5, max_steps=200, collision="footprint")
+    seeker, spec = planner_policy(SCRIPTED), EnvSpec("square", max_steps=200)
+    disc, _ = evaluate_policy(seeker, spec, episodes=10, num_envs=5)
+    rect, _ = evaluate_policy(seeker, spec.replace(collision="footprint"), episodes=10, num_envs=5)
     assert (disc["collision_model"], rect["collision_model"]) == ("disc", "footprint")
     # the P3-DX rectangle lies inside the 0.3 m disc, except 0.02 m of its rear corners: the same
     # episodes collide no more often with it (the goal-seeker drives straight into things)
     assert rect["metrics"]["collision_rate"] <= disc["metrics"]["collision_rate"]
-    with pytest.raises(ValueError, match="unknown collision model 'sphere'"):
-        evaluate_policy(SCRIPTED, world="square", episodes=1, num_envs=1, collision="sphere")
+    with pytest.raises(BevnavError, match="unknown collision model 'sphere'"):
+        spec.replace(collision="sphere")
 
 
 def test_a_pedestrian_collision_says_whether_and_when_the_policy_last_saw_that_pedestrian():
-    from bevnav.evaluate import SCRIPTED, evaluate_policy
+    from bevnav.evaluate import SCRIPTED, evaluate_policy, planner_policy
 
     # seed 3: two of the goal-seeker's ten episodes end on a pedestrian with the footprint
-    report, eps, *_ = evaluate_policy(SCRIPTED, world="lobby", pedestrians=20, episodes=10, num_envs=5,
-                                      max_steps=200, seed=3, collision="footprint")
+    spec = EnvSpec("lobby", pedestrians=20, max_steps=200, collision="footprint")
+    report, eps = evaluate_policy(planner_policy(SCRIPTED), spec, episodes=10, num_envs=5, seed=3)
     hits = [e for e in eps if e.collided_with == "pedestrian"]
     assert hits
     for e in hits:
@@ -251,10 +255,10 @@ def test_motion_metrics_of_known_paths():
 
 
 def test_reports_carry_proxemics_where_pedestrians_walk_and_motion_everywhere():
-    from bevnav.evaluate import PROXEMIC_ZONES, evaluate_policy
+    from bevnav.evaluate import PROXEMIC_ZONES, evaluate_policy, planner_policy
 
-    report, eps, *_ = evaluate_policy("goal-seeker", world="lobby", pedestrians=20, episodes=4, num_envs=2,
-                                      max_steps=120)
+    seeker = planner_policy("goal-seeker")
+    report, eps = evaluate_policy(seeker, EnvSpec("lobby", pedestrians=20, max_steps=120), episodes=4, num_envs=2)
     for e in eps:
         shares = [e.proxemics[f"{z}_share"] for z in PROXEMIC_ZONES]
         assert all(0.0 <= x <= 1.0 for x in shares) and sum(shares) <= 1.0 + 1e-9
@@ -263,6 +267,6 @@ def test_reports_carry_proxemics_where_pedestrians_walk_and_motion_everywhere():
             assert e.proxemics["personal_entries"] >= 1
     m = report["metrics"]
     assert 0.0 <= m["proxemic_social_share"] <= 1.0 and m["stopped_share"] >= 0.0
-    alone, eps0, *_ = evaluate_policy("goal-seeker", world="square", episodes=2, num_envs=2, max_steps=60)
+    alone, eps0 = evaluate_policy(seeker, EnvSpec("square", max_steps=60), episodes=2, num_envs=2)
     assert all(e.proxemics is None for e in eps0) and alone["metrics"]["proxemic_social_share"] is None
     assert alone["metrics"]["acceleration"] is not None

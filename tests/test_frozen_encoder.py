@@ -146,8 +146,9 @@ def test_freeze_before_the_warmup_ends_is_refused_in_one_line():
 def test_the_frozen_recipe_is_fast_until_it_freezes():
     fast, frozen = recipe_config("bevnav", "fast"), recipe_config("bevnav", "frozen")
     assert fast.freeze_encoder_at == 0 and frozen.freeze_encoder_at > frozen.warmup
-    for name in ("num_envs", "updates_per_step", "velocity_weight", "progress_weight"):
+    for name in ("num_envs", "updates_per_step"):
         assert getattr(frozen, name) == getattr(fast, name), name
+    assert frozen.env == fast.env
     assert frozen.sac == fast.sac
 
 

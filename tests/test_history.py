@@ -13,6 +13,11 @@ from bevnav.sim.geometry import box_sdf
 N = 1024
 
 
+
+def as_spec_fields(h: HistoryConfig) -> dict:
+    """A HistoryConfig as the EnvSpec fields that give it."""
+    return {"cloud_history": h.frames, "history_stride": h.stride, "history_points": h.points}
+
 def test_to_world_and_to_base_are_inverse_rigid_motions():
     rng = np.random.default_rng(0)
     pts, pose = rng.normal(size=(3, 5, 3)), rng.normal(size=(3, 3))
@@ -49,7 +54,7 @@ def test_past_clouds_keep_their_first_points_when_cut():
     out = h(first + 100, np.zeros((1, 3)), np.array([0]))
     assert out.shape == (1, 5 + 2 * 3, 3)
     assert np.array_equal(out[0, 5:8], first[0, :3]) and np.all(out[0, 8:] == 0)
-    env = make_vec_env("square", num_envs=1, history=cfg, seed=0)
+    env = make_vec_env("square", num_envs=1, seed=0, **as_spec_fields(cfg))
     assert env.reset(seed=0)[0]["points"].shape == (1, 1030, 3)
 
 
@@ -61,7 +66,7 @@ def test_an_empty_cloud_stays_padding_when_the_robot_moves():
 
 
 def test_past_points_of_static_obstacles_stay_on_them_while_the_robot_turns_and_drives():
-    env = make_vec_env("square", num_envs=1, history=HistoryConfig(frames=3, stride=2), seed=0)
+    env = make_vec_env("square", num_envs=1, cloud_history=3, history_stride=2, seed=0)
     obs, _ = env.reset(seed=0)
     assert env.single_observation_space["points"].shape == (4 * N, 3)
     w = env.world
@@ -84,17 +89,17 @@ def test_past_points_of_static_obstacles_stay_on_them_while_the_robot_turns_and_
 def test_a_policy_trained_with_past_clouds_evaluates_with_them(tmp_path):
     from bevnav.evaluate import evaluate_policy
     from bevnav.train import train
-    from bevnav.runs import load_policy, make_config
+    from bevnav.runs import load_policy, make_config, open_policy
 
     cfg = make_config("sac-b", world="square", steps=160, num_envs=2, warmup=80, eval_every=10_000, eval_episodes=1,
                       checkpoint_every=10_000, log_every=80, out=str(tmp_path / "run"), device="cpu", threads=1,
                       buffer_size=400, cloud_history=2, history_stride=3, history_points=256)
     train(cfg, progress=False)
     agent, loaded = load_policy(tmp_path / "run" / "policy.pt")
-    assert (loaded.cloud_history, loaded.history_stride, loaded.history_points) == (2, 3, 256)
+    assert loaded.env.history() == HistoryConfig(frames=2, stride=3, points=256)
     assert agent.step == 160
-    report, eps, *_ = evaluate_policy(tmp_path / "run" / "policy.pt", world="square", episodes=2, num_envs=2,
-                                      max_steps=20)
+    policy = open_policy(tmp_path / "run" / "policy.pt")
+    report, eps = evaluate_policy(policy, policy.env.for_evaluation(max_steps=20), episodes=2, num_envs=2)
     assert len(eps) == 2 and 0.0 <= report["metrics"]["sr"] <= 1.0
     # the ROS node adds the same past clouds to the robot's: both runners tell it which
     from bevnav.cli import main
@@ -106,7 +111,7 @@ def test_a_policy_trained_with_past_clouds_evaluates_with_them(tmp_path):
     onnx_policy = OnnxPolicy(tmp_path / "p.onnx")
     assert onnx_policy.history == torch_policy.history
     # the same actions on an observation with its past clouds (1024 + 2 x 256 points, some padding)
-    env = make_env("square", seed=1, history=onnx_policy.history)
+    env = make_env("square", seed=1, **as_spec_fields(onnx_policy.history))
     obs, _ = env.reset()
     for _ in range(7):
         assert obs["points"].shape == (N + 2 * 256, 3)

@@ -10,7 +10,9 @@ import pytest
 
 from bevnav.errors import BevnavError
 from bevnav.reproduce import ReproduceConfig, Row, RunSpec, Table, execute, get_table, plan, run_config, write_table
-from bevnav.reproduce.runner import check_ray_address, eval_job, eval_paths, train_job
+from bevnav.reproduce.cache import eval_paths
+from bevnav.reproduce.jobs import eval_job, train_job
+from bevnav.reproduce.runner import check_ray_address
 from tests.net import port_answers, start_server, stop_server
 
 PAPER = {"sr": 0.9, "velocity": 0.7, "spl": 0.8, "reward": 60.0}
@@ -189,7 +191,7 @@ def test_reproduce_cli_errors_are_one_line(argv, message, tmp_path, capsys):
 
 
 def test_seed_interval_and_cell_format_by_hand():
-    from bevnav.reproduce.report import format_cell, seed_interval
+    from bevnav.reproduce.cells import format_cell, seed_interval
 
     mean, half = seed_interval([0.8, 0.9, 1.0])
     assert mean == pytest.approx(0.9) and half == pytest.approx(4.302653 * 0.1 / 3 ** 0.5, rel=1e-5)
@@ -203,7 +205,8 @@ def test_seed_interval_and_cell_format_by_hand():
 
 def test_an_evaluation_on_an_older_episode_set_definition_is_not_reused():
     from bevnav.evaluate import EPISODE_SET_VERSION
-    from bevnav.reproduce.runner import ReproduceConfig, same_episode_set
+    from bevnav.reproduce.cache import same_episode_set
+    from bevnav.reproduce.config import ReproduceConfig
 
     rc = ReproduceConfig()
     report = {"num_episodes": rc.episodes, "episodes_seed": rc.episode_seed, "num_envs": rc.eval_envs,
@@ -232,7 +235,8 @@ def test_same_code_redoes_the_evaluations_another_evaluation_code_wrote(tmp_path
 
     from bevnav.evaluate import EPISODE_SET_VERSION
     from bevnav.machine import eval_code
-    from bevnav.reproduce.runner import ReproduceConfig, eval_done, eval_paths
+    from bevnav.reproduce.cache import eval_done, eval_paths
+    from bevnav.reproduce.config import ReproduceConfig
 
     rc = ReproduceConfig()
     run = tmp_path / "sac-b-s0"
@@ -255,7 +259,9 @@ def test_same_code_redoes_the_evaluations_another_evaluation_code_wrote(tmp_path
 def test_a_redone_evaluation_records_what_it_replaced_and_the_table_says_what_the_redo_moved(tmp_path):
     from bevnav.evaluate import EPISODE_SET_VERSION
     from bevnav.reproduce.report import code_line
-    from bevnav.reproduce.runner import ReproduceConfig, _replaced_note, replaced_report
+    from bevnav.reproduce.config import ReproduceConfig
+    from bevnav.reproduce.jobs import replaced_report
+    from bevnav.reproduce.runner import _replaced_note
 
     rc = ReproduceConfig(episodes=3)
     ending = lambda success, steps: {"success": success, "collision": not success, "timeout": False,
@@ -285,7 +291,7 @@ def test_a_redone_evaluation_records_what_it_replaced_and_the_table_says_what_th
 
 def test_the_scripted_floor_is_redone_for_another_evaluation_code_only_with_same_code(tmp_path):
     from bevnav.machine import eval_code
-    from bevnav.reproduce.runner import floor_eval
+    from bevnav.reproduce.jobs import floor_eval
 
     rc = tiny(tmp_path)
     first = floor_eval("square", 0, rc)
@@ -306,7 +312,7 @@ def test_eval_code_changes_with_the_simulator_and_agent_not_with_the_reports_and
 
     import bevnav
     from bevnav.machine import EVAL_CODE, eval_code, eval_code_at
-    from bevnav.reproduce.runner import report_eval_code
+    from bevnav.reproduce.cache import report_eval_code
 
     root = pathlib.Path(bevnav.__file__).resolve().parent.parent
     shutil.copytree(root / "bevnav", tmp_path / "bevnav", ignore=shutil.ignore_patterns("__pycache__", "*.pt"))
@@ -404,7 +410,8 @@ def test_wait_for_unlock_returns_once_the_trainings_have_let_go_of_their_runs(tm
 
 
 def test_progress_line_gives_each_trainings_step_and_eta(tmp_path):
-    from bevnav.reproduce.runner import Progress, logged_step
+    from bevnav.reproduce.cache import logged_step
+    from bevnav.reproduce.runner import Progress
     from bevnav.runlock import run_lock
 
     a, b = tmp_path / "a", tmp_path / "b"
@@ -965,7 +972,7 @@ def test_the_compute_table_gives_each_seeds_steps_hours_rate_and_cpus_then_the_p
 
 def test_a_cloud_history_trial_needs_its_own_out_and_point_cloud_methods_and_reaches_the_runs(tmp_path, capsys):
     from bevnav.cli import main
-    from bevnav.reproduce.runner import run_config
+    from bevnav.reproduce.config import run_config
     from bevnav.runs import write_config
 
     trial = ["--cloud-history", "2", "--history-stride", "3", "--dry-run"]

@@ -10,7 +10,7 @@ import torch
 from bevnav.rl.methods import METHODS, method_config
 from bevnav.rl.sac import SACAgent, soft_update
 from bevnav.train import train
-from bevnav.runs import CheckpointError, load_checkpoint, load_policy, make_config
+from bevnav.runs import CheckpointError, load_checkpoint, load_policy, make_config, open_policy
 
 B = 16
 
@@ -414,7 +414,8 @@ def test_train_refuses_counts_out_of_range_in_one_line_before_making_a_run_direc
     for argv, msg in ((["--steps", "-5"], "--steps: must be >= 1, got -5"),
                       (["--num-envs", "0"], "--num-envs: must be >= 1, got 0"),
                       (["--warmup", "-1"], "--warmup: must be >= 0, got -1"),
-                      (["--max-episode-steps", "0"], "--max-episode-steps: must be >= 1, got 0"),
+                      (["--max-steps", "0"], "--max-steps: must be >= 1, got 0"),
+                      (["--max-episode-steps", "0"], "--max-steps: must be >= 1, got 0"),  # its older spelling
                       (["--cloud-history", "2", "--history-stride", "0"], "--history-stride: must be >= 1, got 0")):
         assert main(["train", "--out", str(tmp_path / "run"), *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -439,7 +440,7 @@ def test_train_recipe_sets_the_reward_weights_and_pooling_that_flags_do_not(argv
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     cfg = config_from_args(parser.parse_args(["--method", "curl-b", *argv]))
-    assert (cfg.velocity_weight, cfg.progress_weight, cfg.sac.pool) == expected
+    assert (cfg.env.velocity_weight, cfg.env.progress_weight, cfg.sac.pool) == expected
     assert cfg.sac.aux == ("curl",)  # the method's own settings untouched
 
 
@@ -472,8 +473,9 @@ def test_the_sensor_is_part_of_a_run_and_its_evaluations(tmp_path, open_world):
         pts = z["obs/points"].astype(np.float32).reshape(-1, 3)
     pts = pts[np.abs(pts).sum(1) > 0]
     assert np.degrees(np.abs(np.arctan2(pts[:, 1], pts[:, 0]))).max() > 60.0
-    report, *_ = evaluate_policy(out / "policy.pt", episodes=2, num_envs=2, max_steps=20)
-    assert load_policy(out / "policy.pt")[1].sensor == "vlp16" and report["sensor"] == "vlp16"
+    policy = open_policy(out / "policy.pt")
+    report, _ = evaluate_policy(policy, policy.env.for_evaluation(max_steps=20), episodes=2, num_envs=2)
+    assert load_policy(out / "policy.pt")[1].env.sensor == "vlp16" and report["sensor"] == "vlp16"
     with pytest.raises(BevnavError, match="unknown sensor 'kinect'"):
         make_config("sac-b", "cpu", sensor="kinect")
 

@@ -1,4 +1,4 @@
-"""The analysis scripts under tools/ that produce README figures still run (tiny inputs)."""
+"""The scripts under tools/ and the research probes under experiments/ still run (tiny inputs)."""
 
 import json
 import pathlib
@@ -13,6 +13,7 @@ import torch
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "data" / "tiny_goal_ahead.pt"
 sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "experiments"))
 
 import latent_probe  # noqa: E402
 
@@ -32,23 +33,6 @@ def fake_run(tmp_path):
     return run
 
 
-def test_interim_table_evaluates_a_kept_policy_beside_the_floor(fake_run, tmp_path):
-    out = tmp_path / "interim"
-    res = _tool(ROOT / "tools" / "interim_table.py", f"{fake_run}@100", "--only", "square", "--episodes", "2",
-                "--out", out, cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
-    rows = [line for line in res.stdout.splitlines() if line.startswith(("| tiny-run", "| goal-seeker"))]
-    assert len(rows) == 2 and rows[0].startswith("| tiny-run@100 | square |")
-    report = json.loads((out / "tiny-run@100-square.json").read_text())
-    assert report["num_episodes"] == 2 and (out / "tiny-run@100-square.png").exists()
-
-
-def test_interim_table_names_the_kept_steps_when_one_is_missing(fake_run, tmp_path):
-    res = _tool(ROOT / "tools" / "interim_table.py", f"{fake_run}@200", cwd=tmp_path)
-    assert res.returncode != 0
-    assert "step_0000200.pt does not exist (kept steps: 100)" in res.stderr
-
-
 def test_linear_probe_recovers_a_linear_map_and_not_noise():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(600, 10))
@@ -60,7 +44,7 @@ def test_linear_probe_recovers_a_linear_map_and_not_noise():
 
 def test_latent_probe_runs_on_a_policy_and_a_random_encoder(tmp_path):
     out = tmp_path / "probe.json"
-    res = _tool(ROOT / "tools" / "latent_probe.py", f"tiny={TINY}", "random-max", "--steps", "30", "--json", out,
+    res = _tool(ROOT / "experiments" / "latent_probe.py", f"tiny={TINY}", "random-max", "--steps", "30", "--json", out,
                 cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     results = json.loads(out.read_text())["results"]
@@ -68,49 +52,7 @@ def test_latent_probe_runs_on_a_policy_and_a_random_encoder(tmp_path):
     assert all(np.isfinite(r["linear_r2_mean"]) and len(r["mlp_r2_per_sector"]) == 5 for r in results)
 
 
-def test_snapshot_runs_copies_what_a_resumed_reproduce_needs_and_not_the_replay(fake_run, tmp_path):
-    (fake_run / "done.json").write_text('{"step": 100}\n')
-    (fake_run / "eval").mkdir()
-    (fake_run / "eval" / "square-p0.json").write_text("{}\n")
-    (fake_run / "replay.npz").write_bytes(b"x" * 1000)
-    (fake_run / "machines.csv").write_text("step,utc,cpu\n0,2026-12-17T00:00:00+00:00,AMD EPYC\n")
-    dest = tmp_path / "artifacts"
-    res = _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
-    got = {p.relative_to(dest / "tiny-run").as_posix() for p in (dest / "tiny-run").rglob("*") if p.is_file()}
-    assert got == {"config.toml", "policy.pt", "done.json", "machines.csv", "eval/square-p0.json"}
-    (fake_run / "checkpoint.pt").write_bytes(b"c")  # a finished run's checkpoint only with --with-checkpoint
-    assert _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path).returncode == 0
-    assert not (dest / "tiny-run" / "checkpoint.pt").exists()
-    assert _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, "--with-checkpoint",
-                 cwd=tmp_path).returncode == 0
-    assert (dest / "tiny-run" / "checkpoint.pt").exists()
-    # a snapshot taken mid-run kept the checkpoint; once the run is done, the next snapshot drops it
-    assert _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path).returncode == 0
-    assert not (dest / "tiny-run" / "checkpoint.pt").exists()
-
-
-def test_snapshot_of_a_run_still_training_cuts_its_logs_to_the_checkpoint(fake_run, tmp_path):
-    # the tiny policy file reads as a checkpoint at step 4000; the logs went on to 6000
-    shutil.copy(TINY, fake_run / "checkpoint.pt")
-    for name, fields in (("train.csv", ["fps"]), ("eval.csv", ["sr", "spl", "reward", "collision_rate"]),
-                         ("losses.csv", ["critic_loss"])):
-        rows = [",".join([str(s)] + ["0.5"] * len(fields)) for s in range(1000, 7000, 1000)]
-        (fake_run / name).write_text("\n".join([",".join(["step", *fields]), *rows]) + "\n")
-    dest = tmp_path / "artifacts"
-    res = _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert "checkpoint at step 4000; 6 log rows after it left out" in res.stdout
-    for name in ("train.csv", "eval.csv", "losses.csv"):
-        steps = [line.split(",")[0] for line in (dest / "tiny-run" / name).read_text().splitlines()[1:]]
-        assert steps == ["1000", "2000", "3000", "4000"], name
-    assert len((fake_run / "train.csv").read_text().splitlines()) == 7  # the run's own logs untouched
-    (fake_run / "checkpoint.pt").write_bytes(b"not a checkpoint")
-    res = _tool(ROOT / "tools" / "snapshot_runs.py", fake_run, "--dest", dest, cwd=tmp_path)
-    assert res.returncode != 0 and "checkpoint.pt: not a readable checkpoint" in res.stderr
-
-
-def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp_path):
+def test_compare_pairs_evaluation_jsons_and_refuses_unpaired_reports(tmp_path):
     import json
 
     from bevnav.reproduce import paired as paired_test
@@ -130,15 +72,20 @@ def test_paired_test_counts_discordant_episodes_and_refuses_unpaired_reports(tmp
     other = {**b, "episodes": [ep([9, 9], True)] + b["episodes"][1:]}
     with pytest.raises(paired_test.UnpairedReports, match="not played on the same episodes"):
         paired_test.paired_counts([a], [other])
-    # the command line: counts and p, or a one-line refusal
+    # the command line (`bevnav compare A.json --vs B.json`): counts and p, or a one-line refusal
     for name, report in (("a", a), ("b", b), ("other", other)):
         (tmp_path / f"{name}.json").write_text(json.dumps(report))
-    res = _tool(ROOT / "tools" / "paired_test.py", "--a", "a.json", "--b", "b.json", cwd=tmp_path)
-    assert res.returncode == 0 and "4 paired episodes: both 1, A only 1, B only 1, neither 1" in res.stdout
-    assert ("A / B: collision 0.5 / 0.25, pedestrian collision 0 / 0.25, timeout 0 / 0.25, "
-            "time to goal 15 / 7, closest pedestrian nan / 0.6") in res.stdout
-    res = _tool(ROOT / "tools" / "paired_test.py", "--a", "a.json", "--b", "other.json", cwd=tmp_path)
-    assert res.returncode == 1 and res.stderr.strip().startswith("paired_test: ") and len(res.stderr.splitlines()) == 1
+    cli = ("-c", "import sys; from bevnav.cli import main; sys.exit(main(sys.argv[1:]))")
+    res = _tool(*cli, "compare", "a.json", "--vs", "b.json", "--json", "c.json", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    line, = json.loads((tmp_path / "c.json").read_text())
+    assert {k: line[k] for k in ("both", "a_only", "b_only", "neither", "episodes")} == {
+        "both": 1, "a_only": 1, "b_only": 1, "neither": 1, "episodes": 4}
+    assert line["a"]["collision"] == 0.5 and line["b"]["timeout"] == 0.25 and line["b"]["time to goal"] == 7.0
+    assert "| given | disc | 4 | 0.500 | 0.500 |" in res.stdout
+    res = _tool(*cli, "compare", "a.json", "--vs", "other.json", cwd=tmp_path)
+    assert res.returncode == 2 and "a.json and other.json were not played on the same episodes" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
 
 
 def test_select_policy_chooses_on_validation_and_scores_only_the_choice_on_the_test_set(fake_run, tmp_path):
@@ -217,12 +164,12 @@ def test_cloud_cut_drops_the_points_above_the_height_or_beyond_the_range():
 
 
 def test_cloud_cut_probe_evaluates_a_policy_with_its_clouds_cut(tmp_path):
-    res = _tool(ROOT / "tools" / "cloud_cut_probe.py", TINY, "--world", "square", "--z-max", "0.5",
+    res = _tool(ROOT / "experiments" / "cloud_cut_probe.py", TINY, "--world", "square", "--z-max", "0.5",
                 "--episodes", "2", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     r = json.loads(res.stdout.splitlines()[-1])
     assert r["z_max"] == 0.5 and r["range"] is None and r["episodes"] == 2 and 0.0 <= r["sr"] <= 1.0
-    bad = _tool(ROOT / "tools" / "cloud_cut_probe.py", tmp_path / "missing.pt", cwd=tmp_path)
+    bad = _tool(ROOT / "experiments" / "cloud_cut_probe.py", tmp_path / "missing.pt", cwd=tmp_path)
     assert bad.returncode == 1 and bad.stderr.strip().startswith("cloud_cut_probe: ") and "Traceback" not in bad.stderr
 
 
@@ -280,11 +227,11 @@ def test_pedestrian_hits_pools_the_seeds_crowd_collisions_by_where_and_when(tmp_
     # pooled: 6 collisions, 2 of them front and 2 never seen
     assert table[-1] == "| all 2 configurations, shares | 3 runs | 8 | 6 | 0.33 / 0.50 / 0.17 | 0.33 / 0.17 / 0.17 / 0.17 / 0.17 |"
     assert pedestrian_hits.pedestrian_hits(tmp_path, "disc")["bevnav"]["hits"] == 1
-    out = _tool(ROOT / "tools" / "pedestrian_hits.py", tmp_path, "--json", tmp_path / "h.json", "--plot",
+    out = _tool(ROOT / "experiments" / "pedestrian_hits.py", tmp_path, "--json", tmp_path / "h.json", "--plot",
                 tmp_path / "h.png", cwd=tmp_path)
     assert out.returncode == 0 and "footprint:" in out.stdout and (tmp_path / "h.png").stat().st_size > 0
     assert json.loads((tmp_path / "h.json").read_text())["disc"]["bevnav"]["hits"] == 1
-    bad = _tool(ROOT / "tools" / "pedestrian_hits.py", tmp_path / "none", cwd=tmp_path)
+    bad = _tool(ROOT / "experiments" / "pedestrian_hits.py", tmp_path / "none", cwd=tmp_path)
     assert bad.returncode == 1 and bad.stderr.strip() == f"pedestrian_hits: {tmp_path / 'none'}: no such directory"
 
 

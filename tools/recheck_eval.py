@@ -30,6 +30,7 @@ def recheck(path: pathlib.Path) -> dict:
     from bevnav.errors import BevnavError
     from bevnav.evaluate import EPISODE_SET_VERSION, evaluate_policy
     from bevnav.machine import eval_code
+    from bevnav.runs import open_policy
 
     try:
         old = json.loads(path.read_text())
@@ -39,9 +40,11 @@ def recheck(path: pathlib.Path) -> dict:
     if old.get("episode_set_version") != EPISODE_SET_VERSION:
         raise BevnavError(f"{path}: episode set version {old.get('episode_set_version')}, this code draws "
                           f"version {EPISODE_SET_VERSION}: not the same episodes")
-    report, *_ = evaluate_policy(path.parent.parent / "policy.pt", world=world, pedestrians=peds,
-                                 episodes=len(episodes), seed=old["episodes_seed"], num_envs=old["num_envs"],
-                                 max_steps=old["max_steps"], collision=old.get("collision_model", "disc"))
+    policy = open_policy(path.parent.parent / "policy.pt")
+    spec = policy.env.for_evaluation(world=world, pedestrians=peds, max_steps=old["max_steps"],
+                                     collision=old.get("collision_model", "disc"))
+    report, _ = evaluate_policy(policy, spec, episodes=len(episodes), seed=old["episodes_seed"],
+                                num_envs=old["num_envs"])
     if report["policy_step"] != old.get("policy_step"):
         raise BevnavError(f"{path}: evaluated the policy of step {old.get('policy_step')}, the run's policy.pt "
                           f"is now step {report['policy_step']}")

@@ -27,9 +27,18 @@ def _summary(report: dict) -> dict:
             "collision_rate": m["collision_rate"], "timeout_rate": m["timeout_rate"], "reward": m["reward"]}
 
 
+def _task(path, args) -> tuple:
+    """The policy at ``path`` and the task both sets pose it (``--world``, ``--collision``)."""
+    from bevnav.runs import open_policy
+
+    policy = open_policy(path)
+    changes = {"world": args.world, **({"collision": args.collision} if args.collision else {})}
+    return policy, policy.env.for_evaluation(**changes)
+
+
 def main() -> None:
     from bevnav.evaluate import evaluate_policy
-    from bevnav.sim.world import COLLISION_MODELS
+    from bevnav.robot.body import COLLISION_MODELS
     from bevnav.runs import kept_policies
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -51,14 +60,12 @@ def main() -> None:
         raise SystemExit(f"select_policy: no kept policies in {run / 'policies'} from step {args.start}")
     validation = []
     for step, path in candidates:
-        report = evaluate_policy(str(path), world=args.world, episodes=args.episodes, seed=args.val_seed,
-                                 collision=args.collision)[0]
+        report = evaluate_policy(*_task(path, args), episodes=args.episodes, seed=args.val_seed)[0]
         validation.append(dict(_summary(report), checkpoint=str(path)))
         print(f"select_policy: step {step}: validation SR {validation[-1]['sr']:.2f}, SPL {validation[-1]['spl']:.2f}",
               file=sys.stderr, flush=True)
     best = max(validation, key=lambda v: (v["sr"], v["spl"]))
-    test = _summary(evaluate_policy(best["checkpoint"], world=args.world, episodes=args.episodes, seed=0,
-                                    collision=args.collision)[0])
+    test = _summary(evaluate_policy(*_task(best["checkpoint"], args), episodes=args.episodes, seed=0)[0])
     out = {"run": str(run), "world": args.world, "episodes": args.episodes, "validation_seed": args.val_seed,
            "collision": args.collision or "the run's own",
            "test_seed": 0, "validation": validation, "chosen": best["checkpoint"], "test": test}

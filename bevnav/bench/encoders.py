@@ -149,42 +149,7 @@ def run(args: argparse.Namespace) -> dict:
     obs, next_obs = clouds[:args.batch], clouds[args.batch:]
     have_spconv = spconv_available()
 
-    # Build every case, then time them round-robin (``rounds`` passes, each taking a share of
-    # the repetitions), so a burst of load from another process spreads over all cases
-    # instead of spoiling one; the figure is the median over all the samples.
-    cases = []
-    for name, preset, backend in _cases(have_spconv):
-        kwargs = {"backend": backend} if backend else {}
-        enc = make_encoder(name, preset, **kwargs).to(device)
-        x1, xb = _inputs(name, enc, obs, 1), _inputs(name, enc, obs, args.batch)
-
-        def fb(enc=enc, xb=xb):
-            enc.zero_grad(set_to_none=True)
-            enc(xb).sum().backward()
-
-        no_backward = backend == "spconv" and device.type == "cpu"  # spconv's CPU build
-        cases.append(({"encoder": name, "preset": preset, "backend": backend,
-                       "out_dim": enc.out_dim, "params": sum(p.numel() for p in enc.parameters())},
-                      {"fwd1_ms": (lambda enc=enc, x1=x1: enc(x1), 1, True),
-                       "fwd64_ms": (lambda enc=enc, xb=xb: enc(xb), threads, True),
-                       "fb64_ms": None if no_backward else (fb, threads, False)}))
-    samples = {(i, key): [] for i in range(len(cases)) for key in cases[0][1]}
-    for r in range(rounds):
-        for i, (_, fns) in enumerate(cases):
-            for key, spec in fns.items():
-                if spec is None:
-                    continue
-                fn, n_threads, no_grad = spec
-                reps, warm = (reps1, warm1) if key == "fwd1_ms" else (reps64, warm64)
-                torch.set_num_threads(n_threads)
-                with torch.inference_mode(no_grad):
-                    samples[i, key] += _times_ms(fn, max(1, reps // rounds), warm, sync)
-    torch.set_num_threads(threads)
-    rows = []
-    for i, (row, fns) in enumerate(cases):
-        for key in fns:
-            row[key] = round(statistics.median(samples[i, key]), 3) if samples[i, key] else None
-        rows.append(row)
+    rows = _time_encoders(args, device, obs, threads, have_spconv, sync, rounds, (reps1, warm1), (reps64, warm64))
 
     def get(name, preset, backend, key):
         for r in rows:
@@ -237,6 +202,52 @@ def run(args: argparse.Namespace) -> dict:
             "cpu_sac_update_ok": sac["bev.cpu"] <= TARGET_SAC_MS,
         },
     }
+
+
+def _time_encoders(args, device, obs, threads: int, have_spconv: bool, sync, rounds: int, single: tuple,
+                   batched: tuple) -> list[dict]:
+    """One row per encoder case: forward on one cloud, forward and forward + backward on a batch
+    (``single`` / ``batched``: repetitions and warm-up calls), each the median over its samples."""
+    from bevnav.perception import make_encoder
+
+    (reps1, warm1), (reps64, warm64) = single, batched
+    # Build every case, then time them round-robin (``rounds`` passes, each taking a share of
+    # the repetitions), so a burst of load from another process spreads over all cases
+    # instead of spoiling one; the figure is the median over all the samples.
+    cases = []
+    for name, preset, backend in _cases(have_spconv):
+        kwargs = {"backend": backend} if backend else {}
+        enc = make_encoder(name, preset, **kwargs).to(device)
+        x1, xb = _inputs(name, enc, obs, 1), _inputs(name, enc, obs, args.batch)
+
+        def fb(enc=enc, xb=xb):
+            enc.zero_grad(set_to_none=True)
+            enc(xb).sum().backward()
+
+        no_backward = backend == "spconv" and device.type == "cpu"  # spconv's CPU build
+        cases.append(({"encoder": name, "preset": preset, "backend": backend,
+                       "out_dim": enc.out_dim, "params": sum(p.numel() for p in enc.parameters())},
+                      {"fwd1_ms": (lambda enc=enc, x1=x1: enc(x1), 1, True),
+                       "fwd64_ms": (lambda enc=enc, xb=xb: enc(xb), threads, True),
+                       "fb64_ms": None if no_backward else (fb, threads, False)}))
+    samples = {(i, key): [] for i in range(len(cases)) for key in cases[0][1]}
+    for r in range(rounds):
+        for i, (_, fns) in enumerate(cases):
+            for key, spec in fns.items():
+                if spec is None:
+                    continue
+                fn, n_threads, no_grad = spec
+                reps, warm = (reps1, warm1) if key == "fwd1_ms" else (reps64, warm64)
+                torch.set_num_threads(n_threads)
+                with torch.inference_mode(no_grad):
+                    samples[i, key] += _times_ms(fn, max(1, reps // rounds), warm, sync)
+    torch.set_num_threads(threads)
+    rows = []
+    for i, (row, fns) in enumerate(cases):
+        for key in fns:
+            row[key] = round(statistics.median(samples[i, key]), 3) if samples[i, key] else None
+        rows.append(row)
+    return rows
 
 
 def _spconv_version() -> str | None:

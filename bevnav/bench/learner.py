@@ -33,15 +33,14 @@ Run: ``bevnav bench learner --json benchmarks/results/learner.json`` (``--quick`
 from __future__ import annotations
 
 import argparse
-import inspect
 import statistics
 import sys
 import time
 
 import numpy as np
 import torch
-from torch import nn
 
+from bevnav.bench.sb3 import SB3Case
 from bevnav.machine import loadavg, machine_info
 
 METHODS = ("sac-p", "sac-b", "drq-b", "curl-b", "bevnav", "dmcl")
@@ -193,78 +192,6 @@ def _median_ms(fn, reps: int, warmup: int = 1) -> float:
 
 
 # ------------------------------------------------------------------------------------------
-# Stable-Baselines3 with our BEV encoder
-# ------------------------------------------------------------------------------------------
-def sb3_extractor_class():
-    """A ``BaseFeaturesExtractor``: points -> SparseDenseBEV -> Linear -> LayerNorm -> tanh (the
-    same encoder and head as ours), concatenated with our 4-d state (goal, previous action)."""
-    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-
-    from bevnav.perception import SparseDenseBEV
-    from bevnav.rl.networks import STATE_DIM, state_vector
-
-    class BEVExtractor(BaseFeaturesExtractor):
-        def __init__(self, observation_space, preset: str = "cpu", feature_dim: int = 50, pool: str = "max"):
-            super().__init__(observation_space, features_dim=feature_dim + STATE_DIM)
-            self.bev = SparseDenseBEV(preset=preset, pool=pool)
-            self.head = nn.Sequential(nn.Linear(self.bev.out_dim, feature_dim), nn.LayerNorm(feature_dim))
-
-        def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-            return torch.cat([torch.tanh(self.head(self.bev(obs["points"]))), state_vector(obs)], 1)
-
-    return BEVExtractor
-
-
-class _SB3Case:
-    """SB3's SAC (MultiInputPolicy) on one Square-World env, buffer filled by ``learn``."""
-
-    def __init__(self, fill_steps: int, batch: int, seed: int, device, share: bool | None = None,
-                 pool: str = "max"):
-        from stable_baselines3 import SAC
-        from stable_baselines3.sac.policies import SACPolicy
-
-        from bevnav.envs import make_env
-
-        default_share = inspect.signature(SACPolicy.__init__).parameters["share_features_extractor"].default
-        self.share = default_share if share is None else share
-        self.default_share = default_share
-        policy_kwargs = {"features_extractor_class": sb3_extractor_class(),
-                         "features_extractor_kwargs": {"preset": "cpu", "pool": pool},
-                         "net_arch": [256, 256], "share_features_extractor": self.share}
-        self.model = SAC("MultiInputPolicy", make_env("square", seed=seed), batch_size=batch,
-                         buffer_size=fill_steps + 10, learning_starts=fill_steps + 10, policy_kwargs=policy_kwargs,
-                         device=device, seed=seed, verbose=0)
-        threads = torch.get_num_threads()
-        self.model.learn(total_timesteps=fill_steps)  # random actions into the buffer, no training yet
-        torch.set_num_threads(threads)
-        self.batch = batch
-        self.times: list[float] = []  # per gradient step, ms (calls of 2 steps)
-        self.fill_steps = fill_steps
-
-    def run_pairs(self, pairs: int, timed: bool = True) -> None:
-        for _ in range(pairs):
-            t = time.perf_counter()
-            self.model.train(gradient_steps=2, batch_size=self.batch)
-            if timed:
-                self.times.append(1e3 * (time.perf_counter() - t) / 2)
-
-    def row(self) -> dict:
-        import stable_baselines3
-
-        pol = self.model.policy
-        critic_ext = pol.critic.features_extractor
-        return {"version": stable_baselines3.__version__, "share_features_extractor": self.share,
-                "sb3_default_share_features_extractor": self.default_share,
-                "encoders": "one (actor and critic share it)" if self.share else
-                            "actor, critic and target critic each have their own",
-                "net_arch": [256, 256], "features_dim": critic_ext.features_dim, "batch": self.batch,
-                "buffer_fill_steps": self.fill_steps, "train_ms_per_step": round(statistics.median(self.times), 2),
-                "calls": len(self.times),
-                "params": sum(p.numel() for p in {id(p): p for m in (pol.actor, pol.critic)
-                                                  for p in m.parameters()}.values())}
-
-
-# ------------------------------------------------------------------------------------------
 def _profile(case: _Case, reps: int) -> dict:
     """The pieces a bevnav update adds to a sac-b update, each timed alone on a real batch."""
     agent, batch = case.agent, case.sample()
@@ -301,8 +228,7 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def _run(args: argparse.Namespace) -> dict:
-    from bevnav.perception import PointNetEncoder, resolve_backend
-    from bevnav.perception.pillars import PillarFeatureNet
+    from bevnav.perception import resolve_backend
 
     load_before = loadavg()
     device = torch.device(args.device)
@@ -322,6 +248,43 @@ def _run(args: argparse.Namespace) -> dict:
     buffers, episodes = fill_buffers(env_steps, args.num_envs, args.seed, depth="dmcl" in methods)
     fill_s = time.perf_counter() - t0
     _log(f"replay filled: {env_steps} x {args.num_envs} steps, {episodes} episodes ended", t0)
+
+    cases, sb3 = _build_cases(args, presets, methods, buffers, device, with_sb3, env_steps)
+    torch.set_num_threads(threads)
+    _log(f"{len(cases)} agents and {len(sb3)} SB3 models built, {threads} torch threads", t0)
+
+    _time_cases(cases, sb3, warm_pairs, reps, rounds, t0)
+    by_case = {key: {"case": key[0], **c.row(act_reps)} for key, c in cases.items()}
+    rows = list(by_case.values())
+    profile = {p: _profile(cases["bevnav", p], prof_reps if p == "cpu" else min(prof_reps, 3))
+               for p in presets if ("bevnav", p) in cases}
+    _log("act latency and profile done", t0)
+
+    targets, sb3_out = _targets(by_case, presets, sb3)
+
+    return {
+        "benchmark": "learner",
+        "machine": machine_info(torch_threads=threads, device=str(device),
+                                stable_baselines3=sb3_out["version"] if sb3_out else None,
+                                loadavg_1min_before_after=[load_before, loadavg()]),
+        "settings": {"batch": args.batch, "quick": args.quick, "presets": presets, "updates": reps,
+                     "warmup_updates": {p: 2 * n for p, n in warm_pairs.items()}, "rounds": rounds, "world": "square",
+                     "num_envs": args.num_envs, "env_steps": env_steps, "episodes_in_replay": episodes,
+                     "fill_s": round(fill_s, 1), "bev_backend": resolve_backend("auto", device),
+                     "act_threads": 1, "seed": args.seed, "pool": args.pool,
+                     "update_ms": "median over pairs of consecutive updates, per update (actor/targets every 2nd)"},
+        "methods": rows,
+        "sb3": sb3_out,
+        "profile_bevnav": profile,
+        "targets": targets,
+    }
+
+
+def _build_cases(args, presets, methods, buffers, device, with_sb3: bool, env_steps: int) -> tuple[dict, dict]:
+    """The timed agents (per method and preset, and the reference cases with one fast path off)
+    and the Stable-Baselines3 models."""
+    from bevnav.perception import PointNetEncoder
+    from bevnav.perception.pillars import PillarFeatureNet
 
     pool = {"pool": args.pool}  # SACConfig.pool; only the bev encoder reads it
     cases = {(m, p): _Case(m, p, buffers, args.batch, args.seed, device, **pool) for p in presets for m in methods}
@@ -351,13 +314,16 @@ def _run(args: argparse.Namespace) -> dict:
                 cases[f"{m}-n3", p] = _Case(m, p, buffers, args.batch, args.seed, device, n_step=3, **pool)
     sb3 = {}
     if with_sb3:
-        sb3["default"] = _SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device, pool=args.pool)
+        sb3["default"] = SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device, pool=args.pool)
         if not args.quick:  # the other setting of share_features_extractor, for reference
-            sb3["shared"] = _SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device,
+            sb3["shared"] = SB3Case(max(4 * args.batch, env_steps), args.batch, args.seed, device,
                                      share=not sb3["default"].share, pool=args.pool)
-    torch.set_num_threads(threads)
-    _log(f"{len(cases)} agents and {len(sb3)} SB3 models built, {threads} torch threads", t0)
+    return cases, sb3
 
+
+def _time_cases(cases: dict, sb3: dict, warm_pairs: dict, reps: dict, rounds: int, t0: float) -> None:
+    """Warm every case up, then time them in interleaved rounds (a load change on a shared
+    machine hits all alike)."""
     for (m, p), c in cases.items():
         c.run_pairs(warm_pairs[p], timed=False)
     for c in sb3.values():
@@ -371,12 +337,11 @@ def _run(args: argparse.Namespace) -> dict:
             total = max(1, reps["cpu"] // 2)
             c.run_pairs(total // rounds + (1 if r < total % rounds else 0))
         _log(f"round {r + 1}/{rounds} done", t0)
-    by_case = {key: {"case": key[0], **c.row(act_reps)} for key, c in cases.items()}
-    rows = list(by_case.values())
-    profile = {p: _profile(cases["bevnav", p], prof_reps if p == "cpu" else min(prof_reps, 3))
-               for p in presets if ("bevnav", p) in cases}
-    _log("act latency and profile done", t0)
 
+
+def _targets(by_case: dict, presets, sb3: dict) -> tuple[dict, dict | None]:
+    """The ratios the targets are about (bevnav over sac-b, each fast path's gain, ours over
+    SB3), and SB3's row beside ours."""
     def get(method, preset, key="update_ms"):
         row = by_case.get((method, preset))
         return None if row is None else row[key]
@@ -415,20 +380,4 @@ def _run(args: argparse.Namespace) -> dict:
             targets["cpu.sac_b_over_sb3_other_share_setting"] = ratio(ours_step, s["train_ms_per_step"])
         targets["sac_b_over_sb3_target"] = TARGET_SACB_OVER_SB3
         targets["cpu.sac_b_over_sb3_ok"] = None if r is None else r < TARGET_SACB_OVER_SB3
-
-    return {
-        "benchmark": "learner",
-        "machine": machine_info(torch_threads=threads, device=str(device),
-                                stable_baselines3=sb3_out["version"] if sb3_out else None,
-                                loadavg_1min_before_after=[load_before, loadavg()]),
-        "settings": {"batch": args.batch, "quick": args.quick, "presets": presets, "updates": reps,
-                     "warmup_updates": {p: 2 * n for p, n in warm_pairs.items()}, "rounds": rounds, "world": "square",
-                     "num_envs": args.num_envs, "env_steps": env_steps, "episodes_in_replay": episodes,
-                     "fill_s": round(fill_s, 1), "bev_backend": resolve_backend("auto", device),
-                     "act_threads": 1, "seed": args.seed, "pool": args.pool,
-                     "update_ms": "median over pairs of consecutive updates, per update (actor/targets every 2nd)"},
-        "methods": rows,
-        "sb3": sb3_out,
-        "profile_bevnav": profile,
-        "targets": targets,
-    }
+    return targets, sb3_out

@@ -146,10 +146,12 @@ def test_sr(out: pathlib.Path, step: int, policy: pathlib.Path, args: argparse.N
 
 def _play_test_set(policy: pathlib.Path, args: argparse.Namespace) -> dict:
     from bevnav.evaluate import evaluate_policy
+    from bevnav.runs import open_policy
 
-    report, *_ = evaluate_policy(policy, world="square", episodes=args.test_episodes, seed=TEST_SET["seed"],
-                                 num_envs=min(TEST_SET["num_envs"], args.test_episodes),
-                                 max_steps=TEST_SET["max_steps"], device=args.device, collision="disc")
+    trained = open_policy(policy, device=args.device)
+    spec = trained.env.for_evaluation(world="square", max_steps=TEST_SET["max_steps"], collision="disc")
+    report, _ = evaluate_policy(trained, spec, episodes=args.test_episodes, seed=TEST_SET["seed"],
+                                num_envs=min(TEST_SET["num_envs"], args.test_episodes), device=args.device)
     m = report["metrics"]
     return {"policy_step": report["policy_step"], "sr": m["sr"], "sr_ci95": m["sr_ci"],
             "collision_rate": m["collision_rate"], "timeout_rate": m["timeout_rate"]}

@@ -6,7 +6,7 @@ figure includes the cost of resets, i.e. spawn sampling and path planning) and `
 (turning in place: no collisions, resets only at the step limit, i.e. the steady cost of a
 step: robot, crowd, ray cast, point sampling). Medians over repeats. Each case runs with each
 collision model asked for (``--collision``: the 0.3 m disc, the P3-DX rectangle).
-Run: ``bevnav bench sim --json benchmarks/results/sim.json`` or ``python benchmarks/bench_sim.py``.
+Run: ``bevnav bench sim --json benchmarks/results/sim.json``.
 """
 
 from __future__ import annotations
@@ -25,9 +25,6 @@ CASES = (("square", 0), ("lobby", 20))
 def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: int, seed: int,
               driver: str = "random", collision: str = "disc") -> dict:
     from bevnav.envs import make_env, make_vec_env
-    from bevnav.sim.world import robot_config
-
-    robot = robot_config(collision)
 
     rng = np.random.default_rng(seed)
 
@@ -37,7 +34,7 @@ def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: 
         return rng.uniform(-1, 1, (n, 2))
 
     if num_envs == 1:
-        env = make_env(world, pedestrians=pedestrians, seed=seed, robot=robot)
+        env = make_env(world, pedestrians=pedestrians, seed=seed, collision=collision)
         env.reset()
 
         def run():
@@ -46,7 +43,7 @@ def _time_env(world: str, pedestrians: int, num_envs: int, steps: int, repeats: 
                 if term or trunc:
                     env.reset()
     else:
-        env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, seed=seed, robot=robot)
+        env = make_vec_env(world, pedestrians=pedestrians, num_envs=num_envs, seed=seed, collision=collision)
         env.reset()
 
         def run():

@@ -2,12 +2,12 @@
 
 Each method trains a short run in a temporary directory with the configuration
 ``bevnav reproduce`` gives its runs (Square-World, 4 envs, 0.5 updates per env step, one torch
-thread, ``--pool flatten`` for the BEV methods; :func:`bevnav.reproduce.runner.run_config`),
+thread, ``--pool flatten`` for the BEV methods; :func:`bevnav.reproduce.config.run_config`),
 no evaluations and no checkpoints on the way. The rates are the medians over the logging
 intervals that start after the first update (the first interval pays for the random warm-up
 and numba's first calls), read from the run's ``losses.csv``. One method at a time, in this
 process: set ``NUMBA_NUM_THREADS=1`` as training does.
-Run: ``bevnav bench train --json benchmarks/results/train.json`` or ``python benchmarks/bench_train.py``.
+Run: ``bevnav bench train --json benchmarks/results/train.json``.
 """
 
 from __future__ import annotations
@@ -47,7 +47,8 @@ def bench_config(method: str, args: argparse.Namespace, out_dir: str, history: i
     env steps, with ``history`` past clouds (None: a depth-image method asked for past clouds)."""
     import dataclasses
 
-    from bevnav.reproduce.runner import ReproduceConfig, RunSpec, run_config
+    from bevnav.reproduce.config import ReproduceConfig, run_config
+    from bevnav.reproduce.tables import RunSpec
 
     rc = ReproduceConfig(out=out_dir, preset=args.preset, steps=args.steps, device=args.device)
     rc.train.update(warmup=args.warmup, log_every=args.log_every, eval_every=10**9, checkpoint_every=10**9,
@@ -56,8 +57,9 @@ def bench_config(method: str, args: argparse.Namespace, out_dir: str, history: i
     if history and cfg.sac.encoder == "depth":
         return None  # past clouds are for point-cloud encoders (a depth method stacks frames instead)
     if history:
-        cfg = dataclasses.replace(cfg, cloud_history=history, history_stride=args.history_stride,
-                                  history_points=args.history_points, out=f"{cfg.out}-history{history}")
+        env = cfg.env.replace(cloud_history=history, history_stride=args.history_stride,
+                              history_points=args.history_points)
+        cfg = dataclasses.replace(cfg, env=env, out=f"{cfg.out}-history{history}")
     return cfg
 
 
@@ -75,10 +77,11 @@ def time_run(cfg) -> dict:
         raise SystemExit(f"bench train: {cfg.method}: no logging interval after the warm-up "
                          f"(steps {cfg.steps}, warmup {cfg.warmup}, log every {cfg.log_every})")
     med = lambda k: round(statistics.median(float(r[k]) for r in rows), 2)
-    history = cfg.cloud_history
+    env = cfg.env
+    history = env.cloud_history
     return {"method": cfg.method, "preset": cfg.preset, "encoder": cfg.sac.encoder, "aux": list(cfg.sac.aux),
-            "cloud_history": history, "history_stride": cfg.history_stride if history else None,
-            "history_points": (cfg.history_points or None) if history else None,
+            "cloud_history": history, "history_stride": env.history_stride if history else None,
+            "history_points": (env.history_points or None) if history else None,
             "env_steps_per_s": med("env_steps_per_s"), "updates_per_s": med("updates_per_s"),
             "intervals": len(rows), "wall_s": round(wall, 1)}
 

@@ -1,7 +1,7 @@
 """``bevnav bench NAME``: run one of the benchmarks in ``bevnav/bench/`` (JSON output).
 
 Each benchmark module ``bevnav.bench.<name>`` defines ``add_arguments(parser)`` and
-``run(args) -> dict``; ``benchmarks/bench_<name>.py`` are thin scripts over the same code.
+``run(args) -> dict``; their results live in ``benchmarks/results/``.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import importlib
 import json
 import sys
 
-HELP = "run a benchmark (sim, crowd, encoders, learner, train, learning) and print its JSON"
-BENCHMARKS = ("sim", "crowd", "encoders", "learner", "train", "learning")
+HELP = "run a benchmark (sim, crowd, encoders, learner, train, learning, onnx) and print its JSON"
+BENCHMARKS = ("sim", "crowd", "encoders", "learner", "train", "learning", "onnx")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

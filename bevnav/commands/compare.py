@@ -1,5 +1,8 @@
 """``bevnav compare RUN [RUN ...] --vs RUN [RUN ...]``: two groups of runs on the same episodes.
 
+Or two lists of evaluation JSONs (``bevnav eval --json``), the i-th of A paired with the i-th
+of B and all pooled: ``bevnav compare a/sq.json a/lobby.json --vs b/sq.json b/lobby.json``.
+
 Every evaluation of a run (``<run>/eval/<world>-p<N>[-footprint].json``, as ``bevnav reproduce``
 writes them) that every run of both groups has is paired episode by episode, seed i of A with
 seed i of B: per setting, Table 2's crowds pooled and everything pooled, the episodes only one
@@ -18,9 +21,10 @@ HELP = "compare two groups of runs on the same fixed episodes: paired successes,
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("a", nargs="+", metavar="RUN", help="run directories of A (with eval/*.json), one per seed")
+    p.add_argument("a", nargs="+", metavar="RUN",
+                   help="run directories of A (with eval/*.json), one per seed; or evaluation JSONs of A")
     p.add_argument("--vs", nargs="+", required=True, metavar="RUN",
-                   help="run directories of B, seeds in the same order")
+                   help="run directories of B, seeds in the same order; or B's evaluation JSONs, in A's order")
     p.add_argument("--collision", default="both", choices=["disc", "footprint", "both"],
                    help="which evaluations to pair (default both, one block each)")
     p.add_argument("--json", default=None, help="write the lines (counts, SRs, p, outcomes) here")
@@ -28,8 +32,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from bevnav.cli import UserError, output_paths
-    from bevnav.reproduce.paired import UnpairedReports, compare_runs, compare_table
+    from bevnav.reproduce.paired import UnpairedReports, compare_reports, compare_runs
 
+    given = [pathlib.Path(r) for r in [*args.a, *args.vs]]
+    if all(p.suffix == ".json" for p in given):  # evaluation reports, not run directories
+        missing = [p for p in given if not p.is_file()]
+        if missing:
+            raise UserError(f"{missing[0]}: no such evaluation JSON")
+        output_paths(json=args.json)
+        try:
+            lines = compare_reports(given[:len(args.a)], given[len(args.a):])
+        except UnpairedReports as exc:
+            raise UserError(str(exc)) from None
+        return _print(lines, args)
     for r in [*args.a, *args.vs]:
         if not (pathlib.Path(r) / "eval").is_dir():
             raise UserError(f"{r}: no eval/ folder (a run directory evaluated by `bevnav reproduce`?)")
@@ -43,6 +58,12 @@ def run(args: argparse.Namespace) -> int:
     if not lines:
         raise UserError("no setting is evaluated in every run of both groups"
                         + ("" if args.collision == "both" else f" with --collision {args.collision}"))
+    return _print(lines, args)
+
+
+def _print(lines: list[dict], args: argparse.Namespace) -> int:
+    from bevnav.reproduce.paired import compare_table
+
     print(f"A: {', '.join(args.a)}\nB: {', '.join(args.vs)}")
     print("\n".join(compare_table(lines)))
     if args.json:

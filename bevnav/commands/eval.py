@@ -22,20 +22,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="evaluate a planner that needs no training: dwa, a Dynamic Window Approach local planner on "
                         "the same cloud and action limits (the classical baseline; bevnav/deploy/dwa.py), or the "
                         "goal-seeker")
-    p.add_argument("--world", default=None, help="square, lobby or a scenario path (default: the training world)")
-    p.add_argument("--pedestrians", type=int, default=0)
+    from bevnav.cli import add_spec_arguments
+
+    # the task's flags, from bevnav.task.EnvSpec; the sensor and the past clouds are the policy's own
+    add_spec_arguments(p, ("world", "pedestrians", "max_steps", "collision"),
+                       defaults={"world": "the policy's training world",
+                                 "collision": "the policy's training model; footprint for --benchmark barn"})
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode set (default 0)")
     p.add_argument("--num-envs", type=int, default=10, help="parallel envs; part of the episode set's definition")
-    p.add_argument("--max-steps", type=int, default=500)
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
     p.add_argument("--json", default=None, help="write metrics and per-episode results here")
     p.add_argument("--plot", default=None, help="top-down PNG of all trajectories, coloured by outcome")
     p.add_argument("--video", default=None, help="MP4/GIF of the set's first episode (top-down + cloud)")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--collision", default=None, choices=["disc", "footprint"],
-                   help="collision model: the 0.3 m disc about base_link or the P3-DX rectangle (default: the "
-                        "policy's training model; footprint for --benchmark barn)")
     p.add_argument("--benchmark", default=None, choices=["barn"],
                    help="barn: one fixed episode in each BARN world of --worlds (the challenge's start, goal and "
                         "100 s), SR, collision and timeout rates and the BARN score (bevnav/barn.py)")
@@ -43,9 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError, output_paths, require_positive
     from bevnav.analysis.figures import plot_trajectories
-    from bevnav.evaluate import SCRIPTED, evaluate_policy
+    from bevnav.cli import UserError, given_spec_fields, output_paths, require_positive
+    from bevnav.evaluate import SCRIPTED, evaluate_policy, open_any_policy
 
     require_positive(args, "episodes", "num_envs", "max_steps")
     output_paths(json=args.json, plot=args.plot, video=args.video)
@@ -59,19 +59,18 @@ def run(args: argparse.Namespace) -> int:
     if args.benchmark == "barn":
         return run_barn(checkpoint, args)
     frames = [] if args.video else None  # episode 0 as it is evaluated
-    report, eps, agent, cfg = evaluate_policy(checkpoint, world=args.world, pedestrians=args.pedestrians,
-                                              episodes=args.episodes, seed=args.seed, num_envs=args.num_envs,
-                                              max_steps=args.max_steps, deterministic=not args.stochastic,
-                                              device=args.device, progress=True, frames=frames,
-                                              collision=args.collision)
+    policy = open_any_policy(checkpoint, device=args.device, world=args.world or "square")
+    spec = policy.env.for_evaluation(**given_spec_fields(args))
+    report, eps = evaluate_policy(policy, spec, episodes=args.episodes, seed=args.seed, num_envs=args.num_envs,
+                                  deterministic=not args.stochastic, device=args.device, progress=True, frames=frames)
     print(json.dumps({k: v for k, v in report.items() if k != "episodes"}, indent=2))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
         print(f"wrote {args.json}")
     world = report["world"]
     if args.plot:
-        plot_trajectories(eps, world, args.plot, title=f"{cfg.method} in {pathlib.Path(world).stem}, "
-                                                        f"{args.pedestrians} pedestrians: SR {report['metrics']['sr']:.2f}")
+        plot_trajectories(eps, world, args.plot, title=f"{policy.method} in {pathlib.Path(world).stem}, "
+                                                        f"{spec.pedestrians} pedestrians: SR {report['metrics']['sr']:.2f}")
         print(f"wrote {args.plot}")
     if args.video:
         import imageio.v2 as imageio

@@ -20,7 +20,7 @@ import sys
 
 import numpy as np
 
-from bevnav.cli import UserError, require_positive
+from bevnav.cli import UserError, spec_from_args
 from bevnav.deploy.policy import GoalSeeker
 
 HELP = "draw a world (top-down + point cloud) to PNG, or drive it and record a video"
@@ -30,21 +30,17 @@ DRIVERS = ("goal", "random")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--world", default="square", help="'square', 'lobby' or a scenario TOML file (default: square)")
-    parser.add_argument("--pedestrians", type=int, default=0, help="how many of the scenario's pedestrians walk")
+    from bevnav.cli import add_spec_arguments
+
+    # the task's flags, from bevnav.task.EnvSpec (past clouds: as a policy trained with them sees them)
+    add_spec_arguments(parser, ("world", "pedestrians", "sensor", "collision", "max_steps", "cloud_history",
+                                "history_stride", "history_points"))
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes (and of the random driver)")
-    parser.add_argument("--sensor", choices=("d435", "vlp16"), default="d435", help="depth camera or lidar")
     parser.add_argument("--out", metavar="PATH", help=f"write a picture ({', '.join(IMAGE_EXTS)})")
     parser.add_argument("--video", metavar="PATH", help=f"record a video ({', '.join(VIDEO_EXTS)})")
     parser.add_argument("--steps", type=int, default=None,
                         help="control steps (0.1 s) to drive: before the picture (default 0) or recorded (default 200)")
     parser.add_argument("--driver", choices=DRIVERS, default="goal", help="who drives (default: goal)")
-    parser.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
-                        help="show this many past clouds beside the current one, moved into its frame "
-                             "(bevnav train --cloud-history; default 0)")
-    parser.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
-                        help="steps between those past clouds (default 1)")
-    parser.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
     parser.add_argument("--fps", type=float, default=10.0, help="video frame rate (default 10 = real time)")
     parser.add_argument("--size", type=int, nargs=2, default=(1280, 640), metavar=("W", "H"),
                         help="frame size in pixels (default 1280 640)")
@@ -61,10 +57,7 @@ def _check_args(args: argparse.Namespace) -> None:
         raise UserError(f"--steps: must be >= 0, got {args.steps}")
     if args.video is not None and args.steps == 0:
         raise UserError("--steps: a video needs at least 1 step, got 0")
-    require_positive(args, "max_steps")
-    require_positive(args, "history_stride")
-    if args.cloud_history < 0:
-        raise UserError(f"--cloud-history: must be >= 0, got {args.cloud_history}")
+    spec_from_args(args)  # a bad count: one line naming its flag, before any work
     if not args.fps > 0:
         raise UserError(f"--fps: must be positive, got {args.fps}")
     if min(args.size) < 200:
@@ -78,11 +71,9 @@ class _Drive:
 
     def __init__(self, args: argparse.Namespace):
         from bevnav.envs import make_env
-        from bevnav.robot.history import history_config
         from bevnav.sim.render import Renderer
 
-        self.env = make_env(args.world, pedestrians=args.pedestrians, sensor=args.sensor, max_steps=args.max_steps,
-                            seed=args.seed, history=history_config(args.cloud_history, args.history_stride))
+        self.env = make_env(spec_from_args(args), seed=args.seed)
         self.renderer = Renderer(self.env.world, size=tuple(args.size),
                                  goal_radius=self.env.core.reward_cfg.goal_radius)
         self.driver = args.driver

@@ -15,11 +15,13 @@ import sys
 DEFAULT_OUT = "runs/reproduce"
 DEFAULT_RESULTS = "docs/results"  # the reports of DEFAULT_OUT's runs: the repo's, which the README quotes
 
+HISTORY = ("cloud_history", "history_stride", "history_points")  # the past-cloud trial's EnvSpec fields
+
 HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from bevnav.commands.train import add_history_arguments
+    from bevnav.cli import add_spec_arguments
 
     p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians), table3 (K = 0..3), "
                                  "a comma-separated list of them, or all (the three in one plan: shared runs "
@@ -40,7 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="cpu or cuda for training and evaluation (default cpu)")
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling of the runs (default flatten; max is the paper's, see docs/perception.md)")
-    add_history_arguments(p, "a trial beyond the paper, with its own --out: the runs ")
+    # a trial beyond the paper, with its own --out: the runs see past clouds (bevnav.task.EnvSpec's flags)
+    add_spec_arguments(p, HISTORY)
     p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
                    help="collision model of the evaluations: the env's 0.3 m disc (default) or the P3-DX "
                         "footprint (writes <table>-footprint.md; the runs train with the disc either way)")
@@ -94,10 +97,10 @@ def run(args: argparse.Namespace) -> int:
     rc.train["num_envs"] = args.num_envs
     if args.pool:
         rc.sac["pool"] = args.pool
+    history = {k: getattr(args, k) for k in HISTORY if getattr(args, k) is not None}
     if args.cloud_history:
-        check_history_trial(args, table)
-        rc.train.update(cloud_history=args.cloud_history, history_stride=args.history_stride,
-                        history_points=args.history_points)
+        check_history_trial(args, table, history)
+        rc.train.update(history)
     p = plan(table, rc)
     if args.eval_only:
         p = p.evaluations_only()
@@ -133,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def check_history_trial(args: argparse.Namespace, table) -> None:
+def check_history_trial(args: argparse.Namespace, table, history: dict) -> None:
     """A ``--cloud-history`` reproduce is a trial beside the paper's runs, never among them: it
     needs its own ``--out`` and point-cloud methods only (:class:`UserError` otherwise)."""
     from bevnav.cli import UserError, field_as_flag
@@ -142,8 +145,7 @@ def check_history_trial(args: argparse.Namespace, table) -> None:
     from bevnav.runs import make_config
 
     try:  # the ranges every run's TrainConfig checks
-        make_config(cloud_history=args.cloud_history, history_stride=args.history_stride,
-                    history_points=args.history_points)
+        make_config(**history)
     except BevnavError as exc:
         raise field_as_flag(exc, args) from None
     if pathlib.Path(args.out).resolve() == pathlib.Path(DEFAULT_OUT).resolve():
@@ -167,7 +169,7 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
     and evaluate, then the totals; ``parallel``: trainings at once (None: unknown, a cluster);
     ``training=False`` (``--eval-only``): the evaluations alone."""
     from bevnav.reproduce.estimate import eval_line, plan_estimate
-    from bevnav.reproduce.runner import eval_paths
+    from bevnav.reproduce.cache import eval_paths
 
     pe = plan_estimate(p, rc)
     pids = dict(p.busy)

@@ -22,9 +22,9 @@ HELP = "the embedded simulator as a ROS node (PointCloud2, Odometry, markers; ta
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--world", default="square", help="square, lobby or a scenario TOML")
-    p.add_argument("--pedestrians", type=int, default=0)
-    p.add_argument("--sensor", default="d435", help="d435 (camera, optical frame) or vlp16")
+    from bevnav.cli import add_spec_arguments
+
+    add_spec_arguments(p, ("world", "pedestrians", "sensor", "collision"))  # bevnav.task.EnvSpec's
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start", type=_floats(3, "--start"), default=None, metavar="'X Y YAW'",
                    help="fix every episode's start")

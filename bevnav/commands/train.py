@@ -11,12 +11,18 @@ HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continu
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from bevnav.cli import add_spec_arguments
     from bevnav.rl.methods import METHODS
     from bevnav.runs import RECIPES
 
     p.add_argument("--method", default="bevnav", choices=sorted(METHODS), help="method to train (default bevnav)")
-    p.add_argument("--world", default="square", help="square, lobby or a scenario TOML path (default square)")
-    p.add_argument("--pedestrians", type=int, default=0, help="walking pedestrians (default 0)")
+    # the task's flags, generated from bevnav.task.EnvSpec; a recipe may set some (flags win)
+    add_spec_arguments(p, aliases={"max_steps": ("--max-episode-steps",)},
+                       defaults={"velocity_weight": "from --recipe: tuned, fast, frozen 0.5; paper 1.0",
+                                 "progress_weight": "from --recipe: tuned, fast, frozen 10; paper 1.0",
+                                 "cloud_history": "from --recipe: 0; frozen-memory 3",
+                                 "history_stride": "from --recipe: 1; frozen-memory 3",
+                                 "history_points": "from --recipe: 0 (all); frozen-memory 256"})
     p.add_argument("--steps", type=int, default=None,
                    help="env steps in total (default 200000; with --resume: a new total to extend the run)")
     p.add_argument("--seed", type=int, default=0)
@@ -36,7 +42,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-keep-policies", action="store_true",
                    help="do not keep a policy per evaluation under RUN/policies/ (~2 MB each, cpu preset)")
     p.add_argument("--buffer-size", type=int, default=100_000, help="replay capacity in rows (default 100000)")
-    p.add_argument("--max-episode-steps", type=int, default=500, help="episode limit in steps (default 500)")
     p.add_argument("--k", type=int, default=None, help="TCL prediction window K (bevnav; 0 disables TCL)")
     p.add_argument("--aux-rows", type=int, default=None,
                    help="batch rows the SCL/TCL/CURL losses use, sequences for MLR (default 0: all; "
@@ -62,17 +67,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shift", type=float, default=None, help="random-shift magnitude in metres (default 0.01)")
     p.add_argument("--lr-decay-every", type=int, default=None, help="updates between lr halvings (default: none)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: all cores)")
-    p.add_argument("--velocity-weight", type=float, default=None,
-                   help="weight of the reward's v - |w| term (paper 1.0, official code 0.5; default from --recipe)")
-    p.add_argument("--progress-weight", type=float, default=None,
-                   help="weight of the reward's d_prev - d term (paper 1.0; default from --recipe)")
-    p.add_argument("--sensor", default="d435", choices=["d435", "vlp16"],
-                   help="the robot's sensor: the paper's D435 depth camera (default, 85 deg) or a VLP-16 lidar "
-                        "(front 180 deg)")
-    p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
-                   help="collision model: a 0.3 m disc about base_link (default) or the P3-DX's 0.44 x 0.38 m "
-                        "rectangle")
-    add_history_arguments(p)
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
                    help="stop as Ctrl-C would after this many hours (checkpoint written; exit code 124; "
@@ -94,18 +88,6 @@ def ignored_on_resume(args: argparse.Namespace) -> list[str]:
     defaults = vars(p.parse_args([]))
     return [option(k) for k, v in vars(args).items()
             if k in defaults and k not in RESUME_OPTIONS and v != defaults[k]]
-
-
-def add_history_arguments(p: argparse.ArgumentParser, what: str = "") -> None:
-    """``--cloud-history``, ``--history-stride``, ``--history-points`` (TrainConfig's
-    ``cloud_history``, ``history_stride``, ``history_points``); ``what`` opens the first help."""
-    p.add_argument("--cloud-history", type=int, default=0, metavar="FRAMES",
-                   help=f"{what}append this many past clouds to each observation's, moved into the current frame "
-                        "with the robot's motion (a memory of what left the view; point-cloud methods; default 0)")
-    p.add_argument("--history-stride", type=int, default=1, metavar="STEPS",
-                   help="steps between those past clouds (default 1: the last FRAMES steps)")
-    p.add_argument("--history-points", type=int, default=0, metavar="N",
-                   help="keep N points of each past cloud (a uniform sample; default 0: all 1024)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -147,27 +129,24 @@ def _run(args: argparse.Namespace) -> dict:
 def config_from_args(args: argparse.Namespace):
     """The :class:`~bevnav.runs.TrainConfig` of a new run: the options, with ``--recipe``'s
     values (:data:`bevnav.runs.RECIPES`) where an option that defaults to it is not given."""
-    from bevnav.cli import field_as_flag
+    from bevnav.cli import field_as_flag, given_spec_fields
     from bevnav.errors import BevnavError
     from bevnav.runs import recipe_config
 
     sac_over = {k: v for k, v in (("k", args.k), ("aux_rows", args.aux_rows), ("shift", args.shift),
                                   ("pool", args.pool), ("n_step", args.n_step),
                                   ("lr_decay_every", args.lr_decay_every)) if v is not None}
-    out = args.out or f"runs/{args.method}-{pathlib.Path(args.world).stem}-s{args.seed}"
-    fields = dict(world=args.world, pedestrians=args.pedestrians,
-                  steps=args.steps if args.steps is not None else 200_000,
+    env = given_spec_fields(args)  # else the recipe's (or EnvSpec's default)
+    out = args.out or f"runs/{args.method}-{pathlib.Path(env.get('world', 'square')).stem}-s{args.seed}"
+    fields = dict(steps=args.steps if args.steps is not None else 200_000,
                   seed=args.seed, out=out, device=args.device, warmup=args.warmup, eval_every=args.eval_every,
                   eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every, log_every=args.log_every,
                   save_buffer=not args.no_save_buffer, keep_policies=not args.no_keep_policies,
-                  buffer_size=args.buffer_size,
-                  max_steps=args.max_episode_steps, threads=args.threads,
-                  sensor=args.sensor, collision=args.collision, cloud_history=args.cloud_history,
-                  history_stride=args.history_stride, history_points=args.history_points)
-    fields.update({k: getattr(args, k) for k in ("num_envs", "updates_per_step", "velocity_weight", "progress_weight",
-                                                 "freeze_encoder_at", "frozen_updates_per_step", "frozen_batch_size")
+                  buffer_size=args.buffer_size, threads=args.threads, **env)
+    fields.update({k: getattr(args, k) for k in ("num_envs", "updates_per_step", "freeze_encoder_at",
+                                                 "frozen_updates_per_step", "frozen_batch_size")
                    if getattr(args, k) is not None})  # else the recipe's (or the dataclass default)
     try:
         return recipe_config(args.method, args.recipe, args.preset, sac_overrides=sac_over, **fields)
     except BevnavError as exc:  # TrainConfig names its field ("num_envs: ..."); the user typed a flag
-        raise field_as_flag(exc, args, {"max_steps": "max_episode_steps"}) from None
+        raise field_as_flag(exc, args) from None

@@ -34,7 +34,7 @@ class TorchPolicy:
     def __init__(self, path, threads: int = 1):
         import torch
 
-        from bevnav.runs import history_kwargs, load_policy
+        from bevnav.runs import load_policy
 
         if threads > 0:
             torch.set_num_threads(threads)
@@ -43,7 +43,7 @@ class TorchPolicy:
         if self.agent.encoder.modality != "points":
             raise BevnavError(f"{path}: a {self.config.sac.encoder!r} policy reads depth images; "
                               f"the ROS node feeds point clouds (bev or pointnet policies)")
-        self.history = history_kwargs(self.config)["history"]  # past clouds the node adds (bevnav.ros.node)
+        self.history = self.config.env.history()  # past clouds the node adds (bevnav.ros.node)
 
     def __call__(self, points, goal, prev_action) -> np.ndarray:
         torch = self._torch
@@ -81,11 +81,12 @@ class OnnxPolicy:
             raise BevnavError(f"{path}: not a bevnav policy (inputs {list(names)}, expected {list(INPUTS)})")
         self.metadata = meta
         self.config = json.loads(meta["config"]) if "config" in meta else {}
-        from bevnav.robot.history import history_config
+        from bevnav.task import SPEC_FIELDS, EnvSpec
 
-        # past clouds the node adds (bevnav.ros.node), as TorchPolicy.history
-        self.history = history_config(self.config.get("cloud_history", 0), self.config.get("history_stride", 1),
-                                      self.config.get("history_points", 0))
+        # past clouds the node adds (bevnav.ros.node), as TorchPolicy.history; the task's fields
+        # are the config's [env] table (flat in exports from before it)
+        env = self.config.get("env", self.config)
+        self.history = EnvSpec(**{k: env[k] for k in SPEC_FIELDS if k in env}).history()
 
     def __call__(self, points, goal, prev_action) -> np.ndarray:
         feed = {"points": np.asarray(points, np.float32)[None],

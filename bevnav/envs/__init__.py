@@ -1,10 +1,11 @@
 """Gymnasium environments: ``NavEnv`` (one world) and ``NavVecEnv`` (N worlds stepped in one batch)."""
 
 from bevnav.envs.core import RewardConfig
+from bevnav.task import EnvSpec
 from bevnav.envs.nav_env import NavEnv
 from bevnav.envs.vec_env import NavVecEnv
 
-__all__ = ["NavEnv", "NavVecEnv", "RewardConfig", "RosNavEnv", "make_env", "make_vec_env"]
+__all__ = ["EnvSpec", "NavEnv", "NavVecEnv", "RewardConfig", "RosNavEnv", "make_env", "make_vec_env"]
 
 
 def __getattr__(name: str):
@@ -16,19 +17,20 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def make_env(world="square", pedestrians: int = 0, sensor="d435", depth_image: bool = False, max_steps: int = 500,
-             seed: int | None = None, render_mode: str | None = None, **kwargs) -> NavEnv:
-    """A single navigation env. ``seed`` seeds its first ``reset()`` (later resets continue the stream)."""
-    return NavEnv(world=world, pedestrians=pedestrians, sensor=sensor, depth_image=depth_image, max_steps=max_steps,
-                  render_mode=render_mode, seed=seed, **kwargs)
+def make_env(spec: EnvSpec | str = "square", *, seed: int | None = None, render_mode: str | None = None,
+             **changes) -> NavEnv:
+    """A single navigation env posing ``spec`` (an :class:`~bevnav.task.EnvSpec`, or a world name
+    or path) with ``changes`` (EnvSpec fields, e.g. ``make_env("lobby", pedestrians=20)``).
+    ``seed`` seeds its first ``reset()`` (later resets continue the stream)."""
+    return NavEnv(spec, render_mode=render_mode, seed=seed, **changes)
 
 
-def make_vec_env(world="square", pedestrians: int = 0, sensor="d435", depth_image: bool = False,
-                 max_steps: int = 500, seed: int | None = None, num_envs: int = 1, autoreset_mode="next_step",
-                 render_mode: str | None = None, **kwargs) -> NavVecEnv:
-    """N worlds stepped in one batched call; env i is seeded with ``seed + i``."""
-    return NavVecEnv(num_envs=num_envs, world=world, pedestrians=pedestrians, sensor=sensor, depth_image=depth_image,
-                     max_steps=max_steps, autoreset_mode=autoreset_mode, render_mode=render_mode, seed=seed, **kwargs)
+def make_vec_env(spec: EnvSpec | str = "square", *, num_envs: int = 1, seed: int | None = None,
+                 autoreset_mode="next_step", render_mode: str | None = None, **changes) -> NavVecEnv:
+    """``num_envs`` copies of ``spec`` (as :func:`make_env`'s) stepped in one batched call; env i
+    is seeded with ``seed + i``."""
+    return NavVecEnv(spec, num_envs=num_envs, autoreset_mode=autoreset_mode, render_mode=render_mode, seed=seed,
+                     **changes)
 
 
 def _register() -> None:

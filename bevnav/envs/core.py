@@ -15,33 +15,13 @@ Action, observation and reward follow DESIGN.md:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 from gymnasium import spaces
 
+from bevnav.robot.history import CloudHistory
 from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_action  # noqa: F401 - re-exported
 from bevnav.sim.world import BatchedWorld
-
-
-@dataclass(frozen=True)
-class RewardConfig:
-    """Paper eq. 1: ``velocity_weight * (v - |w|) + progress_weight * (d_prev - d)`` per step.
-
-    The defaults are the paper's (1, 1); the official code uses ``velocity_weight`` 0.5. Both
-    make goal-seeking hard to learn: the speed term pays for driving in any direction and
-    charges every turn, while progress pays at most 0.1 per step, so agents learn to drive
-    fast and straight (tools/reward_ablation.py, docs/experiments.md "Does it learn?"). bevnav's training
-    recipe uses (0.5, 10): ``10 (d_prev - d)`` is potential-based shaping with potential
-    ``-10 d`` plus a ``10 (1 - gamma) d`` per-step distance penalty, so it rewards nothing the
-    task does not want; evaluation always scores the defaults (the paper's reward).
-    This departs from DESIGN.md's reward for training only."""
-
-    goal_radius: float = 0.2  # eta_D, m
-    goal_reward: float = 80.0  # r_g
-    collision_reward: float = -100.0  # r_c
-    velocity_weight: float = 1.0
-    progress_weight: float = 1.0  # weight of d_prev - d (1.0 in the paper and the official code)
+from bevnav.task import EnvSpec, RewardConfig  # noqa: F401 - RewardConfig re-exported
 
 
 INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_length",
@@ -84,21 +64,19 @@ def check_actions(actions: np.ndarray, num_envs: int) -> np.ndarray:
 
 
 class NavCore:
-    """Rewards, terminations and observations for a :class:`BatchedWorld`."""
+    """Rewards, terminations and observations for ``num_envs`` copies of the task ``spec``
+    (one :class:`BatchedWorld`)."""
 
-    def __init__(self, world: BatchedWorld, max_steps: int = 500, depth_image: bool = False,
-                 reward: RewardConfig = RewardConfig(), history=None):
-        if max_steps < 1:
-            raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
-        self.world = world
-        self.history = None  # past clouds: a bevnav.robot.history.HistoryConfig
+    def __init__(self, spec: EnvSpec, num_envs: int = 1):
+        self.spec = spec
+        self.world = world = BatchedWorld(spec.world, num_envs, spec.pedestrians, spec.sensor, spec.robot())
+        history = spec.history()
+        self.history = None  # past clouds: a bevnav.robot.history.CloudHistory
         if history is not None:
-            from bevnav.robot.history import CloudHistory
-
             self.history = CloudHistory(world.num_envs, world.sensor.cfg.num_points, history)
-        self.max_steps = int(max_steps)
-        self.depth_image = depth_image
-        self.reward_cfg = reward
+        self.max_steps = spec.max_steps
+        self.depth_image = spec.depth_image
+        self.reward_cfg = spec.reward()
         E = world.num_envs
         self.steps = np.zeros(E, np.int64)
         self.prev_dist = np.zeros(E)

@@ -7,38 +7,32 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from bevnav.envs.core import NavCore, RewardConfig, check_actions, noise_streams
-from bevnav.sim.world import BatchedWorld, RobotConfig
+from bevnav.envs.core import NavCore, check_actions, noise_streams
+from bevnav.task import EnvSpec, env_spec
 
 
 class NavEnv(gym.Env):
     """Goal-driven map-less navigation from a depth-camera point cloud.
 
     Args:
-        world: ``"square"``, ``"lobby"`` or the path of a scenario TOML file.
-        pedestrians: how many of the scenario's pedestrians walk (0..max).
-        sensor: ``"d435"`` (depth camera, default) or ``"vlp16"`` (lidar), or a ``SensorConfig``.
-        depth_image: also return the ``depth`` image (H, W) for image methods.
-        max_steps: steps of 0.1 s before the episode is truncated.
+        spec: the task (:class:`bevnav.task.EnvSpec`: world, pedestrians, sensor, collision model,
+            episode limit, reward weights, past clouds), or a world name or path; keyword
+            arguments named as EnvSpec's fields change it (``NavEnv("lobby", pedestrians=20)``).
         seed: seeds the first ``reset()`` called without a seed (later resets continue the stream).
             Episodes come from the env's ``np_random``, sensor noise from a child stream of it, so
             the k-th episode after a seeded reset does not depend on the actions taken before it.
         render_mode: ``None`` or ``"rgb_array"`` (top-down view beside the cloud seen from above).
-        history: past clouds to append to each observation's, moved into the current frame
-            (a :class:`bevnav.robot.history.HistoryConfig`); None: none.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, world="square", pedestrians: int = 0, sensor="d435", depth_image: bool = False,
-                 max_steps: int = 500, render_mode: str | None = None, robot: RobotConfig = RobotConfig(),
-                 reward: RewardConfig = RewardConfig(), crowd_params=None, seed: int | None = None,
-                 history=None):
+    def __init__(self, spec: EnvSpec | str = "square", *, render_mode: str | None = None, seed: int | None = None,
+                 **changes):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.core = NavCore(BatchedWorld(world, 1, pedestrians, sensor, robot, crowd_params), max_steps,
-                            depth_image, reward, history)
+        self.env_spec = env_spec(spec, **changes)  # (gym.Env.spec is the registry's entry)
+        self.core = NavCore(self.env_spec, 1)
         self.world = self.core.world
         self.observation_space = self.core.observation_space()
         self.action_space = self.core.action_space()

@@ -9,8 +9,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from bevnav.envs.core import INFO_KEYS, NavCore, RewardConfig, check_actions, noise_streams
-from bevnav.sim.world import BatchedWorld, RobotConfig
+from bevnav.envs.core import INFO_KEYS, NavCore, check_actions, noise_streams
+from bevnav.task import EnvSpec, env_spec
 
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 
@@ -26,23 +26,20 @@ class NavVecEnv(VectorEnv):
     Autoreset follows Gymnasium: ``"next_step"`` (default; the step after an episode ends resets
     that env and returns its first observation, reward 0) or ``"same_step"`` (reset at once;
     the last observation is in ``info["final_obs"]`` and its info in ``info["final_info"]``).
-    ``history``: as :class:`~bevnav.envs.nav_env.NavEnv`'s.
+    ``spec`` and its keyword changes: as :class:`~bevnav.envs.nav_env.NavEnv`'s.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, num_envs: int = 1, world="square", pedestrians: int = 0, sensor="d435",
-                 depth_image: bool = False, max_steps: int = 500, autoreset_mode: str = "next_step",
-                 render_mode: str | None = None, robot: RobotConfig = RobotConfig(),
-                 reward: RewardConfig = RewardConfig(), crowd_params=None, seed: int | None = None,
-                 history=None):
+    def __init__(self, spec: EnvSpec | str = "square", *, num_envs: int = 1, autoreset_mode: str = "next_step",
+                 render_mode: str | None = None, seed: int | None = None, **changes):
         if num_envs < 1:
             raise ValueError(f"num_envs: must be >= 1, got {num_envs}")
         if autoreset_mode not in _MODES:
             raise ValueError(f"autoreset_mode: expected one of {list(_MODES)}, got {autoreset_mode!r}")
         self.num_envs = int(num_envs)
-        self.core = NavCore(BatchedWorld(world, num_envs, pedestrians, sensor, robot, crowd_params), max_steps,
-                            depth_image, reward, history)
+        self.env_spec = env_spec(spec, **changes)
+        self.core = NavCore(self.env_spec, self.num_envs)
         self.world = self.core.world
         self.single_observation_space = self.core.observation_space()
         self.single_action_space = self.core.action_space()

@@ -3,7 +3,8 @@
 ``square-cpu.pt`` is a policy file (encoder + actor, ``bevnav train``'s ``policy.pt``) with the
 ``cpu`` preset, trained in Square-World: the best of the long runs when it was copied here.
 ``card.json`` beside it says which run and method, at which step, and its evaluation on 100
-fixed episodes (``tools/snapshot_runs.py --pretrained RUN|RUN@STEP|best`` refreshes both).
+fixed episodes (written by ``tools/snapshot_runs.py``, removed since: to ship another policy,
+copy its ``policy.pt`` here and write its card from ``bevnav eval --json``).
 """
 
 from __future__ import annotations

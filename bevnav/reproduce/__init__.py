@@ -3,7 +3,8 @@ and evaluates what is missing (:mod:`.runner`), the Markdown reports (:mod:`.rep
 the summary of all three (:mod:`.summary`)."""
 
 from bevnav.reproduce.report import write_table
-from bevnav.reproduce.runner import Plan, ReproduceConfig, execute, plan, run_config
+from bevnav.reproduce.config import ReproduceConfig, run_config
+from bevnav.reproduce.runner import Plan, execute, plan
 from bevnav.reproduce.summary import write_summary
 from bevnav.reproduce.tables import Row, RunSpec, Table, get_table, load_tables, merge_tables, select_tables
 

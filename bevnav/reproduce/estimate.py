@@ -262,8 +262,8 @@ class PlanEstimate:
 
 def plan_estimate(p, rc) -> PlanEstimate:
     """:class:`PlanEstimate` of a :class:`~bevnav.reproduce.runner.Plan` under ``rc``
-    (a :class:`~bevnav.reproduce.runner.ReproduceConfig`)."""
-    from bevnav.reproduce.runner import logged_step
+    (a :class:`~bevnav.reproduce.config.ReproduceConfig`)."""
+    from bevnav.reproduce.cache import logged_step
 
     out = pathlib.Path(rc.out)
     left = list(p.train) + [(spec, "busy") for spec, _ in p.busy]

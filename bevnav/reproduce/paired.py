@@ -135,6 +135,21 @@ def compare_runs(a_runs: list[pathlib.Path], b_runs: list[pathlib.Path], collisi
     return lines
 
 
+def compare_reports(a_paths: list[pathlib.Path], b_paths: list[pathlib.Path]) -> list[dict]:
+    """Paired comparison of evaluation JSONs (``bevnav eval --json``; the i-th of A with the i-th
+    of B, all pooled): one line as :func:`compare_runs`' (setting ``"given"``, collision model
+    from the reports)."""
+    if len(a_paths) != len(b_paths):
+        raise UnpairedReports(f"{len(a_paths)} evaluations for A but {len(b_paths)} for B (the i-th of one is "
+                              "paired with the i-th of the other)")
+    # each report named by its file (a refusal says which pair was not played on the same episodes)
+    a, b = ([{**json.loads(pathlib.Path(p).read_text()), "checkpoint": str(p)} for p in paths]
+            for paths in (a_paths, b_paths))
+    models = sorted({r.get("collision_model", "disc") for r in [*a, *b]})
+    return [{"setting": "given", "collision": "/".join(models), **paired_stats(a, b),
+             "a": outcomes(a), "b": outcomes(b)}]
+
+
 def compare_table(lines: list[dict]) -> list[str]:
     """:func:`compare_runs`' lines as a Markdown table."""
     out = ["| setting | collision | episodes | SR A | SR B | A - B [95%] | A only | B only | exact McNemar p | "

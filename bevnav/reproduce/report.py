@@ -9,34 +9,20 @@ seed's evaluation (Wilson for SR, bootstrap for the rest), marked as such.
 from __future__ import annotations
 
 import json
-import math
 import pathlib
 import shutil
 from collections import Counter
 
-import numpy as np
-
-from bevnav.reproduce.runner import (ReproduceConfig, eval_paths, floor_eval, logged_step, report_commit,
-                                     report_eval_code)
+from bevnav.reproduce.cache import eval_paths, logged_step, report_commit, report_eval_code
+from bevnav.reproduce.cells import (DIGITS, LIST_SEEDS_UP_TO, episode_interval, format_cell, num_or_nan, paper_cell,
+                                    row_results, seed_cell)
+from bevnav.reproduce.config import ReproduceConfig
+from bevnav.reproduce.jobs import floor_eval
 from bevnav.reproduce.tables import METRICS, Row, RunSpec, Table
 
-DIGITS = {"sr": 2, "velocity": 2, "spl": 2, "reward": 1}
 COLLISIONS = {"disc": "collisions within the env's 0.3 m disc about base_link",
               "footprint": "collisions of the P3-DX's own 0.44 x 0.38 m footprint (`--collision footprint`)"}
 COLLISION_TITLES = {"disc": "0.3 m disc", "footprint": "P3-DX footprint"}  # the same, in a figure's title
-
-
-def seed_interval(values: list[float], level: float = 0.95) -> tuple[float, float]:
-    """Mean and the half-width of Student's t interval over per-seed values (NaN for n < 2)."""
-    from scipy import stats
-
-    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], np.float64)
-    if len(x) == 0:
-        return float("nan"), float("nan")
-    if len(x) < 2:
-        return float(x[0]), float("nan")
-    half = stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
-    return float(x.mean()), float(half)
 
 
 def row_reports(row: Row, rc: ReproduceConfig) -> dict[int, dict]:
@@ -56,7 +42,7 @@ def table_reports(table: Table, rc: ReproduceConfig) -> list[dict[int, dict]]:
 
 
 def code_line(evals: list[dict[int, dict]]) -> str:
-    """Which evaluation codes wrote a table's evaluations (:func:`~bevnav.reproduce.runner.report_eval_code`),
+    """Which evaluation codes wrote a table's evaluations (:func:`~bevnav.reproduce.cache.report_eval_code`),
     most used first, each with the commits that ran it.
 
     One policy's evaluation moves by a few episodes between versions of the simulator, encoders
@@ -97,7 +83,7 @@ def code_line(evals: list[dict[int, dict]]) -> str:
 
 def redone_note(evals: list[dict[int, dict]]) -> str:
     """`` N of them redid an evaluation of another code: K of their M episodes end otherwise.``
-    from the reports' ``replaced`` record (:func:`~bevnav.reproduce.runner.replaced_report`),
+    from the reports' ``replaced`` record (:func:`~bevnav.reproduce.jobs.replaced_report`),
     so a ``--same-code`` redo says what it moved; ``""`` when none did."""
     redone = [r for reports in evals for r in reports.values()
               if r.get("replaced") and r["replaced"].get("eval_code") != report_eval_code(r)]
@@ -107,22 +93,6 @@ def redone_note(evals: list[dict[int, dict]]) -> str:
     episodes = sum(len(r.get("episodes", ())) for r in redone)
     return (f" {len(redone)} of them redid an evaluation of another code: {changed} of their {episodes} "
             f"episodes {'ends' if changed == 1 else 'end'} otherwise.")
-
-
-def row_results(reports: dict[int, dict]) -> dict:
-    """Per-seed metrics of one row from its evaluation reports (seed -> report, as
-    :func:`row_reports` gives); ``seeds`` counts them."""
-    reports = list(reports.values())
-    out = {"seeds": len(reports), "steps": sorted({r["policy_step"] for r in reports})}
-    for m in METRICS:
-        vals = [r["metrics"].get(m) for r in reports]
-        vals = [float("nan") if v is None else float(v) for v in vals]
-        mean, half = seed_interval(vals)
-        if len(reports) == 1:  # the episode-level interval, which need not be symmetric
-            half = _episode_interval(reports[0]["metrics"], m)
-        out[m] = (mean, half)
-        out[f"{m}_per_seed"] = vals
-    return out
 
 
 def run_states(table: Table, rc: ReproduceConfig) -> list[str]:
@@ -141,45 +111,12 @@ def run_states(table: Table, rc: ReproduceConfig) -> list[str]:
     return lines
 
 
-def _num(v) -> float:
-    return float("nan") if v is None else float(v)
-
-
-def _episode_interval(metrics: dict, name: str):
-    """``(lo, hi)`` of one evaluation's ``<name>_ci``, or NaN when it has none."""
-    lo, hi = metrics.get(f"{name}_ci") or (None, None)
-    return (lo, hi) if lo is not None and hi is not None else float("nan")
-
-
 def recipe_text(rc: ReproduceConfig) -> str:
     """The training settings that depart from the paper, in words."""
     t = rc.train
     pool = rc.sac.get("pool", "max")
     return (f"reward weights velocity {t.get('velocity_weight', 1.0):g} / progress {t.get('progress_weight', 1.0):g} "
             f"(paper 1 / 1) and BEV pooling {pool}{' (paper)' if pool == 'max' else ' (paper: max)'}")
-
-
-#: up to this many seeds a cell also lists each seed's value (a t-interval over 2 or 3 values is wide)
-LIST_SEEDS_UP_TO = 5
-
-
-def format_cell(mean: float, spread, digits: int, per_seed: list[float] | None = None) -> str:
-    """``mean ± half`` (seeds; with each seed's value in brackets for a few seeds) or
-    ``mean [lo, hi]`` (one seed's episode interval)."""
-    if not math.isfinite(mean):
-        return "–"
-    s = f"{mean:.{digits}f}"
-    if isinstance(spread, tuple):
-        return s + f" [{spread[0]:.{digits}f}, {spread[1]:.{digits}f}]"
-    s += f" ± {spread:.{digits}f}" if math.isfinite(spread) else ""
-    if per_seed and 2 <= len(per_seed) <= LIST_SEEDS_UP_TO:
-        s += " (" + ", ".join(f"{v:.{digits}f}" for v in per_seed) + ")"
-    return s
-
-
-def paper_cell(row: Row, metric: str) -> str:
-    """The paper's number for a row's metric, or "–" for a row beyond the paper's tables."""
-    return f"{row.paper[metric]:.{DIGITS[metric]}f}" if row.in_paper else "–"
 
 
 def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
@@ -264,14 +201,9 @@ def _setting_label(world: str, pedestrians: int) -> str:
 
 
 #: the steps, as fractions of the step budget, at which "How fast they learn" reads each curve
+
+
 CURVE_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
-
-
-def _seed_cell(values: list[float], digits: int = 2) -> str:
-    """Mean ± t-interval over the seeds with a value (each listed), or the one value, or "–"."""
-    values = [v for v in values if math.isfinite(v)]
-    mean, half = seed_interval(values)
-    return format_cell(mean, half, digits, values)
 
 
 def learning_speed_lines(groups: dict[str, list[pathlib.Path]], rc: ReproduceConfig) -> list[str]:
@@ -293,8 +225,8 @@ def learning_speed_lines(groups: dict[str, list[pathlib.Path]], rc: ReproduceCon
              "|" + "---|" * (len(at) + 3)]
     for label, runs in groups.items():
         summaries = [curve_summary(r, at, rc.steps) for r in runs]
-        cells = [_seed_cell([x["sr_at"][s] for x in summaries]) for s in at]
-        cells += [_seed_cell([x[key] for x in summaries]) for key in ("mean_eval_sr", "train_success")]
+        cells = [seed_cell([x["sr_at"][s] for x in summaries]) for s in at]
+        cells += [seed_cell([x[key] for x in summaries]) for key in ("mean_eval_sr", "train_success")]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
 
@@ -322,7 +254,7 @@ def endings_section(table: Table, evals: list[dict[int, dict]], collision: str, 
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
     """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots);
     ``<table>-footprint.md`` for evaluations with the footprint collision model."""
-    from bevnav.report import plot_curves, plot_method_curves, plot_results
+    from bevnav.report import plot_results
 
     results_dir = pathlib.Path(results_dir)
     stem = table.name + ("" if rc.collision == "disc" else f"-{rc.collision}")
@@ -330,6 +262,32 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
     fig_dir.mkdir(parents=True, exist_ok=True)
     evals = table_reports(table, rc)
     rows = [(row, row_results(ev)) for row, ev in zip(table.rows, evals)]
+    lines = _header_lines(table, rc, rows, evals, command)
+    lines += _row_lines(table, rows)
+    floor_lines, floors = _floor_lines(table, rc)
+    lines += floor_lines
+    note = beyond_paper_note(table)
+    if note:
+        lines += ["", note]
+    groups: dict[str, list[dict]] = {}
+    for row, res in rows:
+        groups.setdefault(_setting_label(row.world, row.pedestrians), []).append(
+            {"method": _label(row, table), "values": {m: res[f"{m}_per_seed"] for m in METRICS}, "paper": row.paper})
+    glance = plot_results(groups, floors, fig_dir / "results.png", title=f"{table.name}: ours beside the paper")
+    lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
+    lines += paired_lines(table, evals)
+    lines += endings_section(table, evals, rc.collision, fig_dir, stem)
+    lines += ["", "## Runs", "", f"What the table's {rc.seeds} seeds need, and how far each is:", "",
+              *run_states(table, rc)]
+    lines += _curve_lines(table, rc, fig_dir, stem)
+    lines += _trajectory_lines(rows, rc, fig_dir, stem)
+    path = results_dir / f"{stem}.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _header_lines(table: Table, rc: ReproduceConfig, rows: list, evals: list, command: str) -> list[str]:
+    """The title, what was run and how it is scored, the command, the evaluation codes."""
     seeds_seen = max((r["seeds"] for _, r in rows), default=0)
     ci_note = (f"mean ± 95% t-interval over seeds (each seed's value in brackets, in seed order, up to "
                f"{LIST_SEEDS_UP_TO} seeds)" if seeds_seen > 1
@@ -345,12 +303,15 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
              "episodes.", "",
              f"Produced by `{command}`.", ""]
     codes = code_line(evals)
-    if codes:
-        lines += [codes, ""]
+    return lines + ([codes, ""] if codes else [])
+
+
+def _row_lines(table: Table, rows: list) -> list[str]:
+    """The table's header and one line per row: ours (mean, interval, per seed) beside the paper."""
     extra = "| K " if table.name == "table3" else ""
-    lines.append(f"| world | pedestrians | method {extra}| seeds | steps | SR ours | SR paper | velocity ours "
-                 "| velocity paper | SPL ours | SPL paper | reward ours | reward paper |")
-    lines.append("|" + "---|" * (13 + bool(extra)))
+    lines = [f"| world | pedestrians | method {extra}| seeds | steps | SR ours | SR paper | velocity ours "
+             "| velocity paper | SPL ours | SPL paper | reward ours | reward paper |",
+             "|" + "---|" * (13 + bool(extra))]
     for row, res in rows:
         k = f"| {3 if row.k is None else row.k} " if extra else ""
         cells = []
@@ -359,50 +320,54 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
         steps = "/".join(f"{n / 1000:.4g}k" if n >= 1000 else str(n) for n in res["steps"]) or "–"
         lines.append(f"| {row.world} | {row.pedestrians} | {row.method} {k}| {res['seeds']} | {steps} | "
                      + " | ".join(cells) + " |")
-    # the floor: a scripted goal-seeker that ignores obstacles, on the same episode sets
-    floors = {}
+    return lines
+
+
+def _floor_lines(table: Table, rc: ReproduceConfig) -> tuple[list[str], dict]:
+    """The floor: the scripted goal-seeker (ignores obstacles) on the same episode sets; the
+    lines and its metrics per setting."""
+    extra = table.name == "table3"
+    lines, floors = [], {}
     for world, peds in sorted({(row.world, row.pedestrians) for row in table.rows}):
         m = floors[_setting_label(world, peds)] = floor_eval(world, peds, rc)["metrics"]
         cells = []
         for name in METRICS:
-            cells += [format_cell(_num(m.get(name)), _episode_interval(m, name), DIGITS[name]), "–"]
+            cells += [format_cell(num_or_nan(m.get(name)), episode_interval(m, name), DIGITS[name]), "–"]
         k = "| – " if extra else ""
         lines.append(f"| {world} | {peds} | goal-seeker (scripted floor) {k}| – | – | " + " | ".join(cells) + " |")
     lines += ["", "goal-seeker: turns to the goal and drives, ignoring the cloud "
               "(`bevnav eval --scripted`); its SR is what reaching goals with nothing in the way gives."]
-    note = beyond_paper_note(table)
-    if note:
-        lines += ["", note]
-    groups: dict[str, list[dict]] = {}
-    for row, res in rows:
-        label = _label(row, table)
-        groups.setdefault(_setting_label(row.world, row.pedestrians), []).append(
-            {"method": label, "values": {m: res[f"{m}_per_seed"] for m in METRICS}, "paper": row.paper})
-    glance = plot_results(groups, floors, fig_dir / "results.png", title=f"{table.name}: ours beside the paper")
-    lines += ["", f"![{table.name} at a glance]({stem}/{glance.name})"]
-    lines += paired_lines(table, evals)
-    lines += endings_section(table, evals, rc.collision, fig_dir, stem)
-    lines += ["", "## Runs", "", f"What the table's {rc.seeds} seeds need, and how far each is:", "",
-              *run_states(table, rc)]
-    # learning curves of every run the table uses, and seed 0's trajectories per row
+    return lines, floors
+
+
+def _curve_lines(table: Table, rc: ReproduceConfig, fig_dir: pathlib.Path, stem: str) -> list[str]:
+    """The learning curves of every run the table uses (per method, and every run with its
+    losses) and the learning-speed lines."""
+    from bevnav.report import plot_curves, plot_method_curves
+
     specs = sorted(table.runs(rc.seeds), key=RunSpec.method_key)
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in specs]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
-    if run_dirs:
-        groups: dict[str, list[pathlib.Path]] = {}
-        for spec in specs:
-            d = pathlib.Path(rc.out) / spec.name
-            if d in run_dirs:
-                groups.setdefault(spec.method + ("" if spec.k is None else f" K={spec.k}"), []).append(d)
-        per_method = plot_method_curves(groups, fig_dir / "curves_by_method.png",
-                                        title=f"{table.name}: training, per method")
-        curves = plot_curves(run_dirs, fig_dir / "curves.png", title=f"{table.name}: training runs")
-        lines += ["", "## Learning curves", "",
-                  "The trainer's periodic evaluations (`eval_episodes` fixed episodes, training reward) and the "
-                  "training episodes' success, mean over seeds with the min-max band:", "",
-                  f"![learning curves per method]({stem}/{per_method.name})", "",
-                  "Every run, with its losses:", "", f"![learning curves]({stem}/{pathlib.Path(curves).name})"]
-        lines += learning_speed_lines(groups, rc)
+    if not run_dirs:
+        return []
+    groups: dict[str, list[pathlib.Path]] = {}
+    for spec in specs:
+        d = pathlib.Path(rc.out) / spec.name
+        if d in run_dirs:
+            groups.setdefault(spec.method + ("" if spec.k is None else f" K={spec.k}"), []).append(d)
+    per_method = plot_method_curves(groups, fig_dir / "curves_by_method.png",
+                                    title=f"{table.name}: training, per method")
+    curves = plot_curves(run_dirs, fig_dir / "curves.png", title=f"{table.name}: training runs")
+    lines = ["", "## Learning curves", "",
+             "The trainer's periodic evaluations (`eval_episodes` fixed episodes, training reward) and the "
+             "training episodes' success, mean over seeds with the min-max band:", "",
+             f"![learning curves per method]({stem}/{per_method.name})", "",
+             "Every run, with its losses:", "", f"![learning curves]({stem}/{pathlib.Path(curves).name})"]
+    return lines + learning_speed_lines(groups, rc)
+
+
+def _trajectory_lines(rows: list, rc: ReproduceConfig, fig_dir: pathlib.Path, stem: str) -> list[str]:
+    """Seed 0's trajectory plot per row, copied beside the report."""
     shots = []
     for row, _ in rows:
         _, png = eval_paths(pathlib.Path(rc.out) / row.run(0).name, row.world, row.pedestrians, rc.collision)
@@ -410,8 +375,4 @@ def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Pa
             dst = fig_dir / f"{row.run(0).name}_{row.setting}.png"
             shutil.copy2(png, dst)
             shots.append(f"![{row.run(0).name} in {row.setting}]({stem}/{dst.name})")
-    if shots:
-        lines += ["", "## Trajectories (seed 0)", "", *shots]
-    path = results_dir / f"{stem}.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return ["", "## Trajectories (seed 0)", "", *shots] if shots else []

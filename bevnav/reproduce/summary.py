@@ -23,9 +23,10 @@ import re
 
 from bevnav.report import plot_aggregates, plot_paired
 from bevnav.reproduce.aggregate import REPS, MethodAggregate, aggregate, format_estimate
-from bevnav.reproduce.report import (COLLISION_TITLES, COLLISIONS, WORLD_TITLES, format_cell, paper_cell,
-                                     recipe_text, row_reports, row_results)
-from bevnav.reproduce.runner import ReproduceConfig, floor_eval
+from bevnav.reproduce.cells import format_cell, paper_cell, row_results
+from bevnav.reproduce.report import COLLISION_TITLES, COLLISIONS, WORLD_TITLES, recipe_text, row_reports
+from bevnav.reproduce.config import ReproduceConfig
+from bevnav.reproduce.jobs import floor_eval
 from bevnav.reproduce.tables import DEFAULT_K, METRICS, Row, Table
 
 FLOOR = "goal-seeker (floor)"
@@ -161,7 +162,8 @@ def compute_lines(tables: list[Table], rc: ReproduceConfig, parallel: int | None
     import os
 
     from bevnav.reproduce.estimate import configuration_name, logged_hours, median_rate, plan_estimate, run_machines
-    from bevnav.reproduce.runner import logged_step, plan
+    from bevnav.reproduce.cache import logged_step
+    from bevnav.reproduce.runner import plan
     from bevnav.reproduce.tables import merge_tables
 
     p = plan(merge_tables(tables), rc)

@@ -172,132 +172,147 @@ class NodeCore:
 
 def run_node(args) -> int:
     """Run the node until shutdown (``args``: see :mod:`bevnav.commands.ros_node`)."""
-    from bevnav.deploy.cloud import camera_to_base, parse_pose
-    from bevnav.deploy.policy import load_runner
-    from bevnav.errors import BevnavError
-    from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
-    from bevnav.ros.messages import CloudError, decode_pointcloud2, pose2d
-    from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
-    from bevnav.ros.tf import TransformTree
+    RosNode(args).spin()
+    return 0
 
-    rospy = import_rospy()
-    m = import_ros_messages()
-    topics = {k: check_topic(getattr(args, k), "--" + k.replace("_", "-"))
-              for k in ("cloud_topic", "odom_topic", "cmd_topic", "goal_topic")}
-    base_frame = check_frame(args.base_frame, "--base-frame")
-    try:
-        static_to_base = parse_pose(args.camera_pose) if args.camera_pose else camera_to_base()
-        cloud_cfg = CloudConfig(num_points=args.num_points, min_range=args.min_range, max_range=args.max_range,
-                                floor_z=args.floor_z, range_axis=args.range_axis)
-    except ValueError as exc:
-        raise BevnavError(str(exc)) from None
-    if args.tf and m.tf2 is None:
-        raise BevnavError("--tf needs tf2_msgs (apt-get install python3-tf2-msgs)")
-    policy = load_runner(args.checkpoint, args.onnx, args.scripted, args.threads, planner=args.planner)
-    cfg = NodeConfig(rate=args.rate, watchdog=args.watchdog, goal_radius=args.goal_radius, max_v=args.max_v,
-                     max_w=args.max_w, cloud=cloud_cfg, history=getattr(policy, "history", None))
-    core = NodeCore(policy, cfg, seed=args.seed)
 
-    rospy.init_node(args.name, anonymous=False, disable_signals=False)
-    tree = TransformTree() if args.tf else None
-    if tree is not None:
-        rospy.Subscriber("/tf", m.tf2.TFMessage, tree.add_message, queue_size=50)
-        rospy.Subscriber("/tf_static", m.tf2.TFMessage, tree.add_message, queue_size=50)
-    pub = rospy.Publisher(topics["cmd_topic"], m.geometry.Twist, queue_size=1)
-    odom_frame = {"id": ""}
-    warned: dict[str, float] = {}
+class RosNode:
+    """The ROS side of :class:`NodeCore`: subscribers (cloud, odometry, goal; re-subscribed when
+    a publisher comes back), the command and watchdog timers, the Twist publisher (a zero Twist
+    is its last word on shutdown) and throttled warnings."""
 
-    def warn(kind: str, text: str, period: float = 2.0) -> None:
+    def __init__(self, args):
+        from bevnav.deploy.cloud import camera_to_base, parse_pose
+        from bevnav.deploy.policy import load_runner
+        from bevnav.errors import BevnavError
+        from bevnav.ros import messages
+        from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
+        from bevnav.ros.tf import TransformTree
+
+        self.args, self.messages = args, messages  # (decoders imported before the first message)
+        self.rospy = rospy = import_rospy()
+        self.m = m = import_ros_messages()
+        self.topics = {k: check_topic(getattr(args, k), "--" + k.replace("_", "-"))
+                       for k in ("cloud_topic", "odom_topic", "cmd_topic", "goal_topic")}
+        self.base_frame = check_frame(args.base_frame, "--base-frame")
+        try:
+            self.static_to_base = parse_pose(args.camera_pose) if args.camera_pose else camera_to_base()
+            cloud_cfg = CloudConfig(num_points=args.num_points, min_range=args.min_range, max_range=args.max_range,
+                                    floor_z=args.floor_z, range_axis=args.range_axis)
+        except ValueError as exc:
+            raise BevnavError(str(exc)) from None
+        if args.tf and m.tf2 is None:
+            raise BevnavError("--tf needs tf2_msgs (apt-get install python3-tf2-msgs)")
+        self.policy = load_runner(args.checkpoint, args.onnx, args.scripted, args.threads, planner=args.planner)
+        self.cfg = NodeConfig(rate=args.rate, watchdog=args.watchdog, goal_radius=args.goal_radius, max_v=args.max_v,
+                              max_w=args.max_w, cloud=cloud_cfg, history=getattr(self.policy, "history", None))
+        self.core = NodeCore(self.policy, self.cfg, seed=args.seed)
+
+        rospy.init_node(args.name, anonymous=False, disable_signals=False)
+        self.tree = TransformTree() if args.tf else None
+        if self.tree is not None:
+            rospy.Subscriber("/tf", m.tf2.TFMessage, self.tree.add_message, queue_size=50)
+            rospy.Subscriber("/tf_static", m.tf2.TFMessage, self.tree.add_message, queue_size=50)
+        self.pub = rospy.Publisher(self.topics["cmd_topic"], m.geometry.Twist, queue_size=1)
+        self.odom_frame = ""
+        self.warned: dict[str, float] = {}
+        self.closing = threading.Event()  # set on shutdown: no command but zero leaves after that
+        self.pub_lock = threading.Lock()
+        self.last_reason, self.last_log = None, time.monotonic()
+
+    def spin(self) -> None:
+        """Subscribe, start the timers and serve until shutdown."""
+        from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
+
+        rospy, m, topics, cfg = self.rospy, self.m, self.topics, self.cfg
+        keepers = [keep_subscribed(rospy, topics["cloud_topic"], m.sensor.PointCloud2, self.on_cloud, queue_size=1,
+                                   buff_size=2**24),
+                   keep_subscribed(rospy, topics["odom_topic"], m.nav.Odometry, self.on_odom, queue_size=1),
+                   keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, self.on_goal, queue_size=1)]
+        rospy.on_shutdown(self.on_shutdown)
+        rospy.loginfo(f"bevnav ros-node: {self.policy.name} policy; {topics['cloud_topic']} + {topics['odom_topic']} "
+                      f"+ {topics['goal_topic']} -> {topics['cmd_topic']} at {cfg.rate:g} Hz; watchdog "
+                      f"{cfg.watchdog:g} s")
+        rospy.Timer(rospy.Duration(1.0 / WATCHDOG_HZ), self.watchdog)
+        watch_subscriptions(rospy, keepers)
+        rospy.Timer(rospy.Duration(1.0 / cfg.rate), self.tick)
+        rospy.spin()
+
+    def warn(self, kind: str, text: str, period: float = 2.0) -> None:
         """A warning at most every ``period`` s per kind (rospy's throttle keys by call site)."""
         now = time.monotonic()
-        if now - warned.get(kind, -math.inf) >= period:
-            warned[kind] = now
-            rospy.logwarn(text)
+        if now - self.warned.get(kind, -math.inf) >= period:
+            self.warned[kind] = now
+            self.rospy.logwarn(text)
 
-    closing = threading.Event()  # set on shutdown: no command but zero leaves after that
-    pub_lock = threading.Lock()
-
-    def publish(cmd: Command, final: bool = False) -> None:
-        t = m.geometry.Twist()
+    def publish(self, cmd: Command, final: bool = False) -> None:
+        t = self.m.geometry.Twist()
         t.linear.x, t.angular.z = cmd.v, cmd.w
-        with pub_lock:
+        with self.pub_lock:
             if final:
-                closing.set()
-            elif closing.is_set():
+                self.closing.set()
+            elif self.closing.is_set():
                 return
-            pub.publish(t)
+            self.pub.publish(t)
 
-    def on_cloud(msg) -> None:
-        to_base = static_to_base
-        if tree is not None:
-            to_base = tree.lookup(base_frame, msg.header.frame_id)
+    def on_cloud(self, msg) -> None:
+        to_base = self.static_to_base
+        if self.tree is not None:
+            to_base = self.tree.lookup(self.base_frame, msg.header.frame_id)
             if to_base is None:
-                warn("tf", f"no tf from {msg.header.frame_id!r} to {base_frame!r} yet: cloud dropped", 5.0)
+                self.warn("tf", f"no tf from {msg.header.frame_id!r} to {self.base_frame!r} yet: cloud dropped", 5.0)
                 return
         try:
-            pts = decode_pointcloud2(msg)
-        except CloudError as exc:
-            warn(str(exc)[:20], f"malformed PointCloud2 on {topics['cloud_topic']}: {exc}: dropped")
+            pts = self.messages.decode_pointcloud2(msg)
+        except self.messages.CloudError as exc:
+            self.warn(str(exc)[:20], f"malformed PointCloud2 on {self.topics['cloud_topic']}: {exc}: dropped")
             return
-        warning = core.on_cloud(pts, to_base, rospy.get_time())
+        warning = self.core.on_cloud(pts, to_base, self.rospy.get_time())
         if warning:
-            warn(warning[:12], f"{topics['cloud_topic']}: {warning}")
+            self.warn(warning[:12], f"{self.topics['cloud_topic']}: {warning}")
 
-    def on_odom(msg) -> None:
-        odom_frame["id"] = msg.header.frame_id.lstrip("/")
-        core.on_odom(pose2d(msg.pose.pose), rospy.get_time())
+    def on_odom(self, msg) -> None:
+        self.odom_frame = msg.header.frame_id.lstrip("/")
+        self.core.on_odom(self.messages.pose2d(msg.pose.pose), self.rospy.get_time())
 
-    def on_goal(msg) -> None:
+    def on_goal(self, msg) -> None:
+        rospy = self.rospy
         x, y = msg.pose.position.x, msg.pose.position.y
         frame = msg.header.frame_id.lstrip("/")
-        if frame and odom_frame["id"] and frame != odom_frame["id"]:
-            t = tree.lookup(odom_frame["id"], frame) if tree is not None else None
+        if frame and self.odom_frame and frame != self.odom_frame:
+            t = self.tree.lookup(self.odom_frame, frame) if self.tree is not None else None
             if t is None:
-                rospy.logwarn(f"goal in frame {frame!r}, odometry in {odom_frame['id']!r} and no tf between "
+                rospy.logwarn(f"goal in frame {frame!r}, odometry in {self.odom_frame!r} and no tf between "
                               f"them: goal ignored (publish goals in the odometry frame, or run with --tf)")
                 return
             x, y = (t @ np.array([x, y, msg.pose.position.z, 1.0]))[:2]
         if not (math.isfinite(x) and math.isfinite(y)):
             rospy.logwarn("goal with a non-finite position: ignored")
             return
-        core.on_goal((x, y))
-        rospy.loginfo(f"new goal ({x:.2f}, {y:.2f}) in {odom_frame['id'] or frame or 'the odometry frame'}")
+        self.core.on_goal((x, y))
+        rospy.loginfo(f"new goal ({x:.2f}, {y:.2f}) in {self.odom_frame or frame or 'the odometry frame'}")
 
-    keepers = [keep_subscribed(rospy, topics["cloud_topic"], m.sensor.PointCloud2, on_cloud, queue_size=1,
-                               buff_size=2**24),
-               keep_subscribed(rospy, topics["odom_topic"], m.nav.Odometry, on_odom, queue_size=1),
-               keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, on_goal, queue_size=1)]
-    last = {"reason": None, "log": time.monotonic()}
-
-    def tick(_event) -> None:
+    def tick(self, _event) -> None:
+        rospy = self.rospy
         if rospy.is_shutdown():
             return
-        cmd = core.tick(rospy.get_time())
-        publish(cmd)
-        if cmd.reason != last["reason"]:
+        cmd = self.core.tick(rospy.get_time())
+        self.publish(cmd)
+        if cmd.reason != self.last_reason:
             rospy.loginfo(f"command: {cmd.reason}")
-            last["reason"] = cmd.reason
-        if time.monotonic() - last["log"] > args.log_every and core.latencies:
-            rospy.loginfo(core.latency_summary())
-            last["log"] = time.monotonic()
+            self.last_reason = cmd.reason
+        if time.monotonic() - self.last_log > self.args.log_every and self.core.latencies:
+            rospy.loginfo(self.core.latency_summary())
+            self.last_log = time.monotonic()
 
-    def watchdog(_event) -> None:
-        cmd = core.watchdog(rospy.get_time())
-        if cmd is not None and not rospy.is_shutdown():
-            publish(cmd)
-            rospy.logwarn(f"watchdog: {cmd.reason}: stopped")
-            last["reason"] = cmd.reason
+    def watchdog(self, _event) -> None:
+        cmd = self.core.watchdog(self.rospy.get_time())
+        if cmd is not None and not self.rospy.is_shutdown():
+            self.publish(cmd)
+            self.rospy.logwarn(f"watchdog: {cmd.reason}: stopped")
+            self.last_reason = cmd.reason
 
-    def on_shutdown() -> None:
-        publish(Command(0.0, 0.0, "shutdown"), final=True)
-        rospy.loginfo(f"shutdown: zero Twist published; {core.latency_summary()}")
+    def on_shutdown(self) -> None:
+        self.publish(Command(0.0, 0.0, "shutdown"), final=True)
+        self.rospy.loginfo(f"shutdown: zero Twist published; {self.core.latency_summary()}")
         time.sleep(0.2)  # let the last message leave before the connections close
-
-    rospy.on_shutdown(on_shutdown)
-    rospy.loginfo(f"bevnav ros-node: {policy.name} policy; {topics['cloud_topic']} + {topics['odom_topic']} + "
-                  f"{topics['goal_topic']} -> {topics['cmd_topic']} at {cfg.rate:g} Hz; watchdog {cfg.watchdog:g} s")
-    rospy.Timer(rospy.Duration(1.0 / WATCHDOG_HZ), watchdog)
-    watch_subscriptions(rospy, keepers)
-    rospy.Timer(rospy.Duration(1.0 / cfg.rate), tick)
-    rospy.spin()
-    return 0

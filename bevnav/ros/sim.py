@@ -64,11 +64,13 @@ def raw_cloud(world, e: int, rng: np.random.Generator | None, noise: bool = True
 class SimCore:
     """One NavEnv world stepped by velocity commands (ROS-free, thread-safe)."""
 
-    def __init__(self, world="square", pedestrians: int = 0, sensor="d435", seed: int = 0,
-                 start=None, goal=None):
+    def __init__(self, spec="square", seed: int = 0, start=None, goal=None, **changes):
+        """``spec`` (a :class:`bevnav.task.EnvSpec`, or a world) with ``changes`` (EnvSpec fields):
+        the task, whose episodes never time out here."""
         from bevnav.envs import make_env
+        from bevnav.task import env_spec
 
-        self.env = make_env(world, pedestrians=pedestrians, sensor=sensor, max_steps=10**9, seed=seed)
+        self.env = make_env(env_spec(spec, **changes).replace(max_steps=10**9), seed=seed)
         self.world = self.env.world
         self.lock = threading.RLock()
         self.start, self.fixed_goal = start, goal
@@ -157,41 +159,81 @@ def _markers(m, sim: SimCore, frame: str, stamp, static: bool):
 
 def run_sim(args) -> int:
     """Run the simulator node until shutdown (``args``: see :mod:`bevnav.commands.ros_sim`)."""
-    from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
-    from bevnav.ros.messages import fill_pointcloud2, set_pose2d, set_transform
-    from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
+    RosSim(args).spin()
+    return 0
 
-    rospy = import_rospy()
-    m = import_ros_messages()
-    topics = {k: check_topic(getattr(args, k), "--" + k.replace("_", "-"))
-              for k in ("cloud_topic", "odom_topic", "cmd_topic", "goal_topic")}
-    frames = {k: check_frame(getattr(args, k), "--" + k.replace("_", "-"))
-              for k in ("odom_frame", "base_frame", "camera_frame")}
-    sim = SimCore(args.world, args.pedestrians, args.sensor, args.seed, args.start, args.goal)
-    cfg = sim.world.sensor.cfg
-    organized = (cfg.rows, cfg.columns) if args.organized else None
 
-    rospy.init_node(args.name, anonymous=False)
-    pub_cloud = rospy.Publisher(topics["cloud_topic"], m.sensor.PointCloud2, queue_size=1)
-    pub_odom = rospy.Publisher(topics["odom_topic"], m.nav.Odometry, queue_size=1)
-    pub_goal = rospy.Publisher(topics["goal_topic"], m.geometry.PoseStamped, queue_size=1, latch=True)
-    pub_coll = rospy.Publisher("~collision", m.std.Bool, queue_size=1)
-    pub_status = rospy.Publisher("~status", m.std.String, queue_size=1, latch=True)
-    pub_static = rospy.Publisher("~static_markers", m.viz.MarkerArray, queue_size=1, latch=True)
-    pub_markers = rospy.Publisher("~markers", m.viz.MarkerArray, queue_size=1)
-    pub_tf = rospy.Publisher("/tf", m.tf2.TFMessage, queue_size=10) if m.tf2 else None
-    if m.tf2:  # the camera mount, once (latched)
-        pub_tf_static = rospy.Publisher("/tf_static", m.tf2.TFMessage, queue_size=1, latch=True)
-        ts = m.geometry.TransformStamped()
-        ts.header.frame_id, ts.child_frame_id = frames["base_frame"], frames["camera_frame"]
-        ts.header.stamp = rospy.Time.now()
-        set_transform(ts.transform, sensor_to_base(cfg))
-        pub_tf_static.publish(m.tf2.TFMessage(transforms=[ts]))
-    cmd = {"v": 0.0, "w": 0.0, "t": -math.inf}
-    tick = {"n": 0}
+class RosSim:
+    """The ROS side of :class:`SimCore`: publishers (cloud, odometry, tf, goal, collision,
+    status, markers), the Twist and goal subscribers, the ``~reset`` service, and the clock
+    (``--rate`` steps per second, or one step per Twist with ``--lockstep``)."""
 
-    def publish_state(with_goal: bool = False) -> None:
-        now = rospy.Time.now()
+    def __init__(self, args):
+        from bevnav.cli import given_spec_fields
+        from bevnav.ros import messages
+        from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
+
+        self.args, self.messages = args, messages
+        self.rospy = rospy = import_rospy()
+        self.m = m = import_ros_messages()
+        self.topics = {k: check_topic(getattr(args, k), "--" + k.replace("_", "-"))
+                       for k in ("cloud_topic", "odom_topic", "cmd_topic", "goal_topic")}
+        self.frames = {k: check_frame(getattr(args, k), "--" + k.replace("_", "-"))
+                       for k in ("odom_frame", "base_frame", "camera_frame")}
+        self.sim = SimCore(seed=args.seed, start=args.start, goal=args.goal, **given_spec_fields(args))
+        cfg = self.sim.world.sensor.cfg
+        self.organized = (cfg.rows, cfg.columns) if args.organized else None
+
+        rospy.init_node(args.name, anonymous=False)
+        topics = self.topics
+        self.pub = {"cloud": rospy.Publisher(topics["cloud_topic"], m.sensor.PointCloud2, queue_size=1),
+                    "odom": rospy.Publisher(topics["odom_topic"], m.nav.Odometry, queue_size=1),
+                    "goal": rospy.Publisher(topics["goal_topic"], m.geometry.PoseStamped, queue_size=1, latch=True),
+                    "collision": rospy.Publisher("~collision", m.std.Bool, queue_size=1),
+                    "status": rospy.Publisher("~status", m.std.String, queue_size=1, latch=True),
+                    "static": rospy.Publisher("~static_markers", m.viz.MarkerArray, queue_size=1, latch=True),
+                    "markers": rospy.Publisher("~markers", m.viz.MarkerArray, queue_size=1),
+                    "tf": rospy.Publisher("/tf", m.tf2.TFMessage, queue_size=10) if m.tf2 else None}
+        if m.tf2:  # the camera mount, once (latched)
+            self.pub_tf_static = rospy.Publisher("/tf_static", m.tf2.TFMessage, queue_size=1, latch=True)
+            ts = m.geometry.TransformStamped()
+            ts.header.frame_id, ts.child_frame_id = self.frames["base_frame"], self.frames["camera_frame"]
+            ts.header.stamp = rospy.Time.now()
+            messages.set_transform(ts.transform, sensor_to_base(cfg))
+            self.pub_tf_static.publish(m.tf2.TFMessage(transforms=[ts]))
+        self.cmd = {"v": 0.0, "w": 0.0, "t": -math.inf}
+        self.ticks = 0
+
+    def spin(self) -> None:
+        """Subscribe, offer ``~reset``, publish the first state and run the clock until shutdown."""
+        from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
+
+        rospy, m, args, topics, sim = self.rospy, self.m, self.args, self.topics, self.sim
+        keepers = [keep_subscribed(rospy, topics["cmd_topic"], m.geometry.Twist, self.on_cmd, queue_size=1),
+                   keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, self.on_goal, queue_size=1)]
+        watch_subscriptions(rospy, keepers)
+        rospy.Service("~reset", m.srv.Empty, self.on_reset)
+        rospy.loginfo(f"bevnav ros-sim: {sim.world.scenario.name}, {sim.world.num_pedestrians} pedestrians, "
+                      f"{'lockstep' if args.lockstep else f'{args.rate:g} steps/s'}; cloud on {topics['cloud_topic']} "
+                      f"({self.frames['camera_frame']}), odometry on {topics['odom_topic']}, Twist on "
+                      f"{topics['cmd_topic']}")
+        self.publish_state(with_goal=True)
+        if args.lockstep:
+            rospy.spin()
+            return
+        rate = rospy.Rate(args.rate)
+        while not rospy.is_shutdown():
+            fresh = rospy.get_time() - self.cmd["t"] <= args.cmd_timeout
+            self.step_and_publish(self.cmd["v"] if fresh else 0.0, self.cmd["w"] if fresh else 0.0)
+            try:
+                rate.sleep()
+            except rospy.ROSInterruptException:
+                break
+
+    def publish_state(self, with_goal: bool = False) -> None:
+        """Odometry, tf, the cloud, collision and status (and the goal and static markers)."""
+        m, sim, frames, pub, msgs = self.m, self.sim, self.frames, self.pub, self.messages
+        now = self.rospy.Time.now()
         with sim.lock:
             x, y, yaw = sim.world.pose[0]
             v, w = sim.world.vel[0]
@@ -200,49 +242,51 @@ def run_sim(args) -> int:
             gx, gy = sim.world.goal[0]
         odom = m.nav.Odometry()
         odom.header.frame_id, odom.header.stamp, odom.child_frame_id = frames["odom_frame"], now, frames["base_frame"]
-        set_pose2d(odom.pose.pose, x, y, yaw)
+        msgs.set_pose2d(odom.pose.pose, x, y, yaw)
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = v, w
-        if pub_tf is not None:
+        if pub["tf"] is not None:
             ts = m.geometry.TransformStamped()
             ts.header.frame_id, ts.header.stamp, ts.child_frame_id = frames["odom_frame"], now, frames["base_frame"]
             ts.transform.translation.x, ts.transform.translation.y = x, y
             ts.transform.rotation.z, ts.transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-            pub_tf.publish(m.tf2.TFMessage(transforms=[ts]))
+            pub["tf"].publish(m.tf2.TFMessage(transforms=[ts]))
         if with_goal:
             g = m.geometry.PoseStamped()
             g.header.frame_id, g.header.stamp = frames["odom_frame"], now
-            set_pose2d(g.pose, gx, gy, 0.0)
-            pub_goal.publish(g)
-            pub_static.publish(_markers(m, sim, frames["odom_frame"], now, static=True))
-        pub_odom.publish(odom)
-        if not organized:
+            msgs.set_pose2d(g.pose, gx, gy, 0.0)
+            pub["goal"].publish(g)
+            pub["static"].publish(_markers(m, sim, frames["odom_frame"], now, static=True))
+        pub["odom"].publish(odom)
+        if not self.organized:
             pts = pts[np.isfinite(pts).all(axis=1)]
-        pub_cloud.publish(fill_pointcloud2(m.sensor.PointCloud2(), m.sensor.PointField, pts, frames["camera_frame"],
-                                           now, organized))
-        pub_coll.publish(m.std.Bool(data=collided))
-        pub_status.publish(m.std.String(data=status))
-        if tick["n"] % 2 == 0 or with_goal:
-            pub_markers.publish(_markers(m, sim, frames["odom_frame"], now, static=False))
-        tick["n"] += 1
+        pub["cloud"].publish(msgs.fill_pointcloud2(m.sensor.PointCloud2(), m.sensor.PointField, pts,
+                                                   frames["camera_frame"], now, self.organized))
+        pub["collision"].publish(m.std.Bool(data=collided))
+        pub["status"].publish(m.std.String(data=status))
+        if self.ticks % 2 == 0 or with_goal:
+            pub["markers"].publish(_markers(m, sim, frames["odom_frame"], now, static=False))
+        self.ticks += 1
 
-    def step_and_publish(v: float, w: float) -> None:
-        before = sim.status
-        sim.step(v, w)
-        if sim.status != before:
-            rospy.loginfo(f"episode {sim.episode}: {sim.status}")
-        publish_state()
+    def step_and_publish(self, v: float, w: float) -> None:
+        before = self.sim.status
+        self.sim.step(v, w)
+        if self.sim.status != before:
+            self.rospy.loginfo(f"episode {self.sim.episode}: {self.sim.status}")
+        self.publish_state()
 
-    def on_cmd(msg) -> None:
-        if args.lockstep:
-            step_and_publish(msg.linear.x, msg.angular.z)
+    def on_cmd(self, msg) -> None:
+        if self.args.lockstep:
+            self.step_and_publish(msg.linear.x, msg.angular.z)
         else:
-            cmd.update(v=msg.linear.x, w=msg.angular.z, t=rospy.get_time())
+            self.cmd.update(v=msg.linear.x, w=msg.angular.z, t=self.rospy.get_time())
 
-    def on_goal(msg) -> None:
-        if sim.set_goal((msg.pose.position.x, msg.pose.position.y)):
-            rospy.loginfo(f"goal moved to ({msg.pose.position.x:.2f}, {msg.pose.position.y:.2f})")
+    def on_goal(self, msg) -> None:
+        if self.sim.set_goal((msg.pose.position.x, msg.pose.position.y)):
+            self.rospy.loginfo(f"goal moved to ({msg.pose.position.x:.2f}, {msg.pose.position.y:.2f})")
 
-    def on_reset(_req):
+    def on_reset(self, _req):
+        """``~reset``: a new episode (``~reset_seed``, ``~reset_start``, ``~reset_goal`` params, each used once)."""
+        rospy, sim = self.rospy, self.sim
         seed = rospy.get_param("~reset_seed", None)
         start = rospy.get_param("~reset_start", None)
         goal = rospy.get_param("~reset_goal", None)
@@ -253,31 +297,10 @@ def run_sim(args) -> int:
             sim.reset(seed=None if seed is None else int(seed), start=start, goal=goal)
         except (ValueError, TypeError) as exc:  # a bad start / goal: keep the old episode
             rospy.logerr(f"reset failed: {exc}")
-            return m.srv.EmptyResponse()
-        cmd.update(v=0.0, w=0.0, t=-math.inf)
+            return self.m.srv.EmptyResponse()
+        self.cmd.update(v=0.0, w=0.0, t=-math.inf)
         x, y, _ = sim.world.pose[0]
         gx, gy = sim.world.goal[0]
         rospy.loginfo(f"episode {sim.episode}: start ({x:.2f}, {y:.2f}), goal ({gx:.2f}, {gy:.2f})")
-        publish_state(with_goal=True)
-        return m.srv.EmptyResponse()
-
-    keepers = [keep_subscribed(rospy, topics["cmd_topic"], m.geometry.Twist, on_cmd, queue_size=1),
-               keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, on_goal, queue_size=1)]
-    watch_subscriptions(rospy, keepers)
-    rospy.Service("~reset", m.srv.Empty, on_reset)
-    rospy.loginfo(f"bevnav ros-sim: {sim.world.scenario.name}, {sim.world.num_pedestrians} pedestrians, "
-                  f"{'lockstep' if args.lockstep else f'{args.rate:g} steps/s'}; cloud on {topics['cloud_topic']} "
-                  f"({frames['camera_frame']}), odometry on {topics['odom_topic']}, Twist on {topics['cmd_topic']}")
-    publish_state(with_goal=True)
-    if args.lockstep:
-        rospy.spin()
-        return 0
-    rate = rospy.Rate(args.rate)
-    while not rospy.is_shutdown():
-        fresh = rospy.get_time() - cmd["t"] <= args.cmd_timeout
-        step_and_publish(cmd["v"] if fresh else 0.0, cmd["w"] if fresh else 0.0)
-        try:
-            rate.sleep()
-        except rospy.ROSInterruptException:
-            break
-    return 0
+        self.publish_state(with_goal=True)
+        return self.m.srv.EmptyResponse()

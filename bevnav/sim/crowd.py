@@ -48,6 +48,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from bevnav.sim.geometry import capsules_from_prisms  # noqa: F401 - the crowd's obstacles, re-exported
+
 __all__ = ["SocialForceParams", "Crowd", "capsules_from_prisms", "spawn_positions"]
 
 
@@ -365,31 +367,6 @@ class Crowd:
                p.max_speed_factor * p.desired_speed, p.radius, p.relaxation_time, p.force_desired,
                p.force_social, p.lambda_importance, p.gamma, p.n, p.n_prime, p.neighbor_range,
                p.force_obstacle, p.sigma_obstacle, p.robot_diff_scale, p.heading_min_speed)
-
-
-def capsules_from_prisms(boxes: np.ndarray, cylinders: np.ndarray, max_z0: float = 1.7) -> np.ndarray:
-    """Static obstacles as capsules (S, 5) x1, y1, x2, y2, radius for the crowd.
-
-    boxes: (N, 7) oriented boxes cx, cy, yaw, hx, hy, z0, z1 (half extents); cylinders: (M, 5)
-    cx, cy, r, z0, z1. A box becomes the segment along its long axis shortened by the short
-    half-extent, with radius = the short half-extent (exact on the long faces, rounded
-    corners); a cylinder a zero-length segment with its radius. Prisms whose bottom
-    z0 >= max_z0 (above a pedestrian's head) are skipped.
-    """
-    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
-    cylinders = np.asarray(cylinders, dtype=np.float64).reshape(-1, 5)
-    b = boxes[boxes[:, 5] < max_z0]
-    c = cylinders[cylinders[:, 3] < max_z0]
-    cx, cy, yaw, hx, hy = b[:, 0], b[:, 1], b[:, 2], b[:, 3], b[:, 4]
-    along_x = hx >= hy
-    # unit vector of the long axis: the box's x axis, or its y axis when hy > hx
-    ux = np.where(along_x, np.cos(yaw), -np.sin(yaw))
-    uy = np.where(along_x, np.sin(yaw), np.cos(yaw))
-    half = np.abs(hx - hy)  # half-length of the shortened segment
-    rad = np.minimum(hx, hy)
-    box_caps = np.stack([cx - half * ux, cy - half * uy, cx + half * ux, cy + half * uy, rad], axis=1)
-    cyl_caps = np.stack([c[:, 0], c[:, 1], c[:, 0], c[:, 1], c[:, 2]], axis=1)
-    return np.concatenate([box_caps, cyl_caps], axis=0).reshape(-1, 5)
 
 
 def spawn_positions(scenario, picked: list[tuple[int, int]], rng: np.random.Generator) -> np.ndarray:

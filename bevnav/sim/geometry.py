@@ -342,3 +342,28 @@ def brute_force_cast(origin, heading, h0, az, k, boxes, cyls, step=0.002, max_t=
         inside |= (np.hypot(x - cy[0], y - cy[1]) <= cy[2]) & (z >= cy[3]) & (z <= cy[4])
     idx = np.flatnonzero(inside)
     return float(t[idx[0]]) if idx.size else np.inf
+
+
+def capsules_from_prisms(boxes: np.ndarray, cylinders: np.ndarray, max_z0: float = 1.7) -> np.ndarray:
+    """Static obstacles as capsules (S, 5) x1, y1, x2, y2, radius for the crowd.
+
+    boxes: (N, 7) oriented boxes cx, cy, yaw, hx, hy, z0, z1 (half extents); cylinders: (M, 5)
+    cx, cy, r, z0, z1. A box becomes the segment along its long axis shortened by the short
+    half-extent, with radius = the short half-extent (exact on the long faces, rounded
+    corners); a cylinder a zero-length segment with its radius. Prisms whose bottom
+    z0 >= max_z0 (above a pedestrian's head) are skipped.
+    """
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
+    cylinders = np.asarray(cylinders, dtype=np.float64).reshape(-1, 5)
+    b = boxes[boxes[:, 5] < max_z0]
+    c = cylinders[cylinders[:, 3] < max_z0]
+    cx, cy, yaw, hx, hy = b[:, 0], b[:, 1], b[:, 2], b[:, 3], b[:, 4]
+    along_x = hx >= hy
+    # unit vector of the long axis: the box's x axis, or its y axis when hy > hx
+    ux = np.where(along_x, np.cos(yaw), -np.sin(yaw))
+    uy = np.where(along_x, np.sin(yaw), np.cos(yaw))
+    half = np.abs(hx - hy)  # half-length of the shortened segment
+    rad = np.minimum(hx, hy)
+    box_caps = np.stack([cx - half * ux, cy - half * uy, cx + half * ux, cy + half * uy, rad], axis=1)
+    cyl_caps = np.stack([c[:, 0], c[:, 1], c[:, 0], c[:, 1], c[:, 2]], axis=1)
+    return np.concatenate([box_caps, cyl_caps], axis=0).reshape(-1, 5)

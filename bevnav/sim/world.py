@@ -15,7 +15,8 @@ import numpy as np
 from bevnav.robot.body import (COLLISION_MODELS, P3DX_FOOTPRINT, RobotConfig, goal_polar,  # noqa: F401 - re-exported
                                integrate_unicycle, robot_config, to_base, to_world)
 from bevnav.robot.sensors import SensorConfig
-from bevnav.sim.geometry import PARALLEL_MIN_ENVS, box_sdf, clearance, footprint_clearance, points_on_cylinders
+from bevnav.sim.geometry import (PARALLEL_MIN_ENVS, box_sdf, capsules_from_prisms, clearance, footprint_clearance,
+                                  points_on_cylinders)
 from bevnav.sim.scenario import Scenario, load_scenario, pedestrian_routes, select_pedestrians
 from bevnav.sim.sensors import Sensor
 from bevnav.sim.spawn import Episode, Spawner
@@ -36,7 +37,7 @@ class BatchedWorld:
         self.num_pedestrians = P = len(picked)
         self.crowd = None
         if P:
-            from bevnav.sim.crowd import Crowd, SocialForceParams, capsules_from_prisms
+            from bevnav.sim.crowd import Crowd, SocialForceParams
 
             params = crowd_params or SocialForceParams()
             routes, lens = pedestrian_routes(sc, picked)
@@ -85,8 +86,6 @@ class BatchedWorld:
         nbs = self.num_static_boxes
         self.boxes[e, nbs:] = ep.boxes
         if self.crowd is not None:
-            from bevnav.sim.crowd import capsules_from_prisms
-
             self._caps[e, self._n_static_caps:] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)), PEDESTRIAN_HEIGHT)
             self.crowd.reset(np.array([e]), ep.pedestrians[None])
             self._sync_pedestrians()

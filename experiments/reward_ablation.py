@@ -6,7 +6,7 @@ targets: the settings of tests/test_learning.py) trains 6,000 env steps per conf
 eq. 1's shaping ``vw * (v - |w|) + pw * (d_prev - d)``, then 20 deterministic evaluation
 episodes. Each configuration takes about 3 minutes on one core.
 
-    python tools/reward_ablation.py --seeds 0 --json docs/reward_ablation.json
+    python experiments/reward_ablation.py --seeds 0 --json docs/reward_ablation.json
 """
 
 from __future__ import annotations

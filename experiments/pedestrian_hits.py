@@ -10,7 +10,7 @@ Pools the pedestrian collisions of every configuration's evaluations in Table 2'
   episode, in the last one (the colliding action's), 2-10 steps (up to 1 s) before, earlier.
   Collisions of older evaluations count as "not recorded".
 
-    python tools/pedestrian_hits.py runs/reproduce [--collision footprint disc] [--json out.json] [--plot out.png]
+    python experiments/pedestrian_hits.py runs/reproduce [--collision footprint disc] [--json out.json] [--plot out.png]
 
 One Markdown table per collision model; ``--plot``: the "last seen" split as stacked bars, a
 panel per collision model.

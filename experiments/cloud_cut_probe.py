@@ -7,7 +7,7 @@ distance from base_link) replaced by the padding (0, 0, 0), which every point en
 the env, the episodes and the policy are otherwise unchanged. Without a cut it gives
 `bevnav eval`'s SR on the same set.
 
-    python tools/cloud_cut_probe.py artifacts/runs/reproduce/sac-p-s0/policy.pt --world lobby --z-max 1.05
+    python experiments/cloud_cut_probe.py artifacts/runs/reproduce/sac-p-s0/policy.pt --world lobby --z-max 1.05
 
 One JSON line per run: the cut, SR, collision and timeout rates. About 3-4 min for 100 lobby
 episodes of sac-p on one core.
@@ -22,10 +22,10 @@ import sys
 import torch
 
 from bevnav.errors import BevnavError
-from bevnav.evaluate import agent_policy, run_episodes, summarize_with_ci
+from bevnav.evaluate import run_episodes, summarize_with_ci
+from bevnav.rl.acting import agent_policy
 from bevnav.reproduce import ReproduceConfig
-from bevnav.sim.world import robot_config
-from bevnav.runs import history_kwargs, load_policy
+from bevnav.runs import load_policy
 
 TABLES = ReproduceConfig()  # the tables' evaluation settings: the same episode set as bevnav reproduce
 
@@ -65,9 +65,9 @@ def main(argv=None) -> int:
         return act({**obs, "points": cut(obs["points"], args.z_max, args.max_range)})
 
     with torch.inference_mode():
-        eps = run_episodes(policy, world=args.world, pedestrians=args.pedestrians, episodes=args.episodes,
-                           seed=args.seed, num_envs=TABLES.eval_envs, max_steps=TABLES.eval_max_steps,
-                           sensor=cfg.sensor, robot=robot_config(args.collision), **history_kwargs(cfg))
+        spec = cfg.env.for_evaluation(world=args.world, pedestrians=args.pedestrians,
+                                      max_steps=TABLES.eval_max_steps, collision=args.collision)
+        eps = run_episodes(policy, spec, episodes=args.episodes, seed=args.seed, num_envs=TABLES.eval_envs)
     m = summarize_with_ci(eps, seed=args.seed)
     print(json.dumps({"policy": args.policy, "method": cfg.method, "world": args.world,
                       "pedestrians": args.pedestrians, "z_max": args.z_max, "range": args.max_range,

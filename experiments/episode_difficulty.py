@@ -1,7 +1,7 @@
 """How many of the trained policies solve each episode of a table's fixed episode set.
 
-    python tools/episode_difficulty.py --setting square-p0 --collision footprint
-    python tools/episode_difficulty.py --setting lobby-p0 --runs runs/reproduce --json out.json
+    python experiments/episode_difficulty.py --setting square-p0 --collision footprint
+    python experiments/episode_difficulty.py --setting lobby-p0 --runs runs/reproduce --json out.json
 
 Reads every run's evaluation JSON of one setting (``<runs>/<run>/eval/<setting>[-footprint].json``,
 as ``bevnav reproduce`` writes them; the scripted goal-seeker is left out) and counts, per
@@ -19,7 +19,7 @@ import json
 import pathlib
 import sys
 
-from bevnav.reproduce.runner import eval_paths
+from bevnav.reproduce.cache import eval_paths
 
 
 def load_outcomes(runs: pathlib.Path, setting: str, collision: str) -> dict[str, list[dict]]:

@@ -1,6 +1,6 @@
 """What do trained agents' latents know about free space? A frozen-encoder probe of RL policies.
 
-``tools/pool_probe.py`` trains encoders *for* the probe task; this one freezes the encoders of
+``experiments/pool_probe.py`` trains encoders *for* the probe task; this one freezes the encoders of
 trained policies (``policy.pt`` files) and asks how well their 50-d latent ``s_t`` (what actor
 and critic see) predicts the free distance in 5 bearing sectors of the same clouds (the
 labels of ``pool_probe.py``: obstacle-height points, clipped at 4 m). Two probes on the frozen
@@ -13,7 +13,7 @@ latents, fitted on 85 % of the clouds and scored by R^2 on the rest:
 convolutional encoder already carries some geometry. Clouds: Square-World with uniform random
 actions (``--steps`` x 8 envs), so no policy's own state distribution is favoured.
 
-    python tools/latent_probe.py sac-b=artifacts/runs/sac-b-flat-square-s0/policy.pt \\
+    python experiments/latent_probe.py sac-b=artifacts/runs/sac-b-flat-square-s0/policy.pt \\
         bevnav=artifacts/runs/reproduce/bevnav-s0/policy.pt random-flatten --json docs/latent_probe.json
 
 About 10 s per policy on one core after a 30 s data collection.

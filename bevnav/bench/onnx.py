@@ -12,17 +12,15 @@ in Square-World:
 
 Each number is the median over ``--repeats`` calls (after ``--warmup`` calls), in ms.
 
-    NUMBA_NUM_THREADS=1 python benchmarks/bench_onnx.py --json benchmarks/results/onnx.json
+Run: ``NUMBA_NUM_THREADS=1 bevnav bench onnx --json benchmarks/results/onnx.json`` (needs onnxruntime).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import platform
 import statistics
-import sys
 import tempfile
 import time
 
@@ -72,7 +70,7 @@ def bench(checkpoint: str | None, repeats: int, warmup: int) -> dict:
     from bevnav.rl.sac import SACAgent
     from bevnav.ros.sim import sensor_to_base
     from bevnav.sim import D435
-    from bevnav.train import export_policy, make_config
+    from bevnav.runs import export_policy, make_config
 
     torch.set_num_threads(1)
     obs, raws = _recorded(50)
@@ -121,24 +119,15 @@ def bench(checkpoint: str | None, repeats: int, warmup: int) -> dict:
             "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores"}
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", default=None, help="a policy.pt to time (default: untrained cpu and paper agents)")
     p.add_argument("--repeats", type=int, default=300)
     p.add_argument("--warmup", type=int, default=30)
-    p.add_argument("--json", default=None, help="also write the JSON here")
     p.add_argument("--note", default=None, help="a note stored in the JSON (e.g. the machine's load)")
-    args = p.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> dict:
     out = bench(args.checkpoint, args.repeats, args.warmup)
     if args.note:
         out["note"] = args.note
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.json:
-        pathlib.Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        pathlib.Path(args.json).write_text(text + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return out

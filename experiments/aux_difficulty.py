@@ -12,7 +12,7 @@ training (default: the second half) and the loss an encoder that knows nothing w
 
 ``solved`` is 1 - median / chance: 0 when the loss is at chance, 1 when it is zero.
 
-    python tools/aux_difficulty.py runs/reproduce/bevnav-s0 runs/reproduce/curl-b-s0 [--json out.json]
+    python experiments/aux_difficulty.py runs/reproduce/bevnav-s0 runs/reproduce/curl-b-s0 [--json out.json]
 """
 
 from __future__ import annotations

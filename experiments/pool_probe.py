@@ -13,7 +13,7 @@ Adam steps at batch 64, lr 1e-3; R^2 on a held-out 15 %. Pooling variants:
 
 About 90 s per variant on one core.
 
-    python tools/pool_probe.py --json docs/pool_probe.json
+    python experiments/pool_probe.py --json docs/pool_probe.json
 """
 
 from __future__ import annotations
