@@ -204,7 +204,7 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
                     trajectory=list(env.core.trajectories[e]),
                     proxemics=zones.record(e, int(env.core.steps[e])) if P else None,
                     motion=motion_metrics(env.core.trajectories[e], dt),
-                    boxes=env.world.boxes[e, env.world.num_static_boxes:].tolist(),
+                    boxes=env.world.random_boxes(e).tolist(),
                     goal=env.world.goal[e].tolist(), **hit))
                 if bar:
                     bar.update(1)

@@ -79,14 +79,22 @@ class EnvSpec:
     history_stride: int = field(default=1, metadata=_help("steps between those past clouds", metavar="STEPS"))
     history_points: int = field(default=0, metadata=_help(
         "keep N points of each past cloud (a uniform sample; 0: all)", metavar="N"))
+    new_world_every: int = field(default=0, metadata=_help(
+        "with a procedural world (proc:FAMILY:SEED): each env plays a new world of the family every N of its "
+        "episodes, its seed drawn from the env's episode stream below the held-out seeds (1,000,000 on), so a "
+        "run rarely sees a layout twice; 0: the one world", metavar="N"))
 
     def __post_init__(self):
         for name, low in (("pedestrians", 0), ("max_steps", 1), ("cloud_history", 0), ("history_stride", 1),
-                          ("history_points", 0)):
+                          ("history_points", 0), ("new_world_every", 0)):
             if getattr(self, name) < low:
                 raise BevnavError(f"{name}: must be >= {low}, got {getattr(self, name)}")
         if not isinstance(self.sensor, SensorConfig) and self.sensor not in SENSORS:  # a name, or your own sensor
             raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
+        if self.new_world_every and not (isinstance(self.world, str) and self.world.startswith("proc:")):
+            raise BevnavError(f"new_world_every: needs a procedural world (proc:FAMILY:SEED), got {self.world!r}")
+        if self.new_world_every and self.pedestrians:
+            raise BevnavError("new_world_every: procedural worlds have no pedestrians yet")
         if self.collision not in COLLISION_MODELS:
             raise BevnavError(f"collision: unknown collision model {self.collision!r} "
                               f"(choose from {', '.join(COLLISION_MODELS)})")
@@ -115,6 +123,7 @@ class EnvSpec:
         model, depth image and past clouds (the policy's own), with the paper's reward, no
         pedestrians and 500 steps (EnvSpec's defaults) where ``changes`` do not say otherwise."""
         own = ("world", "sensor", "collision", "depth_image", "cloud_history", "history_stride", "history_points")
+        # (a new world every N episodes is a training distribution: an evaluation keeps its world unless told)
         return EnvSpec(**{k: getattr(self, k) for k in own}).replace(**changes)
 
     def to_dict(self) -> dict:

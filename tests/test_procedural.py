@@ -57,3 +57,55 @@ def test_an_env_runs_in_a_procedural_world():
         obs, reward, term, trunc, info = env.step(np.array([0.5, 0.0]))
     assert obs["points"].shape[-1] == 3 and np.isfinite(reward)
     env.close()
+
+
+def test_each_env_plays_a_new_world_of_the_family_every_n_episodes_the_same_for_the_same_seed():
+    from bevnav.envs import make_vec_env
+    from bevnav.sim.procedural import HELD_OUT
+
+    def worlds_played(seed):
+        env = make_vec_env("proc:pillars:0", num_envs=2, seed=seed, new_world_every=2, max_steps=15)
+        env.reset()
+        played = [[s.name] for s in env.world.scenarios]
+        for _ in range(120):  # 15-step episodes at most: several of each env's
+            env.step(np.tile([-1.0, 1.0], (2, 1)))  # turning on the spot: every episode times out
+            for e, s in enumerate(env.world.scenarios):
+                if s.name != played[e][-1]:
+                    played[e].append(s.name)
+                    w = env.world  # the env's arrays hold its new world's prisms
+                    assert np.array_equal(w.boxes[e, :w.static_nb[e]], s.boxes)
+                    assert w.nb[e] == len(s.boxes) + w.num_random_boxes and w.nc[e] == len(s.cylinders)
+        return played, env.core.episodes.copy()
+
+    played, episodes = worlds_played(0)
+    assert all(n >= 8 for n in episodes)
+    for e in range(2):  # one world per 2 episodes, from episode 0 on; none shared, none held out
+        assert len(played[e]) == -(-episodes[e] // 2)
+        assert all(0 <= int(name.split(":")[2]) < HELD_OUT for name in played[e])
+    assert not set(played[0]) & set(played[1])
+    assert worlds_played(0)[0] == played and worlds_played(1)[0] != played
+
+
+def test_a_new_world_per_env_needs_a_procedural_world_without_pedestrians():
+    from bevnav.errors import BevnavError
+    from bevnav.task import EnvSpec
+
+    with pytest.raises(BevnavError, match="new_world_every: needs a procedural world"):
+        EnvSpec("square", new_world_every=3)
+    with pytest.raises(BevnavError, match="no pedestrians"):
+        EnvSpec("proc:rooms:1", pedestrians=2, new_world_every=3)
+
+
+def test_a_frame_after_a_new_world_draws_that_world():
+    from bevnav.envs import make_env
+
+    env = make_env("proc:rooms:0", new_world_every=1, max_steps=3, render_mode="rgb_array", seed=0)
+    env.reset()
+    first = env.world.scenarios[0]
+    env.render()
+    for _ in range(3):
+        env.step(np.array([-1.0, 0.0]))
+    env.reset()
+    assert env.world.scenarios[0] is not first
+    frame = env.render()
+    assert env.unwrapped._renderer.scenario is env.world.scenarios[0] and frame.ndim == 3

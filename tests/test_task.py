@@ -17,6 +17,8 @@ from bevnav.task import SPEC_FIELDS, EnvSpec
 CHANGED = {"world": "lobby", "pedestrians": 3, "sensor": "vlp16", "collision": "footprint", "max_steps": 77,
            "velocity_weight": 0.25, "progress_weight": 4.0, "cloud_history": 2, "history_stride": 3,
            "history_points": 128}
+#: the fields that need a procedural world (and no pedestrians), checked on their own
+PROCEDURAL = {"world": "proc:rooms:3", "new_world_every": 5}
 
 
 def flag_fields() -> list[str]:
@@ -24,8 +26,8 @@ def flag_fields() -> list[str]:
 
 
 def test_every_flag_field_is_covered_here_and_differs_from_its_default():
-    assert sorted(flag_fields()) == sorted(CHANGED)  # a new field with a help text: give it a value above
-    assert all(getattr(EnvSpec(), k) != v for k, v in CHANGED.items())
+    assert sorted(flag_fields()) == sorted({**CHANGED, **PROCEDURAL})  # a new field with a help text: give it a value
+    assert all(getattr(EnvSpec(), k) != v for k, v in {**CHANGED, **PROCEDURAL}.items())
 
 
 def test_every_field_reaches_train_config_from_a_generated_flag_and_survives_config_toml(tmp_path):
@@ -34,13 +36,14 @@ def test_every_field_reaches_train_config_from_a_generated_flag_and_survives_con
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)
-    argv = [x for k, v in CHANGED.items() for x in (f"--{k.replace('_', '-')}", str(v))]
-    cfg = config_from_args(parser.parse_args(["--method", "sac-b", "--out", str(tmp_path), *argv]))
-    assert {k: getattr(cfg.env, k) for k in CHANGED} == CHANGED
-    write_config(cfg, tmp_path)
-    saved = tomllib.loads((tmp_path / "config.toml").read_text())
-    assert {k: saved["env"][k] for k in CHANGED} == CHANGED  # the task is the [env] table
-    assert read_config(tmp_path) == cfg
+    for changed in (CHANGED, PROCEDURAL):
+        argv = [x for k, v in changed.items() for x in (f"--{k.replace('_', '-')}", str(v))]
+        cfg = config_from_args(parser.parse_args(["--method", "sac-b", "--out", str(tmp_path), *argv]))
+        assert {k: getattr(cfg.env, k) for k in changed} == changed
+        write_config(cfg, tmp_path)
+        saved = tomllib.loads((tmp_path / "config.toml").read_text())
+        assert {k: saved["env"][k] for k in changed} == changed  # the task is the [env] table
+        assert read_config(tmp_path) == cfg
 
 
 def test_a_flag_not_given_leaves_the_recipe_value_and_a_bad_one_names_its_flag(capsys):

@@ -15,11 +15,14 @@ Action, observation and reward follow DESIGN.md:
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from gymnasium import spaces
 
-from bevnav.robot.history import CloudHistory
 from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_action  # noqa: F401 - re-exported
+from bevnav.robot.history import CloudHistory
+from bevnav.sim.procedural import HELD_OUT, parse_proc_name
+from bevnav.sim.scenario import load_scenario
 from bevnav.sim.world import BatchedWorld
 from bevnav.task import EnvSpec, RewardConfig  # noqa: F401 - RewardConfig re-exported
 
@@ -51,6 +54,13 @@ def noise_streams(rngs: list[np.random.Generator]) -> list[np.random.Generator]:
     return [r.spawn(1)[0] for r in rngs]
 
 
+def next_world(world: str, rng: np.random.Generator):
+    """The next world of ``world``'s procedural family (``proc:FAMILY:SEED``), its seed drawn from
+    ``rng`` below :data:`~bevnav.sim.procedural.HELD_OUT` (the test worlds' seeds)."""
+    family, _ = parse_proc_name(world)
+    return load_scenario(f"proc:{family}:{int(rng.integers(HELD_OUT))}")
+
+
 def check_actions(actions: np.ndarray, num_envs: int) -> np.ndarray:
     """(E, 2) float actions clipped to [-1, 1]; NaN/inf or a wrong shape raise ValueError."""
     a = np.asarray(actions, dtype=np.float64)
@@ -78,6 +88,7 @@ class NavCore:
         self.depth_image = spec.depth_image
         self.reward_cfg = spec.reward()
         E = world.num_envs
+        self.episodes = np.zeros(E, np.int64)  # episodes each env has begun
         self.steps = np.zeros(E, np.int64)
         self.prev_dist = np.zeros(E)
         self.path_length = np.zeros(E)
@@ -89,7 +100,8 @@ class NavCore:
         r = self.world.robot
         lim = float(cfg.max_range) * 2
         x0, x1, y0, y1 = self.world.scenario.extent
-        diag = float(math.hypot(x1 - x0, y1 - y0))
+        # with a new world every N episodes the worlds' sizes vary: a bound no family's world reaches
+        diag = float(math.hypot(x1 - x0, y1 - y0)) if not self.spec.new_world_every else 100.0
         d = {
             "points": spaces.Box(-lim, lim, (self.history.cfg.size(cfg.num_points) if self.history else cfg.num_points,
                                              3), np.float32),
@@ -113,7 +125,11 @@ class NavCore:
         unknown = set(options) - {"start", "goal"}
         if unknown:
             raise ValueError(f"options: unknown keys {sorted(unknown)} (expected 'start', 'goal')")
+        every = self.spec.new_world_every
         for e in ids:
+            if every and self.episodes[e] % every == 0:
+                self.world.set_scenario(int(e), next_world(self.spec.world, rngs[e]))
+            self.episodes[e] += 1
             self.world.reset_env(int(e), rngs[e], options.get("start"), options.get("goal"))
             self.steps[e] = 0
             self.path_length[e] = 0.0

@@ -76,6 +76,9 @@ class NavEnv(gym.Env):
             return None
         from bevnav.sim.render import Renderer
 
+        if self._renderer is not None and self._renderer.scenario is not self.world.scenarios[0]:
+            self._renderer.close()  # a new world since the last frame (EnvSpec.new_world_every)
+            self._renderer = None
         if self._renderer is None:
             self._renderer = Renderer(self.world)
         return self._renderer.draw(0, self._last_obs["points"] if self._last_obs is not None else None,

@@ -129,8 +129,11 @@ class NavVecEnv(VectorEnv):
         """The frame of env ``e`` alone (top-down view beside its cloud), whatever the render mode."""
         from bevnav.sim.render import Renderer
 
+        if self._renderer is not None and self._renderer.scenario is not self.world.scenarios[e]:
+            self._renderer.close()  # env e plays in another world than the one drawn (EnvSpec.new_world_every)
+            self._renderer = None
         if self._renderer is None:
-            self._renderer = Renderer(self.world)
+            self._renderer = Renderer(self.world, scenario=self.world.scenarios[e])
         pts = self._last_obs["points"][e] if self._last_obs is not None else None
         return self._renderer.draw(e, pts, self.core.trajectories[e])
 

@@ -141,7 +141,7 @@ def _markers(m, sim: SimCore, frame: str, stamp, static: bool):
         arr.markers.append(mk)
 
     CUBE, CYL, SPHERE = m.viz.Marker.CUBE, m.viz.Marker.CYLINDER, m.viz.Marker.SPHERE
-    nbs, ncs = w.num_static_boxes, w.num_static_cyls
+    nbs, ncs = w.static_nb[0], w.static_nc[0]
     if static:
         for i, (cx, cy, yaw, hx, hy, z0, z1) in enumerate(w.boxes[0, :nbs]):
             marker("walls", i, CUBE, cx, cy, (z0 + z1) / 2, 2 * hx, 2 * hy, z1 - z0, yaw, (0.6, 0.6, 0.6, 1.0))

@@ -75,8 +75,9 @@ class Renderer:
     """
 
     def __init__(self, world, size: tuple[int, int] = (1280, 640), goal_radius: float = 0.2,
-                 frustum_length: float = 3.0, dpi: int = 100):
+                 frustum_length: float = 3.0, dpi: int = 100, scenario=None):
         self.world = world
+        self.scenario = scenario or world.scenario  # the static world drawn (envs may each have their own)
         self.goal_radius = float(goal_radius)
         W, H = int(size[0]), int(size[1])
         self.size = (W, H)
@@ -99,7 +100,7 @@ class Renderer:
 
     # ----------------------------------------------------------------------------------
     def _build_world_axes(self) -> None:
-        w, sc = self.world, self.world.scenario
+        w, sc = self.world, self.scenario
         ax = self.ax_world = self.fig.add_axes([0.04, 0.15, 0.54, 0.76])
         x0, x1, y0, y1 = sc.extent
         m = 0.02 * max(x1 - x0, y1 - y0)
@@ -112,9 +113,7 @@ class Renderer:
         ax.set_ylabel("y (m)", fontsize=9, labelpad=1)
 
         # static prisms, low ones first so tall walls stay on top; overhead ones as outlines
-        nbs, ncs = w.num_static_boxes, w.num_static_cyls
-        boxes = sc.boxes[:nbs]
-        cyls = sc.cylinders[:ncs]
+        boxes, cyls = sc.boxes, sc.cylinders
         z_max = max(float(boxes[:, 6].max()) if len(boxes) else 1.0, float(cyls[:, 4].max()) if len(cyls) else 1.0)
         overhead = boxes[:, 5] > w.robot.height
         solid = boxes[~overhead]
@@ -161,7 +160,7 @@ class Renderer:
         if overhead.any():
             handles.append(Patch(facecolor="none", edgecolor="0.45", linestyle="--",
                                  label="overhead (robot passes under)"))
-        if w.boxes.shape[1] > nbs:
+        if w.num_random_boxes:
             handles.append(Patch(facecolor=RANDOM_BOX_COLOUR, label="random box"))
         if w.crowd is not None:
             handles.append(Line2D([], [], marker="o", linestyle="", color=PED_COLOUR, markeredgecolor="#8a4a0c",
@@ -220,8 +219,7 @@ class Renderer:
         x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
         c, s = math.cos(th), math.sin(th)
 
-        nbs = w.num_static_boxes
-        self._rboxes.set_verts(box_corners(w.boxes[e, nbs:w.nb[e]]))
+        self._rboxes.set_verts(box_corners(w.random_boxes(e)))
         if w.crowd is not None:
             ppos = w.crowd.pos[e]
             head = w.crowd.heading[e]

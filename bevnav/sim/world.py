@@ -29,7 +29,6 @@ class BatchedWorld:
     def __init__(self, scenario: Scenario | str, num_envs: int = 1, pedestrians: int = 0,
                  sensor: str | SensorConfig = "d435", robot: RobotConfig = RobotConfig(), crowd_params=None):
         sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-        self.scenario = sc
         self.num_envs = E = int(num_envs)
         self.robot = robot
         self.sensor = Sensor(sensor)
@@ -48,12 +47,14 @@ class BatchedWorld:
         else:
             self.pedestrian_radius = 0.35
             static_caps = np.zeros((0, 5))
-        self.spawner = Spawner(sc, robot.radius, robot.height, pedestrians=picked,
-                               pedestrian_radius=self.pedestrian_radius)
+        spawner = Spawner(sc, robot.radius, robot.height, pedestrians=picked, pedestrian_radius=self.pedestrian_radius)
+        # per env: its world and what draws its episodes (one for all, until set_scenario gives an env its own)
+        self.scenarios, self.spawners = [sc] * E, [spawner] * E
 
-        n_rb = sc.random_boxes.count if sc.random_boxes else 0
+        self.num_random_boxes = n_rb = sc.random_boxes.count if sc.random_boxes else 0
         nbs, ncs = len(sc.boxes), len(sc.cylinders)
-        self.num_static_boxes, self.num_static_cyls = nbs, ncs
+        self.num_static_boxes, self.num_static_cyls = nbs, ncs  # the first world's (pedestrians come after them)
+        self.static_nb, self.static_nc = np.full(E, nbs, np.int64), np.full(E, ncs, np.int64)  # each env's
         self.boxes = np.zeros((E, nbs + n_rb, 7))
         self.boxes[:, :nbs] = sc.boxes
         self.nb = np.full(E, nbs + n_rb, np.int64)
@@ -78,18 +79,47 @@ class BatchedWorld:
     # ----------------------------------------------------------------------------------
     def reset_env(self, e: int, rng: np.random.Generator, start=None, goal=None) -> Episode:
         """Draw a new episode for env ``e`` from ``rng`` (``start``/``goal`` fix those parts)."""
-        ep = self.spawner.sample(rng, start, goal)
+        ep = self.spawners[e].sample(rng, start, goal)
         self.pose[e] = ep.start
         self.vel[e] = 0.0
         self.goal[e] = ep.goal
         self.optimal_path_length[e] = ep.optimal_path_length
-        nbs = self.num_static_boxes
-        self.boxes[e, nbs:] = ep.boxes
+        nbs = self.static_nb[e]
+        self.boxes[e, nbs:nbs + self.num_random_boxes] = ep.boxes
         if self.crowd is not None:
             self._caps[e, self._n_static_caps:] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)), PEDESTRIAN_HEIGHT)
             self.crowd.reset(np.array([e]), ep.pedestrians[None])
             self._sync_pedestrians()
         return ep
+
+    @property
+    def scenario(self) -> Scenario:
+        """Env 0's world (every env's, unless :meth:`set_scenario` gave one its own)."""
+        return self.scenarios[0]
+
+    def set_scenario(self, e: int, sc: Scenario) -> None:
+        """Give env ``e`` another world (its next :meth:`reset_env` draws an episode in it): its
+        static prisms replace the old world's, the arrays grow where it has more. Worlds without
+        pedestrians only, with as many random boxes as the first (the crowd and the random boxes'
+        slots are shared by the batch)."""
+        if self.num_pedestrians:
+            raise ValueError("set_scenario: a world per env needs worlds without pedestrians")
+        n_rb = sc.random_boxes.count if sc.random_boxes else 0
+        if n_rb != self.num_random_boxes:
+            raise ValueError(f"set_scenario: {sc.name} has {n_rb} random boxes, this batch {self.num_random_boxes}")
+        nbs, ncs = len(sc.boxes), len(sc.cylinders)
+        self.boxes, self.cyls = _with_rows(self.boxes, nbs + n_rb), _with_rows(self.cyls, ncs)
+        self.boxes[e], self.cyls[e] = 0.0, 0.0
+        self.boxes[e, :nbs], self.cyls[e, :ncs] = sc.boxes, sc.cylinders
+        self.static_nb[e], self.static_nc[e] = nbs, ncs
+        self.nb[e], self.nc[e] = nbs + n_rb, ncs
+        self.scenarios[e] = sc
+        self.spawners[e] = Spawner(sc, self.robot.radius, self.robot.height)
+
+    def random_boxes(self, e: int) -> np.ndarray:
+        """(n, 7) env ``e``'s random boxes of the current episode."""
+        nbs = self.static_nb[e]
+        return self.boxes[e, nbs:nbs + self.num_random_boxes]
 
     def _sync_pedestrians(self) -> None:
         ncs = self.num_static_cyls
@@ -162,7 +192,7 @@ class BatchedWorld:
                 c, s = math.cos(byaw), math.sin(byaw)
                 lx = np.clip((x - cx) * c + (y - cy) * s, -hx, hx)  # nearest point, in the box frame
                 ly = np.clip(-(x - cx) * s + (y - cy) * c, -hy, hy)
-                best, kind, point = d, "static" if i < self.num_static_boxes else "box", (cx + lx * c - ly * s,
+                best, kind, point = d, "static" if i < self.static_nb[e] else "box", (cx + lx * c - ly * s,
                                                                                          cy + lx * s + ly * c)
         for i, (cx, cy, r, z0, _) in enumerate(self.cyls[e, :self.nc[e]]):
             if z0 >= self.robot.height:
@@ -171,7 +201,7 @@ class BatchedWorld:
             d = dc - r if fp is None else body(no_boxes, self.cyls[e, i:i + 1])
             if d < best:
                 k = r / max(dc, 1e-9)
-                best, kind, point = d, "static" if i < self.num_static_cyls else "pedestrian", (cx + (x - cx) * k,
+                best, kind, point = d, "static" if i < self.static_nc[e] else "pedestrian", (cx + (x - cx) * k,
                                                                                              cy + (y - cy) * k)
         rel = math.atan2(point[1] - y, point[0] - x) - yaw
         return kind, math.degrees((rel + math.pi) % (2 * math.pi) - math.pi)
@@ -234,3 +264,12 @@ class BatchedWorld:
             return self.sensor.observe(self.pose, self.boxes, self.nb, self.cyls, self.nc, seeds, depth_image)
         return self.sensor.observe(self.pose[ids], self.boxes[ids], self.nb[ids], self.cyls[ids], self.nc[ids],
                                    seeds, depth_image)
+
+
+def _with_rows(a: np.ndarray, rows: int) -> np.ndarray:
+    """``a`` (E, R, D), zero-padded to at least ``rows`` rows (the prisms beyond a count are ignored)."""
+    if a.shape[1] >= rows:
+        return a
+    out = np.zeros((a.shape[0], rows, a.shape[2]))
+    out[:, :a.shape[1]] = a
+    return out
