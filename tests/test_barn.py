@@ -44,7 +44,7 @@ def test_barn_score_is_the_challenges():
 
 
 def test_barn_worlds_spec():
-    from bevnav.barn import parse_worlds
+    from bevnav.worldsets import parse_worlds
 
     assert parse_worlds("0-3,17") == [0, 1, 2, 3, 17]
     with pytest.raises(BevnavError, match="BARN world 200 is not shipped"):
@@ -109,3 +109,17 @@ def test_lobby_keeps_the_headings_its_reproduced_episode_sets_were_drawn_with():
     sp = load_scenario("lobby").spawn
     assert sp.start_yaw == "random" and sp.starts is not None
     assert load_scenario("square").spawn.starts is None and not math.isnan(load_scenario("square").spawn.yaw_range[0])
+
+
+def test_eval_benchmark_proc_plays_one_episode_in_each_held_out_world(tmp_path):
+    from bevnav.cli import main
+
+    out = tmp_path / "proc.json"
+    assert main(["eval", "--planner", "dwa", "--benchmark", "proc:pillars", "--worlds", "0-2", "--collision", "disc",
+                 "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["benchmark"] == "proc:pillars" and report["num_worlds"] == 3 and report["max_steps"] == 500
+    assert [r["world"] for r in report["per_world"]] == [f"proc:pillars:{1_000_000 + i}" for i in range(3)]
+    m = report["metrics"]
+    assert m["sr"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0) and "score" not in m
+    assert all(r["success"] + r["collision"] + r["timeout"] == 1 for r in report["per_world"])

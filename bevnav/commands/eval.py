@@ -36,10 +36,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", default=None, help="top-down PNG of all trajectories, coloured by outcome")
     p.add_argument("--video", default=None, help="MP4/GIF of the set's first episode (top-down + cloud)")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--benchmark", default=None, choices=["barn"],
-                   help="barn: one fixed episode in each BARN world of --worlds (the challenge's start, goal and "
-                        "100 s), SR, collision and timeout rates and the BARN score (bevnav/barn.py)")
-    p.add_argument("--worlds", default="0-199", help="BARN world ids for --benchmark barn (default 0-199), e.g. 0-49")
+    from bevnav.worldsets import BENCHMARKS
+
+    p.add_argument("--benchmark", default=None, choices=BENCHMARKS,
+                   help="one episode in each world of a set: barn (BARN's worlds of --worlds, the challenge's start, "
+                        "goal and 100 s; with the BARN score) or proc:FAMILY (held-out procedural worlds: --worlds "
+                        "0-99 are proc:FAMILY:1000000..1000099); SR, collision and timeout rates (bevnav/worldsets.py)")
+    p.add_argument("--worlds", default=None,
+                   help="world ids for --benchmark (default: 0-199 for barn, 0-99 for proc:FAMILY), e.g. 0-49")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,8 +60,8 @@ def run(args: argparse.Namespace) -> int:
         from bevnav.pretrained import pretrained_path
 
         checkpoint = pretrained_path()
-    if args.benchmark == "barn":
-        return run_barn(checkpoint, args)
+    if args.benchmark:
+        return run_benchmark(checkpoint, args)
     frames = [] if args.video else None  # episode 0 as it is evaluated
     policy = open_any_policy(checkpoint, device=args.device, world=args.world or "square")
     spec = policy.env.for_evaluation(**given_spec_fields(args))
@@ -80,15 +84,18 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_barn(checkpoint, args: argparse.Namespace) -> int:
-    """``--benchmark barn``: the summary on stdout, the whole report in ``--json``."""
-    from bevnav.barn import evaluate_barn, parse_worlds
+def run_benchmark(checkpoint, args: argparse.Namespace) -> int:
+    """``--benchmark``: the summary on stdout, the whole report in ``--json``."""
     from bevnav.cli import UserError
+    from bevnav.worldsets import evaluate_worlds, parse_ids, parse_worlds
 
     if args.plot or args.video or args.world:
-        raise UserError("--benchmark barn plays its own worlds (--worlds) and writes no --plot or --video")
-    report = evaluate_barn(checkpoint, parse_worlds(args.worlds), collision=args.collision or "footprint",
-                           device=args.device, progress=True)
+        raise UserError(f"--benchmark {args.benchmark} plays its own worlds (--worlds) and writes no --plot or --video")
+    barn = args.benchmark == "barn"
+    spec = args.worlds or ("0-199" if barn else "0-99")
+    ids = parse_worlds(spec) if barn else parse_ids(spec)
+    report = evaluate_worlds(checkpoint, args.benchmark, ids, collision=args.collision or "footprint",
+                             device=args.device, progress=True)
     print(json.dumps({k: v for k, v in report.items() if k != "per_world"}, indent=2))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")

@@ -1,0 +1,99 @@
+"""A policy over a set of worlds, one episode each: the BARN benchmark
+(``bevnav eval POLICY --benchmark barn --worlds 0-199``) and held-out procedural worlds
+(``--benchmark proc:clutter --worlds 0-99``: worlds ``proc:clutter:1000000`` to ``1000099``).
+
+BARN, as the challenge runs it: per world the challenge's start and goal (:mod:`bevnav.sim.barn`),
+its 100 s limit (1,000 steps of 0.1 s), success as our env defines it (the goal within 0.2 m);
+the report adds the mean BARN score (``success * t_opt / clip(t, 2 t_opt, 8 t_opt)``, ``t_opt`` =
+the reference path at 2 m/s; at most 0.5) with a bootstrap interval. A procedural world plays
+its first episode of episode seed 0 (the clutter family's is fixed, as BARN's; the others draw
+start and goal) within 500 steps. Both report SR, collision and timeout rates with Wilson
+intervals and every world's outcome. The robot is ours, not the challenge's Jackal: the P3-DX
+(collision by its footprint unless asked otherwise) with the policy's sensor.
+"""
+
+from __future__ import annotations
+
+from bevnav.analysis.stats import bootstrap_interval, wilson_interval
+from bevnav.errors import BevnavError
+from bevnav.evaluate import evaluate_policy, json_safe, open_any_policy
+from bevnav.sim.barn import barn_data, barn_ids, barn_score, reference_path_length
+from bevnav.sim.procedural import FAMILIES, HELD_OUT
+
+BARN_STEPS = 1000  # the challenge's 100 s at our 0.1 s control period
+PROC_STEPS = 500  # a procedural world's limit (Tables 1-2's)
+#: the world sets ``--benchmark`` takes: BARN's, and each procedural family's held-out worlds
+BENCHMARKS = ("barn", *(f"proc:{f}" for f in FAMILIES))
+
+
+def parse_ids(spec: str) -> list[int]:
+    """``"0-199"``, ``"3,17,40-49"`` -> ids; a malformed spec is a one-line error."""
+    ids: list[int] = []
+    for part in spec.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        if not lo.isdigit() or (dash and not hi.isdigit()):
+            raise BevnavError(f"--worlds {spec}: expected ids and ranges like 0-199 or 3,17,40-49")
+        ids += list(range(int(lo), int(hi) + 1)) if dash else [int(lo)]
+    return ids
+
+
+def parse_worlds(spec: str) -> list[int]:
+    """BARN world ids (:func:`parse_ids`); an unshipped one is a one-line error."""
+    ids = parse_ids(spec)
+    shipped = set(barn_ids())
+    missing = [i for i in ids if i not in shipped]
+    if missing:
+        raise BevnavError(f"--worlds {spec}: BARN world {missing[0]} is not shipped "
+                          f"(0-{max(shipped)} are; 200-299 are the challenge's held-out worlds)")
+    return ids
+
+
+def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
+                    progress: bool = False) -> dict:
+    """``source`` (a policy file or a planner's name) on world ``i`` of ``benchmark``
+    (:data:`BENCHMARKS`) for each ``i`` in ``ids``; a JSON-ready report (the module docstring)."""
+    if benchmark not in BENCHMARKS:
+        raise BevnavError(f"--benchmark {benchmark}: choose from {', '.join(BENCHMARKS)}")
+    barn = benchmark == "barn"
+    policy = open_any_policy(source, device=device)
+    rows, bar = [], None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(ids), desc=benchmark, unit="world", leave=False)
+    for i in ids:
+        world = f"barn:{i}" if barn else f"{benchmark}:{HELD_OUT + i}"
+        spec = policy.env.for_evaluation(world=world, max_steps=BARN_STEPS if barn else PROC_STEPS, collision=collision)
+        e = evaluate_policy(policy, spec, episodes=1, seed=0, num_envs=1, device=device)[1][0]
+        row = {"world": i if barn else world, "success": e.success, "collision": e.collision, "timeout": e.timeout,
+               "time_s": round(e.time, 2), "path_length": round(e.path_length, 2), "collided_with": e.collided_with}
+        if barn:
+            row.update(reference_path_length=round(reference_path_length(i), 2),
+                       score=round(barn_score(e.success, e.time, i), 4))
+        rows.append(row)
+        if bar:
+            bar.update(1)
+    if bar:
+        bar.close()
+    n = len(rows)
+    count = lambda k: sum(r[k] for r in rows)
+    metrics = {f"{k}_rate" if k != "success" else "sr": count(k) / n for k in ("success", "collision", "timeout")}
+    metrics.update({f"{k}_ci": wilson_interval(count(c), n)
+                    for k, c in (("sr", "success"), ("collision_rate", "collision"), ("timeout_rate", "timeout"))})
+    out = {"benchmark": benchmark, "checkpoint": str(source), "method": policy.method, "sensor": policy.env.sensor,
+           "collision_model": collision, "worlds": ids, "num_worlds": n,
+           "max_steps": BARN_STEPS if barn else PROC_STEPS,
+           "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal"}
+    if barn:
+        scores = [r["score"] for r in rows]
+        metrics.update(score=sum(scores) / n, score_ci=bootstrap_interval(scores))
+        out["score_rule"] = barn_data()["score"]
+    else:
+        out["held_out_seeds"] = f"{benchmark}:{HELD_OUT + min(ids)} .. {benchmark}:{HELD_OUT + max(ids)}"
+    return json_safe({**out, "metrics": metrics, "per_world": rows})
+
+
+def evaluate_barn(checkpoint, worlds: list[int], collision: str = "footprint", device="cpu",
+                  progress: bool = False) -> dict:
+    """:func:`evaluate_worlds` on BARN's worlds ``worlds``."""
+    return evaluate_worlds(checkpoint, "barn", worlds, collision, device, progress)
