@@ -23,7 +23,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from bevnav.analysis.social import PROXEMIC_ZONES, ProxemicCounter, motion_metrics, social_metrics  # noqa: F401
+from bevnav.analysis.social import (PROXEMIC_ZONES, ProxemicCounter, gap_closer, motion_metrics,  # noqa: F401
+                                    social_metrics, time_to_collision)
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
 from bevnav.deploy.policy import GoalSeeker, planners
 from bevnav.envs import make_vec_env
@@ -60,6 +61,9 @@ class EpisodeResult:
     # steps before the contact the last such one came (1: the observation of the last action)
     collision_pedestrian_seen: bool | None = None
     collision_pedestrian_steps_since_seen: int | None = None
+    #: at a pedestrian collision: "robot" when the robot moved toward the pedestrian at least as
+    #: fast as the pedestrian toward it (it drove into them), "pedestrian" otherwise
+    collision_closed_by: str | None = None
     #: with pedestrians: steps the nearest one was in each proxemic zone, and entries into the
     #: intimate and personal zones (:data:`PROXEMIC_ZONES`)
     proxemics: dict | None = None
@@ -116,6 +120,18 @@ def _pedestrian_seen(world, e: int, last_seen: np.ndarray, obs_index: int) -> di
             "collision_pedestrian_steps_since_seen": int(obs_index) - seen_at if seen_at >= 0 else None}
 
 
+def _robot_velocity(world) -> np.ndarray:
+    """(E, 2) each robot's velocity in the world frame (its last commanded v along its heading)."""
+    return world.vel[:, :1] * np.stack([np.cos(world.pose[:, 2]), np.sin(world.pose[:, 2])], 1)
+
+
+def _ttc(world) -> np.ndarray:
+    """(E,) the time-to-collision of each robot's disc with its pedestrians', the soonest."""
+    rel_pos = world.crowd.pos - world.pose[:, None, :2]
+    rel_vel = world.crowd.vel - _robot_velocity(world)[:, None]
+    return time_to_collision(rel_pos, rel_vel, world.robot.radius + world.pedestrian_radius).min(1)
+
+
 def _hit(world, e: int, min_pedestrian_distance: float, last_seen: np.ndarray, obs_index: int) -> dict:
     """What env ``e``'s collision hit, where, and for a pedestrian whether (and when) the policy
     had seen it: :class:`EpisodeResult`'s collision fields."""
@@ -123,6 +139,9 @@ def _hit(world, e: int, min_pedestrian_distance: float, last_seen: np.ndarray, o
                    _collision(world, e, min_pedestrian_distance)))
     if hit["collided_with"] == "pedestrian":
         hit.update(_pedestrian_seen(world, e, last_seen, obs_index))
+        j = world.nearest_pedestrian(e)
+        hit["collision_closed_by"] = gap_closer(world.crowd.pos[e, j] - world.pose[e, :2], _robot_velocity(world)[e],
+                                                world.crowd.vel[e, j])
     return hit
 
 
@@ -190,8 +209,8 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
         min_ped = np.where(resetting, np.inf, np.minimum(min_ped, info["min_pedestrian_distance"]))
         obs_index = np.where(resetting, 0, obs_index + 1)
         last_seen[resetting] = -1
-        if P:  # this step's nearest pedestrian, for the proxemic metrics
-            zones.step(info["min_pedestrian_distance"], resetting)
+        if P:  # this step's nearest pedestrian and time-to-collision, for the social metrics
+            zones.step(info["min_pedestrian_distance"], resetting, _ttc(env.world))
         for e in np.flatnonzero(term | trunc):
             if len(done_eps[e]) < share[e]:
                 hit = _hit(env.world, e, min_ped[e], last_seen[e], obs_index[e]) if info["collision"][e] else {}

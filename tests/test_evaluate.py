@@ -270,3 +270,35 @@ def test_reports_carry_proxemics_where_pedestrians_walk_and_motion_everywhere():
     alone, eps0 = evaluate_policy(seeker, EnvSpec("square", max_steps=60), episodes=2, num_envs=2)
     assert all(e.proxemics is None for e in eps0) and alone["metrics"]["proxemic_social_share"] is None
     assert alone["metrics"]["acceleration"] is not None
+
+
+def test_time_to_collision_of_known_encounters_and_who_closed_the_gap():
+    from bevnav.analysis.social import gap_closer, time_to_collision
+
+    # head on: 5 m apart, closing at 2 m/s, radii summing to 0.65 m -> (5 - 0.65) / 2 s
+    assert time_to_collision([5.0, 0.0], [-2.0, 0.0], 0.65) == pytest.approx(4.35 / 2)
+    assert time_to_collision([5.0, 0.0], [2.0, 0.0], 0.65) == math.inf  # moving apart
+    assert time_to_collision([5.0, 2.0], [-1.0, 0.0], 0.65) == math.inf  # passing 2 m wide
+    assert time_to_collision([0.3, 0.0], [1.0, 0.0], 0.65) == 0.0  # overlapping already
+    # a crossing: the other disc 3 m ahead and 3 m left, walking right at 1 m/s, the robot at 1 m/s ahead
+    t = time_to_collision([3.0, 3.0], [-1.0, -1.0], 0.65)  # relative velocity: theirs minus ours
+    assert t == pytest.approx((3 * math.sqrt(2) - 0.65) / math.sqrt(2))
+    batch = time_to_collision(np.array([[[5.0, 0.0], [5.0, 2.0]]]), np.array([[[-2.0, 0.0], [-1.0, 0.0]]]), 0.65)
+    assert batch.shape == (1, 2) and batch[0, 0] == pytest.approx(2.175) and batch[0, 1] == math.inf
+    assert gap_closer([1.0, 0.0], [1.0, 0.0], [0.0, 0.0]) == "robot"
+    assert gap_closer([1.0, 0.0], [0.2, 0.0], [-1.0, 0.0]) == "pedestrian"
+
+
+def test_crowd_reports_carry_the_minimum_time_to_collision_and_who_closed_the_gap():
+    from bevnav.evaluate import SCRIPTED, evaluate_policy, planner_policy
+
+    spec = EnvSpec("lobby", pedestrians=20, max_steps=200, collision="footprint")
+    report, eps = evaluate_policy(planner_policy(SCRIPTED), spec, episodes=10, num_envs=5, seed=3)
+    ttc = [e.proxemics["min_ttc"] for e in eps]
+    assert all(t >= 0.0 for t in ttc) and any(math.isfinite(t) for t in ttc)
+    hits = [e for e in eps if e.collided_with == "pedestrian"]
+    assert hits and all(e.collision_closed_by in ("robot", "pedestrian") for e in hits)
+    assert all(e.collision_closed_by is None for e in eps if e.collided_with != "pedestrian")
+    m = report["metrics"]
+    assert m["min_ttc"] == pytest.approx(min(ttc))
+    assert m["robot_closed_gap_rate"] + m["pedestrian_closed_gap_rate"] == pytest.approx(len(hits) / len(eps))
