@@ -42,6 +42,7 @@ import torch
 
 from bevnav.bench.sb3 import SB3Case
 from bevnav.machine import loadavg, machine_info
+from bevnav.rl.methods import SCALES
 
 METHODS = ("sac-p", "sac-b", "drq-b", "curl-b", "bevnav", "dmcl")
 TARGET_BEVNAV_OVER_SACB = 1.5  # a bevnav update (SCL + TCL) costs at most 1.5 sac-b updates
@@ -51,7 +52,7 @@ TARGET_SACB_OVER_SB3 = 1.0  # our sac-b update is faster than SB3's SAC with the
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="few updates, cpu preset only (a smoke run)")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
-    parser.add_argument("--presets", nargs="+", default=None, choices=("cpu", "paper"),
+    parser.add_argument("--presets", nargs="+", default=None, choices=list(SCALES),
                         help="default: cpu paper (cpu only with --quick)")
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--reps", type=int, default=30, help="timed updates per method, cpu preset (default 30)")

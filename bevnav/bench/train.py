@@ -22,6 +22,7 @@ import tempfile
 import time
 
 from bevnav.machine import loadavg, machine_info
+from bevnav.rl.methods import SCALES
 
 METHODS = ("sac-b", "drq-b", "curl-b", "bevnav", "sac-p", "dmcl")
 
@@ -31,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=1400, help="env steps per run (default 1400)")
     parser.add_argument("--warmup", type=int, default=400, help="random-action env steps first (default 400)")
     parser.add_argument("--log-every", type=int, default=200, help="env steps per logging interval (default 200)")
-    parser.add_argument("--preset", choices=("cpu", "paper"), default="cpu")
+    parser.add_argument("--preset", choices=list(SCALES), default="cpu")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cloud-history", nargs="+", type=int, default=[0], metavar="FRAMES",

@@ -22,12 +22,13 @@ HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, w
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from bevnav.cli import add_spec_arguments
+    from bevnav.rl.methods import SCALES
 
     p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians), table3 (K = 0..3), "
                                  "a comma-separated list of them, or all (the three in one plan: shared runs "
                                  "trained once, seed 0 of everything before seed 1 of anything)")
     p.add_argument("--seeds", type=int, default=3, help="training seeds per method (default 3)")
-    p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="network sizes (default cpu)")
+    p.add_argument("--preset", default="cpu", choices=list(SCALES), help="network sizes (default cpu)")
     p.add_argument("--steps", type=int, default=200_000, help="env steps per training run (default 200000)")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per setting (default 100)")
     p.add_argument("--episode-seed", type=int, default=0, help="seed of the fixed evaluation episode set")

@@ -12,7 +12,7 @@ HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continu
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from bevnav.cli import add_spec_arguments
-    from bevnav.rl.methods import METHODS
+    from bevnav.rl.methods import METHODS, SCALES
     from bevnav.runs import RECIPES
 
     p.add_argument("--method", default="bevnav", choices=sorted(METHODS), help="method to train (default bevnav)")
@@ -27,7 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="env steps in total (default 200000; with --resume: a new total to extend the run)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="run directory (default runs/METHOD-WORLD-sSEED)")
-    p.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="network sizes (default cpu)")
+    p.add_argument("--preset", default="cpu", choices=list(SCALES), help="network sizes (default cpu)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda[:N] (default auto)")
     p.add_argument("--num-envs", type=int, default=None,
                    help="parallel envs (one batched vector env; default from --recipe: 4, fast 8)")
