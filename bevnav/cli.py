@@ -50,23 +50,25 @@ def option(attr: str) -> str:
     return f"--{attr.replace('_', '-')}"
 
 
-def add_spec_arguments(p: argparse.ArgumentParser, names=None, defaults: dict | None = None,
-                       aliases: dict | None = None) -> None:
-    """One ``--flag`` per field of :class:`bevnav.task.EnvSpec` (``names``: those fields; default:
-    every field with a help text), generated from the dataclass: type from the field's default,
-    help and choices (read from the registries: sensors, collision models) from its metadata.
-    Flags default to None, so :func:`given_spec_fields` knows which were given; the help names
-    the field's default, or ``defaults[name]`` (a phrase, e.g. "the policy's training world").
-    ``aliases``: extra spellings of a flag (field -> option strings)."""
+def add_dataclass_arguments(p: argparse.ArgumentParser, cls, names=None, defaults: dict | None = None,
+                            aliases: dict | None = None) -> None:
+    """One ``--flag`` per field of the dataclass ``cls`` (``names``: those fields; default: every
+    field with a help text), generated from it: type from the field's default, help, choices (a
+    callable reading a registry) and metavar from its metadata. A field that defaults to True
+    becomes ``--no-NAME``. Flags default to None, so :func:`given_fields` knows which were given;
+    the help names the field's default, or ``defaults[name]`` (a phrase, e.g. "the policy's
+    training world"). ``aliases``: extra spellings of a flag (field -> option strings)."""
     import dataclasses
 
-    from bevnav.task import EnvSpec
-
-    for f in dataclasses.fields(EnvSpec):
+    for f in dataclasses.fields(cls):
         meta = f.metadata
         if (names is None and "help" not in meta) or (names is not None and f.name not in names):
             continue
         default = (defaults or {}).get(f.name, f.default)
+        if f.default is True:  # an option that is on unless switched off
+            p.add_argument(f"--no-{f.name.replace('_', '-')}", dest=f.name, action="store_const", const=False,
+                           default=None, help=meta.get("help", f.name))
+            continue
         kw = {"type": type(f.default), "default": None, "help": f"{meta.get('help', f.name)} (default {default})"}
         if "choices" in meta:
             kw["choices"] = meta["choices"]()
@@ -75,11 +77,29 @@ def add_spec_arguments(p: argparse.ArgumentParser, names=None, defaults: dict | 
         p.add_argument(option(f.name), *(aliases or {}).get(f.name, ()), dest=f.name, **kw)
 
 
+def given_fields(args: argparse.Namespace, cls) -> dict:
+    """The flag fields (those with a help text) of dataclass ``cls`` among ``args`` that were
+    given (not None)."""
+    import dataclasses
+
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(cls)
+            if "help" in f.metadata and getattr(args, f.name, None) is not None}
+
+
+def add_spec_arguments(p: argparse.ArgumentParser, names=None, defaults: dict | None = None,
+                       aliases: dict | None = None) -> None:
+    """:func:`add_dataclass_arguments` of :class:`bevnav.task.EnvSpec`: the task's flags (every
+    field with a help text, or ``names``); choices from the registries (sensors, collision models)."""
+    from bevnav.task import EnvSpec
+
+    add_dataclass_arguments(p, EnvSpec, names, defaults, aliases)
+
+
 def given_spec_fields(args: argparse.Namespace) -> dict:
     """The :class:`~bevnav.task.EnvSpec` fields among ``args`` that were given (not None)."""
-    from bevnav.task import SPEC_FIELDS
+    from bevnav.task import EnvSpec
 
-    return {k: getattr(args, k) for k in SPEC_FIELDS if getattr(args, k, None) is not None}
+    return given_fields(args, EnvSpec)
 
 
 def spec_from_args(args: argparse.Namespace, base=None):

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from bevnav.errors import BevnavError
-from bevnav.rl.methods import method_config
+from bevnav.rl.methods import METHODS, SCALES, method_config
 from bevnav.rl.sac import SACAgent, SACConfig
 from bevnav.task import SPEC_FIELDS, EnvSpec
 
@@ -62,34 +62,44 @@ RECIPES: dict[str, dict[str, dict]] = {
 }
 
 
+def _flag(default, text: str, **more):
+    """A field whose ``bevnav train`` flag is generated (:func:`bevnav.cli.add_dataclass_arguments`):
+    its default and help text (``choices``: a callable reading a registry)."""
+    return field(default=default, metadata={"help": text, **more})
+
+
 @dataclass
 class TrainConfig:
-    method: str = "bevnav"
-    steps: int = 200_000  # env steps, all envs together
-    seed: int = 0
-    out: str = "runs/bevnav"
-    preset: str = "cpu"
-    device: str = "auto"
-    num_envs: int = 4
-    warmup: int = 1000  # random-action env steps before learning
-    updates_per_step: float = 0.5  # gradient updates per env step (all envs together)
-    buffer_size: int = 100_000
-    eval_every: int = 10_000
-    eval_episodes: int = 20
+    """A training run: the method and its recipe's loop settings, the task (:attr:`env`) and the
+    learner (:attr:`sac`). Fields with a help text are ``bevnav train``'s flags."""
+
+    method: str = _flag("bevnav", "method to train", choices=lambda: sorted(METHODS))
+    steps: int = _flag(200_000, "env steps in total, all envs together (with --resume: a new total to extend the run)")
+    seed: int = _flag(0, "seed of the run (torch, numpy, the envs' episodes)")
+    out: str = _flag("runs/bevnav", "run directory")
+    preset: str = _flag("cpu", "network sizes", choices=lambda: list(SCALES))
+    device: str = _flag("auto", "auto, cpu or cuda[:N]")
+    num_envs: int = _flag(4, "parallel envs (one batched vector env)")
+    warmup: int = _flag(1000, "random-action env steps before learning")
+    updates_per_step: float = _flag(0.5, "gradient updates per env step, all envs together")
+    buffer_size: int = _flag(100_000, "replay capacity in rows")
+    eval_every: int = _flag(10_000, "env steps between evaluations")
+    eval_episodes: int = _flag(20, "episodes per evaluation")
     eval_seed: int = 10_000  # episode set of the evaluations during training (unseen in training)
     eval_every_s: float = 0.0  # also evaluate every this many seconds of training (evaluations excluded); 0: off
     time_budget_s: float = 0.0  # stop (finished) after this many seconds of training, evaluations excluded; 0: off
-    checkpoint_every: int = 5_000
-    save_buffer: bool = True
-    keep_policies: bool = True  # policies/step_NNNNNNN.pt at every evaluation
-    log_every: int = 1_000
-    threads: int = 0  # torch threads (0: all cores)
+    checkpoint_every: int = _flag(5_000, "env steps between checkpoints")
+    save_buffer: bool = _flag(True, "do not save the replay buffer with checkpoints")
+    keep_policies: bool = _flag(True, "do not keep a policy per evaluation under RUN/policies/ (~2 MB each, cpu preset)")
+    log_every: int = _flag(1_000, "env steps between loss/throughput log rows")
+    threads: int = _flag(0, "torch and numba threads (0: all cores)")
     # SEER (SACAgent.freeze_encoder): from this env step on, the encoder is frozen, the replay
     # keeps each observation's latent, and actor and critic train on those at their own ratio
     # and batch size (MLP passes only); 0: never
-    freeze_encoder_at: int = 0
-    frozen_updates_per_step: float = 1.0  # gradient updates per env step once frozen
-    frozen_batch_size: int = 256  # batch size once frozen
+    freeze_encoder_at: int = _flag(0, "freeze the encoder at this env step and train actor and critic on stored "
+                                      "latents (SEER; 0: never)", metavar="STEP")
+    frozen_updates_per_step: float = _flag(1.0, "gradient updates per env step once frozen")
+    frozen_batch_size: int = _flag(256, "batch size once frozen")
     env: EnvSpec = field(default_factory=EnvSpec)  # the task (world, pedestrians, sensor, reward weights, ...)
     sac: SACConfig = field(default_factory=SACConfig)
 

@@ -115,3 +115,31 @@ def test_evaluation_keeps_the_policy_s_own_fields_and_resets_the_task_s():
     assert (ev.pedestrians, ev.max_steps, ev.velocity_weight, ev.progress_weight) == (0, 500, 1.0, 1.0)
     assert trained.for_evaluation(world="square", pedestrians=5).pedestrians == 5
     assert set(SPEC_FIELDS) >= set(CHANGED)
+
+
+#: a value other than the default for each flag of TrainConfig and SACConfig (bools: --no-NAME)
+TRAIN_CHANGED = {"method": "sac-b", "steps": 1234, "seed": 7, "out": "runs/x", "preset": "paper", "device": "cpu",
+                 "num_envs": 3, "warmup": 50, "updates_per_step": 0.75, "buffer_size": 5000, "eval_every": 999,
+                 "eval_episodes": 3, "checkpoint_every": 777, "save_buffer": False, "keep_policies": False,
+                 "log_every": 55, "threads": 1, "freeze_encoder_at": 2000, "frozen_updates_per_step": 2.0,
+                 "frozen_batch_size": 64}
+SAC_CHANGED = {"k": 2, "aux_rows": 16, "n_step": 2, "pool": "max", "shift": 0.05, "lr_decay_every": 100}
+
+
+def test_the_run_and_learner_flags_are_generated_from_their_dataclasses_too():
+    from bevnav.commands.train import add_arguments, config_from_args
+    from bevnav.rl.sac import SACConfig
+
+    def flags(cls):
+        return sorted(f.name for f in dataclasses.fields(cls) if "help" in f.metadata)
+
+    assert flags(TrainConfig) == sorted(TRAIN_CHANGED) and flags(SACConfig) == sorted(SAC_CHANGED)
+    argv = []
+    for k, v in {**TRAIN_CHANGED, **SAC_CHANGED}.items():
+        argv += [f"--no-{k.replace('_', '-')}"] if v is False else [f"--{k.replace('_', '-')}", str(v)]
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    cfg = config_from_args(parser.parse_args(argv))
+    assert {k: getattr(cfg, k) for k in TRAIN_CHANGED} == TRAIN_CHANGED
+    assert {k: getattr(cfg.sac, k) for k in SAC_CHANGED} == SAC_CHANGED
+    assert all(getattr(TrainConfig(), k) != v for k, v in TRAIN_CHANGED.items())

@@ -39,27 +39,32 @@ class SACConfig:
     encoder_tau: float = 0.01  # target encoder EMA
     batch_size: int = 64
     lr: float = 1e-3
-    lr_decay_every: int = 0  # steps between lr decays; 0 = constant
+    lr_decay_every: int = field(default=0, metadata={"help": "updates between lr decays (by lr_decay_gamma; 0: constant)"})
     lr_decay_gamma: float = 0.5
     init_alpha: float = 0.1
     alpha_lr: float = 1e-4
     alpha_betas: tuple[float, float] = (0.5, 0.999)
     actor_update_every: int = 2
     target_update_every: int = 2
-    shift: float = 0.01  # random-shift magnitude for views (paper 0.01, official 0.1)
+    shift: float = field(default=0.01, metadata={"help": "random-shift magnitude of the views, m (paper 0.01, official "
+                                                          "code 0.1)"})
     augment_critic: bool = False  # DrQ: shift critic inputs and targets
     aux: tuple[str, ...] = ()  # any of "scl", "tcl", "curl", "mlr"
     aux_weight: dict = field(default_factory=lambda: {"scl": 1.0, "tcl": 1.0, "curl": 1.0, "mlr": 1.0})
-    k: int = 3  # TCL prediction window (0 disables TCL)
-    aux_rows: int = 0  # batch rows the SCL / TCL / CURL losses use, sequences for MLR (0: all; 32 halves their cost)
+    k: int = field(default=3, metadata={"help": "TCL prediction window K (bevnav; 0 disables TCL)"})
+    aux_rows: int = field(default=0, metadata={"help": "batch rows the SCL/TCL/CURL losses use, sequences for MLR "
+                                                       "(0: all; 32 at batch 64 halves their cost)"})
     seq_len: int = 8  # MLR sequence length
     frame_stack: int = 1  # depth frames stacked (DMCL: 3)
     # depth crop (rows, columns) of the 60 x 80 image: 84 % of each side, as the official DMCL's
     # 84 of 100, so the crop keeps the camera's aspect and most of its 85 deg field of view
     depth_crop: tuple[int, int] = (50, 67)
     backend: str = "auto"
-    n_step: int = 1  # n-step returns for the critic target (1: the paper's one-step SAC)
-    pool: str = "max"  # BEV latent pooling: "max" (paper eq. 2) or "flatten" (see BEVConfig.pool)
+    n_step: int = field(default=1, metadata={"help": "n-step returns for the critic target (1: the paper's one-step "
+                                                     "SAC)"})
+    pool: str = field(default="max", metadata={"help": "BEV latent pooling: max (the paper's eq. 2) or flatten (keeps "
+                                                       "where obstacles are; BEVConfig.pool)",
+                                               "choices": lambda: ["max", "flatten"]})
 
     def __post_init__(self):
         if self.n_step < 1:
