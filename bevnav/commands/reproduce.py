@@ -23,6 +23,7 @@ HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, w
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from bevnav.cli import add_spec_arguments
     from bevnav.rl.methods import SCALES
+    from bevnav.robot.body import COLLISION_MODELS
 
     p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians), table3 (K = 0..3), "
                                  "a comma-separated list of them, or all (the three in one plan: shared runs "
@@ -45,7 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="BEV latent pooling of the runs (default flatten; max is the paper's, see docs/perception.md)")
     # a trial beyond the paper, with its own --out: the runs see past clouds (bevnav.task.EnvSpec's flags)
     add_spec_arguments(p, HISTORY)
-    p.add_argument("--collision", default="disc", choices=["disc", "footprint"],
+    p.add_argument("--collision", default="disc", choices=list(COLLISION_MODELS),
                    help="collision model of the evaluations: the env's 0.3 m disc (default) or the P3-DX "
                         "footprint (writes <table>-footprint.md; the runs train with the disc either way)")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: start Ray locally)")
