@@ -110,7 +110,8 @@ def config_from_args(args: argparse.Namespace):
 
     fields = {**given_fields(args, TrainConfig), **given_spec_fields(args)}
     method, preset = fields.pop("method", "bevnav"), fields.pop("preset", "cpu")
-    fields.setdefault("out", f"runs/{method}-{pathlib.Path(fields.get('world', 'square')).stem}-s{fields.get('seed', 0)}")
+    world = pathlib.Path(str(fields.get("world", "square"))).stem.replace(":", "-")  # proc:clutter:0 -> proc-clutter-0
+    fields.setdefault("out", f"runs/{method}-{world}-s{fields.get('seed', 0)}")
     try:
         return recipe_config(method, args.recipe, preset, sac_overrides=given_fields(args, SACConfig), **fields)
     except BevnavError as exc:  # TrainConfig names its field ("num_envs: ..."); the user typed a flag
