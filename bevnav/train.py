@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from bevnav.atomic import atomic_write_text
+from bevnav.envs import make_vec_env
 from bevnav.errors import BevnavError
 from bevnav.evaluate import run_episodes, summarize
 from bevnav.rl.acting import FrameStack, agent_policy, obs_to_torch
@@ -107,8 +108,6 @@ class TrainLoop:
     every env, store the transitions), :meth:`log`, :meth:`evaluate` and :meth:`checkpoint`."""
 
     def __init__(self, cfg: TrainConfig, out: pathlib.Path, resume: bool, progress: bool):
-        from bevnav.envs import make_vec_env
-
         self.cfg, self.out = cfg, out
         self.device = resolve_device(cfg.device)
         if cfg.threads:

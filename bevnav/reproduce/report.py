@@ -13,11 +13,16 @@ import pathlib
 import shutil
 from collections import Counter
 
+from bevnav.report import (_eval_episodes, curve_summary, plot_curves, plot_endings, plot_method_curves,
+                           plot_results)
 from bevnav.reproduce.cache import eval_paths, logged_step, report_commit, report_eval_code
 from bevnav.reproduce.cells import (DIGITS, LIST_SEEDS_UP_TO, episode_interval, format_cell, num_or_nan, paper_cell,
                                     row_results, seed_cell)
 from bevnav.reproduce.config import ReproduceConfig
+from bevnav.reproduce.endings import (ENDING_TITLES, ENDINGS, ending_lines, ending_rows, episode_count,
+                                      shown_endings)
 from bevnav.reproduce.jobs import floor_eval
+from bevnav.reproduce.paired import paired_stats
 from bevnav.reproduce.tables import METRICS, Row, RunSpec, Table
 
 COLLISIONS = {"disc": "collisions within the env's 0.3 m disc about base_link",
@@ -124,7 +129,6 @@ def paired_lines(table: Table, evals: list[dict[int, dict]]) -> list[str]:
     episodes, the seeds both have pooled (:mod:`bevnav.reproduce.paired`), then each pair over the
     crowd sizes it met in pooled (Table 2's 5 / 10 / 15 / 20); none when no setting has two rows
     with evaluations. ``evals`` is :func:`table_reports`."""
-    from bevnav.reproduce.paired import paired_stats
 
     def line(world, peds, pair: str, seeds: str, a: list[dict], b: list[dict]) -> str:
         x = paired_stats(a, b)
@@ -209,8 +213,6 @@ CURVE_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 def learning_speed_lines(groups: dict[str, list[pathlib.Path]], rc: ReproduceConfig) -> list[str]:
     """Markdown: each configuration's learning curves in numbers (:func:`bevnav.report.curve_summary`),
     seeds pooled; ``groups``: label -> the run directories of its seeds."""
-    from bevnav.report import _eval_episodes, curve_summary
-
     at = tuple(int(f * rc.steps) for f in CURVE_FRACTIONS)
     episodes = next((n for runs in groups.values() for r in runs if (n := _eval_episodes(r))), None)
     lines = ["", "### How fast they learn", "",
@@ -235,9 +237,6 @@ def endings_section(table: Table, evals: list[dict[int, dict]], collision: str, 
                     stem: str) -> list[str]:
     """The report's "How episodes end" (:mod:`bevnav.reproduce.endings`): its table, and
     ``<fig_dir>/endings.png`` with a panel per setting; none when nothing is evaluated."""
-    from bevnav.report import plot_endings
-    from bevnav.reproduce.endings import ENDING_TITLES, ENDINGS, ending_lines, ending_rows, episode_count, shown_endings
-
     rows = ending_rows([(row.world, row.pedestrians, _label(row, table)) for row in table.rows], evals)
     if not rows:
         return []
@@ -254,8 +253,6 @@ def endings_section(table: Table, evals: list[dict[int, dict]], collision: str, 
 def write_table(table: Table, rc: ReproduceConfig, results_dir: str | pathlib.Path, command: str) -> pathlib.Path:
     """Write ``<results_dir>/<table>.md`` (+ curves PNG and a folder of trajectory plots);
     ``<table>-footprint.md`` for evaluations with the footprint collision model."""
-    from bevnav.report import plot_results
-
     results_dir = pathlib.Path(results_dir)
     stem = table.name + ("" if rc.collision == "disc" else f"-{rc.collision}")
     fig_dir = results_dir / stem
@@ -343,8 +340,6 @@ def _floor_lines(table: Table, rc: ReproduceConfig) -> tuple[list[str], dict]:
 def _curve_lines(table: Table, rc: ReproduceConfig, fig_dir: pathlib.Path, stem: str) -> list[str]:
     """The learning curves of every run the table uses (per method, and every run with its
     losses) and the learning-speed lines."""
-    from bevnav.report import plot_curves, plot_method_curves
-
     specs = sorted(table.runs(rc.seeds), key=RunSpec.method_key)
     run_dirs = [pathlib.Path(rc.out) / spec.name for spec in specs]
     run_dirs = [d for d in run_dirs if (d / "eval.csv").exists() or (d / "train.csv").exists()]
