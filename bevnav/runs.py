@@ -306,12 +306,17 @@ def read_config(out: pathlib.Path) -> TrainConfig:
 
 def recipe_config(method="bevnav", recipe="tuned", preset="cpu", **kw) -> TrainConfig:
     """:func:`make_config` with :data:`RECIPES` ``[recipe]``'s fields where ``kw`` (and its
-    ``sac_overrides``) does not give them."""
+    ``sac_overrides``) does not give them. A recipe's past clouds are left out for a method that
+    sees depth images (``dmcl``: it stacks frames instead)."""
     if recipe not in RECIPES:
         raise BevnavError(f"recipe: unknown recipe {recipe!r} (choose from {', '.join(RECIPES)})")
     r = RECIPES[recipe]
+    train = dict(r["train"])
+    if METHODS.get(method, {}).get("encoder") == "depth":
+        for name in ("cloud_history", "history_stride", "history_points"):
+            train.pop(name, None)
     sac = {**r["sac"], **(kw.pop("sac_overrides", None) or {})}
-    return make_config(method, preset, sac_overrides=sac, **{**r["train"], **kw})
+    return make_config(method, preset, sac_overrides=sac, **{**train, **kw})
 
 
 def make_config(method="bevnav", preset="cpu", **kw) -> TrainConfig:

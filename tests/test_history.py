@@ -156,3 +156,12 @@ def test_past_clouds_are_refused_for_depth_methods_and_a_stride_below_one():
         make_config("dmcl", cloud_history=2)
     with pytest.raises(BevnavError, match="history_stride: must be >= 1"):
         make_config("bevnav", cloud_history=2, history_stride=0)
+
+
+def test_a_recipe_with_past_clouds_leaves_them_out_for_a_depth_method():
+    from bevnav.runs import recipe_config
+
+    memory = recipe_config("bevnav", "frozen-memory").env
+    assert (memory.cloud_history, memory.history_stride, memory.history_points) == (3, 3, 256)
+    depth = recipe_config("dmcl", "frozen-memory")
+    assert depth.env.cloud_history == 0 and depth.sac.frame_stack == 3 and depth.freeze_encoder_at == 20_000
