@@ -68,6 +68,12 @@ def _flag(default, text: str, **more):
     return field(default=default, metadata={"help": text, **more})
 
 
+#: the recipe of ``bevnav train`` when none is named: the one that reached validation SR 0.8
+#: fastest per wall-clock second here (docs/learning_speed.md, "Memory of what left the view").
+#: ``bevnav reproduce`` keeps ``tuned``, the recipe its 27 runs were trained with.
+DEFAULT_RECIPE = "frozen-memory"
+
+
 @dataclass
 class TrainConfig:
     """A training run: the method and its recipe's loop settings, the task (:attr:`env`) and the
@@ -304,7 +310,7 @@ def read_config(out: pathlib.Path) -> TrainConfig:
         raise BevnavError(f"{path}: not valid TOML ({exc})") from None
 
 
-def recipe_config(method="bevnav", recipe="tuned", preset="cpu", **kw) -> TrainConfig:
+def recipe_config(method="bevnav", recipe=DEFAULT_RECIPE, preset="cpu", **kw) -> TrainConfig:
     """:func:`make_config` with :data:`RECIPES` ``[recipe]``'s fields where ``kw`` (and its
     ``sac_overrides``) does not give them. A recipe's past clouds are left out for a method that
     sees depth images (``dmcl``: it stacks frames instead)."""

@@ -153,7 +153,8 @@ def test_the_frozen_recipe_is_fast_until_it_freezes():
 
 
 @pytest.mark.parametrize("argv, expected", [
-    ([], (0, 1.0, 256)),  # tuned: never frozen
+    ([], (20_000, 1.0, 128)),  # the default recipe, frozen-memory, freezes as frozen does
+    (["--recipe", "tuned"], (0, 1.0, 256)),  # never frozen
     (["--recipe", "frozen"], (20_000, 1.0, 128)),
     (["--recipe", "frozen", "--freeze-encoder-at", "0"], (0, 1.0, 128)),  # flags win
     (["--freeze-encoder-at", "5000", "--frozen-updates-per-step", "2", "--frozen-batch-size", "64"], (5000, 2.0, 64)),

@@ -53,7 +53,7 @@ def test_a_flag_not_given_leaves_the_recipe_value_and_a_bad_one_names_its_flag(c
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     tuned = config_from_args(parser.parse_args([]))
-    assert (tuned.env.velocity_weight, tuned.env.progress_weight) == (0.5, 10.0)  # the tuned recipe's
+    assert (tuned.env.velocity_weight, tuned.env.progress_weight) == (0.5, 10.0)  # the default recipe's
     assert main(["train", "--history-points", "-1"]) == 2
     assert capsys.readouterr().err.strip() == "bevnav train: error: --history-points: must be >= 0, got -1"
 

@@ -11,15 +11,16 @@ HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continu
 
 
 #: what a recipe (:data:`bevnav.runs.RECIPES`) may set, as the help says it
-RECIPE_DEFAULTS = {"num_envs": "from --recipe: 4; fast, frozen 8", "updates_per_step": "from --recipe: 0.5; fast 0.25",
-                   "freeze_encoder_at": "from --recipe: never; frozen 20000",
-                   "frozen_batch_size": "from --recipe: 256; frozen 128",
-                   "velocity_weight": "from --recipe: tuned, fast, frozen 0.5; paper 1.0",
-                   "progress_weight": "from --recipe: tuned, fast, frozen 10; paper 1.0",
-                   "cloud_history": "from --recipe: 0; frozen-memory 3",
-                   "history_stride": "from --recipe: 1; frozen-memory 3",
-                   "history_points": "from --recipe: 0 (all); frozen-memory 256",
-                   "n_step": "from --recipe: 1; fast, frozen 3", "pool": "from --recipe: flatten; paper max",
+RECIPE_DEFAULTS = {"num_envs": "from --recipe: 8; tuned, paper 4",
+                   "updates_per_step": "from --recipe: 0.25; tuned, paper 0.5",
+                   "freeze_encoder_at": "from --recipe: 20000; fast, tuned, paper never",
+                   "frozen_batch_size": "from --recipe: 128; others 256",
+                   "velocity_weight": "from --recipe: 0.5; paper 1.0",
+                   "progress_weight": "from --recipe: 10; paper 1.0",
+                   "cloud_history": "from --recipe: 3; frozen, fast, tuned, paper 0",
+                   "history_stride": "from --recipe: 3; others 1",
+                   "history_points": "from --recipe: 256; others 0 (all)",
+                   "n_step": "from --recipe: 3; tuned, paper 1", "pool": "from --recipe: flatten; paper max",
                    "out": "runs/METHOD-WORLD-sSEED"}
 
 
@@ -30,17 +31,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     the options of this invocation."""
     from bevnav.cli import add_dataclass_arguments, add_spec_arguments
     from bevnav.rl.sac import SACConfig
-    from bevnav.runs import RECIPES, TrainConfig
+    from bevnav.runs import DEFAULT_RECIPE, RECIPES, TrainConfig
 
     add_dataclass_arguments(p, TrainConfig, defaults=RECIPE_DEFAULTS)
     add_spec_arguments(p, aliases={"max_steps": ("--max-episode-steps",)}, defaults=RECIPE_DEFAULTS)
     add_dataclass_arguments(p, SACConfig, defaults=RECIPE_DEFAULTS)
-    p.add_argument("--recipe", default="tuned", choices=sorted(RECIPES),
-                   help="defaults of the reward weights, pooling, envs, update ratio and n-step: tuned (0.5, 10, "
-                        "flatten, 4 envs, 0.5, 1; what the long runs used, the default), fast (tuned's reward "
-                        "and pooling, 8 envs, 0.25, 3-step returns: docs/learning_speed.md), frozen (fast, then "
-                        "the encoder frozen at step 20000), frozen-memory (frozen with 3 past clouds) or paper "
-                        "(1, 1, max: eq. 1 and eq. 2 as printed); flags win; see docs/experiments.md")
+    p.add_argument("--recipe", default=DEFAULT_RECIPE, choices=sorted(RECIPES),
+                   help="defaults of the reward weights, pooling, envs, update ratio, n-step, freeze and past "
+                        "clouds: frozen-memory (the default: frozen with 3 past clouds 0.3 s apart; the fastest "
+                        "to SR 0.8 here, docs/learning_speed.md), frozen (fast, then the encoder frozen at step "
+                        "20000 and actor and critic trained on stored latents), fast (tuned's reward and pooling, "
+                        "8 envs, 0.25 updates per env step, 3-step returns), tuned (0.5, 10, flatten, 4 envs, "
+                        "0.5, 1: what the long runs and bevnav reproduce used) or paper (1, 1, max: eq. 1 and "
+                        "eq. 2 as printed); flags win")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
                    help="stop as Ctrl-C would after this many hours (checkpoint written; exit code 124; "
