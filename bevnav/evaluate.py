@@ -23,8 +23,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from bevnav.analysis.social import (PROXEMIC_ZONES, ProxemicCounter, gap_closer, motion_metrics,  # noqa: F401
-                                    social_metrics, time_to_collision)
+from bevnav.analysis.social import ProxemicCounter, gap_closer, motion_metrics, social_metrics, time_to_collision
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
 from bevnav.deploy.policy import GoalSeeker, planners
 from bevnav.envs import make_vec_env

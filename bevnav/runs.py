@@ -25,7 +25,7 @@ import torch
 from bevnav.errors import BevnavError
 from bevnav.rl.methods import METHODS, SCALES, method_config
 from bevnav.rl.sac import SACAgent, SACConfig
-from bevnav.task import SPEC_FIELDS, EnvSpec
+from bevnav.task import HISTORY_FIELDS, SPEC_FIELDS, EnvSpec
 
 
 class CheckpointError(BevnavError):
@@ -49,7 +49,7 @@ _FAST = {"train": {**_TUNED["train"], "num_envs": 8, "updates_per_step": 0.25}, 
 #: update per env step at batch 128. ``frozen-memory``: ``frozen`` with 3 past clouds (0.3 s
 #: apart, 256 points each) in every observation (:mod:`bevnav.robot.history`): most of
 #: ``frozen``'s collisions hit a box beside the robot, outside the camera's view
-#: (docs/learning_speed.md, "Where frozen fails")
+#: (docs/learning_speed.md, "Memory of what left the view")
 _FROZEN = {"train": {**_FAST["train"], "freeze_encoder_at": 20_000, "frozen_updates_per_step": 1.0,
                      "frozen_batch_size": 128}, "sac": _FAST["sac"]}
 RECIPES: dict[str, dict[str, dict]] = {
@@ -110,8 +110,6 @@ class TrainConfig:
     sac: SACConfig = field(default_factory=SACConfig)
 
     def __post_init__(self):
-        if isinstance(self.env, dict):  # from a config file
-            self.env = EnvSpec(**self.env)
         # the observation carries a depth image exactly when the method's encoder reads one
         if self.env.depth_image != (self.sac.encoder == "depth"):
             self.env = self.env.replace(depth_image=self.sac.encoder == "depth")
@@ -120,7 +118,8 @@ class TrainConfig:
                      "checkpoint_every", "log_every"):
             if getattr(self, name) < 1:
                 raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("warmup", "updates_per_step", "threads", "eval_every_s", "time_budget_s", "freeze_encoder_at", "frozen_updates_per_step"):
+        for name in ("warmup", "updates_per_step", "threads", "eval_every_s", "time_budget_s", "freeze_encoder_at",
+                     "frozen_updates_per_step"):
             if getattr(self, name) < 0:
                 raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if 0 < self.freeze_encoder_at < self.warmup:
@@ -319,7 +318,7 @@ def recipe_config(method="bevnav", recipe=DEFAULT_RECIPE, preset="cpu", **kw) ->
     r = RECIPES[recipe]
     train = dict(r["train"])
     if METHODS.get(method, {}).get("encoder") == "depth":
-        for name in ("cloud_history", "history_stride", "history_points"):
+        for name in HISTORY_FIELDS:
             train.pop(name, None)
     sac = {**r["sac"], **(kw.pop("sac_overrides", None) or {})}
     return make_config(method, preset, sac_overrides=sac, **{**train, **kw})

@@ -122,7 +122,7 @@ class EnvSpec:
         """The task a policy trained on this one is evaluated on: its world, sensor, collision
         model, depth image and past clouds (the policy's own), with the paper's reward, no
         pedestrians and 500 steps (EnvSpec's defaults) where ``changes`` do not say otherwise."""
-        own = ("world", "sensor", "collision", "depth_image", "cloud_history", "history_stride", "history_points")
+        own = ("world", "sensor", "collision", "depth_image", *HISTORY_FIELDS)
         # (a new world every N episodes is a training distribution: an evaluation keeps its world unless told)
         return EnvSpec(**{k: getattr(self, k) for k in own}).replace(**changes)
 
@@ -138,6 +138,8 @@ class EnvSpec:
 
 #: the names of :class:`EnvSpec`'s fields
 SPEC_FIELDS = tuple(f.name for f in dataclasses.fields(EnvSpec))
+#: the fields of the past clouds in each observation (:meth:`EnvSpec.history`)
+HISTORY_FIELDS = ("cloud_history", "history_stride", "history_points")
 
 
 def env_spec(spec: EnvSpec | Any | None = None, **changes) -> EnvSpec:

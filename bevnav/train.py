@@ -37,8 +37,8 @@ from bevnav.machine import log_machine
 from bevnav.rl.replay import ReplayBuffer, stored_shapes
 from bevnav.rl.sac import SACAgent
 from bevnav.runlock import run_lock
-from bevnav.runlog import (EVAL_FIELDS, PHASES, TRAIN_FIELDS, CSVLog, TrainClock, drop_rows_after, loss_fields,  # noqa: F401
-                           next_mark, round_log, tensorboard_writer)
+from bevnav.runlog import (EVAL_FIELDS, PHASES, TRAIN_FIELDS, CSVLog, TrainClock, loss_fields, next_mark, round_log,
+                           tensorboard_writer)
 from bevnav.runs import (TrainConfig, export_policy, load_agent_state, load_checkpoint,
                          policy_snapshot_path, read_config, resolve_device, save_checkpoint, set_np_rng_state,
                          write_config)

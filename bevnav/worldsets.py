@@ -14,9 +14,13 @@ intervals and every world's outcome. The robot is ours, not the challenge's Jack
 
 from __future__ import annotations
 
+import torch
+
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
 from bevnav.errors import BevnavError
-from bevnav.evaluate import evaluate_policy, json_safe, open_any_policy
+from bevnav.evaluate import json_safe, open_any_policy, run_episodes
+from bevnav.rl.acting import agent_policy
+from bevnav.runs import resolve_device
 from bevnav.sim.barn import barn_data, barn_ids, barn_score, reference_path_length
 from bevnav.sim.procedural import FAMILIES, HELD_OUT
 
@@ -64,7 +68,9 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     for i in ids:
         world = f"barn:{i}" if barn else f"{benchmark}:{HELD_OUT + i}"
         spec = policy.env.for_evaluation(world=world, max_steps=BARN_STEPS if barn else PROC_STEPS, collision=collision)
-        e = evaluate_policy(policy, spec, episodes=1, seed=0, num_envs=1, device=device)[1][0]
+        with torch.inference_mode():  # one episode: its outcome, not a report with intervals
+            e = run_episodes(agent_policy(policy.agent), spec, episodes=1, seed=0, num_envs=1,
+                             frame_stack=policy.frame_stack, device=resolve_device(device))[0]
         row = {"world": i if barn else world, "success": e.success, "collision": e.collision, "timeout": e.timeout,
                "time_s": round(e.time, 2), "path_length": round(e.path_length, 2), "collided_with": e.collided_with}
         if barn:
@@ -91,9 +97,3 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     else:
         out["held_out_seeds"] = f"{benchmark}:{HELD_OUT + min(ids)} .. {benchmark}:{HELD_OUT + max(ids)}"
     return json_safe({**out, "metrics": metrics, "per_world": rows})
-
-
-def evaluate_barn(checkpoint, worlds: list[int], collision: str = "footprint", device="cpu",
-                  progress: bool = False) -> dict:
-    """:func:`evaluate_worlds` on BARN's worlds ``worlds``."""
-    return evaluate_worlds(checkpoint, "barn", worlds, collision, device, progress)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bevnav.bench.crowd import pysocialforce_simulator, wall_segments
-from bevnav.sim.crowd import Crowd, SocialForceParams, capsules_from_prisms, spawn_positions
+from bevnav.sim.crowd import Crowd, SocialForceParams, spawn_positions
+from bevnav.sim.geometry import capsules_from_prisms
 from bevnav.sim.scenario import load_scenario, pedestrian_routes, select_pedestrians
 
 RADIUS = SocialForceParams().radius

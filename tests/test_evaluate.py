@@ -239,7 +239,7 @@ def test_a_pedestrian_collision_says_whether_and_when_the_policy_last_saw_that_p
 
 
 def test_motion_metrics_of_known_paths():
-    from bevnav.evaluate import motion_metrics
+    from bevnav.analysis.social import motion_metrics
 
     straight = [(0.1 * t, 0.0) for t in range(30)]  # 1 m/s along x, dt 0.1
     m = motion_metrics(straight, 0.1)
@@ -255,7 +255,8 @@ def test_motion_metrics_of_known_paths():
 
 
 def test_reports_carry_proxemics_where_pedestrians_walk_and_motion_everywhere():
-    from bevnav.evaluate import PROXEMIC_ZONES, evaluate_policy, planner_policy
+    from bevnav.analysis.social import PROXEMIC_ZONES
+    from bevnav.evaluate import evaluate_policy, planner_policy
 
     seeker = planner_policy("goal-seeker")
     report, eps = evaluate_policy(seeker, EnvSpec("lobby", pedestrians=20, max_steps=120), episodes=4, num_envs=2)

@@ -377,7 +377,7 @@ def test_a_new_auxiliary_loss_plugs_in_through_the_registry(monkeypatch):
     from torch import nn
 
     from bevnav.rl import aux_losses
-    from bevnav.train import loss_fields
+    from bevnav.runlog import loss_fields
 
     class LatentNorm(nn.Module):  # a toy loss: keep the latents small
         def __init__(self):

@@ -23,7 +23,8 @@ import time
 
 import numpy as np
 
-from bevnav.sim.crowd import Crowd, SocialForceParams, capsules_from_prisms, spawn_positions
+from bevnav.sim.crowd import Crowd, SocialForceParams, spawn_positions
+from bevnav.sim.geometry import capsules_from_prisms
 from bevnav.sim.scenario import load_scenario, pedestrian_routes, select_pedestrians
 
 CONTROL_PERIOD = 0.1  # seconds of simulated time per env step

@@ -12,10 +12,10 @@ import pathlib
 import shlex
 import sys
 
+from bevnav.task import HISTORY_FIELDS  # the past-cloud trial's EnvSpec fields
+
 DEFAULT_OUT = "runs/reproduce"
 DEFAULT_RESULTS = "docs/results"  # the reports of DEFAULT_OUT's runs: the repo's, which the README quotes
-
-HISTORY = ("cloud_history", "history_stride", "history_points")  # the past-cloud trial's EnvSpec fields
 
 HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
 
@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pool", default=None, choices=["max", "flatten"],
                    help="BEV latent pooling of the runs (default flatten; max is the paper's, see docs/perception.md)")
     # a trial beyond the paper, with its own --out: the runs see past clouds (bevnav.task.EnvSpec's flags)
-    add_spec_arguments(p, HISTORY)
+    add_spec_arguments(p, HISTORY_FIELDS)
     p.add_argument("--collision", default="disc", choices=list(COLLISION_MODELS),
                    help="collision model of the evaluations: the env's 0.3 m disc (default) or the P3-DX "
                         "footprint (writes <table>-footprint.md; the runs train with the disc either way)")
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     rc.train["num_envs"] = args.num_envs
     if args.pool:
         rc.sac["pool"] = args.pool
-    history = {k: getattr(args, k) for k in HISTORY if getattr(args, k) is not None}
+    history = {k: getattr(args, k) for k in HISTORY_FIELDS if getattr(args, k) is not None}
     if args.cloud_history:
         check_history_trial(args, table, history)
         rc.train.update(history)

@@ -1,9 +1,9 @@
 """Gymnasium environments: ``NavEnv`` (one world) and ``NavVecEnv`` (N worlds stepped in one batch)."""
 
 from bevnav.envs.core import RewardConfig
-from bevnav.task import EnvSpec
 from bevnav.envs.nav_env import NavEnv
 from bevnav.envs.vec_env import NavVecEnv
+from bevnav.task import EnvSpec
 
 __all__ = ["EnvSpec", "NavEnv", "NavVecEnv", "RewardConfig", "RosNavEnv", "make_env", "make_vec_env"]
 

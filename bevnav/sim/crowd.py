@@ -48,9 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from bevnav.sim.geometry import capsules_from_prisms  # noqa: F401 - the crowd's obstacles, re-exported
-
-__all__ = ["SocialForceParams", "Crowd", "capsules_from_prisms", "spawn_positions"]
+__all__ = ["SocialForceParams", "Crowd", "spawn_positions"]
 
 
 @dataclass(frozen=True)

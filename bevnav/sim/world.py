@@ -51,7 +51,7 @@ class BatchedWorld:
         # per env: its world and what draws its episodes (one for all, until set_scenario gives an env its own)
         self.scenarios, self.spawners = [sc] * E, [spawner] * E
 
-        self.num_random_boxes = n_rb = sc.random_boxes.count if sc.random_boxes else 0
+        self.num_random_boxes = n_rb = _random_box_count(sc)
         nbs, ncs = len(sc.boxes), len(sc.cylinders)
         self.num_static_boxes, self.num_static_cyls = nbs, ncs  # the first world's (pedestrians come after them)
         self.static_nb, self.static_nc = np.full(E, nbs, np.int64), np.full(E, ncs, np.int64)  # each env's
@@ -104,7 +104,7 @@ class BatchedWorld:
         slots are shared by the batch)."""
         if self.num_pedestrians:
             raise ValueError("set_scenario: a world per env needs worlds without pedestrians")
-        n_rb = sc.random_boxes.count if sc.random_boxes else 0
+        n_rb = _random_box_count(sc)
         if n_rb != self.num_random_boxes:
             raise ValueError(f"set_scenario: {sc.name} has {n_rb} random boxes, this batch {self.num_random_boxes}")
         nbs, ncs = len(sc.boxes), len(sc.cylinders)
@@ -264,6 +264,11 @@ class BatchedWorld:
             return self.sensor.observe(self.pose, self.boxes, self.nb, self.cyls, self.nc, seeds, depth_image)
         return self.sensor.observe(self.pose[ids], self.boxes[ids], self.nb[ids], self.cyls[ids], self.nc[ids],
                                    seeds, depth_image)
+
+
+def _random_box_count(sc: Scenario) -> int:
+    """How many random boxes each episode of ``sc`` places."""
+    return sc.random_boxes.count if sc.random_boxes else 0
 
 
 def _with_rows(a: np.ndarray, rows: int) -> np.ndarray:
