@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from bevnav.sim.geometry import clearance
 
 # 16-connected moves
 _MOVES = np.array([(1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1),
@@ -37,13 +36,13 @@ class GridMap:
 
     @classmethod
     def from_prisms(cls, extent, res, boxes, cyls, inflate, max_z0) -> "GridMap":
+        """The grid of ``extent`` at ``res`` with every cell closer than ``inflate`` to a prism
+        (bottom below ``max_z0``) blocked. Each prism marks only the cells of its bounding
+        square, so the cost grows with the obstacles' area, not cells x obstacles."""
         x0, x1, y0, y1 = extent
         nx, ny = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
-        gx = x0 + (np.arange(nx) + 0.5) * res
-        gy = y0 + (np.arange(ny) + 0.5) * res
-        pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(1, -1, 2)
-        d = clearance(pts, boxes[None], np.array([len(boxes)]), cyls[None], np.array([len(cyls)]), max_z0)
-        return cls(blocked=(d[0] < inflate).reshape(nx, ny), x0=x0, y0=y0, res=res)
+        empty = cls(blocked=np.zeros((nx, ny), bool), x0=x0, y0=y0, res=res)
+        return empty.with_prisms(np.asarray(boxes, np.float64), np.asarray(cyls, np.float64), inflate, max_z0)
 
     def with_prisms(self, boxes, cyls, inflate, max_z0) -> "GridMap":
         """A copy with more obstacles (e.g. the episode's random boxes) rasterised in."""

@@ -4,7 +4,8 @@ A world is a function of its family and seed only (``numpy``'s generator seeded 
 so ``proc:rooms:5`` is the same layout on every machine; train on some seeds, test on others
 (:data:`HELD_OUT`). Every world is checked solvable for the 0.3 m disc before it is returned
 (the env's own planner, :class:`~bevnav.sim.planner.GridMap`, on the obstacles inflated by the
-radius and a margin); a draw that is not is made again with less clutter, deterministically.
+radius and a margin); a draw that is not is made again, with 15 % less clutter after every
+:data:`DRAWS_PER_DENSITY` draws, deterministically.
 
 Families (:data:`FAMILIES`):
 
@@ -21,6 +22,9 @@ Families (:data:`FAMILIES`):
   (0.15-0.35 m tall, which a sensor looking ahead can miss close by). Starts and goals drawn
   anywhere free, 3-10 m apart.
 
+* ``mix``: ``proc:mix:N`` is ``proc:FAMILY:N`` with FAMILY the ``N % 3``-th of the above, so a
+  run with ``new_world_every`` meets all three families.
+
 Pedestrian lanes are not generated yet (issue #40).
 """
 
@@ -33,6 +37,8 @@ import numpy as np
 from bevnav.errors import ScenarioError
 
 FAMILIES = ("clutter", "rooms", "pillars")
+#: ``proc:mix:N`` is world N of family ``FAMILIES[N % 3]``: a distribution over all of them
+MIX = "mix"
 #: seeds kept out of training for testing: ``proc:FAMILY:N`` with N >= 1_000_000
 HELD_OUT = 1_000_000
 WALL = {"thickness": 0.15, "height": 2.0}
@@ -40,24 +46,29 @@ ROBOT_RADIUS, ROBOT_HEIGHT = 0.3, 0.4  # the disc the solvability check inflates
 CHECK_MARGIN = 0.05  # extra clearance the check asks for (m)
 CHECK_RESOLUTION = 0.05  # grid cell of the check (m): BARN's gaps are a few cells of 0.15 m
 MAX_REDRAWS = 30
+#: draws made at the drawn density before each thinning by 15 %: unsolvable draws are redrawn
+#: mostly at their own density, so the fields stay about as dense as BARN's
+DRAWS_PER_DENSITY = 4
 
 
 def parse_proc_name(name: str) -> tuple[str, int]:
     """``"proc:rooms:5"`` -> ``("rooms", 5)``; anything else is a one-line :class:`ScenarioError`."""
     parts = name.split(":")
-    if len(parts) != 3 or parts[1] not in FAMILIES or not parts[2].isdigit():
+    if len(parts) != 3 or parts[1] not in FAMILIES + (MIX,) or not parts[2].isdigit():
         raise ScenarioError(name, "world", f"a procedural world is proc:FAMILY:SEED, FAMILY one of "
-                                           f"{', '.join(FAMILIES)}, e.g. proc:clutter:17")
+                                           f"{', '.join(FAMILIES + (MIX,))}, e.g. proc:clutter:17")
     return parts[1], int(parts[2])
 
 
 def procedural_scenario_dict(name: str) -> dict:
     """The scenario tables (as a TOML file would give them) of world ``proc:FAMILY:SEED``."""
     family, seed = parse_proc_name(name)
+    if family == MIX:
+        return procedural_scenario_dict(f"proc:{FAMILIES[seed % len(FAMILIES)]}:{seed}")
     make = {"clutter": _clutter, "rooms": _rooms, "pillars": _pillars}[family]
     for attempt in range(MAX_REDRAWS):
         rng = np.random.default_rng([seed, FAMILIES.index(family), attempt])
-        tables = make(rng, sparser=0.85 ** attempt)
+        tables = make(rng, sparser=0.85 ** (attempt // DRAWS_PER_DENSITY))
         if _solvable(tables):
             held = " (a held-out seed)" if seed >= HELD_OUT else ""
             tables["meta"] = {"name": name, "description": f"procedural {family} world, seed {seed}{held}"
