@@ -49,3 +49,24 @@ def test_episode_boxes_are_added_to_the_map():
     blocked = m.with_prisms(np.array([[0.0, 3.0, 0.0, 0.25, 0.2, 0.0, 0.3]]), np.zeros((0, 5)), 0.3, 0.4)
     assert blocked.path_length((-2.0, 3.0), (2.0, 3.0)) > free
     assert m.path_length((-2.0, 3.0), (2.0, 3.0)) == free  # the static map is unchanged
+
+
+def test_the_grid_blocks_exactly_the_cells_within_the_inflation_of_any_prism():
+    """from_prisms rasterises each prism over its bounding square only: the same cells as the
+    signed distance of every cell centre to every prism (rotated boxes, cylinders, a prism
+    raised above the robot that must not count)."""
+    from bevnav.sim.geometry import clearance
+
+    rng = np.random.default_rng(3)
+    boxes = np.column_stack([rng.uniform(-4, 4, (12, 2)), rng.uniform(0, math.pi, 12), rng.uniform(0.05, 1.0, (12, 2)),
+                             np.r_[np.zeros(11), 1.0], np.full(12, 2.0)])  # the last box floats at 1 m
+    cyls = np.column_stack([rng.uniform(-4, 4, (30, 2)), rng.uniform(0.05, 0.3, 30), np.zeros(30), np.ones(30)])
+    extent, res, inflate = (-5.0, 5.0, -4.0, 4.5), 0.05, 0.35
+    grid = GridMap.from_prisms(extent, res, boxes, cyls, inflate, 0.4)
+    gx = extent[0] + (np.arange(grid.blocked.shape[0]) + 0.5) * res
+    gy = extent[2] + (np.arange(grid.blocked.shape[1]) + 0.5) * res
+    pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(1, -1, 2)
+    d = clearance(pts, boxes[None], np.array([len(boxes)]), cyls[None], np.array([len(cyls)]), 0.4)
+    assert grid.blocked.shape == (200, 170)
+    assert np.array_equal(grid.blocked, (d[0] < inflate).reshape(grid.blocked.shape))
+    assert 0.1 < grid.blocked.mean() < 0.9

@@ -7,7 +7,7 @@ import pytest
 
 from bevnav.errors import ScenarioError
 from bevnav.sim.planner import GridMap
-from bevnav.sim.procedural import FAMILIES, HELD_OUT, procedural_scenario_dict
+from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIX, procedural_scenario_dict
 from bevnav.sim.scenario import load_scenario
 from bevnav.sim.spawn import Spawner
 
@@ -40,6 +40,32 @@ def test_clutter_is_a_field_between_a_fixed_start_and_goal():
     cyl = sc.cylinders
     assert len(cyl) > 0 and np.all((cyl[:, 1] > start[1]) & (cyl[:, 1] < goal[1]))  # the field lies between them
     assert np.allclose(cyl[:, 2], 0.075)  # BARN's cylinders
+
+
+def test_clutter_fields_are_about_as_dense_as_barns():
+    """Unsolvable draws are redrawn at their density before they are thinned, so the fields
+    keep about BARN's density of cylinders (BARN's interior: about 4 per m2, median)."""
+    from bevnav.sim.barn import barn_scenario_dict
+
+    barn = []
+    for i in range(0, 200, 20):
+        c = np.array([[q["x"], q["y"]] for q in barn_scenario_dict(f"barn:{i}")["cylinder"]])
+        inner = (c[:, 0] > -4.3) & (c[:, 0] < -0.05)  # the two outer columns are the side walls
+        barn.append(inner.sum() / (4.25 * 9.6))
+    ours = []
+    for seed in range(10):
+        t = procedural_scenario_dict(f"proc:clutter:{seed}")
+        width, y_goal = 2 * (t["bounds"]["extent"][1] - 0.5), t["spawn"]["goals"][0][1]
+        ours.append(len(t["cylinder"]) / ((width - 0.6) * (y_goal - 1.5 - 2.0)))  # field: 2 cells off each wall
+    assert 0.6 < np.median(ours) / np.median(barn) < 1.4, (np.median(ours), np.median(barn))
+
+
+def test_a_mixed_world_is_the_world_of_its_seeds_family():
+    for seed in (0, 1, 2, 3, HELD_OUT + 5):
+        mixed = procedural_scenario_dict(f"proc:{MIX}:{seed}")
+        family = FAMILIES[seed % len(FAMILIES)]
+        assert mixed == procedural_scenario_dict(f"proc:{family}:{seed}")
+        assert mixed["meta"]["name"] == f"proc:{family}:{seed}"
 
 
 @pytest.mark.parametrize("name", ["proc:forest:1", "proc:rooms", "proc:rooms:x", "proc:rooms:-1"])
