@@ -107,3 +107,19 @@ def test_the_paired_difference_interval_covers_the_difference_and_shrinks_with_e
     stats = {"sr_a": 0.62, "sr_b": 0.54, "p": 0.04, "diff_ci": (lo, hi)}
     out = plot_paired({"disc": [("Square-World: sac-b", stats)], "footprint": []}, tmp_path / "p" / "paired.png")
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 5_000
+
+
+def test_compare_pairs_two_world_set_reports_world_by_world(tmp_path, capsys):
+    def world_set(successes, worlds=None):
+        rows = [{"world": w, "success": ok, "collision": not ok, "timeout": False, "time_s": 9.0}
+                for w, ok in zip(worlds or range(len(successes)), successes)]
+        return {"benchmark": "barn", "collision_model": "footprint", "metrics": {"sr": 0.0}, "per_world": rows}
+
+    a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
+    a.write_text(json.dumps(world_set([True, True, False, True])))
+    b.write_text(json.dumps(world_set([True, False, False, False])))
+    c.write_text(json.dumps(world_set([True, False, False, False], worlds=[0, 1, 2, 5])))
+    assert main(["compare", str(a), "--vs", str(b)]) == 0
+    assert "| given | footprint | 4 | 0.750 | 0.250 |" in capsys.readouterr().out
+    assert main(["compare", str(a), "--vs", str(c)]) == 2  # world 5 is not world 3
+    assert "not played on the same episodes" in capsys.readouterr().err

@@ -135,15 +135,26 @@ def compare_runs(a_runs: list[pathlib.Path], b_runs: list[pathlib.Path], collisi
     return lines
 
 
+def episode_report(report: dict) -> dict:
+    """``report`` with its outcomes as ``episodes``: a world-set report (``bevnav eval
+    --benchmark``, one episode per world in ``per_world``) becomes one episode per world, its
+    world standing for the goal that pairs episodes; an episode report is returned as it is."""
+    if "episodes" in report or "per_world" not in report:
+        return report
+    episodes = [{"goal": [report["benchmark"], w["world"]], "success": w["success"], "collision": w["collision"],
+                 "timeout": w["timeout"], "time": w["time_s"]} for w in report["per_world"]]
+    return {**report, "episodes": episodes, "metrics": {**report["metrics"], "pedestrian_collision_rate": None}}
+
+
 def compare_reports(a_paths: list[pathlib.Path], b_paths: list[pathlib.Path]) -> list[dict]:
-    """Paired comparison of evaluation JSONs (``bevnav eval --json``; the i-th of A with the i-th
-    of B, all pooled): one line as :func:`compare_runs`' (setting ``"given"``, collision model
+    """Paired comparison of evaluation JSONs (``bevnav eval --json``, world sets too; the i-th of A
+    with the i-th of B, all pooled): one line as :func:`compare_runs`' (setting ``"given"``, collision model
     from the reports)."""
     if len(a_paths) != len(b_paths):
         raise UnpairedReports(f"{len(a_paths)} evaluations for A but {len(b_paths)} for B (the i-th of one is "
                               "paired with the i-th of the other)")
     # each report named by its file (a refusal says which pair was not played on the same episodes)
-    a, b = ([{**json.loads(pathlib.Path(p).read_text()), "checkpoint": str(p)} for p in paths]
+    a, b = ([{**episode_report(json.loads(pathlib.Path(p).read_text())), "checkpoint": str(p)} for p in paths]
             for paths in (a_paths, b_paths))
     models = sorted({r.get("collision_model", "disc") for r in [*a, *b]})
     return [{"setting": "given", "collision": "/".join(models), **paired_stats(a, b),
