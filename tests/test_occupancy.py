@@ -74,3 +74,44 @@ def test_a_malformed_map_is_a_one_line_error_naming_the_key(tmp_path, yaml_text,
         load_scenario(path)
     msg = str(err.value)
     assert "room.yaml" in msg and key in msg and "\n" not in msg, msg
+
+
+def test_a_world_written_as_a_map_reads_back_with_its_obstacles_episodes_and_crowd(tmp_path):
+    from bevnav.sim.occupancy import write_map as world_to_map
+    from bevnav.sim.planner import GridMap
+
+    world = load_scenario("square")
+    world_to_map(world, tmp_path / "square.yaml", resolution=0.05)
+    back = load_scenario(tmp_path / "square.yaml")
+    assert back.extent[:3:2] == world.extent[:3:2] and np.allclose(back.extent[1::2], world.extent[1::2], atol=0.051)
+    # the same cells are blocked for the robot, up to the pixels a prism's edge crosses
+    grid = lambda s: GridMap.from_prisms(world.extent, 0.05, s.boxes, s.cylinders, 0.3, 0.4).blocked
+    a, b = grid(world), grid(back)
+    assert (a & ~b).sum() == 0  # nothing the world blocks is free in the map
+    assert (b & ~a).mean() < 0.03  # and the map blocks little more (half a pixel around each prism)
+    assert back.spawn.region == world.spawn.region and np.array_equal(back.spawn.forbidden, world.spawn.forbidden)
+    assert (back.spawn.clearance, back.spawn.goal_distance) == (world.spawn.clearance, world.spawn.goal_distance)
+    assert back.random_boxes == world.random_boxes
+    assert back.waypoints == world.waypoints and back.pedestrian_groups == world.pedestrian_groups
+    assert back.boxes[:, 6].max() == pytest.approx(world.boxes[:, 6].max())  # the obstacles' height kept
+
+
+def test_a_bad_table_in_a_maps_bevnav_key_is_a_one_line_error_naming_it(tmp_path):
+    path = write_map(tmp_path, "image: room.png\nresolution: 0.1\norigin: [0, 0, 0]\n"
+                               "bevnav:\n  random_boxes: {count: 2, size: [1, 1], region: [0, 5, 0, 3]}\n")
+    with pytest.raises(ScenarioError, match=r"room.yaml.*random_boxes.size"):
+        load_scenario(path)
+    path.write_text("image: room.png\nresolution: 0.1\norigin: [0, 0, 0]\nbevnav:\n  crowd: 3\n")
+    with pytest.raises(ScenarioError, match=r"bevnav.crowd.*unknown key \(expected height, .*pedestrian_group"):
+        load_scenario(path)
+
+
+def test_the_map_command_writes_a_map_and_refuses_a_bad_name_in_one_line(tmp_path, capsys):
+    from bevnav.cli import main
+
+    assert main(["map", "--world", "proc:pillars:2", "--out", str(tmp_path / "hall.yaml"), "--resolution", "0.1"]) == 0
+    assert (tmp_path / "hall.pgm").is_file() and "wrote" in capsys.readouterr().out
+    assert load_scenario(tmp_path / "hall.yaml").spawn.goal_distance == (3.0, 10.0)
+    assert main(["map", "--world", "square", "--out", str(tmp_path / "hall.png")]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and len(err.strip().splitlines()) == 1

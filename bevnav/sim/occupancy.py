@@ -12,8 +12,15 @@ An optional ``bevnav:`` table in the same YAML (map_server ignores keys it does 
 what a map does not say: ``height`` (m, default 1.0), ``clearance`` (free space around the
 robot's disc at a start or goal, default 0.2), ``goal_distance`` ([min, max], default [1, 1e9]),
 ``starts`` ([[x, y, yaw], ...]) and ``goals`` ([[x, y], ...]); without those, starts and goals
-are drawn anywhere free with that clearance. A malformed file is a one-line
+are drawn anywhere free with that clearance. It may also hold whole tables of the scenario
+TOML's schema (:mod:`bevnav.sim.scenario`): ``spawn`` (replacing the keys above),
+``random_boxes``, ``waypoint`` and ``pedestrian_group`` (pedestrian routes), so a map carries
+a world's episodes and crowd. A malformed file is a one-line
 :class:`~bevnav.errors.ScenarioError` naming the file and the key.
+
+:func:`write_map` goes the other way: a scenario's obstacles as a map_server map with those
+tables, so a world of bevnav's is a map for ``map_server``/``move_base``, and the round trip
+(world -> map -> world) is tested against the world's own evaluation (docs/reference.md).
 """
 
 from __future__ import annotations
@@ -26,6 +33,8 @@ import numpy as np
 from bevnav.errors import ScenarioError
 
 MAP_SUFFIXES = (".yaml", ".yml")
+SIMPLE_KEYS = ("height", "clearance", "goal_distance", "starts", "goals")
+TABLE_KEYS = ("spawn", "random_boxes", "waypoint", "pedestrian_group")  # passed to the scenario's schema
 
 
 def _number(file: str, key: str, value, positive: bool = False) -> float:
@@ -121,10 +130,10 @@ def map_scenario_dict(path: pathlib.Path) -> dict:
     res, (ox, oy, _) = meta["resolution"], meta["origin"]
     H, W = cells.shape
     extra = meta["bevnav"]
-    unknown = set(extra) - {"height", "clearance", "goal_distance", "starts", "goals"}
+    unknown = set(extra) - set(SIMPLE_KEYS) - set(TABLE_KEYS)
     if unknown:
         raise ScenarioError(path.name, f"bevnav.{sorted(unknown)[0]}",
-                            "unknown key (expected height, clearance, goal_distance, starts, goals)")
+                            f"unknown key (expected {', '.join(SIMPLE_KEYS + TABLE_KEYS)})")
     height = extra.get("height", 1.0)
     boxes = []
     for r0, r1, c0, c1 in rectangles(cells):  # image rows run down from the top: y = oy + (H - row) * res
@@ -137,5 +146,50 @@ def map_scenario_dict(path: pathlib.Path) -> dict:
     for key in ("starts", "goals"):
         if key in extra:
             spawn[key] = extra[key]
-    return {"meta": {"name": path.stem, "description": f"map_server map {path.name} ({W} x {H} cells of {res} m)"},
-            "bounds": {"extent": extent}, "box": boxes, "spawn": spawn}
+    tables = {"meta": {"name": path.stem, "description": f"map_server map {path.name} ({W} x {H} cells of {res} m)"},
+              "bounds": {"extent": extent}, "box": boxes, "spawn": spawn}
+    tables.update({key: extra[key] for key in TABLE_KEYS if key in extra})  # checked by the scenario's schema
+    return tables
+
+
+def write_map(scenario, path: pathlib.Path, resolution: float = 0.05) -> pathlib.Path:
+    """Write ``scenario``'s static obstacles (prisms that reach below the robot's 0.4 m) as a
+    map_server map: ``path`` (YAML) and a PGM beside it, a pixel occupied (0) where a prism
+    covers any of it (its centre within half a pixel of one), free (254) elsewhere. The
+    ``bevnav:`` table keeps what a map cannot say: the prisms' tallest top as ``height`` (a
+    map is flat), the scenario's ``spawn``, ``random_boxes`` and pedestrian routes. Returns
+    the PGM's path."""
+    import imageio.v3 as iio
+    import yaml
+
+    from bevnav.robot.body import RobotConfig
+    from bevnav.sim.planner import GridMap
+
+    path = pathlib.Path(path)
+    x0, x1, y0, y1 = scenario.extent
+    grid = GridMap.from_prisms(scenario.extent, resolution, scenario.boxes, scenario.cylinders, resolution / 2,
+                               RobotConfig().height)
+    image = np.where(grid.blocked.T[::-1], 0, 254).astype(np.uint8)  # rows top (y max) down, columns x
+    pgm = path.with_suffix(".pgm")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(pgm, image, extension=".pgm")
+    tops = np.concatenate([scenario.boxes[:, 6], scenario.cylinders[:, 4]])
+    sp = scenario.spawn
+    spawn = {"region": list(sp.region), "forbidden": np.asarray(sp.forbidden).tolist(), "yaw_range": list(sp.yaw_range),
+             "clearance": sp.clearance, "goal_distance": list(sp.goal_distance), "max_tries": sp.max_tries,
+             "start_yaw": sp.start_yaw}
+    spawn.update({k: np.asarray(v).tolist() for k, v in (("starts", sp.starts), ("goals", sp.goals)) if v is not None})
+    extra = {"height": float(tops.max()) if len(tops) else 1.0, "spawn": spawn}
+    if scenario.random_boxes is not None:
+        rb = scenario.random_boxes
+        extra["random_boxes"] = {"count": rb.count, "size": list(rb.size), "yaw": rb.yaw, "region": list(rb.region),
+                                 "min_dist_start": rb.min_dist_start, "min_dist_goal": rb.min_dist_goal}
+    if scenario.pedestrian_groups:
+        extra["waypoint"] = [{"id": k, "x": x, "y": y, "r": r} for k, (x, y, r) in scenario.waypoints.items()]
+        extra["pedestrian_group"] = [{"x": g.x, "y": g.y, "n": g.n, "dx": g.dx, "dy": g.dy,
+                                      "waypoints": list(g.waypoints)} for g in scenario.pedestrian_groups]
+    meta = {"image": pgm.name, "resolution": resolution, "origin": [float(x0), float(y0), 0.0], "negate": 0,
+            "occupied_thresh": 0.65, "free_thresh": 0.196, "mode": "trinary", "bevnav": extra}
+    path.write_text(f"# {scenario.name} as a map_server map, written by bevnav (bevnav.sim.occupancy.write_map)\n"
+                    + yaml.safe_dump(meta, sort_keys=False, default_flow_style=None))
+    return pgm

@@ -1,0 +1,62 @@
+"""Does a policy trained on procedural worlds drive through BARN's clutter? (issue #40, session 36)
+
+Reads the evaluations under ``benchmarks/results/proc_worlds/NAME/`` and prints one Markdown
+table (BARN worlds 0-199, 100 held-out procedural worlds of each set, Tables 1-2's settings)
+and the paired comparisons of every policy with the first on the same worlds and episodes.
+Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pretrained`` or
+``--planner dwa``):
+
+    bevnav eval POLICY --benchmark barn --worlds 0-199 --json NAME/barn.json
+    bevnav eval POLICY --benchmark proc:clutter --worlds 0-99 --json NAME/proc-clutter.json
+    bevnav eval POLICY --benchmark proc:mix --worlds 0-99 --json NAME/proc-mix.json
+    bevnav eval POLICY --world square --episodes 100 --num-envs 10 --json NAME/square-p0.json
+    bevnav eval POLICY --world lobby --pedestrians P --episodes 100 --num-envs 10 --json NAME/lobby-pP.json
+
+Answer: docs/experiments.md, "Procedural worlds against BARN".
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import sys
+
+from bevnav.reproduce.paired import compare_reports
+
+ROOT = pathlib.Path("benchmarks/results/proc_worlds")
+SETS = ["barn", "proc-clutter", "proc-mix", "square-p0", "lobby-p0", "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
+
+
+def _cell(report: dict | None) -> str:
+    if report is None:
+        return "-"
+    m = report["metrics"]
+    lo, hi = m["sr_ci"]
+    text = f"{m['sr']:.2f} [{lo:.2f}, {hi:.2f}]"
+    if "score" in m:
+        text += f"; score {m['score']:.3f}"
+    return text
+
+
+def main(names: list[str]) -> None:
+    names = names or sorted(p.name for p in ROOT.iterdir() if p.is_dir())
+    reports = {n: {s: json.loads((ROOT / n / f"{s}.json").read_text()) for s in SETS
+                   if (ROOT / n / f"{s}.json").is_file()} for n in names}
+    print("| policy | " + " | ".join(SETS) + " |")
+    print("| --- |" + " --- |" * len(SETS))
+    for n in names:
+        print(f"| {n} | " + " | ".join(_cell(reports[n].get(s)) for s in SETS) + " |")
+    base = names[0]
+    print(f"\nPaired with {base} (SR {base} - SR other [95 %], worlds or episodes only one side solves, "
+          "exact McNemar p):\n")
+    for n in names[1:]:
+        for s in SETS:
+            if s in reports[base] and s in reports[n]:
+                (x,) = compare_reports([ROOT / base / f"{s}.json"], [ROOT / n / f"{s}.json"])
+                lo, hi = x["diff_ci"]
+                print(f"- {n}, {s}: {x['sr_a'] - x['sr_b']:+.2f} [{lo:+.2f}, {hi:+.2f}], "
+                      f"{x['a_only']} / {x['b_only']}, p = {x['p']:.2g}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
