@@ -4,7 +4,7 @@ command. The classical baseline beside the learned policies, and BARN's referenc
 
 Each step it samples (v, w) over the window the acceleration limits allow around the last
 command, rolls each pair out as a constant-velocity arc for ``horizon`` seconds, drops the arcs
-that come within the robot's radius of a cloud point or cannot brake before one, and takes the
+that come within the robot's radius (or ``DWAConfig.radius``) of a cloud point or cannot brake before one, and takes the
 best of the rest by ``heading_weight * (pi - |goal bearing at the arc's end|) / pi +
 clearance_weight * min(clearance, 1 m) + speed_weight * v / max_v`` (the original paper's
 objective, each term in [0, 1]). When every arc is blocked it turns in place toward the goal.
@@ -35,7 +35,10 @@ class DWAConfig:
     step: float = 0.2  # s between the arc's checked poses
     acc_v: float = 2.0  # m/s^2: the window is +- acc * dt around the last command
     acc_w: float = 4.0  # rad/s^2
-    margin: float = 0.05  # m of clearance kept beyond the robot's radius (RobotConfig.radius)
+    margin: float = 0.05  # m of clearance kept beyond the radius
+    #: the disc about base_link the arcs are checked with (m); None: the robot's (RobotConfig.radius,
+    #: 0.3), which covers the P3-DX's footprint; smaller lets it into gaps the footprint fits
+    radius: float | None = None
     max_z: float = 1.9  # points above this (base_link z) are not obstacles (the 2.1 m grid top)
     cell: float = 0.1  # m: points are merged into cells this size before the distance checks
     heading_weight: float = 0.8
@@ -52,6 +55,7 @@ class DWAPlanner:
 
     def __init__(self, cfg: DWAConfig = DWAConfig(), robot: RobotConfig = RobotConfig()):
         self.cfg, self.robot = cfg, robot
+        self.radius = robot.radius if cfg.radius is None else cfg.radius
         t = np.arange(1, int(round(cfg.horizon / cfg.step)) + 1) * cfg.step
         self.t = t  # (T,) times of the checked poses
 
@@ -76,7 +80,7 @@ class DWAPlanner:
         """The cloud's obstacle points within the arcs' reach in 2D, merged into ``cell``-sized
         cells: ``(M, 2)``."""
         p = np.asarray(points, np.float64).reshape(-1, 3)
-        reach = self.robot.max_v * self.cfg.horizon + self.robot.radius + self.cfg.margin + self.cfg.cell
+        reach = self.robot.max_v * self.cfg.horizon + self.radius + self.cfg.margin + self.cfg.cell
         keep = (np.abs(p).sum(1) > 0) & (p[:, 2] <= self.cfg.max_z)  # (0, 0, 0) rows are padding
         p = p[keep & (np.hypot(p[:, 0], p[:, 1]) <= reach)]  # what no arc can reach cannot block one
         if not len(p):
@@ -90,9 +94,9 @@ class DWAPlanner:
         obs = self.obstacles(points)
         if len(obs):
             d = np.linalg.norm(poses[:, :, None, :2] - obs[None, None], axis=-1).min(axis=2)  # (K, T)
-            clearance = d.min(axis=1) - self.robot.radius  # (K,)
+            clearance = d.min(axis=1) - self.radius  # (K,)
             # the first checked pose that touches: the arc length free before it
-            touch = d < self.robot.radius + c.margin
+            touch = d < self.radius + c.margin
             first = np.where(touch.any(1), touch.argmax(1), len(self.t))
             free = v * np.where(first > 0, self.t[np.maximum(first - 1, 0)], 0.0)
             free = np.where(touch.any(1), free, np.inf)
