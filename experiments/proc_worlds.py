@@ -22,7 +22,7 @@ import pathlib
 import sys
 
 from bevnav.reproduce.paired import compare_reports
-from bevnav.sim.procedural import FAMILIES
+from bevnav.sim.procedural import MIX_FAMILIES
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
 SETS = ["barn", "proc-clutter", "proc-mix", "square-p0", "lobby-p0", "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
@@ -50,7 +50,8 @@ def main(names: list[str]) -> None:
     print("\nproc-mix by family (SR over its worlds; world N is of family N % 3):\n")
     for n in names:
         rows = reports[n].get("proc-mix", {}).get("per_world", [])
-        by = {f: [r["success"] for r in rows if FAMILIES[int(r["world"].rsplit(":", 1)[1]) % 3] == f] for f in FAMILIES}
+        by = {f: [r["success"] for r in rows if MIX_FAMILIES[int(r["world"].rsplit(":", 1)[1]) % 3] == f]
+              for f in MIX_FAMILIES}
         print(f"- {n}: " + ", ".join(f"{f} {sum(v)}/{len(v)}" for f, v in by.items() if v))
     base = names[0]
     print(f"\nPaired with {base} (SR {base} - SR other [95 %], worlds or episodes only one side solves, "

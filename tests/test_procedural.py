@@ -7,7 +7,7 @@ import pytest
 
 from bevnav.errors import ScenarioError
 from bevnav.sim.planner import GridMap
-from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIX, procedural_scenario_dict
+from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIX, MIX_FAMILIES, procedural_scenario_dict
 from bevnav.sim.scenario import load_scenario
 from bevnav.sim.spawn import Spawner
 
@@ -63,9 +63,34 @@ def test_clutter_fields_are_about_as_dense_as_barns():
 def test_a_mixed_world_is_the_world_of_its_seeds_family():
     for seed in (0, 1, 2, 3, HELD_OUT + 5):
         mixed = procedural_scenario_dict(f"proc:{MIX}:{seed}")
-        family = FAMILIES[seed % len(FAMILIES)]
+        family = MIX_FAMILIES[seed % len(MIX_FAMILIES)]
         assert mixed == procedural_scenario_dict(f"proc:{family}:{seed}")
         assert mixed["meta"]["name"] == f"proc:{family}:{seed}"
+
+
+def test_lanes_are_walked_along_clear_lines_by_their_pedestrians():
+    from bevnav.envs import make_vec_env
+    from bevnav.sim.geometry import clearance
+    from bevnav.sim.procedural import LANE_CLEARANCE
+
+    for seed in range(3):
+        sc = load_scenario(f"proc:lanes:{seed}")
+        assert sc.max_pedestrians == 12 and len(sc.pedestrian_groups) == 4
+        for g in sc.pedestrian_groups:
+            (ax, ay, _), (bx, by, _) = (sc.waypoints[w] for w in g.waypoints)
+            assert math.hypot(bx - ax, by - ay) >= 4.0
+            line = np.linspace([ax, ay], [bx, by], 50)[None]
+            d = clearance(line, sc.boxes[None], np.array([len(sc.boxes)]), sc.cylinders[None],
+                          np.array([len(sc.cylinders)]), 0.4)
+            assert d.min() >= LANE_CLEARANCE - 1e-9
+    env = make_vec_env("proc:lanes:1", pedestrians=12, num_envs=2, seed=0)
+    env.reset(seed=0)
+    start = env.core.world.crowd.pos.copy()
+    for _ in range(30):
+        env.step(np.tile([-1.0, 0.0], (2, 1)).astype(np.float32))  # the robot stands still
+    assert env.core.world.crowd.pos.shape == (2, 12, 2)
+    assert np.median(np.linalg.norm(env.core.world.crowd.pos - start, axis=-1)) > 1.0  # 3 s of walking
+    env.close()
 
 
 @pytest.mark.parametrize("name", ["proc:forest:1", "proc:rooms", "proc:rooms:x", "proc:rooms:-1"])

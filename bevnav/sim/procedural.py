@@ -22,10 +22,13 @@ Families (:data:`FAMILIES`):
   (0.15-0.35 m tall, which a sensor looking ahead can miss close by). Starts and goals drawn
   anywhere free, 3-10 m apart.
 
-* ``mix``: ``proc:mix:N`` is ``proc:FAMILY:N`` with FAMILY the ``N % 3``-th of the above, so a
-  run with ``new_world_every`` meets all three families.
-
-Pedestrian lanes are not generated yet (issue #40).
+* ``lanes``: a 9-14 x 7-10 m hall with 3-8 pillars and 4 pedestrian lanes, each two
+  waypoints 4 m or more apart with a clear line between them (the social force model does not
+  plan around obstacles), walked back and forth by 3 pedestrians
+  (``--world proc:lanes:3 --pedestrians 8``; 12 at most, fewer where a crowded hall left room
+  for fewer lanes). Starts and goals anywhere free, 3-10 m apart.
+* ``mix``: ``proc:mix:N`` is ``proc:FAMILY:N`` with FAMILY the ``N % 3``-th of clutter, rooms
+  and pillars, so a run with ``new_world_every`` meets the three static families.
 """
 
 from __future__ import annotations
@@ -36,9 +39,9 @@ import numpy as np
 
 from bevnav.errors import ScenarioError
 
-FAMILIES = ("clutter", "rooms", "pillars")
-#: ``proc:mix:N`` is world N of family ``FAMILIES[N % 3]``: a distribution over all of them
-MIX = "mix"
+FAMILIES = ("clutter", "rooms", "pillars", "lanes")
+#: ``proc:mix:N`` is world N of family ``MIX_FAMILIES[N % 3]``: the static families, mixed
+MIX, MIX_FAMILIES = "mix", ("clutter", "rooms", "pillars")
 #: seeds kept out of training for testing: ``proc:FAMILY:N`` with N >= 1_000_000
 HELD_OUT = 1_000_000
 WALL = {"thickness": 0.15, "height": 2.0}
@@ -46,6 +49,8 @@ ROBOT_RADIUS, ROBOT_HEIGHT = 0.3, 0.4  # the disc the solvability check inflates
 CHECK_MARGIN = 0.05  # extra clearance the check asks for (m)
 CHECK_RESOLUTION = 0.05  # grid cell of the check (m): BARN's gaps are a few cells of 0.15 m
 MAX_REDRAWS = 30
+LANES, LANE_WALKERS = 4, 3  # lanes of a lanes world, pedestrians walking each (at most 12 in all)
+LANE_CLEARANCE = 0.6  # m between a lane's line and any obstacle: a pedestrian's 0.3 m and room to pass
 #: draws made at the drawn density before each thinning by 15 %: unsolvable draws are redrawn
 #: mostly at their own density, so the fields stay about as dense as BARN's
 DRAWS_PER_DENSITY = 4
@@ -64,8 +69,8 @@ def procedural_scenario_dict(name: str) -> dict:
     """The scenario tables (as a TOML file would give them) of world ``proc:FAMILY:SEED``."""
     family, seed = parse_proc_name(name)
     if family == MIX:
-        return procedural_scenario_dict(f"proc:{FAMILIES[seed % len(FAMILIES)]}:{seed}")
-    make = {"clutter": _clutter, "rooms": _rooms, "pillars": _pillars}[family]
+        return procedural_scenario_dict(f"proc:{MIX_FAMILIES[seed % len(MIX_FAMILIES)]}:{seed}")
+    make = {"clutter": _clutter, "rooms": _rooms, "pillars": _pillars, "lanes": _lanes}[family]
     for attempt in range(MAX_REDRAWS):
         rng = np.random.default_rng([seed, FAMILIES.index(family), attempt])
         tables = make(rng, sparser=0.85 ** (attempt // DRAWS_PER_DENSITY))
@@ -202,6 +207,41 @@ def _pillars(rng: np.random.Generator, sparser: float = 1.0) -> dict:
 
 
 # ------------------------------------------------------------------------------------------
+def _lanes(rng: np.random.Generator, sparser: float = 1.0) -> dict:
+    sx, sy = rng.uniform(9.0, 14.0), rng.uniform(7.0, 10.0)
+    boxes = []
+    for _ in range(int(rng.integers(3, 9) * sparser)):
+        s = rng.uniform(0.3, 0.6)
+        boxes.append({"x": float(rng.uniform(1.0, sx - 1.0)), "y": float(rng.uniform(1.0, sy - 1.0)),
+                      "yaw": float(rng.uniform(0, math.pi / 2)), "size": [float(s), float(s), 2.0]})
+    tables = {"bounds": {"extent": [-0.5, sx + 0.5, -0.5, sy + 0.5]},
+              "wall": _walls_around(0.0, sx, 0.0, sy), "box": boxes,
+              "spawn": {"region": [0.4, sx - 0.4, 0.4, sy - 0.4], "goal_distance": [3.0, 10.0], "clearance": 0.1}}
+    waypoints, groups = [], []
+    for _ in range(200):  # draw lanes until 4 have a clear line; a crowded hall may keep fewer
+        if len(groups) == LANES:
+            break
+        a, b = rng.uniform([1.5, 1.5], [sx - 1.5, sy - 1.5], (2, 2))  # a cluster of 3 fits off the walls
+        if math.dist(a, b) >= 4.0 and _clear_line(tables, a, b, LANE_CLEARANCE):
+            k = len(groups)
+            waypoints += [{"id": f"lane{k}_a", "x": float(a[0]), "y": float(a[1]), "r": 0.5},
+                          {"id": f"lane{k}_b", "x": float(b[0]), "y": float(b[1]), "r": 0.5}]
+            groups.append({"x": float(a[0]), "y": float(a[1]), "n": LANE_WALKERS, "dx": 1.6, "dy": 1.6,
+                           "waypoints": [f"lane{k}_a", f"lane{k}_b"]})
+    return {**tables, "waypoint": waypoints, "pedestrian_group": groups}
+
+
+def _clear_line(tables: dict, a, b, clearance: float) -> bool:
+    """No obstacle of ``tables`` within ``clearance`` of the segment a-b (sampled every 0.1 m)."""
+    from bevnav.sim.geometry import clearance as distances
+
+    boxes, cyls = _prisms(tables)
+    n = max(2, int(math.dist(a, b) / 0.1) + 1)
+    pts = np.linspace(a, b, n)[None]
+    d = distances(pts, boxes[None], np.array([len(boxes)]), cyls[None], np.array([len(cyls)]), ROBOT_HEIGHT)
+    return bool(d.min() >= clearance)
+
+
 def _solvable(tables: dict) -> bool:
     """Every room or region reachable: for a fixed episode, a path from its start to its goal;
     otherwise every free cell of the spawn region in one connected piece (so any drawn start
