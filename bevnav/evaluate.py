@@ -354,7 +354,7 @@ def evaluate_policy(policy: Policy, spec: EnvSpec | None = None, episodes: int =
               "pedestrians": spec.pedestrians, "sensor": spec.sensor, "collision_model": spec.collision,
               "policy_step": policy.agent.step, "episodes_seed": seed, "episode_set_version": EPISODE_SET_VERSION,
               "num_envs": num_envs, "num_episodes": episodes, "max_steps": spec.max_steps,
-              "deterministic": deterministic, "code": code_version(), "eval_code": eval_code(),
+              **({"subgoals": spec.subgoals} if spec.subgoals else {}), "deterministic": deterministic, "code": code_version(), "eval_code": eval_code(),
               "torch": torch.__version__, "metrics": json_safe(metrics),
               "episodes": episode_dicts(eps)}
     return report, eps

@@ -83,10 +83,14 @@ class EnvSpec:
         "with a procedural world (proc:FAMILY:SEED): each env plays a new world of the family every N of its "
         "episodes, its seed drawn from the env's episode stream below the held-out seeds (1,000,000 on), so a "
         "run rarely sees a layout twice; 0: the one world", metavar="N"))
+    subgoals: float = field(default=0.0, metadata=_help(
+        "hand the policy, in place of the goal, the point this many metres along the path the env's planner "
+        "finds to it (re-planned when the robot strays 1 m from it), as move_base and Nav2 hand a local "
+        "controller their global plan; 0: the goal itself", metavar="M"))
 
     def __post_init__(self):
         for name, low in (("pedestrians", 0), ("max_steps", 1), ("cloud_history", 0), ("history_stride", 1),
-                          ("history_points", 0), ("new_world_every", 0)):
+                          ("history_points", 0), ("new_world_every", 0), ("subgoals", 0)):
             if getattr(self, name) < low:
                 raise BevnavError(f"{name}: must be >= {low}, got {getattr(self, name)}")
         if not isinstance(self.sensor, SensorConfig) and self.sensor not in SENSORS:  # a name, or your own sensor
@@ -120,9 +124,9 @@ class EnvSpec:
 
     def for_evaluation(self, **changes) -> "EnvSpec":
         """The task a policy trained on this one is evaluated on: its world, sensor, collision
-        model, depth image and past clouds (the policy's own), with the paper's reward, no
+        model, depth image, subgoals and past clouds (the policy's own), with the paper's reward, no
         pedestrians and 500 steps (EnvSpec's defaults) where ``changes`` do not say otherwise."""
-        own = ("world", "sensor", "collision", "depth_image", *HISTORY_FIELDS)
+        own = ("world", "sensor", "collision", "depth_image", "subgoals", *HISTORY_FIELDS)
         # (a new world every N episodes is a training distribution: an evaluation keeps its world unless told)
         return EnvSpec(**{k: getattr(self, k) for k in own}).replace(**changes)
 

@@ -53,9 +53,10 @@ def parse_worlds(spec: str) -> list[int]:
 
 
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
-                    progress: bool = False) -> dict:
+                    progress: bool = False, subgoals: float | None = None) -> dict:
     """``source`` (a policy file or a planner's name) on world ``i`` of ``benchmark``
-    (:data:`BENCHMARKS`) for each ``i`` in ``ids``; a JSON-ready report (the module docstring)."""
+    (:data:`BENCHMARKS`) for each ``i`` in ``ids``; a JSON-ready report (the module docstring).
+    ``subgoals``: :attr:`~bevnav.task.EnvSpec.subgoals` (None: the policy's own)."""
     if benchmark not in BENCHMARKS:
         raise BevnavError(f"--benchmark {benchmark}: choose from {', '.join(BENCHMARKS)}")
     barn = benchmark == "barn"
@@ -67,7 +68,8 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
         bar = tqdm(total=len(ids), desc=benchmark, unit="world", leave=False)
     for i in ids:
         world = f"barn:{i}" if barn else f"{benchmark}:{HELD_OUT + i}"
-        spec = policy.env.for_evaluation(world=world, max_steps=BARN_STEPS if barn else PROC_STEPS, collision=collision)
+        spec = policy.env.for_evaluation(world=world, max_steps=BARN_STEPS if barn else PROC_STEPS, collision=collision,
+                                         **({} if subgoals is None else {"subgoals": subgoals}))
         with torch.inference_mode():  # one episode: its outcome, not a report with intervals
             e = run_episodes(agent_policy(policy.agent), spec, episodes=1, seed=0, num_envs=1,
                              frame_stack=policy.frame_stack, device=resolve_device(device))[0]
@@ -87,7 +89,7 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     metrics.update({f"{k}_ci": wilson_interval(count(c), n)
                     for k, c in (("sr", "success"), ("collision_rate", "collision"), ("timeout_rate", "timeout"))})
     out = {"benchmark": benchmark, "checkpoint": str(source), "method": policy.method, "sensor": policy.env.sensor,
-           "collision_model": collision, "worlds": ids, "num_worlds": n,
+           "collision_model": collision, "subgoals": spec.subgoals, "worlds": ids, "num_worlds": n,
            "max_steps": BARN_STEPS if barn else PROC_STEPS,
            "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal"}
     if barn:

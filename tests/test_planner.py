@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from bevnav.sim.planner import GridMap
+from bevnav.sim.planner import GridMap, nearest_segment, point_along, polyline_length
 
 
 def wall_map(res=0.05):
@@ -70,3 +70,22 @@ def test_the_grid_blocks_exactly_the_cells_within_the_inflation_of_any_prism():
     assert grid.blocked.shape == (200, 170)
     assert np.array_equal(grid.blocked, (d[0] < inflate).reshape(grid.blocked.shape))
     assert 0.1 < grid.blocked.mean() < 0.9
+
+
+def test_the_path_runs_from_start_to_goal_and_its_length_is_the_path_length():
+    m = wall_map()
+    path = m.path((-2.0, 0.0), (2.0, 0.0))
+    assert np.allclose(path[0], (-2.0, 0.0)) and np.allclose(path[-1], (2.0, 0.0)) and len(path) >= 3
+    assert m.path_length((-2.0, 0.0), (2.0, 0.0)) == polyline_length(path)
+    assert all(m.segment_free(a, b) for a, b in zip(path[:-1], path[1:]))
+    assert len(m.path((-2.0, 3.0), (2.0, 3.0))) == 2  # in sight: the straight line
+    assert m.path((0.0, 0.0), (2.0, 0.0)) is None  # the start inside the inflated wall
+
+
+def test_a_lookahead_point_walks_along_the_path_from_the_robots_projection():
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 3.0]])
+    assert np.allclose(point_along(path, np.array([0.5, 0.3]), 0, 2.0), (2.0, 0.5))  # round the corner
+    assert np.allclose(point_along(path, np.array([1.9, 1.0]), 1, 5.0), (2.0, 3.0))  # past the end: the goal
+    seg, off = nearest_segment(path, np.array([2.2, 2.0]))
+    assert seg == 1 and off == pytest.approx(0.2)
+    assert nearest_segment(path, np.array([0.5, 0.1]), first=1)[0] == 1  # never back before `first`

@@ -21,6 +21,7 @@ from gymnasium import spaces
 
 from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_action  # noqa: F401 - re-exported
 from bevnav.robot.history import CloudHistory
+from bevnav.sim.planner import nearest_segment, point_along
 from bevnav.sim.procedural import HELD_OUT, parse_proc_name
 from bevnav.sim.scenario import load_scenario
 from bevnav.sim.world import BatchedWorld
@@ -29,6 +30,10 @@ from bevnav.task import EnvSpec, RewardConfig  # noqa: F401 - RewardConfig re-ex
 
 INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_length",
              "min_obstacle_distance", "min_pedestrian_distance", "time")
+
+
+#: with subgoals, the path is planned again once the robot is this far from it (m)
+REPLAN_DISTANCE = 1.0
 
 
 def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig):
@@ -92,6 +97,7 @@ class NavCore:
         self.steps = np.zeros(E, np.int64)
         self.prev_dist = np.zeros(E)
         self.path_length = np.zeros(E)
+        self.path_segment = np.zeros(E, np.int64)  # with subgoals: the planned path's segment each robot is on
         self.trajectories: list[list[tuple[float, float]]] = [[] for _ in range(E)]
 
     # ----------------------------------------------------------------------------------
@@ -133,6 +139,7 @@ class NavCore:
             self.world.reset_env(int(e), rngs[e], options.get("start"), options.get("goal"))
             self.steps[e] = 0
             self.path_length[e] = 0.0
+            self.path_segment[e] = 0
             self.trajectories[e] = [tuple(self.world.pose[e, :2])]
         if self.history is not None:
             self.history.reset(ids)
@@ -155,11 +162,31 @@ class NavCore:
         points, depth = w.observe(seeds, self.depth_image, None if ids is None else sel)
         if self.history is not None:
             points = self.history(points, w.pose[sel], sel)
-        obs = {"points": points, "goal": goal_observation(w.pose[sel], w.goal[sel]),
+        obs = {"points": points, "goal": goal_observation(w.pose[sel], self.targets(sel)),
                "prev_action": w.vel[sel].astype(np.float32)}
         if self.depth_image:
             obs["depth"] = depth
         return obs
+
+    def targets(self, sel: np.ndarray) -> np.ndarray:
+        """Where the policy of each env in ``sel`` is sent, ``(len(sel), 2)``: its goal, or with
+        ``spec.subgoals`` the point that far along the path planned to it, re-planned from where
+        the robot is once it strays :data:`REPLAN_DISTANCE` from that path."""
+        w = self.world
+        out = w.goal[sel].copy()
+        if not self.spec.subgoals:
+            return out
+        for k, e in enumerate(sel):
+            if w.paths[e] is None:
+                continue
+            xy = w.pose[e, :2]
+            seg, off = nearest_segment(w.paths[e], xy, self.path_segment[e])
+            if off > REPLAN_DISTANCE and (path := w.plan(e)) is not None:
+                w.paths[e] = path
+                seg, _ = nearest_segment(path, xy)
+            self.path_segment[e] = seg
+            out[k] = point_along(w.paths[e], xy, seg, self.spec.subgoals)
+        return out
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None):
         """Apply (E, 2) checked actions to the envs in ``active`` (all by default).

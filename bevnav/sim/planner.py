@@ -65,19 +65,59 @@ class GridMap:
 
     def path_length(self, start, goal) -> float:
         """Length of the shortest free path from start to goal (x, y), inf when none exists."""
+        path = self.path(start, goal)
+        return math.inf if path is None else polyline_length(path)
+
+    def path(self, start, goal) -> np.ndarray | None:
+        """The shortest free path from start to goal as its corners ``(K, 2)`` (start and goal
+        included; A* on the grid, then line-of-sight shortcuts), None when none exists."""
         if not (self.is_free(*start) and self.is_free(*goal)):
-            return math.inf
+            return None
         if self.segment_free(start, goal):
-            return math.hypot(goal[0] - start[0], goal[1] - start[1])
+            return np.array([start[:2], goal[:2]], np.float64)
         si, sj = self.cell(*start)
         gi, gj = self.cell(*goal)
         cells = _astar(self.blocked, si, sj, gi, gj, _MOVES)
         if len(cells) == 0:
-            return math.inf
+            return None
         pts = np.empty((len(cells) + 2, 2))
-        pts[0], pts[-1] = start, goal
+        pts[0], pts[-1] = start[:2], goal[:2]
         pts[1:-1] = np.column_stack([self.x0 + (cells[:, 0] + 0.5) * self.res, self.y0 + (cells[:, 1] + 0.5) * self.res])
-        return float(_string_pull(self.blocked, self.x0, self.y0, self.res, pts))
+        return pts[_string_pull(self.blocked, self.x0, self.y0, self.res, pts)]
+
+
+def nearest_segment(path: np.ndarray, xy, first: int = 0) -> tuple[int, float]:
+    """The segment of ``path`` ``(K, 2)`` from index ``first`` on that lies nearest ``xy``, and
+    the distance to it: ``(i, d)`` for the segment ``path[i]`` -> ``path[i + 1]``."""
+    a, b = path[first:-1], path[first + 1:]
+    ab = b - a
+    t = np.clip(((xy - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
+    d = np.hypot(*(a + t[:, None] * ab - xy).T)
+    i = int(np.argmin(d))
+    return first + i, float(d[i])
+
+
+def point_along(path: np.ndarray, xy, segment: int, ahead: float) -> np.ndarray:
+    """The point ``ahead`` metres along ``path`` from ``xy``'s projection onto its segment
+    ``segment`` (the path's end when it is nearer): a pure-pursuit lookahead point."""
+    a, b = path[segment], path[segment + 1]
+    ab = b - a
+    t = float(np.clip(np.dot(xy - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+    here, left = a + t * ab, ahead
+    for k in range(segment + 1, len(path)):
+        step = math.hypot(*(path[k] - here))
+        if step >= left:
+            return here + (path[k] - here) * (left / step)
+        here, left = path[k], left - step
+    return path[-1].copy()
+
+
+def polyline_length(pts: np.ndarray) -> float:
+    """Length of the polyline through ``pts`` ``(K, 2)``, its segments summed in order."""
+    total = 0.0
+    for a, b in zip(pts[:-1], pts[1:]):
+        total += math.hypot(b[0] - a[0], b[1] - a[1])
+    return total
 
 
 @njit(cache=True)
@@ -179,14 +219,14 @@ def _visible(blocked, x0, y0, res, ax, ay, bx, by):
 
 @njit(cache=True)
 def _string_pull(blocked, x0, y0, res, pts):
-    """Length of the path after greedy line-of-sight shortcuts (any-angle smoothing)."""
-    total = 0.0
+    """Indices of the path's corners after greedy line-of-sight shortcuts (any-angle smoothing)."""
+    keep = [0]
     a = 0
     n = pts.shape[0]
     while a < n - 1:
         b = n - 1
         while b > a + 1 and not _visible(blocked, x0, y0, res, pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1]):
             b -= 1
-        total += math.hypot(pts[b, 0] - pts[a, 0], pts[b, 1] - pts[a, 1])
+        keep.append(b)
         a = b
-    return total
+    return np.array(keep, np.int64)

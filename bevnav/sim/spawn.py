@@ -17,7 +17,7 @@ import numpy as np
 
 from bevnav.errors import ScenarioError
 from bevnav.sim.geometry import clearance
-from bevnav.sim.planner import GridMap
+from bevnav.sim.planner import GridMap, polyline_length
 from bevnav.sim.scenario import Scenario
 
 
@@ -28,6 +28,7 @@ class Episode:
     boxes: np.ndarray  # (count, 7) this episode's random boxes
     optimal_path_length: float  # shortest free path start -> goal (m), boxes included
     pedestrians: np.ndarray  # (P, 2) start positions
+    path: np.ndarray | None = None  # (K, 2) that path's corners, start and goal included
 
 
 class Spawner:
@@ -152,10 +153,11 @@ class Spawner:
             if boxes is None:
                 continue
             grid = self.map.with_prisms(boxes, np.zeros((0, 5)), self.radius, self.height) if len(boxes) else self.map
-            length = grid.path_length(start[:2], goal)
-            if not math.isfinite(length):
+            path = grid.path(start[:2], goal)
+            if path is None:
                 continue
             peds = self._pedestrian_positions(rng, start, goal, boxes)
-            return Episode(start=start, goal=goal, boxes=boxes, optimal_path_length=length, pedestrians=peds)
+            return Episode(start=start, goal=goal, boxes=boxes, optimal_path_length=polyline_length(path),
+                           pedestrians=peds, path=path)
         raise ScenarioError(self.sc.file, "spawn", f"no feasible start/goal/boxes found in {sp.max_tries} tries "
                                                    f"(goal_distance {list(sp.goal_distance)}, clearance {sp.clearance})")

@@ -75,6 +75,7 @@ class BatchedWorld:
         self.vel = np.zeros((E, 2))  # last commanded (v, w)
         self.goal = np.zeros((E, 2))
         self.optimal_path_length = np.zeros(E)
+        self.paths: list[np.ndarray | None] = [None] * E  # each env's planned path (Episode.path)
 
     # ----------------------------------------------------------------------------------
     def reset_env(self, e: int, rng: np.random.Generator, start=None, goal=None) -> Episode:
@@ -84,6 +85,7 @@ class BatchedWorld:
         self.vel[e] = 0.0
         self.goal[e] = ep.goal
         self.optimal_path_length[e] = ep.optimal_path_length
+        self.paths[e] = ep.path
         nbs = self.static_nb[e]
         self.boxes[e, nbs:nbs + self.num_random_boxes] = ep.boxes
         if self.crowd is not None:
@@ -91,6 +93,16 @@ class BatchedWorld:
             self.crowd.reset(np.array([e]), ep.pedestrians[None])
             self._sync_pedestrians()
         return ep
+
+    def plan(self, e: int) -> np.ndarray | None:
+        """A path ``(K, 2)`` for env ``e`` from where its robot is to its goal, around the
+        world's obstacles and the episode's boxes (the spawner's grid), None when the robot
+        stands where the inflated grid has no room."""
+        sp = self.spawners[e]
+        nbs = self.static_nb[e]
+        boxes = self.boxes[e, nbs:nbs + self.num_random_boxes]
+        grid = sp.map.with_prisms(boxes, np.zeros((0, 5)), sp.radius, sp.height) if len(boxes) else sp.map
+        return grid.path(self.pose[e, :2], self.goal[e])
 
     @property
     def scenario(self) -> Scenario:
