@@ -11,7 +11,7 @@ objective, each term in [0, 1]). When every arc is blocked it turns in place tow
 The robot's limits are the env's (``RobotConfig``: v in [0, 1] m/s, w in [-1, 1] rad/s, 0.1 s);
 it sees what the policy sees, so an obstacle that has left the camera's 85 deg is forgotten.
 
-numpy only, as the rest of :mod:`bevnav.deploy`: ``bevnav eval --planner dwa`` runs it in the
+numpy and scipy's k-d tree only, as the rest of :mod:`bevnav.deploy` (no torch, no simulator): ``bevnav eval --planner dwa`` runs it in the
 simulator, ``bevnav ros-node --planner dwa`` on a robot.
 """
 
@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from bevnav.robot.body import RobotConfig, integrate_unicycle, wrap_angle
 
@@ -93,7 +94,7 @@ class DWAPlanner:
         poses = self.arcs(v, w)  # (K, T, 3)
         obs = self.obstacles(points)
         if len(obs):
-            d = np.linalg.norm(poses[:, :, None, :2] - obs[None, None], axis=-1).min(axis=2)  # (K, T)
+            d = cKDTree(obs).query(poses[..., :2].reshape(-1, 2))[0].reshape(poses.shape[:2])  # (K, T) nearest point
             clearance = d.min(axis=1) - self.radius  # (K,)
             # the first checked pose that touches: the arc length free before it
             touch = d < self.radius + c.margin
