@@ -8,6 +8,8 @@ import pathlib
 
 import numpy as np
 
+from bevnav.analysis.figures import save_png
+
 
 def read_csv(path: pathlib.Path) -> dict[str, np.ndarray]:
     """Columns of a CSV log as float arrays (empty cells -> NaN); {} when the file is missing."""
@@ -93,7 +95,7 @@ def _write(fig, out) -> pathlib.Path:
 
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
+    save_png(fig, out)
     plt.close(fig)
     return out
 

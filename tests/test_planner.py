@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from bevnav.sim.planner import GridMap, nearest_segment, point_along, polyline_length
+from bevnav.robot.paths import nearest_segment, point_along, polyline_length
+from bevnav.sim.planner import GridMap
 
 
 def wall_map(res=0.05):

@@ -18,6 +18,12 @@ def test_plot_curves_draws_eval_sr_with_wilson_bands_and_skips_missing_logs(tmp_
     empty.mkdir()
     out = plot_curves([run, empty], tmp_path / "curves.png", title="t")
     assert out.stat().st_size > 10_000
+    from PIL import Image
+
+    from bevnav.analysis.figures import PNG_COLOURS
+
+    with Image.open(out) as image:  # a palette PNG: a quarter of the bytes of matplotlib's RGBA
+        assert image.mode == "P" and len(image.getcolors()) <= PNG_COLOURS
     assert _eval_episodes(run) == 20 and _eval_episodes(empty) is None
 
 

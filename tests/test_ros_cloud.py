@@ -191,6 +191,28 @@ def test_node_stops_at_the_goal_and_waits_for_a_new_one():
     assert core.tick(0.25).reason == "policy"
 
 
+def test_with_subgoals_the_node_sends_the_policy_along_the_plan_and_stops_at_the_goal():
+    seen = []
+    policy = lambda p, g, a: (seen.append(np.array(g)), np.array([0.0, 0.0]))[1]
+    core = _node(policy=policy, subgoals=1.0)
+    _feed(core, 0.0)
+    core.on_goal((2.0, 2.0))
+    core.tick(0.05)  # no plan yet: the goal itself
+    np.testing.assert_allclose(seen[-1], [np.hypot(2, 2), np.pi / 4], rtol=1e-6)
+    core.on_plan([[0.0, 0.0], [0.0, 2.0], [2.0, 2.0]])  # round the corner, left first
+    core.tick(0.1)
+    np.testing.assert_allclose(seen[-1], [1.0, np.pi / 2], rtol=1e-6)  # 1 m along: straight to the left
+    _feed(core, 0.15, pose=(0.0, 1.5, 0.0))
+    core.tick(0.15)
+    np.testing.assert_allclose(seen[-1], [np.hypot(0.5, 0.5), np.pi / 4], rtol=1e-6)  # past the corner
+    core.on_goal((5.0, 0.0))  # a new goal drops the old plan
+    core.tick(0.2)
+    np.testing.assert_allclose(seen[-1][0], np.hypot(5.0, 1.5), rtol=1e-6)
+    _feed(core, 0.25, pose=(4.9, 0.0, 0.0))
+    core.on_plan([[0.0, 1.5], [5.0, 0.0]])
+    assert core.tick(0.3).reason == "goal reached"  # the goal's radius, not the subgoal's
+
+
 def test_node_stops_on_a_nan_action():
     core = _node(policy=lambda p, g, a: np.array([np.nan, 0.0]))
     _feed(core, 0.0)

@@ -6,7 +6,7 @@ import pytest
 
 from bevnav.envs import make_vec_env
 from bevnav.robot.body import goal_observation
-from bevnav.sim.planner import polyline_length
+from bevnav.robot.paths import nearest_segment, polyline_length
 
 WORLD = "proc:rooms:1000001"  # goals in other rooms, behind walls
 
@@ -41,8 +41,6 @@ def test_a_robot_that_strays_from_its_path_gets_a_new_one_from_where_it_is():
     grid = w.spawners[0].map
     free = np.argwhere(~grid.blocked)
     xy = grid.x0 + (free + 0.5) * grid.res
-    from bevnav.sim.planner import nearest_segment
-
     x0, x1, y0, y1 = w.scenario.spawn.region  # inside the walls
     inside = (xy[:, 0] > x0) & (xy[:, 0] < x1) & (xy[:, 1] > y0) & (xy[:, 1] < y1)
     far = [p for p in xy[inside][::97] if nearest_segment(old, p)[1] > 1.5]

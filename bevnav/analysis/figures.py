@@ -11,6 +11,24 @@ if TYPE_CHECKING:
     from bevnav.evaluate import EpisodeResult
 
 
+#: colours a figure's PNG keeps: plots of lines and flat areas lose nothing visible at 128, and
+#: the file is about a quarter of matplotlib's RGBA PNG (the tracked figures are most of the tree)
+PNG_COLOURS = 128
+
+
+def save_png(fig, path, dpi: int = 100) -> None:
+    """Write the matplotlib figure ``fig`` to ``path`` as a palette PNG of :data:`PNG_COLOURS`
+    colours (Pillow's median cut, which matplotlib already depends on)."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    image = Image.open(buf).convert("RGB").quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT)
+    image.save(path, format="PNG", optimize=True)
+
+
 def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "") -> None:
     """Top-down map of the world with every episode's path, coloured by outcome."""
     import matplotlib
@@ -54,5 +72,5 @@ def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "
     ax.set(xlim=sc.extent[:2], ylim=sc.extent[2:], aspect="equal", xlabel="x (m)", ylabel="y (m)", title=title)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_png(fig, path)
     plt.close(fig)

@@ -36,6 +36,7 @@ import pathlib
 import statistics
 import sys
 
+from bevnav.analysis.figures import save_png
 from bevnav.machine import loadavg, machine_info
 
 DEFAULT_CASES = ("bevnav:frozen", "drq-b:frozen", "bevnav:fast", "drq-b:fast", "bevnav:tuned", "drq-b:tuned")
@@ -229,7 +230,7 @@ def plot(rows: list[dict], threshold: float, path: str, events: list[tuple[float
     fig.suptitle("Learning speed on this machine (one line per seed)")
     fig.tight_layout()
     pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_png(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -26,6 +26,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     io.add_argument("--goal-topic", default="/move_base_simple/goal",
                     help="geometry_msgs/PoseStamped in, in the odometry frame (or any frame with --tf)")
     io.add_argument("--cmd-topic", default="/cmd_vel", help="geometry_msgs/Twist out")
+    io.add_argument("--plan-topic", default="/move_base/NavfnROS/plan",
+                    help="nav_msgs/Path in, the global plan to the goal (read with --subgoals)")
+    io.add_argument("--subgoals", type=float, default=0.0, metavar="M",
+                    help="hand the policy the point M metres along the latest plan instead of the goal, as "
+                         "bevnav train/eval --subgoals do (0: the goal; the default)")
     io.add_argument("--base-frame", default="base_link", help="the robot frame the policy sees (REP-103)")
     io.add_argument("--camera-pose", default=None, metavar="'X Y Z ROLL PITCH YAW'",
                     help="static pose of the cloud's frame in base_link (radians, 'pi' allowed); default: "
@@ -60,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     for name in ("rate", "watchdog", "max_v", "max_w"):
         if not getattr(args, name) > 0:
             raise UserError(f"{option(name)}: must be > 0, got {getattr(args, name)}")
-    if args.goal_radius < 0:
-        raise UserError(f"{option('goal_radius')}: must be >= 0, got {args.goal_radius}")
+    for name in ("goal_radius", "subgoals"):
+        if getattr(args, name) < 0:
+            raise UserError(f"{option(name)}: must be >= 0, got {getattr(args, name)}")
     return run_node(args)

@@ -21,7 +21,7 @@ from gymnasium import spaces
 
 from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_action  # noqa: F401 - re-exported
 from bevnav.robot.history import CloudHistory
-from bevnav.sim.planner import nearest_segment, point_along
+from bevnav.robot.paths import nearest_segment, point_along
 from bevnav.sim.procedural import HELD_OUT, parse_proc_name
 from bevnav.sim.scenario import load_scenario
 from bevnav.sim.world import BatchedWorld

@@ -11,6 +11,11 @@ latest cloud of each tick is kept and the past ones follow it, moved with the od
 :func:`bevnav.robot.body.goal_observation` from the odometry pose, and ``prev_action`` is the last
 commanded (v, w); actions map to velocities with :func:`bevnav.robot.body.action_to_velocity`.
 
+With ``--subgoals M`` and a global plan on ``--plan-topic`` (``nav_msgs/Path``, e.g.
+move_base's ``/move_base/NavfnROS/plan``), the policy is handed the point M metres along the
+latest plan instead of the goal, as the env does (:attr:`bevnav.task.EnvSpec.subgoals`); until
+a plan for the current goal arrives, it is handed the goal.
+
 Safety (:class:`NodeCore`): a zero Twist when there is no goal, when the goal is reached
 (then it waits for a new goal), when no cloud or no odometry arrived for ``watchdog`` s
 (checked at 50 Hz, so the robot stops within watchdog + 0.02 s), when the policy returns a
@@ -30,6 +35,7 @@ import numpy as np
 from bevnav.deploy.cloud import CloudConfig, prepare_cloud
 from bevnav.robot.body import RobotConfig, action_to_velocity, goal_observation
 from bevnav.robot.history import CloudHistory, HistoryConfig
+from bevnav.robot.paths import nearest_segment, point_along
 
 WATCHDOG_HZ = 50.0
 
@@ -47,6 +53,7 @@ class NodeConfig:
     # past clouds the policy was trained with (bevnav train --cloud-history): one per tick, moved
     # into the current base_link with the odometry; forgotten at every stop and new goal
     history: HistoryConfig | None = None
+    subgoals: float = 0.0  # m along the global plan (on_plan) the policy is sent to; 0: the goal
 
 
 @dataclass
@@ -75,6 +82,7 @@ class NodeCore:
         self.pose = None
         self.odom_time = -math.inf
         self.goal = None
+        self.plan, self.plan_segment = None, 0  # the global plan (K, 2), odometry frame, and where on it
         self.prev = np.zeros(2)  # last commanded (v, w): the observation's prev_action
         self.moving = False
         self.latencies: list[float] = []
@@ -99,11 +107,26 @@ class NodeCore:
             self.pose, self.odom_time = np.asarray(pose, np.float64), now
 
     def on_goal(self, xy) -> None:
-        """A new goal (x, y) in the odometry frame."""
+        """A new goal (x, y) in the odometry frame (the last goal's plan is dropped)."""
         with self.lock:
             self.goal = np.asarray(xy, np.float64)
+            self.plan, self.plan_segment = None, 0
             if self.history is not None:  # a new episode
                 self.history.reset([0])
+
+    def on_plan(self, points) -> None:
+        """A global plan ``(K, 2)`` to the goal in the odometry frame (fewer than 2 points: none)."""
+        points = np.asarray(points, np.float64).reshape(-1, 2)
+        with self.lock:
+            self.plan, self.plan_segment = (points, 0) if len(points) >= 2 else (None, 0)
+
+    def target(self) -> np.ndarray:
+        """Where the policy is sent: the point ``cfg.subgoals`` m along the plan, or the goal."""
+        if not self.cfg.subgoals or self.plan is None:
+            return self.goal
+        xy = self.pose[:2]
+        self.plan_segment, _ = nearest_segment(self.plan, xy, self.plan_segment)
+        return point_along(self.plan, xy, self.plan_segment, self.cfg.subgoals)
 
     # --- outputs ------------------------------------------------------------------------
     def stale(self, now: float) -> str | None:
@@ -131,7 +154,8 @@ class NodeCore:
                 reason, self.goal = "goal reached", None
             if reason is not None:
                 return self._stop(reason)
-            obs = self.observation(goal)
+            sub = self.target()
+            obs = self.observation(goal if sub is self.goal else goal_observation(self.pose, sub)[0])
             if self.history is not None:  # this tick's cloud, then the past ones in its frame
                 obs["points"] = self.history(obs["points"][None], self.pose[None], np.zeros(1, np.int64))[0]
             t0 = time.perf_counter()
@@ -205,7 +229,10 @@ class RosNode:
             raise BevnavError("--tf needs tf2_msgs (apt-get install python3-tf2-msgs)")
         self.policy = load_runner(args.checkpoint, args.onnx, args.scripted, args.threads, planner=args.planner)
         self.cfg = NodeConfig(rate=args.rate, watchdog=args.watchdog, goal_radius=args.goal_radius, max_v=args.max_v,
-                              max_w=args.max_w, cloud=cloud_cfg, history=getattr(self.policy, "history", None))
+                              max_w=args.max_w, cloud=cloud_cfg, history=getattr(self.policy, "history", None),
+                              subgoals=args.subgoals)
+        if args.subgoals:
+            self.topics["plan_topic"] = check_topic(args.plan_topic, "--plan-topic")
         self.core = NodeCore(self.policy, self.cfg, seed=args.seed)
 
         rospy.init_node(args.name, anonymous=False, disable_signals=False)
@@ -229,6 +256,8 @@ class RosNode:
                                    buff_size=2**24),
                    keep_subscribed(rospy, topics["odom_topic"], m.nav.Odometry, self.on_odom, queue_size=1),
                    keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, self.on_goal, queue_size=1)]
+        if "plan_topic" in topics:  # the global plan, as move_base publishes it
+            keepers.append(keep_subscribed(rospy, topics["plan_topic"], m.nav.Path, self.on_plan, queue_size=1))
         rospy.on_shutdown(self.on_shutdown)
         rospy.loginfo(f"bevnav ros-node: {self.policy.name} policy; {topics['cloud_topic']} + {topics['odom_topic']} "
                       f"+ {topics['goal_topic']} -> {topics['cmd_topic']} at {cfg.rate:g} Hz; watchdog "
@@ -275,22 +304,36 @@ class RosNode:
         self.odom_frame = msg.header.frame_id.lstrip("/")
         self.core.on_odom(self.messages.pose2d(msg.pose.pose), self.rospy.get_time())
 
-    def on_goal(self, msg) -> None:
-        rospy = self.rospy
-        x, y = msg.pose.position.x, msg.pose.position.y
-        frame = msg.header.frame_id.lstrip("/")
+    def to_odom(self, frame: str, points: np.ndarray, what: str) -> np.ndarray | None:
+        """``points`` ``(K, 3)`` of a message in ``frame`` as ``(K, 2)`` in the odometry frame, or
+        None (with a warning) when no tf joins the two."""
+        frame = frame.lstrip("/")
         if frame and self.odom_frame and frame != self.odom_frame:
             t = self.tree.lookup(self.odom_frame, frame) if self.tree is not None else None
             if t is None:
-                rospy.logwarn(f"goal in frame {frame!r}, odometry in {self.odom_frame!r} and no tf between "
-                              f"them: goal ignored (publish goals in the odometry frame, or run with --tf)")
-                return
-            x, y = (t @ np.array([x, y, msg.pose.position.z, 1.0]))[:2]
+                self.rospy.logwarn(f"{what} in frame {frame!r}, odometry in {self.odom_frame!r} and no tf between "
+                                   f"them: {what} ignored (publish it in the odometry frame, or run with --tf)")
+                return None
+            points = points @ t[:3, :3].T + t[:3, 3]
+        return points[:, :2]
+
+    def on_goal(self, msg) -> None:
+        p = msg.pose.position
+        xy = self.to_odom(msg.header.frame_id, np.array([[p.x, p.y, p.z]]), "goal")
+        if xy is None:
+            return
+        (x, y), = xy
         if not (math.isfinite(x) and math.isfinite(y)):
-            rospy.logwarn("goal with a non-finite position: ignored")
+            self.rospy.logwarn("goal with a non-finite position: ignored")
             return
         self.core.on_goal((x, y))
-        rospy.loginfo(f"new goal ({x:.2f}, {y:.2f}) in {self.odom_frame or frame or 'the odometry frame'}")
+        self.rospy.loginfo(f"new goal ({x:.2f}, {y:.2f}) in {self.odom_frame or msg.header.frame_id or 'the odometry frame'}")
+
+    def on_plan(self, msg) -> None:
+        pts = np.array([[q.pose.position.x, q.pose.position.y, q.pose.position.z] for q in msg.poses]).reshape(-1, 3)
+        xy = self.to_odom(msg.header.frame_id, pts, "plan")
+        if xy is not None and np.isfinite(xy).all():
+            self.core.on_plan(xy)
 
     def tick(self, _event) -> None:
         rospy = self.rospy

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from bevnav.errors import ScenarioError
+from bevnav.robot.paths import polyline_length
 from bevnav.sim.geometry import clearance
-from bevnav.sim.planner import GridMap, polyline_length
+from bevnav.sim.planner import GridMap
 from bevnav.sim.scenario import Scenario
 
 
