@@ -6,7 +6,8 @@ smaller; the clearance weight) is scored on
 procedural clutter fields of the *training* seeds (``proc:clutter:0..N-1``, not the held-out
 ones, not BARN), one fixed episode each, BARN's 1,000 steps and the footprint collision model,
 as ``bevnav eval --planner dwa --benchmark barn`` runs. The best SR wins, ties by mean time;
-it becomes :class:`bevnav.deploy.dwa.DWAConfig`'s defaults.
+it became :class:`bevnav.deploy.dwa.DWAConfig`'s defaults (radius 0.2 m, clearance weight 0.1:
+SR 0.15 against 0.0 for the first choice, 0.3 m and 0.4; the best sits at the grid's edge).
 
     .venv/bin/python experiments/dwa_tuning.py --worlds 20 --json benchmarks/results/dwa_tuning.json
 
@@ -26,7 +27,7 @@ from bevnav.evaluate import PlannerAgent, run_episodes
 from bevnav.rl.acting import agent_policy
 from bevnav.task import EnvSpec
 
-GRID = {"radius": [None, 0.24, 0.2], "clearance_weight": [0.4, 0.1]}  # 6 configs: ~10 min on one core
+GRID = {"radius": [0.3, 0.24, 0.2], "clearance_weight": [0.4, 0.1]}  # 6 configs: ~10 min on one core
 
 
 def score(cfg: DWAConfig, worlds: int) -> dict:

@@ -31,7 +31,7 @@ def test_an_obstacle_ahead_is_avoided_not_driven_into():
     v, w = (action[0] + 1) / 2, action[1]
     poses = planner.arcs(np.array([v]), np.array([w]))[0]
     gaps = np.linalg.norm(poses[:, None, :2] - cloud[None, :, :2], axis=-1).min()
-    assert gaps > planner.robot.radius  # the chosen arc keeps its disc off the obstacle
+    assert gaps > planner.radius  # the chosen arc keeps its disc off the obstacle
     assert abs(w) > 0.2 or v < 0.3  # it steers around or slows, rather than driving straight on
 
 

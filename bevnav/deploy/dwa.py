@@ -28,7 +28,9 @@ from bevnav.robot.body import RobotConfig, integrate_unicycle, wrap_angle
 
 @dataclass(frozen=True)
 class DWAConfig:
-    """The planner's settings (first choices, not tuned yet)."""
+    """The planner's settings: first choices, but for ``radius`` and ``clearance_weight``, the best
+    of a 6-point grid on 20 procedural clutter fields of the training seeds
+    (experiments/dwa_tuning.py; benchmarks/results/dwa_tuning.json)."""
 
     v_samples: int = 9
     w_samples: int = 21
@@ -38,12 +40,13 @@ class DWAConfig:
     acc_w: float = 4.0  # rad/s^2
     margin: float = 0.05  # m of clearance kept beyond the radius
     #: the disc about base_link the arcs are checked with (m); None: the robot's (RobotConfig.radius,
-    #: 0.3), which covers the P3-DX's footprint; smaller lets it into gaps the footprint fits
-    radius: float | None = None
+    #: 0.3), which covers the P3-DX's footprint; 0.2 (the tuned value) lets it into gaps the
+    #: footprint's 0.38 m width fits, and leaves its rear corners to the margin
+    radius: float | None = 0.2
     max_z: float = 1.9  # points above this (base_link z) are not obstacles (the 2.1 m grid top)
     cell: float = 0.1  # m: points are merged into cells this size before the distance checks
     heading_weight: float = 0.8
-    clearance_weight: float = 0.4
+    clearance_weight: float = 0.1
     speed_weight: float = 0.3
 
 
