@@ -9,6 +9,9 @@ Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pret
     bevnav eval POLICY --benchmark barn --worlds 0-199 --json NAME/barn.json
     bevnav eval POLICY --benchmark proc:clutter --worlds 0-99 --json NAME/proc-clutter.json
     bevnav eval POLICY --benchmark proc:mix --worlds 0-99 --json NAME/proc-mix.json
+    bevnav eval POLICY --benchmark proc:rooms --worlds 0-99 [--subgoals 3] --json NAME/proc-rooms[-subgoals].json
+    bevnav map --world square --out maps/square.yaml        # the map round trip:
+    bevnav eval POLICY --world maps/square.yaml --episodes 100 --num-envs 10 --json NAME/square-map.json
     bevnav eval POLICY --world square --episodes 100 --num-envs 10 --json NAME/square-p0.json
     bevnav eval POLICY --world lobby --pedestrians P --episodes 100 --num-envs 10 --json NAME/lobby-pP.json
 
@@ -25,7 +28,8 @@ from bevnav.reproduce.paired import compare_reports
 from bevnav.sim.procedural import MIX_FAMILIES
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
-SETS = ["barn", "proc-clutter", "proc-mix", "square-p0", "lobby-p0", "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
+SETS = ["barn", "proc-clutter", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
+        "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
 
 
 def _cell(report: dict | None) -> str:
@@ -52,7 +56,8 @@ def main(names: list[str]) -> None:
         rows = reports[n].get("proc-mix", {}).get("per_world", [])
         by = {f: [r["success"] for r in rows if MIX_FAMILIES[int(r["world"].rsplit(":", 1)[1]) % 3] == f]
               for f in MIX_FAMILIES}
-        print(f"- {n}: " + ", ".join(f"{f} {sum(v)}/{len(v)}" for f, v in by.items() if v))
+        if rows:
+            print(f"- {n}: " + ", ".join(f"{f} {sum(v)}/{len(v)}" for f, v in by.items() if v))
     base = names[0]
     print(f"\nPaired with {base} (SR {base} - SR other [95 %], worlds or episodes only one side solves, "
           "exact McNemar p):\n")
