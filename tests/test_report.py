@@ -17,7 +17,7 @@ def test_plot_curves_draws_eval_sr_with_wilson_bands_and_skips_missing_logs(tmp_
     empty = tmp_path / "run-b"  # no logs yet: skipped, not an error
     empty.mkdir()
     out = plot_curves([run, empty], tmp_path / "curves.png", title="t")
-    assert out.stat().st_size > 10_000
+    assert out.stat().st_size > 4_000  # a drawn figure (a palette PNG: analysis.figures.save_png)
     from PIL import Image
 
     from bevnav.analysis.figures import PNG_COLOURS
@@ -84,4 +84,4 @@ def test_results_figure_bars_are_seed_means_with_seed_dots_paper_diamonds_and_fl
     assert [t.get_text() for t in ax.get_xticklabels()] == ["square", "lobby"]
     plt.close(fig)
     out = plot_results(groups, {}, tmp_path / "r.png")
-    assert out.stat().st_size > 10_000
+    assert out.stat().st_size > 4_000  # a drawn figure (a palette PNG: analysis.figures.save_png)
