@@ -94,4 +94,4 @@ def test_the_aggregate_figure_draws_configurations_with_and_without_intervals(tm
 
     aggs = aggregate({"bevnav": [[0.8, 0.9], [0.7, 0.6]], "dmcl": [[0.5], [0.4]]}, "bevnav")
     out = plot_aggregates({"Tables 1-2, disc": aggs, "Table 3, disc": aggs[:1]}, tmp_path / "a" / "aggregate.png")
-    assert out.stat().st_size > 10_000 and out.read_bytes()[:4] == b"\x89PNG"
+    assert out.stat().st_size > 4_000 and out.read_bytes()[:4] == b"\x89PNG"

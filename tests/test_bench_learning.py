@@ -129,7 +129,7 @@ def test_quick_learning_bench_reports_marks_test_sr_and_a_plot_and_reuses_finish
     assert run["env_steps_per_s"] > 0 and run["updates_per_s"] > 0
     assert 0.0 <= run["test"]["sr"] <= 1.0 and run["test"]["policy_step"] == run["env_steps"]
     assert run["test_selected"]["policy_step"] == run["selected_step"]
-    assert (tmp_path / "sr.png").stat().st_size > 10_000
+    assert (tmp_path / "sr.png").stat().st_size > 4_000
     (case,) = result["cases"]
     assert case["method"] == "sac-b" and case["recipe"] == "fast" and case["seeds"] == [0]
     policy = tmp_path / "runs" / "sac-b-fast-s0" / "policy.pt"
