@@ -24,7 +24,7 @@ def test_a_world_is_a_function_of_its_family_and_seed():
 def test_every_drawn_episode_has_a_path_for_the_disc(family):
     for seed in range(3):
         sc = load_scenario(f"proc:{family}:{seed}")
-        assert sc.name == f"proc:{family}:{seed}" and len(sc.boxes) >= 4  # walled in
+        assert sc.name == f"proc:{family}:{seed}" and len(sc.boxes) >= (3 if family == "field" else 4)  # walled in
         spawner = Spawner(sc, robot_radius=0.3, robot_height=0.4)
         grid = GridMap.from_prisms(sc.extent, 0.05, sc.boxes, sc.cylinders, 0.3, 0.4)
         rng = np.random.default_rng(seed)
@@ -66,6 +66,23 @@ def test_a_mixed_world_is_the_world_of_its_seeds_family():
         family = MIX_FAMILIES[seed % len(MIX_FAMILIES)]
         assert mixed == procedural_scenario_dict(f"proc:{family}:{seed}")
         assert mixed["meta"]["name"] == f"proc:{family}:{seed}"
+
+
+def test_a_field_world_is_the_clutter_field_in_a_corridor_open_past_it():
+    from bevnav.envs import make_env
+
+    t = procedural_scenario_dict("proc:field:3")
+    (start,), (goal,) = t["spawn"]["starts"], t["spawn"]["goals"]
+    cyl_y = [c["y"] for c in t["cylinder"]]
+    wall_end = max(max(w["y1"], w["y2"]) for w in t["wall"])
+    assert len(t["wall"]) == 3 and min(cyl_y) > start[1] + 1.9  # behind and beside; the field 2 m ahead
+    assert max(cyl_y) < wall_end < goal[1] - 3.0 < t["bounds"]["extent"][3]  # open floor past the field
+    env = make_env("proc:field:3", seed=0)
+    env.reset(seed=0)
+    env.unwrapped.core.world.pose[0, :2] = goal  # at the goal, facing on: nothing in view
+    obs = env.unwrapped.core.observe([np.random.default_rng(0)])  # (any stream for the sensor's noise)
+    assert not np.abs(obs["points"]).sum(axis=-1).any()  # every row padding: an empty cloud
+    env.close()
 
 
 def test_lanes_are_walked_along_clear_lines_by_their_pedestrians():

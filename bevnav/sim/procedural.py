@@ -27,6 +27,10 @@ Families (:data:`FAMILIES`):
   plan around obstacles), walked back and forth by 3 pedestrians
   (``--world proc:lanes:3 --pedestrians 8``; 12 at most, fewer where a crowded hall left room
   for fewer lanes). Starts and goals anywhere free, 3-10 m apart.
+* ``field``: the clutter family's field in a corridor open at its far end, as BARN's is (1 m
+  walls behind the start and along the sides up to the field's end, then open floor); the start
+  2 m before the field, the goal 3.5 m past it. Past the field the camera sees nothing, which
+  no other world shows it (docs/experiments.md, "Procedural worlds against BARN").
 * ``mix``: ``proc:mix:N`` is ``proc:FAMILY:N`` with FAMILY the ``N % 3``-th of clutter, rooms
   and pillars, so a run with ``new_world_every`` meets the three static families.
 """
@@ -39,7 +43,7 @@ import numpy as np
 
 from bevnav.errors import ScenarioError
 
-FAMILIES = ("clutter", "rooms", "pillars", "lanes")
+FAMILIES = ("clutter", "rooms", "pillars", "lanes", "field")
 #: ``proc:mix:N`` is world N of family ``MIX_FAMILIES[N % 3]``: the static families, mixed
 MIX, MIX_FAMILIES = "mix", ("clutter", "rooms", "pillars")
 #: seeds kept out of training for testing: ``proc:FAMILY:N`` with N >= 1_000_000
@@ -70,7 +74,7 @@ def procedural_scenario_dict(name: str) -> dict:
     family, seed = parse_proc_name(name)
     if family == MIX:
         return procedural_scenario_dict(f"proc:{MIX_FAMILIES[seed % len(MIX_FAMILIES)]}:{seed}")
-    make = {"clutter": _clutter, "rooms": _rooms, "pillars": _pillars, "lanes": _lanes}[family]
+    make = {"clutter": _clutter, "rooms": _rooms, "pillars": _pillars, "lanes": _lanes, "field": _field}[family]
     for attempt in range(MAX_REDRAWS):
         rng = np.random.default_rng([seed, FAMILIES.index(family), attempt])
         tables = make(rng, sparser=0.85 ** (attempt // DRAWS_PER_DENSITY))
@@ -88,7 +92,8 @@ def _walls_around(x0: float, x1: float, y0: float, y1: float) -> list[dict]:
     return [{"x1": a[0], "y1": a[1], "x2": b[0], "y2": b[1], **WALL} for a, b in zip(corners, corners[1:] + corners[:1])]
 
 
-def _clutter(rng: np.random.Generator, sparser: float = 1.0) -> dict:
+def _clutter_field(rng: np.random.Generator, sparser: float) -> tuple[float, float, list[dict]]:
+    """A BARN-like field: ``(width, length, cylinders)``, the field from y = 2 m on, centred on x = 0."""
     width, length = rng.uniform(4.0, 5.0), rng.uniform(4.5, 8.0)
     cell = 0.15  # BARN's lattice: one 0.075 m cylinder per filled cell, so filled blobs are solid
     nx, ny = int(width // cell) - 4, int(length // cell)  # keep two cells free along each side wall
@@ -100,13 +105,42 @@ def _clutter(rng: np.random.Generator, sparser: float = 1.0) -> dict:
     x_left, y_field = -width / 2 + cell * 2.5, 2.0
     cyl = [{"x": float(x_left + i * cell), "y": float(y_field + (j + 0.5) * cell), "radius": 0.075, "height": 1.0}
            for i, j in zip(*np.nonzero(grid))]
-    y_goal = y_field + length + 1.5
+    return width, length, cyl
+
+
+def _clutter(rng: np.random.Generator, sparser: float = 1.0) -> dict:
+    width, length, cyl = _clutter_field(rng, sparser)
+    y_goal = 2.0 + length + 1.5
     extent = [-width / 2 - 0.5, width / 2 + 0.5, -0.5, y_goal + 1.5]
     return {
         "bounds": {"extent": extent},
         "wall": _walls_around(-width / 2, width / 2, 0.0, y_goal + 1.0),
         "cylinder": cyl,
         "spawn": {"region": [-width / 2 + 0.4, width / 2 - 0.4, 0.4, y_goal + 0.6], "starts": [[0.0, 1.0, math.pi / 2]],
+                  "start_yaw": "given", "goals": [[0.0, y_goal]], "clearance": 0.0, "max_tries": 1},
+    }
+
+
+def _field(rng: np.random.Generator, sparser: float = 1.0) -> dict:
+    """A clutter field in a corridor open at its far end, as BARN's are: walls 1 m tall behind
+    the start and along both sides up to the field's end, then nothing (the camera sees an
+    empty cloud past the field, which BARN shows and the closed ``clutter`` corridor never
+    does). The start 2 m before the field, the goal 3.5 m past it, BARN's distances."""
+    width, length, cyl = _clutter_field(rng, sparser)
+    y_end = 2.0 + length
+    cyl = [dict(c, y=c["y"] + 1.0) for c in cyl]  # the field from y = 3 m: the start at 1 m is 2 m before it
+    y_end += 1.0
+    low = {"thickness": WALL["thickness"], "height": 1.0}
+    x0, x1 = -width / 2, width / 2
+    walls = [{"x1": x0, "y1": y_end, "x2": x0, "y2": 0.0, **low}, {"x1": x0, "y1": 0.0, "x2": x1, "y2": 0.0, **low},
+             {"x1": x1, "y1": 0.0, "x2": x1, "y2": y_end, **low}]
+    y_goal = y_end + 3.5
+    extent = [x0 - 2.5, x1 + 2.5, -0.5, y_goal + 3.0]
+    return {
+        "bounds": {"extent": extent},
+        "wall": walls,
+        "cylinder": cyl,
+        "spawn": {"region": [extent[0] + 0.4, extent[1] - 0.4, 0.4, extent[3] - 0.4], "starts": [[0.0, 1.0, math.pi / 2]],
                   "start_yaw": "given", "goals": [[0.0, y_goal]], "clearance": 0.0, "max_tries": 1},
     }
 
