@@ -8,6 +8,7 @@ Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pret
 
     bevnav eval POLICY --benchmark barn --worlds 0-199 --json NAME/barn.json
     bevnav eval POLICY --benchmark proc:clutter --worlds 0-99 --json NAME/proc-clutter.json
+    bevnav eval POLICY --benchmark proc:field --worlds 0-99 --json NAME/proc-field.json
     bevnav eval POLICY --benchmark proc:mix --worlds 0-99 --json NAME/proc-mix.json
     bevnav eval POLICY --benchmark proc:rooms --worlds 0-99 [--subgoals 3] --json NAME/proc-rooms[-subgoals].json
     bevnav map --world square --out maps/square.yaml        # the map round trip:
@@ -28,7 +29,7 @@ from bevnav.reproduce.paired import compare_reports
 from bevnav.sim.procedural import MIX_FAMILIES
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
-SETS = ["barn", "proc-clutter", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
+SETS = ["barn", "proc-clutter", "proc-field", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
         "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
 
 
