@@ -52,6 +52,14 @@ def parse_worlds(spec: str) -> list[int]:
     return ids
 
 
+def play_once(policy, spec, device="cpu"):
+    """``policy`` plays one episode of ``spec`` (episode seed 0, one env): its
+    :class:`~bevnav.evaluate.EpisodeResult`, the outcome a world set scores per world."""
+    with torch.inference_mode():
+        return run_episodes(agent_policy(policy.agent), spec, episodes=1, seed=0, num_envs=1,
+                            frame_stack=policy.frame_stack, device=resolve_device(device))[0]
+
+
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
                     progress: bool = False, subgoals: float | None = None) -> dict:
     """``source`` (a policy file or a planner's name) on world ``i`` of ``benchmark``
@@ -70,9 +78,7 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
         world = f"barn:{i}" if barn else f"{benchmark}:{HELD_OUT + i}"
         spec = policy.env.for_evaluation(world=world, max_steps=BARN_STEPS if barn else PROC_STEPS, collision=collision,
                                          **({} if subgoals is None else {"subgoals": subgoals}))
-        with torch.inference_mode():  # one episode: its outcome, not a report with intervals
-            e = run_episodes(agent_policy(policy.agent), spec, episodes=1, seed=0, num_envs=1,
-                             frame_stack=policy.frame_stack, device=resolve_device(device))[0]
+        e = play_once(policy, spec, device)
         row = {"world": i if barn else world, "success": e.success, "collision": e.collision, "timeout": e.timeout,
                "time_s": round(e.time, 2), "path_length": round(e.path_length, 2), "collided_with": e.collided_with}
         if barn:

@@ -19,14 +19,10 @@ import argparse
 import json
 import pathlib
 
-import torch
-
-from bevnav.evaluate import open_any_policy, run_episodes
-from bevnav.rl.acting import agent_policy
-from bevnav.runs import resolve_device
+from bevnav.evaluate import open_any_policy
 from bevnav.sim.barn import barn_scenario_dict
 from bevnav.sim.scenario import scenario_from_dict
-from bevnav.worldsets import BARN_STEPS
+from bevnav.worldsets import BARN_STEPS, play_once
 
 
 def barn_world(i: int, wall_behind_goal: bool):
@@ -59,9 +55,7 @@ def main() -> None:
         rows = []
         for i in ids:
             spec = policy.env.for_evaluation(world=barn_world(i, walled), max_steps=BARN_STEPS, collision="footprint")
-            with torch.inference_mode():
-                (e,) = run_episodes(agent_policy(policy.agent), spec, episodes=1, seed=0, num_envs=1,
-                                    frame_stack=policy.frame_stack, device=resolve_device("cpu"))
+            e = play_once(policy, spec)
             rows.append({"world": i, "success": e.success, "collision": e.collision, "timeout": e.timeout})
         key = "walled" if walled else "as_is"
         out[key] = {"sr": sum(r["success"] for r in rows) / len(rows),

@@ -127,9 +127,8 @@ def _field(rng: np.random.Generator, sparser: float = 1.0) -> dict:
     empty cloud past the field, which BARN shows and the closed ``clutter`` corridor never
     does). The start 2 m before the field, the goal 3.5 m past it, BARN's distances."""
     width, length, cyl = _clutter_field(rng, sparser)
-    y_end = 2.0 + length
     cyl = [dict(c, y=c["y"] + 1.0) for c in cyl]  # the field from y = 3 m: the start at 1 m is 2 m before it
-    y_end += 1.0
+    y_end = 3.0 + length
     low = {"thickness": WALL["thickness"], "height": 1.0}
     x0, x1 = -width / 2, width / 2
     walls = [{"x1": x0, "y1": y_end, "x2": x0, "y2": 0.0, **low}, {"x1": x0, "y1": 0.0, "x2": x1, "y2": 0.0, **low},
@@ -251,12 +250,13 @@ def _lanes(rng: np.random.Generator, sparser: float = 1.0) -> dict:
     tables = {"bounds": {"extent": [-0.5, sx + 0.5, -0.5, sy + 0.5]},
               "wall": _walls_around(0.0, sx, 0.0, sy), "box": boxes,
               "spawn": {"region": [0.4, sx - 0.4, 0.4, sy - 0.4], "goal_distance": [3.0, 10.0], "clearance": 0.1}}
+    prisms = _prisms(tables)  # what the lanes' lines must keep clear of
     waypoints, groups = [], []
     for _ in range(200):  # draw lanes until 4 have a clear line; a crowded hall may keep fewer
         if len(groups) == LANES:
             break
         a, b = rng.uniform([1.5, 1.5], [sx - 1.5, sy - 1.5], (2, 2))  # a cluster of 3 fits off the walls
-        if math.dist(a, b) >= 4.0 and _clear_line(tables, a, b, LANE_CLEARANCE):
+        if math.dist(a, b) >= 4.0 and _clear_line(prisms, a, b, LANE_CLEARANCE):
             k = len(groups)
             waypoints += [{"id": f"lane{k}_a", "x": float(a[0]), "y": float(a[1]), "r": 0.5},
                           {"id": f"lane{k}_b", "x": float(b[0]), "y": float(b[1]), "r": 0.5}]
@@ -265,11 +265,12 @@ def _lanes(rng: np.random.Generator, sparser: float = 1.0) -> dict:
     return {**tables, "waypoint": waypoints, "pedestrian_group": groups}
 
 
-def _clear_line(tables: dict, a, b, clearance: float) -> bool:
-    """No obstacle of ``tables`` within ``clearance`` of the segment a-b (sampled every 0.1 m)."""
+def _clear_line(prisms: tuple[np.ndarray, np.ndarray], a, b, clearance: float) -> bool:
+    """No prism of ``prisms`` (:func:`_prisms`' boxes and cylinders) within ``clearance`` of the
+    segment a-b (sampled every 0.1 m)."""
     from bevnav.sim.geometry import clearance as distances
 
-    boxes, cyls = _prisms(tables)
+    boxes, cyls = prisms
     n = max(2, int(math.dist(a, b) / 0.1) + 1)
     pts = np.linspace(a, b, n)[None]
     d = distances(pts, boxes[None], np.array([len(boxes)]), cyls[None], np.array([len(cyls)]), ROBOT_HEIGHT)

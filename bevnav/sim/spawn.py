@@ -140,6 +140,10 @@ class Spawner:
             out[i] = p  # the last draw when none fit: the crowd model pushes agents apart
         return out
 
+    def grid_with(self, boxes: np.ndarray) -> GridMap:
+        """The world's inflated grid with an episode's random ``boxes`` (K, 7) rasterised in."""
+        return self.map.with_prisms(boxes, np.zeros((0, 5)), self.radius, self.height) if len(boxes) else self.map
+
     def sample(self, rng: np.random.Generator, start=None, goal=None) -> Episode:
         """A feasible episode. ``start`` (x, y, yaw) and/or ``goal`` (x, y) fix those parts."""
         sp = self.sc.spawn
@@ -153,8 +157,7 @@ class Spawner:
             boxes = self._random_boxes(rng, start, goal)
             if boxes is None:
                 continue
-            grid = self.map.with_prisms(boxes, np.zeros((0, 5)), self.radius, self.height) if len(boxes) else self.map
-            path = grid.path(start[:2], goal)
+            path = self.grid_with(boxes).path(start[:2], goal)
             if path is None:
                 continue
             peds = self._pedestrian_positions(rng, start, goal, boxes)

@@ -98,11 +98,9 @@ class BatchedWorld:
         """A path ``(K, 2)`` for env ``e`` from where its robot is to its goal, around the
         world's obstacles and the episode's boxes (the spawner's grid), None when the robot
         stands where the inflated grid has no room."""
-        sp = self.spawners[e]
         nbs = self.static_nb[e]
         boxes = self.boxes[e, nbs:nbs + self.num_random_boxes]
-        grid = sp.map.with_prisms(boxes, np.zeros((0, 5)), sp.radius, sp.height) if len(boxes) else sp.map
-        return grid.path(self.pose[e, :2], self.goal[e])
+        return self.spawners[e].grid_with(boxes).path(self.pose[e, :2], self.goal[e])
 
     @property
     def scenario(self) -> Scenario:
