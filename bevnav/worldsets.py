@@ -22,12 +22,12 @@ from bevnav.evaluate import json_safe, open_any_policy, run_episodes
 from bevnav.rl.acting import agent_policy
 from bevnav.runs import resolve_device
 from bevnav.sim.barn import barn_data, barn_ids, barn_score, reference_path_length
-from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIX
+from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIXES
 
 BARN_STEPS = 1000  # the challenge's 100 s at our 0.1 s control period
 PROC_STEPS = 500  # a procedural world's limit (Tables 1-2's)
 #: the world sets ``--benchmark`` takes: BARN's, and each procedural family's held-out worlds
-BENCHMARKS = ("barn", *(f"proc:{f}" for f in FAMILIES + (MIX,)))
+BENCHMARKS = ("barn", *(f"proc:{f}" for f in FAMILIES + tuple(MIXES)))
 
 
 def parse_ids(spec: str) -> list[int]:

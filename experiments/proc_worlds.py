@@ -26,7 +26,7 @@ import pathlib
 import sys
 
 from bevnav.reproduce.paired import compare_reports
-from bevnav.sim.procedural import MIX_FAMILIES
+from bevnav.sim.procedural import MIXES, mix_family
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
 SETS = ["barn", "proc-clutter", "proc-field", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
@@ -55,8 +55,8 @@ def main(names: list[str]) -> None:
     print("\nproc-mix by family (SR over its worlds; world N is of family N % 3):\n")
     for n in names:
         rows = reports[n].get("proc-mix", {}).get("per_world", [])
-        by = {f: [r["success"] for r in rows if MIX_FAMILIES[int(r["world"].rsplit(":", 1)[1]) % 3] == f]
-              for f in MIX_FAMILIES}
+        by = {f: [r["success"] for r in rows if mix_family("mix", int(r["world"].rsplit(":", 1)[1])) == f]
+              for f in MIXES["mix"]}
         if rows:
             print(f"- {n}: " + ", ".join(f"{f} {sum(v)}/{len(v)}" for f, v in by.items() if v))
     base = names[0]

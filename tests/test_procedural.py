@@ -7,7 +7,7 @@ import pytest
 
 from bevnav.errors import ScenarioError
 from bevnav.sim.planner import GridMap
-from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIX, MIX_FAMILIES, procedural_scenario_dict
+from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIXES, mix_family, procedural_scenario_dict
 from bevnav.sim.scenario import load_scenario
 from bevnav.sim.spawn import Spawner
 
@@ -61,11 +61,13 @@ def test_clutter_fields_are_about_as_dense_as_barns():
 
 
 def test_a_mixed_world_is_the_world_of_its_seeds_family():
-    for seed in (0, 1, 2, 3, HELD_OUT + 5):
-        mixed = procedural_scenario_dict(f"proc:{MIX}:{seed}")
-        family = MIX_FAMILIES[seed % len(MIX_FAMILIES)]
-        assert mixed == procedural_scenario_dict(f"proc:{family}:{seed}")
-        assert mixed["meta"]["name"] == f"proc:{family}:{seed}"
+    assert [mix_family("mix4", s) for s in range(5)] == ["clutter", "rooms", "pillars", "field", "clutter"]
+    for mix in MIXES:
+        for seed in (0, 1, 2, 3, HELD_OUT + 5):
+            mixed = procedural_scenario_dict(f"proc:{mix}:{seed}")
+            family = mix_family(mix, seed)
+            assert mixed == procedural_scenario_dict(f"proc:{family}:{seed}")
+            assert mixed["meta"]["name"] == f"proc:{family}:{seed}"
 
 
 def test_a_field_world_is_the_clutter_field_in_a_corridor_open_past_it():

@@ -31,8 +31,12 @@ Families (:data:`FAMILIES`):
   walls behind the start and along the sides up to the field's end, then open floor); the start
   2 m before the field, the goal 3.5 m past it. Past the field the camera sees nothing, which
   no other world shows it (docs/experiments.md, "Procedural worlds against BARN").
+Mixes (:data:`MIXES`), for training on several families at once:
+
 * ``mix``: ``proc:mix:N`` is ``proc:FAMILY:N`` with FAMILY the ``N % 3``-th of clutter, rooms
   and pillars, so a run with ``new_world_every`` meets the three static families.
+* ``mix4``: the ``N % 4``-th of clutter, rooms, pillars and field: ``mix`` and BARN's open far
+  side.
 """
 
 from __future__ import annotations
@@ -44,8 +48,8 @@ import numpy as np
 from bevnav.errors import ScenarioError
 
 FAMILIES = ("clutter", "rooms", "pillars", "lanes", "field")
-#: ``proc:mix:N`` is world N of family ``MIX_FAMILIES[N % 3]``: the static families, mixed
-MIX, MIX_FAMILIES = "mix", ("clutter", "rooms", "pillars")
+#: ``proc:MIX:N`` is world N of family ``MIXES[MIX][N % len(MIXES[MIX])]``: static families, mixed
+MIXES = {"mix": ("clutter", "rooms", "pillars"), "mix4": ("clutter", "rooms", "pillars", "field")}
 #: seeds kept out of training for testing: ``proc:FAMILY:N`` with N >= 1_000_000
 HELD_OUT = 1_000_000
 WALL = {"thickness": 0.15, "height": 2.0}
@@ -63,17 +67,22 @@ DRAWS_PER_DENSITY = 4
 def parse_proc_name(name: str) -> tuple[str, int]:
     """``"proc:rooms:5"`` -> ``("rooms", 5)``; anything else is a one-line :class:`ScenarioError`."""
     parts = name.split(":")
-    if len(parts) != 3 or parts[1] not in FAMILIES + (MIX,) or not parts[2].isdigit():
+    if len(parts) != 3 or parts[1] not in FAMILIES + tuple(MIXES) or not parts[2].isdigit():
         raise ScenarioError(name, "world", f"a procedural world is proc:FAMILY:SEED, FAMILY one of "
-                                           f"{', '.join(FAMILIES + (MIX,))}, e.g. proc:clutter:17")
+                                           f"{', '.join(FAMILIES + tuple(MIXES))}, e.g. proc:clutter:17")
     return parts[1], int(parts[2])
+
+
+def mix_family(mix: str, seed: int) -> str:
+    """The family of world ``proc:MIX:SEED``, e.g. ``mix_family("mix4", 7) == "field"``."""
+    return MIXES[mix][seed % len(MIXES[mix])]
 
 
 def procedural_scenario_dict(name: str) -> dict:
     """The scenario tables (as a TOML file would give them) of world ``proc:FAMILY:SEED``."""
     family, seed = parse_proc_name(name)
-    if family == MIX:
-        return procedural_scenario_dict(f"proc:{MIX_FAMILIES[seed % len(MIX_FAMILIES)]}:{seed}")
+    if family in MIXES:
+        return procedural_scenario_dict(f"proc:{mix_family(family, seed)}:{seed}")
     make = {"clutter": _clutter, "rooms": _rooms, "pillars": _pillars, "lanes": _lanes, "field": _field}[family]
     for attempt in range(MAX_REDRAWS):
         rng = np.random.default_rng([seed, FAMILIES.index(family), attempt])
