@@ -40,4 +40,4 @@ results: $(STAMP)
 	$(BIN)/python tools/readme_results.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache
+	rm -rf $(VENV) .pytest_cache "$${XDG_CACHE_HOME:-$$HOME/.cache}/bevnav/numba"

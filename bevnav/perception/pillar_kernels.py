@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from numba import njit
+from bevnav.jit import njit
 
 
 @njit(cache=True)

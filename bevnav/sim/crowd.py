@@ -46,7 +46,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from bevnav.jit import njit, prange
 
 __all__ = ["SocialForceParams", "Crowd", "spawn_positions"]
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from bevnav.jit import njit, prange
 
 INF = np.inf
 

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from bevnav.jit import njit
 
 from bevnav.robot.paths import polyline_length
 

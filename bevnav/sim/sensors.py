@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange  # noqa: F401 - prange runs serially in the serial compilation
+from bevnav.jit import njit, prange  # noqa: F401 - prange runs serially in the serial compilation
 
 from bevnav.robot.sensors import D435, SENSORS, VLP16, SensorConfig, get_sensor  # noqa: F401 - re-exported
 from bevnav.sim.geometry import PARALLEL_MIN_ENVS, cast_rays
