@@ -2,7 +2,7 @@
 # The GPU checks, as one short script for a lent device machine (15 minutes of device time per
 # session in all): the CUDA tests of the perception and the learner, the learner benchmark on
 # CUDA (cpu and paper presets), and the learning-speed benchmark (`bevnav bench learning`) with
-# the `paper` preset: 4 minutes of training, about 5.5 minutes with its evaluations.
+# the default recipe and the `paper` preset: 4 minutes of training, about 5.5 minutes with its evaluations.
 # Prepare here with tools/device_wheels.sh, then call the device tool's run with
 #   command: tools/device_check.sh   carry: [".whl"]   timeout_s: 600
 # Results land in $OUT (learner_cuda.json, learning_cuda.json, learning_cuda.png, train_paper.csv,
@@ -37,11 +37,11 @@ fi
 echo "== learner benchmark on $DEVICE"
 timeout 120 $PY -m bevnav.cli bench learner --device "$DEVICE" --methods sac-b bevnav --no-sb3 "${REPS[@]}" \
   --json "$OUT/learner_$DEVICE.json" || echo "BENCH FAILED"
-echo "== learning speed on $DEVICE: bevnav, fast recipe, paper preset, $BUDGET min of training"
+echo "== learning speed on $DEVICE: bevnav, the default recipe (frozen-memory), paper preset, $BUDGET min of training"
 # one seed; validation marks every $MARK min (their own time excluded); the final and the
 # validation-selected policies on Table 1's test set; curves in learning_$DEVICE.png
-timeout 330 $PY -m bevnav.cli bench learning --cases bevnav:fast --seeds 0 --preset paper --device "$DEVICE" \
+timeout 330 $PY -m bevnav.cli bench learning --cases bevnav:frozen-memory --seeds 0 --preset paper --device "$DEVICE" \
   --budget "$BUDGET" --mark "$MARK" --val-episodes "$EPISODES" --test-episodes "$EPISODES" --out /tmp/device_runs \
   --plot "$OUT/learning_$DEVICE.png" --json "$OUT/learning_$DEVICE.json" || echo "LEARNING BENCH FAILED"
-cp /tmp/device_runs/bevnav-fast-s0/losses.csv "$OUT/train_paper.csv" 2>/dev/null
+cp /tmp/device_runs/bevnav-frozen-memory-s0/losses.csv "$OUT/train_paper.csv" 2>/dev/null
 tail -n 3 "$OUT/train_paper.csv" 2>/dev/null
