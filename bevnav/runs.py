@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from bevnav.errors import BevnavError
+from bevnav.pretrained import pretrained_path
 from bevnav.rl.methods import METHODS, SCALES, method_config
 from bevnav.rl.sac import SACAgent, SACConfig
 from bevnav.task import HISTORY_FIELDS, SPEC_FIELDS, EnvSpec
@@ -106,6 +107,12 @@ class TrainConfig:
                                       "latents (SEER; 0: never)", metavar="STEP")
     frozen_updates_per_step: float = _flag(1.0, "gradient updates per env step once frozen")
     frozen_batch_size: int = _flag(256, "batch size once frozen")
+    # fine-tuning (init_from_policy): a policy file's encoder and actor start the run; a fresh
+    # critic trains alone for the first init_hold env steps (warm-up included), so that its random
+    # gradients do not unlearn the actor, and the warm-up acts with the policy, not at random
+    init_from: str = _flag("", "start from this policy file's encoder and actor (fine-tuning; 'pretrained': the "
+                               "shipped policy); the critic starts fresh", metavar="POLICY")
+    init_hold: int = _flag(5000, "with --init-from: env steps in which only the critic trains", metavar="STEPS")
     env: EnvSpec = field(default_factory=EnvSpec)  # the task (world, pedestrians, sensor, reward weights, ...)
     sac: SACConfig = field(default_factory=SACConfig)
 
@@ -214,6 +221,55 @@ def load_agent_state(agent: SACAgent, state: dict, path) -> None:
     except RuntimeError as exc:
         first = str(exc).strip().splitlines()[0]
         raise CheckpointError(f"{path}: checkpoint does not match this configuration ({first})") from None
+
+
+#: the settings that shape the encoder and the actor, named when a policy cannot start a run
+SHAPING = {"sac": ("encoder", "preset", "feature_dim", "hidden_dim", "pool", "frame_stack"), "env": ("cloud_history",)}
+
+
+def init_from_path(cfg: TrainConfig) -> pathlib.Path:
+    """The policy file ``cfg.init_from`` names (``pretrained``: the shipped one)."""
+    return pretrained_path() if cfg.init_from == "pretrained" else pathlib.Path(cfg.init_from)
+
+
+def init_from_policy(agent: SACAgent, cfg: TrainConfig) -> pathlib.Path:
+    """Load ``cfg.init_from``'s encoder and actor into a new run's ``agent`` (the target encoder
+    too); critic, temperature and optimisers keep their fresh start. Returns the policy's path.
+    A policy whose networks differ in shape is a one-line error naming the settings that differ."""
+    path = init_from_path(cfg)
+    ckpt = load_checkpoint(path)
+    ours = {k: v for k, v in agent.state_dict().items() if k.startswith(("encoder.", "actor."))}
+    theirs = {k: v for k, v in ckpt["model"].items() if k.startswith(("encoder.", "actor."))}
+    odd = sorted(k for k in ours.keys() | theirs.keys() if k not in ours or k not in theirs
+                 or ours[k].shape != theirs[k].shape)
+    if odd:
+        try:
+            old = TrainConfig.from_dict(ckpt["config"])
+        except (TypeError, ValueError, BevnavError):
+            old = None
+        diff = [f"{name} {getattr(getattr(old, part), name)!r} (this run {getattr(getattr(cfg, part), name)!r})"
+                for part, names in SHAPING.items() for name in names
+                if old is not None and getattr(getattr(old, part), name) != getattr(getattr(cfg, part), name)]
+        raise CheckpointError(f"--init-from {path}: its networks differ from this run's at {odd[0]}"
+                              + (f"; it was trained with {', '.join(diff)}" if diff else ""))
+    agent.load_state_dict(theirs, strict=False)
+    agent.encoder_target.load_state_dict(agent.encoder.state_dict())
+    return path
+
+
+#: task settings the policy learned on that do not shape its networks: a run that changes them is told
+LEARNED_ON = ("sensor", "cloud_history", "history_stride", "history_points", "collision")
+
+
+def seeing_differences(cfg: TrainConfig) -> list[str]:
+    """The :data:`LEARNED_ON` settings in which ``cfg`` differs from its ``init_from`` policy's run,
+    as ``"cloud_history 3 (the policy's 0)"``."""
+    try:
+        old = TrainConfig.from_dict(load_checkpoint(init_from_path(cfg))["config"]).env
+    except (TypeError, ValueError, BevnavError):
+        return []
+    return [f"{n} {getattr(cfg.env, n)!r} (the policy's {getattr(old, n)!r})" for n in LEARNED_ON
+            if getattr(cfg.env, n) != getattr(old, n)]
 
 
 def export_policy(path, agent: SACAgent, cfg: TrainConfig, step: int, metrics: dict | None = None) -> None:

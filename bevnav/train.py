@@ -39,9 +39,9 @@ from bevnav.rl.sac import SACAgent
 from bevnav.runlock import run_lock
 from bevnav.runlog import (EVAL_FIELDS, PHASES, TRAIN_FIELDS, CSVLog, TrainClock, loss_fields, next_mark, round_log,
                            tensorboard_writer)
-from bevnav.runs import (TrainConfig, export_policy, load_agent_state, load_checkpoint,
-                         policy_snapshot_path, read_config, resolve_device, save_checkpoint, set_np_rng_state,
-                         write_config)
+from bevnav.runs import (TrainConfig, export_policy, init_from_policy, load_agent_state, load_checkpoint,
+                         policy_snapshot_path, read_config, resolve_device, save_checkpoint, seeing_differences,
+                         set_np_rng_state, write_config)
 
 
 # ------------------------------------------------------------------------------------------
@@ -122,8 +122,14 @@ class TrainLoop:
                                    stored_shapes({k: v.shape[1:] for k, v in self.obs.items()}, depth), 2)
         self.step, self.updates = 0, 0
         self.refill_until = 0  # no updates before this step (the warm-up; a refill after resuming without replay)
+        self.hold_actor_until = cfg.init_hold if cfg.init_from else 0  # critic-only updates before this step
         self.ckpt_path = out / "checkpoint.pt"
         train_s0 = self._restore() if resume else 0.0  # training seconds of the run's earlier starts
+        if cfg.init_from and not resume:
+            print(f"bevnav train: encoder and actor from {init_from_policy(self.agent, cfg)}; the critic trains "
+                  f"alone for {cfg.init_hold} env steps", flush=True)
+            for what in seeing_differences(cfg):
+                print(f"bevnav train: note: this run's {what} differs from what the policy learned on", flush=True)
         write_config(cfg, out)  # on resume too: --steps may have been extended
         log_machine(out, self.step)  # the rates this start logs are this machine's
         print(f"bevnav train: {cfg.method} on {cfg.env.world} ({cfg.env.pedestrians} pedestrians), preset "
@@ -233,7 +239,7 @@ class TrainLoop:
         while self.update_debt >= 1.0:
             batch = self.buffer.sample(rng=self.rng, device=self.device, frame_stack=self.fs, n_step=cfg.sac.n_step,
                                        gamma=cfg.sac.gamma, **self.sample_kw)
-            info = self.agent.update(batch, self.updates)
+            info = self.agent.update(batch, self.updates, train_actor=self.step >= self.hold_actor_until)
             self.updates += 1
             self.update_debt -= 1.0
             for k, v in info.items():
@@ -247,7 +253,7 @@ class TrainLoop:
         t_phase = time.perf_counter()
         # (next_step autoreset: an env that ended last step is only reset by this one)
         obs = self.obs
-        if self.step < cfg.warmup:
+        if self.step < cfg.warmup and not cfg.init_from:  # a fine-tuned run's warm-up acts with its policy
             actions = self.rng.uniform(-1.0, 1.0, (E, 2))
         elif agent.frozen:  # the replay keeps the latent the policy acted on
             actions, latent = agent.act(obs_to_torch(obs, self.device, self.stack, self.first_obs), return_latent=True)

@@ -183,11 +183,12 @@ class SACAgent(nn.Module):
         return encoder(obs, shift=shift)
 
     # ----------------------------------------------------------------------------------
-    def update(self, batch: dict, step: int) -> dict[str, float]:
-        """One gradient step of SAC (+ auxiliary losses) on a replay batch; returns the losses."""
+    def update(self, batch: dict, step: int, train_actor: bool = True) -> dict[str, float]:
+        """One gradient step of SAC (+ auxiliary losses) on a replay batch; returns the losses.
+        ``train_actor=False`` updates the critic only (a fine-tuned run's fresh critic)."""
         cfg = self.cfg
         info, feat, state = self.update_critic(batch)
-        if step % cfg.actor_update_every == 0:
+        if train_actor and step % cfg.actor_update_every == 0:
             info.update(self.update_actor(feat.detach(), state))  # the actor never trains the encoder
         info["alpha"] = self.alpha.item()
         if step % cfg.target_update_every == 0:
