@@ -268,7 +268,9 @@ def seeing_differences(cfg: TrainConfig) -> list[str]:
         old = TrainConfig.from_dict(load_checkpoint(init_from_path(cfg))["config"]).env
     except (TypeError, ValueError, BevnavError):
         return []
-    return [f"{n} {getattr(cfg.env, n)!r} (the policy's {getattr(old, n)!r})" for n in LEARNED_ON
+    names = [n for n in LEARNED_ON if cfg.env.cloud_history or old.cloud_history or n in ("sensor", "collision",
+                                                                                          "cloud_history")]
+    return [f"{n} {getattr(cfg.env, n)!r} (the policy's {getattr(old, n)!r})" for n in names
             if getattr(cfg.env, n) != getattr(old, n)]
 
 

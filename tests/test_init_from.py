@@ -78,5 +78,8 @@ def test_a_run_that_sees_otherwise_than_its_policy_is_told_how():
     _, cfg = load_policy(pretrained_path())
     same = dataclasses.replace(cfg, init_from="pretrained")
     assert seeing_differences(same) == []
-    other = dataclasses.replace(same, env=same.env.replace(cloud_history=3))
-    assert seeing_differences(other) == ["cloud_history 3 (the policy's 0)"]
+    unused = dataclasses.replace(same, env=same.env.replace(history_stride=3, history_points=256))
+    assert seeing_differences(unused) == []  # no past clouds on either side: how they would be kept is moot
+    other = dataclasses.replace(unused, env=unused.env.replace(cloud_history=3))
+    assert seeing_differences(other) == ["cloud_history 3 (the policy's 0)", "history_stride 3 (the policy's 1)",
+                                         "history_points 256 (the policy's 0)"]
