@@ -282,17 +282,18 @@ def test_ros_node_runs_an_onnx_policy_stops_on_watchdog_survives_malformed_cloud
             for _, m in cmd.since(t):
                 assert 0.0 <= m.linear.x <= 1.0 and -1.0 <= m.angular.z <= 1.0
 
-            # watchdog: the cloud stops; the node stops within watchdog (0.5 s) + 0.02 s of the last
-            # cloud it received (tested exactly in test_ros_cloud with a fake clock). Here the time runs
-            # from the feeder's publish to the recorder's receipt, across three processes that share
-            # two loaded cores in CI, so allow 0.4 s of transport and scheduling on top
+            # watchdog: the cloud stops, and the node stops. How soon (watchdog 0.5 s + 0.02 s of the
+            # last cloud it received) is tested exactly in test_ros_cloud with a fake clock; here the
+            # time runs from the feeder's publish to the recorder's receipt across three processes on
+            # two loaded cores, which took 0.9 s and more under a full test suite, so only a bound a
+            # broken watchdog (never stopping, or stopping on the next cloud only) would miss
             feeder.mode = "silent"
             time.sleep(0.15)
             last = feeder.last_cloud
-            _wait_for(lambda: any(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in cmd.since(last)), 3,
+            _wait_for(lambda: any(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in cmd.since(last)), 5,
                       "a zero Twist after the cloud stopped", node)
             stop_t = next(tt for tt, m in cmd.since(last) if m.linear.x == 0.0 and m.angular.z == 0.0)
-            assert stop_t - last <= 0.5 + 0.02 + 0.4, f"stopped {stop_t - last:.3f} s after the last cloud"
+            assert stop_t - last <= 0.5 + 0.02 + 2.0, f"stopped {stop_t - last:.3f} s after the last cloud"
             time.sleep(0.3)
             assert not _moving(cmd, stop_t + 0.05)
 
@@ -304,7 +305,7 @@ def test_ros_node_runs_an_onnx_policy_stops_on_watchdog_survives_malformed_cloud
             assert not _moving(cmd, stop_t + 0.05)
             feeder.mode = "good"
             t = time.monotonic()
-            _wait_for(lambda: _moving(cmd, t), 5, "the robot to move again on a good cloud", node)
+            _wait_for(lambda: _moving(cmd, t), 15, "the robot to move again on a good cloud", node)
 
             # shutdown while moving: the last Twist is zero
             node.send_signal(signal.SIGINT)
