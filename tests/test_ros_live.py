@@ -285,8 +285,8 @@ def test_ros_node_runs_an_onnx_policy_stops_on_watchdog_survives_malformed_cloud
             # watchdog: the cloud stops, and the node stops. How soon (watchdog 0.5 s + 0.02 s of the
             # last cloud it received) is tested exactly in test_ros_cloud with a fake clock; here the
             # time runs from the feeder's publish to the recorder's receipt across three processes on
-            # two loaded cores, which took 0.9 s and more under a full test suite, so only a bound a
-            # broken watchdog (never stopping, or stopping on the next cloud only) would miss
+            # two loaded cores, which load stretches (this test failed 2 runs in 6 beside training
+            # with a 0.4 s allowance), so the bound here is one only a broken watchdog would miss
             feeder.mode = "silent"
             time.sleep(0.15)
             last = feeder.last_cloud
