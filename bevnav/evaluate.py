@@ -31,6 +31,7 @@ from bevnav.machine import code_version, eval_code
 from bevnav.rl.acting import FrameStack, agent_policy, obs_to_torch
 from bevnav.robot.sensors import get_sensor
 from bevnav.runs import Policy, open_policy, resolve_device
+from bevnav.sim.scenario import load_scenario
 from bevnav.task import EnvSpec
 
 code_version()  # read the commit and the evaluation code now, as this process loads its code, not at the first report
@@ -161,8 +162,21 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
             for i in range(num_envs)]
 
 
+def _episode_envs(spec: EnvSpec, num_envs: int, seed: int, worlds: list[str] | None):
+    """The vector env of :func:`run_episodes` and its envs' seeds: ``num_envs`` envs of ``spec``
+    seeded by :func:`episode_env_seeds`, or env e in ``worlds[e]``, each seeded as the one env of
+    episode set ``seed`` (so each world plays the episode it plays alone)."""
+    if worlds is None:
+        return make_vec_env(spec, num_envs=num_envs), episode_env_seeds(seed, num_envs)
+    env = make_vec_env(spec.replace(world=worlds[0]), num_envs=len(worlds))
+    for e, world in enumerate(worlds[1:], 1):
+        env.world.set_scenario(e, load_scenario(world))
+    return env, episode_env_seeds(seed, 1) * len(worlds)
+
+
 def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_envs: int = 10, frame_stack: int = 1,
-                 device="cpu", progress: bool = False, frames: list | None = None) -> list[EpisodeResult]:
+                 device="cpu", progress: bool = False, frames: list | None = None,
+                 worlds: list[str] | None = None) -> list[EpisodeResult]:
     """Play ``episodes`` episodes of the task ``spec`` with ``policy(obs_torch) -> actions (E, 2)``;
     returns them in order.
 
@@ -170,12 +184,16 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
     episode j is env ``j % num_envs``'s ``j // num_envs``-th, the same for every policy.
     ``frame_stack``: depth frames the policy stacks. ``frames``: a list that receives the
     rendered frames of episode 0 as it is played (the very rollout the results describe,
-    batched with the other envs)."""
+    batched with the other envs). ``worlds``: one episode in each of these worlds instead (world
+    sets; ``spec.world`` is ignored, no pedestrians), batched, episode i the one of ``seed``
+    that a single env plays in ``worlds[i]``."""
+    if worlds is not None:
+        episodes = num_envs = len(worlds)
     num_envs = max(1, min(num_envs, episodes))
-    env = make_vec_env(spec, num_envs=num_envs)
+    env, seeds = _episode_envs(spec, num_envs, seed, worlds)
     share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
     done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
-    obs, info = env.reset(seed=episode_env_seeds(seed, num_envs))
+    obs, info = env.reset(seed=seeds)
     recording = frames is not None
     if recording:
         frames.append(env.render_env(0))

@@ -26,6 +26,7 @@ from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIXES
 
 BARN_STEPS = 1000  # the challenge's 100 s at our 0.1 s control period
 PROC_STEPS = 500  # a procedural world's limit (Tables 1-2's)
+WORLD_BATCH = 10  # worlds played at once (play_worlds)
 #: the world sets ``--benchmark`` takes: BARN's, and each procedural family's held-out worlds
 BENCHMARKS = ("barn", *(f"proc:{f}" for f in FAMILIES + tuple(MIXES)))
 
@@ -60,11 +61,22 @@ def play_once(policy, spec, device="cpu"):
                             frame_stack=policy.frame_stack, device=resolve_device(device))[0]
 
 
+def play_worlds(policy, spec, worlds: list[str], device="cpu") -> list:
+    """:func:`play_once` in each of ``worlds`` (``spec`` otherwise), the worlds batched in one
+    vector env: the same episodes, the policy and the simulator run once per step for all."""
+    if spec.pedestrians or len(worlds) == 1:  # a batch of worlds shares one crowd: none, or one world
+        return [play_once(policy, spec.replace(world=w), device) for w in worlds]
+    with torch.inference_mode():
+        return run_episodes(agent_policy(policy.agent), spec, seed=0, frame_stack=policy.frame_stack,
+                            device=resolve_device(device), worlds=worlds)
+
+
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
-                    progress: bool = False, subgoals: float | None = None) -> dict:
+                    progress: bool = False, subgoals: float | None = None, batch: int = WORLD_BATCH) -> dict:
     """``source`` (a policy file or a planner's name) on world ``i`` of ``benchmark``
     (:data:`BENCHMARKS`) for each ``i`` in ``ids``; a JSON-ready report (the module docstring).
-    ``subgoals``: :attr:`~bevnav.task.EnvSpec.subgoals` (None: the policy's own)."""
+    ``subgoals``: :attr:`~bevnav.task.EnvSpec.subgoals` (None: the policy's own). ``batch``
+    worlds play at once (:func:`play_worlds`)."""
     if benchmark not in BENCHMARKS:
         raise BevnavError(f"--benchmark {benchmark}: choose from {', '.join(BENCHMARKS)}")
     barn = benchmark == "barn"
@@ -74,19 +86,21 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
         from tqdm import tqdm
 
         bar = tqdm(total=len(ids), desc=benchmark, unit="world", leave=False)
-    for i in ids:
-        world = f"barn:{i}" if barn else f"{benchmark}:{HELD_OUT + i}"
-        spec = policy.env.for_evaluation(world=world, max_steps=BARN_STEPS if barn else PROC_STEPS, collision=collision,
-                                         **({} if subgoals is None else {"subgoals": subgoals}))
-        e = play_once(policy, spec, device)
-        row = {"world": i if barn else world, "success": e.success, "collision": e.collision, "timeout": e.timeout,
-               "time_s": round(e.time, 2), "path_length": round(e.path_length, 2), "collided_with": e.collided_with}
-        if barn:
-            row.update(reference_path_length=round(reference_path_length(i), 2),
-                       score=round(barn_score(e.success, e.time, i), 4))
-        rows.append(row)
+    name = (lambda i: f"barn:{i}") if barn else (lambda i: f"{benchmark}:{HELD_OUT + i}")
+    spec = policy.env.for_evaluation(world=name(ids[0]), max_steps=BARN_STEPS if barn else PROC_STEPS,
+                                     collision=collision, **({} if subgoals is None else {"subgoals": subgoals}))
+    for at in range(0, len(ids), batch):
+        chunk = ids[at:at + batch]
+        for i, e in zip(chunk, play_worlds(policy, spec, [name(i) for i in chunk], device)):
+            row = {"world": i if barn else name(i), "success": e.success, "collision": e.collision,
+                   "timeout": e.timeout, "time_s": round(e.time, 2), "path_length": round(e.path_length, 2),
+                   "collided_with": e.collided_with}
+            if barn:
+                row.update(reference_path_length=round(reference_path_length(i), 2),
+                           score=round(barn_score(e.success, e.time, i), 4))
+            rows.append(row)
         if bar:
-            bar.update(1)
+            bar.update(len(chunk))
     if bar:
         bar.close()
     n = len(rows)

@@ -123,3 +123,18 @@ def test_eval_benchmark_proc_plays_one_episode_in_each_held_out_world(tmp_path):
     m = report["metrics"]
     assert m["sr"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0) and "score" not in m
     assert all(r["success"] + r["collision"] + r["timeout"] == 1 for r in report["per_world"])
+
+
+def test_worlds_played_in_one_batch_play_the_episodes_they_play_alone():
+    from dataclasses import asdict
+
+    from bevnav.evaluate import open_any_policy
+    from bevnav.worldsets import HELD_OUT, play_once, play_worlds
+
+    planner = open_any_policy("dwa")  # acts on each env's cloud alone: batching cannot round it differently
+    worlds = ["barn:3", "barn:40", f"proc:rooms:{HELD_OUT + 2}"]  # a batch of more than one family, too
+    spec = planner.env.for_evaluation(world=worlds[0], max_steps=60, collision="footprint")
+    alone = [asdict(play_once(planner, spec.replace(world=w))) for w in worlds]
+    batched = [asdict(e) for e in play_worlds(planner, spec, worlds)]
+    assert [e["goal"] for e in batched] == [e["goal"] for e in alone]
+    assert batched == alone
