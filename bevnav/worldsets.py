@@ -53,34 +53,38 @@ def parse_worlds(spec: str) -> list[int]:
     return ids
 
 
-def play_once(policy, spec, device="cpu"):
+def play_once(policy, spec, device="cpu", deterministic: bool = True):
     """``policy`` plays one episode of ``spec`` (episode seed 0, one env): its
     :class:`~bevnav.evaluate.EpisodeResult`, the outcome a world set scores per world."""
     with torch.inference_mode():
-        return run_episodes(agent_policy(policy.agent), spec, episodes=1, seed=0, num_envs=1,
+        return run_episodes(agent_policy(policy.agent, deterministic), spec, episodes=1, seed=0, num_envs=1,
                             frame_stack=policy.frame_stack, device=resolve_device(device))[0]
 
 
-def play_worlds(policy, spec, worlds: list[str], device="cpu") -> list:
+def play_worlds(policy, spec, worlds: list[str], device="cpu", deterministic: bool = True) -> list:
     """:func:`play_once` in each of ``worlds`` (``spec`` otherwise), the worlds batched in one
     vector env: the same episodes, the policy and the simulator run once per step for all."""
     if spec.pedestrians or len(worlds) == 1:  # a batch of worlds shares one crowd: none, or one world
-        return [play_once(policy, spec.replace(world=w), device) for w in worlds]
+        return [play_once(policy, spec.replace(world=w), device, deterministic) for w in worlds]
     with torch.inference_mode():
-        return run_episodes(agent_policy(policy.agent), spec, seed=0, frame_stack=policy.frame_stack,
+        return run_episodes(agent_policy(policy.agent, deterministic), spec, seed=0, frame_stack=policy.frame_stack,
                             device=resolve_device(device), worlds=worlds)
 
 
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
-                    progress: bool = False, subgoals: float | None = None, batch: int = WORLD_BATCH) -> dict:
+                    progress: bool = False, subgoals: float | None = None, batch: int = WORLD_BATCH,
+                    deterministic: bool = True) -> dict:
     """``source`` (a policy file or a planner's name) on world ``i`` of ``benchmark``
     (:data:`BENCHMARKS`) for each ``i`` in ``ids``; a JSON-ready report (the module docstring).
     ``subgoals``: :attr:`~bevnav.task.EnvSpec.subgoals` (None: the policy's own). ``batch``
-    worlds play at once (:func:`play_worlds`)."""
+    worlds play at once (:func:`play_worlds`). ``deterministic=False`` samples the policy's
+    actions (torch's generator seeded 0 first, so a rerun samples the same)."""
     if benchmark not in BENCHMARKS:
         raise BevnavError(f"--benchmark {benchmark}: choose from {', '.join(BENCHMARKS)}")
     barn = benchmark == "barn"
     policy = open_any_policy(source, device=device)
+    if not deterministic:
+        torch.manual_seed(0)
     rows, bar = [], None
     if progress:
         from tqdm import tqdm
@@ -91,7 +95,7 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
                                      collision=collision, **({} if subgoals is None else {"subgoals": subgoals}))
     for at in range(0, len(ids), batch):
         chunk = ids[at:at + batch]
-        for i, e in zip(chunk, play_worlds(policy, spec, [name(i) for i in chunk], device)):
+        for i, e in zip(chunk, play_worlds(policy, spec, [name(i) for i in chunk], device, deterministic)):
             row = {"world": i if barn else name(i), "success": e.success, "collision": e.collision,
                    "timeout": e.timeout, "time_s": round(e.time, 2), "path_length": round(e.path_length, 2),
                    "collided_with": e.collided_with}
@@ -109,7 +113,7 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     metrics.update({f"{k}_ci": wilson_interval(count(c), n)
                     for k, c in (("sr", "success"), ("collision_rate", "collision"), ("timeout_rate", "timeout"))})
     out = {"benchmark": benchmark, "checkpoint": str(source), "method": policy.method, "sensor": policy.env.sensor,
-           "collision_model": collision, "subgoals": spec.subgoals, "worlds": ids, "num_worlds": n,
+           "collision_model": collision, "subgoals": spec.subgoals, "deterministic": deterministic, "worlds": ids, "num_worlds": n,
            "max_steps": BARN_STEPS if barn else PROC_STEPS,
            "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal"}
     if barn:

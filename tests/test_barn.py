@@ -138,3 +138,16 @@ def test_worlds_played_in_one_batch_play_the_episodes_they_play_alone():
     batched = [asdict(e) for e in play_worlds(planner, spec, worlds)]
     assert [e["goal"] for e in batched] == [e["goal"] for e in alone]
     assert batched == alone
+
+
+def test_a_stochastic_world_set_samples_the_same_actions_on_a_rerun():
+    import pathlib
+
+    from bevnav.worldsets import evaluate_worlds
+
+    tiny = pathlib.Path(__file__).parent / "data" / "tiny_goal_ahead.pt"
+    runs = [evaluate_worlds(tiny, "proc:pillars", [0, 1], deterministic=False) for _ in range(2)]
+    assert runs[0]["deterministic"] is False and runs[0]["per_world"] == runs[1]["per_world"]
+    mean = evaluate_worlds(tiny, "proc:pillars", [0, 1])
+    assert mean["deterministic"] is True
+    assert [r["path_length"] for r in mean["per_world"]] != [r["path_length"] for r in runs[0]["per_world"]]

@@ -96,7 +96,8 @@ def run_benchmark(checkpoint, args: argparse.Namespace) -> int:
     spec = args.worlds or ("0-199" if barn else "0-99")
     ids = parse_worlds(spec) if barn else parse_ids(spec)
     report = evaluate_worlds(checkpoint, args.benchmark, ids, collision=args.collision or "footprint",
-                             device=args.device, progress=True, subgoals=args.subgoals)
+                             device=args.device, progress=True, subgoals=args.subgoals,
+                             deterministic=not args.stochastic)
     print(json.dumps({k: v for k, v in report.items() if k != "per_world"}, indent=2))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
