@@ -7,6 +7,7 @@ Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pret
 ``--planner dwa``):
 
     bevnav eval POLICY --benchmark barn --worlds 0-199 --json NAME/barn.json
+    bevnav eval POLICY --benchmark barn --worlds 0-199 --stochastic --json NAME/barn-stochastic.json
     bevnav eval POLICY --benchmark proc:clutter --worlds 0-99 --json NAME/proc-clutter.json
     bevnav eval POLICY --benchmark proc:field --worlds 0-99 --json NAME/proc-field.json
     bevnav eval POLICY --benchmark proc:mix --worlds 0-99 --json NAME/proc-mix.json
@@ -29,7 +30,7 @@ from bevnav.reproduce.paired import compare_reports
 from bevnav.sim.procedural import MIXES, mix_family
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
-SETS = ["barn", "proc-clutter", "proc-field", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
+SETS = ["barn", "barn-stochastic", "proc-clutter", "proc-field", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
         "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
 
 
