@@ -26,6 +26,7 @@ import json
 import pathlib
 import sys
 
+from bevnav.analysis.stats import bootstrap_interval
 from bevnav.reproduce.paired import compare_reports
 from bevnav.sim.procedural import MIXES, mix_family
 
@@ -69,7 +70,17 @@ def main(names: list[str]) -> None:
                 (x,) = compare_reports([ROOT / base / f"{s}.json"], [ROOT / n / f"{s}.json"])
                 lo, hi = x["diff_ci"]
                 print(f"- {n}, {s}: {x['sr_a'] - x['sr_b']:+.2f} [{lo:+.2f}, {hi:+.2f}], "
-                      f"{x['a_only']} / {x['b_only']}, p = {x['p']:.2g}")
+                      f"{x['a_only']} / {x['b_only']}, p = {x['p']:.2g}" + _score_difference(reports[base][s], reports[n][s]))
+
+
+def _score_difference(a: dict, b: dict) -> str:
+    """For BARN: the mean BARN score difference world by world, with a bootstrap interval."""
+    if "score" not in a["metrics"]:
+        return ""
+    score_b = {r["world"]: r["score"] for r in b["per_world"]}
+    diff = [r["score"] - score_b[r["world"]] for r in a["per_world"] if r["world"] in score_b]
+    lo, hi = bootstrap_interval(diff)
+    return f"; score {sum(diff) / len(diff):+.3f} [{lo:+.3f}, {hi:+.3f}]"
 
 
 if __name__ == "__main__":
