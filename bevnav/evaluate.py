@@ -162,16 +162,40 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
             for i in range(num_envs)]
 
 
+class _Assignments:
+    """Which episode each env of :func:`run_episodes` plays. An episode set: env e plays episodes
+    e, e + E, e + 2E, ... A world set: env e starts in ``worlds[e]``; an env that finishes its
+    world is given the next one not yet handed out (its scenario set and its generators
+    reseeded, so the world plays the episode it plays alone), which keeps every env busy."""
+
+    def __init__(self, env, episodes: int, worlds: list[str] | None, seed: int):
+        self.env, self.episodes, self.worlds = env, episodes, worlds
+        self.seed = episode_env_seeds(seed, 1)[0]
+        self.playing: list[int | None] = list(range(env.num_envs))  # None: this env is done
+        self.handed = env.num_envs
+
+    def next(self, e: int) -> None:
+        """Env ``e`` finished its episode: give it the next one, or none."""
+        if self.worlds is None:
+            j = self.playing[e] + self.env.num_envs
+        else:
+            j, self.handed = self.handed, self.handed + 1
+            if j < self.episodes:
+                self.env.world.set_scenario(e, load_scenario(self.worlds[j]))
+                self.env.reseed_env(e, self.seed)
+        self.playing[e] = j if j < self.episodes else None
+
+
 def _episode_envs(spec: EnvSpec, num_envs: int, seed: int, worlds: list[str] | None):
     """The vector env of :func:`run_episodes` and its envs' seeds: ``num_envs`` envs of ``spec``
     seeded by :func:`episode_env_seeds`, or env e in ``worlds[e]``, each seeded as the one env of
     episode set ``seed`` (so each world plays the episode it plays alone)."""
     if worlds is None:
         return make_vec_env(spec, num_envs=num_envs), episode_env_seeds(seed, num_envs)
-    env = make_vec_env(spec.replace(world=worlds[0]), num_envs=len(worlds))
-    for e, world in enumerate(worlds[1:], 1):
+    env = make_vec_env(spec.replace(world=worlds[0]), num_envs=num_envs)
+    for e, world in enumerate(worlds[1:num_envs], 1):
         env.world.set_scenario(e, load_scenario(world))
-    return env, episode_env_seeds(seed, 1) * len(worlds)
+    return env, episode_env_seeds(seed, 1) * num_envs
 
 
 def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_envs: int = 10, frame_stack: int = 1,
@@ -185,14 +209,14 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
     ``frame_stack``: depth frames the policy stacks. ``frames``: a list that receives the
     rendered frames of episode 0 as it is played (the very rollout the results describe,
     batched with the other envs). ``worlds``: one episode in each of these worlds instead (world
-    sets; ``spec.world`` is ignored, no pedestrians), batched, episode i the one of ``seed``
-    that a single env plays in ``worlds[i]``."""
+    sets; ``spec.world`` is ignored, no pedestrians), ``num_envs`` at a time, episode i the one
+    of ``seed`` that a single env plays in ``worlds[i]``."""
     if worlds is not None:
-        episodes = num_envs = len(worlds)
+        episodes = len(worlds)
     num_envs = max(1, min(num_envs, episodes))
     env, seeds = _episode_envs(spec, num_envs, seed, worlds)
-    share = [len(range(i, episodes, num_envs)) for i in range(num_envs)]
-    done_eps: list[list[EpisodeResult]] = [[] for _ in range(num_envs)]
+    plan = _Assignments(env, episodes, worlds, seed)
+    results: list[EpisodeResult | None] = [None] * episodes
     obs, info = env.reset(seed=seeds)
     recording = frames is not None
     if recording:
@@ -216,7 +240,7 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
         from tqdm import tqdm
 
         bar = tqdm(total=episodes, desc="eval", unit="ep", leave=False)
-    while any(len(d) < s for d, s in zip(done_eps, share)):
+    while any(j is not None for j in plan.playing):
         actions = policy(obs_to_torch(obs, device, stack, new_ep)).cpu().numpy()
         obs, r, term, trunc, info = env.step(actions)
         # next_step autoreset: an env that ended last step was only reset by this one
@@ -229,9 +253,9 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
         if P:  # this step's nearest pedestrian and time-to-collision, for the social metrics
             zones.step(info["min_pedestrian_distance"], resetting, _ttc(env.world))
         for e in np.flatnonzero(term | trunc):
-            if len(done_eps[e]) < share[e]:
+            if plan.playing[e] is not None:
                 hit = _hit(env.world, e, min_ped[e], last_seen[e], obs_index[e]) if info["collision"][e] else {}
-                done_eps[e].append(EpisodeResult(
+                results[plan.playing[e]] = EpisodeResult(
                     success=bool(info["is_success"][e]), collision=bool(info["collision"][e]),
                     timeout=bool(info["timeout"][e]), ret=float(ret[e]), steps=int(env.core.steps[e]),
                     time=float(info["time"][e]), path_length=float(info["path_length"][e]),
@@ -241,7 +265,8 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
                     proxemics=zones.record(e, int(env.core.steps[e])) if P else None,
                     motion=motion_metrics(env.core.trajectories[e], dt),
                     boxes=env.world.random_boxes(e).tolist(),
-                    goal=env.world.goal[e].tolist(), **hit))
+                    goal=env.world.goal[e].tolist(), **hit)
+                plan.next(e)
                 if bar:
                     bar.update(1)
         if P:  # after the episodes' records: a contact's own observation is never acted on
@@ -253,8 +278,7 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
     if bar:
         bar.close()
     env.close()
-    # episode j was played by env j % num_envs as its (j // num_envs)-th episode
-    return [done_eps[j % num_envs][j // num_envs] for j in range(episodes)]
+    return results
 
 
 def episode_dicts(episodes: list[EpisodeResult], with_trajectory: bool = False) -> list[dict]:

@@ -61,14 +61,21 @@ def play_once(policy, spec, device="cpu", deterministic: bool = True):
                             frame_stack=policy.frame_stack, device=resolve_device(device))[0]
 
 
-def play_worlds(policy, spec, worlds: list[str], device="cpu", deterministic: bool = True) -> list:
-    """:func:`play_once` in each of ``worlds`` (``spec`` otherwise), the worlds batched in one
-    vector env: the same episodes, the policy and the simulator run once per step for all."""
-    if spec.pedestrians or len(worlds) == 1:  # a batch of worlds shares one crowd: none, or one world
+def play_worlds(policy, spec, worlds: list[str], device="cpu", deterministic: bool = True,
+                batch: int = WORLD_BATCH, progress: bool = False) -> list:
+    """:func:`play_once` in each of ``worlds`` (``spec`` otherwise), ``batch`` worlds at a time in
+    one vector env (an env that finishes its world takes the next): the same episodes, the policy
+    and the simulator run once per step for all."""
+    if spec.pedestrians or batch == 1:  # a batch of worlds shares one crowd: none, or one world at a time
+        if progress:
+            from tqdm import tqdm
+
+            worlds = tqdm(worlds, desc="worlds", unit="world", leave=False)
         return [play_once(policy, spec.replace(world=w), device, deterministic) for w in worlds]
     with torch.inference_mode():
-        return run_episodes(agent_policy(policy.agent, deterministic), spec, seed=0, frame_stack=policy.frame_stack,
-                            device=resolve_device(device), worlds=worlds)
+        return run_episodes(agent_policy(policy.agent, deterministic), spec, seed=0, num_envs=batch,
+                            frame_stack=policy.frame_stack, device=resolve_device(device), worlds=worlds,
+                            progress=progress)
 
 
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
@@ -85,28 +92,18 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     policy = open_any_policy(source, device=device)
     if not deterministic:
         torch.manual_seed(0)
-    rows, bar = [], None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(ids), desc=benchmark, unit="world", leave=False)
     name = (lambda i: f"barn:{i}") if barn else (lambda i: f"{benchmark}:{HELD_OUT + i}")
     spec = policy.env.for_evaluation(world=name(ids[0]), max_steps=BARN_STEPS if barn else PROC_STEPS,
                                      collision=collision, **({} if subgoals is None else {"subgoals": subgoals}))
-    for at in range(0, len(ids), batch):
-        chunk = ids[at:at + batch]
-        for i, e in zip(chunk, play_worlds(policy, spec, [name(i) for i in chunk], device, deterministic)):
-            row = {"world": i if barn else name(i), "success": e.success, "collision": e.collision,
-                   "timeout": e.timeout, "time_s": round(e.time, 2), "path_length": round(e.path_length, 2),
-                   "collided_with": e.collided_with}
-            if barn:
-                row.update(reference_path_length=round(reference_path_length(i), 2),
-                           score=round(barn_score(e.success, e.time, i), 4))
-            rows.append(row)
-        if bar:
-            bar.update(len(chunk))
-    if bar:
-        bar.close()
+    rows = []
+    for i, e in zip(ids, play_worlds(policy, spec, [name(i) for i in ids], device, deterministic, batch, progress)):
+        row = {"world": i if barn else name(i), "success": e.success, "collision": e.collision,
+               "timeout": e.timeout, "time_s": round(e.time, 2), "path_length": round(e.path_length, 2),
+               "collided_with": e.collided_with}
+        if barn:
+            row.update(reference_path_length=round(reference_path_length(i), 2),
+                       score=round(barn_score(e.success, e.time, i), 4))
+        rows.append(row)
     n = len(rows)
     count = lambda k: sum(r[k] for r in rows)
     metrics = {f"{k}_rate" if k != "success" else "sr": count(k) / n for k in ("success", "collision", "timeout")}

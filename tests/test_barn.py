@@ -132,10 +132,11 @@ def test_worlds_played_in_one_batch_play_the_episodes_they_play_alone():
     from bevnav.worldsets import HELD_OUT, play_once, play_worlds
 
     planner = open_any_policy("dwa")  # acts on each env's cloud alone: batching cannot round it differently
-    worlds = ["barn:3", "barn:40", f"proc:rooms:{HELD_OUT + 2}"]  # a batch of more than one family, too
+    # more worlds than envs (an env that finished takes the next world), of more than one family
+    worlds = ["barn:3", "barn:40", f"proc:rooms:{HELD_OUT + 2}", "barn:41", f"proc:pillars:{HELD_OUT}"]
     spec = planner.env.for_evaluation(world=worlds[0], max_steps=60, collision="footprint")
     alone = [asdict(play_once(planner, spec.replace(world=w))) for w in worlds]
-    batched = [asdict(e) for e in play_worlds(planner, spec, worlds)]
+    batched = [asdict(e) for e in play_worlds(planner, spec, worlds, batch=2)]
     assert [e["goal"] for e in batched] == [e["goal"] for e in alone]
     assert batched == alone
 

@@ -74,6 +74,12 @@ class NavVecEnv(VectorEnv):
         info = self._mask(self.core.reset_info())
         return obs, info
 
+    def reseed_env(self, e: int, seed: int) -> None:
+        """Env ``e`` draws its next episode and noise as a new env seeded ``seed`` would (a world
+        set hands an env that finished its world the next one)."""
+        self._rngs[e] = seeding.np_random(seed)[0]
+        self._noise[e] = noise_streams([self._rngs[e]])[0]
+
     def _observe(self):
         obs = self.core.observe(self._noise)
         self._last_obs = obs
