@@ -1,8 +1,8 @@
 """How much faster is a world set played 10 worlds at a time? (issue #40, 2026-12-22)
 
-Plays one policy on BARN worlds 0..N-1 (60 for the figure) one world at a time (``batch=1``, the code before
-``play_worlds``) and 10 at a time, one torch and numba thread, in one sitting, and writes the
-wall-clock seconds and how many worlds' outcomes agree to JSON:
+Plays one policy on BARN worlds 0..N-1 (60 for the figure) one world at a time (``batch=1``,
+the code before ``play_worlds``) and 10 at a time, one torch and numba thread, in one sitting,
+and writes the wall-clock seconds and how many worlds' outcomes agree to JSON:
 
     OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python experiments/world_batch_speed.py POLICY --worlds 60 \\
         --json benchmarks/results/world_batch_speed.json
