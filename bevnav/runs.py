@@ -261,7 +261,7 @@ def init_from_policy(agent: SACAgent, cfg: TrainConfig) -> pathlib.Path:
 LEARNED_ON = ("sensor", "cloud_history", "history_stride", "history_points", "collision")
 
 
-def seeing_differences(cfg: TrainConfig) -> list[str]:
+def learned_on_differences(cfg: TrainConfig) -> list[str]:
     """The :data:`LEARNED_ON` settings in which ``cfg`` differs from its ``init_from`` policy's run,
     as ``"cloud_history 3 (the policy's 0)"``."""
     try:

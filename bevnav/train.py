@@ -40,7 +40,7 @@ from bevnav.runlock import run_lock
 from bevnav.runlog import (EVAL_FIELDS, PHASES, TRAIN_FIELDS, CSVLog, TrainClock, loss_fields, next_mark, round_log,
                            tensorboard_writer)
 from bevnav.runs import (TrainConfig, export_policy, init_from_policy, load_agent_state, load_checkpoint,
-                         policy_snapshot_path, read_config, resolve_device, save_checkpoint, seeing_differences,
+                         policy_snapshot_path, read_config, resolve_device, save_checkpoint, learned_on_differences,
                          set_np_rng_state, write_config)
 
 
@@ -128,7 +128,7 @@ class TrainLoop:
         if cfg.init_from and not resume:
             print(f"bevnav train: encoder and actor from {init_from_policy(self.agent, cfg)}; the critic trains "
                   f"alone for {cfg.init_hold} env steps", flush=True)
-            for what in seeing_differences(cfg):
+            for what in learned_on_differences(cfg):
                 print(f"bevnav train: note: this run's {what} differs from what the policy learned on", flush=True)
         write_config(cfg, out)  # on resume too: --steps may have been extended
         log_machine(out, self.step)  # the rates this start logs are this machine's

@@ -110,7 +110,8 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     metrics.update({f"{k}_ci": wilson_interval(count(c), n)
                     for k, c in (("sr", "success"), ("collision_rate", "collision"), ("timeout_rate", "timeout"))})
     out = {"benchmark": benchmark, "checkpoint": str(source), "method": policy.method, "sensor": policy.env.sensor,
-           "collision_model": collision, "subgoals": spec.subgoals, "deterministic": deterministic, "worlds": ids, "num_worlds": n,
+           "collision_model": collision, "subgoals": spec.subgoals, "deterministic": deterministic,
+           "worlds": ids, "num_worlds": n,
            "max_steps": BARN_STEPS if barn else PROC_STEPS,
            "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal"}
     if barn:

@@ -17,7 +17,7 @@ Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pret
     bevnav eval POLICY --world square --episodes 100 --num-envs 10 --json NAME/square-p0.json
     bevnav eval POLICY --world lobby --pedestrians P --episodes 100 --num-envs 10 --json NAME/lobby-pP.json
 
-Answer: docs/experiments.md, "Procedural worlds against BARN".
+Answer: docs/experiments.md, "Procedural worlds against BARN" and "Training on open-ended fields".
 """
 
 from __future__ import annotations
@@ -69,8 +69,9 @@ def main(names: list[str]) -> None:
             if s in reports[base] and s in reports[n]:
                 (x,) = compare_reports([ROOT / base / f"{s}.json"], [ROOT / n / f"{s}.json"])
                 lo, hi = x["diff_ci"]
+                score = _score_difference(reports[base][s], reports[n][s])
                 print(f"- {n}, {s}: {x['sr_a'] - x['sr_b']:+.2f} [{lo:+.2f}, {hi:+.2f}], "
-                      f"{x['a_only']} / {x['b_only']}, p = {x['p']:.2g}" + _score_difference(reports[base][s], reports[n][s]))
+                      f"{x['a_only']} / {x['b_only']}, p = {x['p']:.2g}{score}")
 
 
 def _score_difference(a: dict, b: dict) -> str:

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from bevnav.rl.sac import SACAgent
-from bevnav.runs import CheckpointError, export_policy, init_from_policy, load_policy, seeing_differences
+from bevnav.runs import CheckpointError, export_policy, init_from_policy, load_policy, learned_on_differences
 from bevnav.pretrained import pretrained_path
 from bevnav.train import TrainLoop
 from tests.tiny import tiny_goal_ahead_config
@@ -77,9 +77,9 @@ def test_pretrained_names_the_shipped_policy():
 def test_a_run_that_sees_otherwise_than_its_policy_is_told_how():
     _, cfg = load_policy(pretrained_path())
     same = dataclasses.replace(cfg, init_from="pretrained")
-    assert seeing_differences(same) == []
+    assert learned_on_differences(same) == []
     unused = dataclasses.replace(same, env=same.env.replace(history_stride=3, history_points=256))
-    assert seeing_differences(unused) == []  # no past clouds on either side: how they would be kept is moot
+    assert learned_on_differences(unused) == []  # no past clouds on either side: how they would be kept is moot
     other = dataclasses.replace(unused, env=unused.env.replace(cloud_history=3))
-    assert seeing_differences(other) == ["cloud_history 3 (the policy's 0)", "history_stride 3 (the policy's 1)",
+    assert learned_on_differences(other) == ["cloud_history 3 (the policy's 0)", "history_stride 3 (the policy's 1)",
                                          "history_points 256 (the policy's 0)"]
