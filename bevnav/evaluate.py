@@ -163,16 +163,24 @@ def episode_env_seeds(seed: int, num_envs: int) -> list[int]:
 
 
 class _Assignments:
-    """Which episode each env of :func:`run_episodes` plays. An episode set: env e plays episodes
-    e, e + E, e + 2E, ... A world set: env e starts in ``worlds[e]``; an env that finishes its
-    world is given the next one not yet handed out (its scenario set and its generators
-    reseeded, so the world plays the episode it plays alone), which keeps every env busy."""
+    """Which episode each env of :func:`run_episodes` plays, and the envs' seeds. An episode set:
+    env e plays episodes e, e + E, e + 2E, ..., seeded by :func:`episode_env_seeds`. A world
+    set: every env is seeded as the one env of the episode set, env e starts in ``worlds[e]``,
+    and an env that finishes its world is given the next one not yet handed out (its scenario
+    set and its generators reseeded, so each world plays the episode it plays alone), which
+    keeps every env busy."""
 
     def __init__(self, env, episodes: int, worlds: list[str] | None, seed: int):
         self.env, self.episodes, self.worlds = env, episodes, worlds
-        self.seed = episode_env_seeds(seed, 1)[0]
-        self.playing: list[int | None] = list(range(env.num_envs))  # None: this env is done
-        self.handed = env.num_envs
+        E = env.num_envs
+        self.playing: list[int | None] = list(range(E))  # None: this env is done
+        self.handed = E
+        if worlds is None:
+            self.seeds = episode_env_seeds(seed, E)
+        else:
+            self.seeds = episode_env_seeds(seed, 1) * E
+            for e in range(1, E):  # env 0 was made in worlds[0]
+                env.world.set_scenario(e, load_scenario(worlds[e]))
 
     def next(self, e: int) -> None:
         """Env ``e`` finished its episode: give it the next one, or none."""
@@ -182,20 +190,8 @@ class _Assignments:
             j, self.handed = self.handed, self.handed + 1
             if j < self.episodes:
                 self.env.world.set_scenario(e, load_scenario(self.worlds[j]))
-                self.env.reseed_env(e, self.seed)
+                self.env.reseed_env(e, self.seeds[e])
         self.playing[e] = j if j < self.episodes else None
-
-
-def _episode_envs(spec: EnvSpec, num_envs: int, seed: int, worlds: list[str] | None):
-    """The vector env of :func:`run_episodes` and its envs' seeds: ``num_envs`` envs of ``spec``
-    seeded by :func:`episode_env_seeds`, or env e in ``worlds[e]``, each seeded as the one env of
-    episode set ``seed`` (so each world plays the episode it plays alone)."""
-    if worlds is None:
-        return make_vec_env(spec, num_envs=num_envs), episode_env_seeds(seed, num_envs)
-    env = make_vec_env(spec.replace(world=worlds[0]), num_envs=num_envs)
-    for e, world in enumerate(worlds[1:num_envs], 1):
-        env.world.set_scenario(e, load_scenario(world))
-    return env, episode_env_seeds(seed, 1) * num_envs
 
 
 def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_envs: int = 10, frame_stack: int = 1,
@@ -214,10 +210,10 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
     if worlds is not None:
         episodes = len(worlds)
     num_envs = max(1, min(num_envs, episodes))
-    env, seeds = _episode_envs(spec, num_envs, seed, worlds)
+    env = make_vec_env(spec if worlds is None else spec.replace(world=worlds[0]), num_envs=num_envs)
     plan = _Assignments(env, episodes, worlds, seed)
     results: list[EpisodeResult | None] = [None] * episodes
-    obs, info = env.reset(seed=seeds)
+    obs, info = env.reset(seed=plan.seeds)
     recording = frames is not None
     if recording:
         frames.append(env.render_env(0))

@@ -225,11 +225,26 @@ def load_agent_state(agent: SACAgent, state: dict, path) -> None:
 
 #: the settings that shape the encoder and the actor, named when a policy cannot start a run
 SHAPING = {"sac": ("encoder", "preset", "feature_dim", "hidden_dim", "pool", "frame_stack"), "env": ("cloud_history",)}
+#: the parts of an agent a policy file holds (:func:`export_policy`)
+POLICY_PARTS = ("encoder.", "actor.")
+
+
+def policy_weights(state: dict) -> dict:
+    """The encoder's and the actor's entries of an agent's ``state_dict``: what a policy file keeps."""
+    return {k: v for k, v in state.items() if k.startswith(POLICY_PARTS)}
 
 
 def init_from_path(cfg: TrainConfig) -> pathlib.Path:
     """The policy file ``cfg.init_from`` names (``pretrained``: the shipped one)."""
     return pretrained_path() if cfg.init_from == "pretrained" else pathlib.Path(cfg.init_from)
+
+
+def _trained_config(ckpt: dict) -> TrainConfig | None:
+    """The config a checkpoint was trained with, None where it does not read."""
+    try:
+        return TrainConfig.from_dict(ckpt["config"])
+    except (TypeError, ValueError, BevnavError):
+        return None
 
 
 def init_from_policy(agent: SACAgent, cfg: TrainConfig) -> pathlib.Path:
@@ -238,18 +253,15 @@ def init_from_policy(agent: SACAgent, cfg: TrainConfig) -> pathlib.Path:
     A policy whose networks differ in shape is a one-line error naming the settings that differ."""
     path = init_from_path(cfg)
     ckpt = load_checkpoint(path)
-    ours = {k: v for k, v in agent.state_dict().items() if k.startswith(("encoder.", "actor."))}
-    theirs = {k: v for k, v in ckpt["model"].items() if k.startswith(("encoder.", "actor."))}
+    ours, theirs = policy_weights(agent.state_dict()), policy_weights(ckpt["model"])
     odd = sorted(k for k in ours.keys() | theirs.keys() if k not in ours or k not in theirs
                  or ours[k].shape != theirs[k].shape)
     if odd:
-        try:
-            old = TrainConfig.from_dict(ckpt["config"])
-        except (TypeError, ValueError, BevnavError):
-            old = None
-        diff = [f"{name} {getattr(getattr(old, part), name)!r} (this run {getattr(getattr(cfg, part), name)!r})"
-                for part, names in SHAPING.items() for name in names
-                if old is not None and getattr(getattr(old, part), name) != getattr(getattr(cfg, part), name)]
+        old, diff = _trained_config(ckpt), []
+        for part, names in SHAPING.items() if old is not None else ():
+            was, now = getattr(old, part), getattr(cfg, part)
+            diff += [f"{n} {getattr(was, n)!r} (this run {getattr(now, n)!r})" for n in names
+                     if getattr(was, n) != getattr(now, n)]
         raise CheckpointError(f"--init-from {path}: its networks differ from this run's at {odd[0]}"
                               + (f"; it was trained with {', '.join(diff)}" if diff else ""))
     agent.load_state_dict(theirs, strict=False)
@@ -263,20 +275,19 @@ LEARNED_ON = ("sensor", "cloud_history", "history_stride", "history_points", "co
 
 def learned_on_differences(cfg: TrainConfig) -> list[str]:
     """The :data:`LEARNED_ON` settings in which ``cfg`` differs from its ``init_from`` policy's run,
-    as ``"cloud_history 3 (the policy's 0)"``."""
-    try:
-        old = TrainConfig.from_dict(load_checkpoint(init_from_path(cfg))["config"]).env
-    except (TypeError, ValueError, BevnavError):
+    as ``"cloud_history 3 (the policy's 0)"`` (how past clouds are kept only where either has them)."""
+    trained = _trained_config(load_checkpoint(init_from_path(cfg)))
+    if trained is None:
         return []
-    names = [n for n in LEARNED_ON if cfg.env.cloud_history or old.cloud_history or n in ("sensor", "collision",
-                                                                                          "cloud_history")]
+    old = trained.env
+    names = LEARNED_ON if cfg.env.cloud_history or old.cloud_history else ("sensor", "cloud_history", "collision")
     return [f"{n} {getattr(cfg.env, n)!r} (the policy's {getattr(old, n)!r})" for n in names
             if getattr(cfg.env, n) != getattr(old, n)]
 
 
 def export_policy(path, agent: SACAgent, cfg: TrainConfig, step: int, metrics: dict | None = None) -> None:
     """Encoder + actor only (what evaluation and deployment need)."""
-    model = {k: v for k, v in agent.state_dict().items() if k.startswith(("encoder.", "actor."))}
+    model = policy_weights(agent.state_dict())
     _atomic_torch_save({"format": "bevnav-policy-1", "config": cfg.to_dict(), "step": step, "model": model,
                         "metrics": metrics or {}}, pathlib.Path(path))
 
@@ -321,7 +332,7 @@ def load_policy(path, device="cpu") -> tuple[SACAgent, TrainConfig]:
     model = ckpt["model"]
     if ckpt["format"] == "bevnav-policy-1":
         missing = agent.load_state_dict(model, strict=False).missing_keys
-        bad = [k for k in missing if k.startswith(("encoder.", "actor."))]
+        bad = [k for k in missing if k.startswith(POLICY_PARTS)]
         if bad:
             raise CheckpointError(f"{path}: checkpoint lacks {bad[0]}")
     else:

@@ -31,6 +31,7 @@ Families (:data:`FAMILIES`):
   walls behind the start and along the sides up to the field's end, then open floor); the start
   2 m before the field, the goal 3.5 m past it. Past the field the camera sees nothing, which
   no other world shows it (docs/experiments.md, "Procedural worlds against BARN").
+
 Mixes (:data:`MIXES`), for training on several families at once:
 
 * ``mix``: ``proc:mix:N`` is ``proc:FAMILY:N`` with FAMILY the ``N % 3``-th of clutter, rooms
@@ -62,6 +63,7 @@ LANE_CLEARANCE = 0.6  # m between a lane's line and any obstacle: a pedestrian's
 #: draws made at the drawn density before each thinning by 15 %: unsolvable draws are redrawn
 #: mostly at their own density, so the fields stay about as dense as BARN's
 DRAWS_PER_DENSITY = 4
+FIELD_Y = 2.0  # m: where a clutter field begins (y) as _clutter_field draws it; the start stands at y = 1
 
 
 def parse_proc_name(name: str) -> tuple[str, int]:
@@ -102,7 +104,8 @@ def _walls_around(x0: float, x1: float, y0: float, y1: float) -> list[dict]:
 
 
 def _clutter_field(rng: np.random.Generator, sparser: float) -> tuple[float, float, list[dict]]:
-    """A BARN-like field: ``(width, length, cylinders)``, the field from y = 2 m on, centred on x = 0."""
+    """A BARN-like field: ``(width, length, cylinders)``, the field from y = :data:`FIELD_Y` on,
+    centred on x = 0."""
     width, length = rng.uniform(4.0, 5.0), rng.uniform(4.5, 8.0)
     cell = 0.15  # BARN's lattice: one 0.075 m cylinder per filled cell, so filled blobs are solid
     nx, ny = int(width // cell) - 4, int(length // cell)  # keep two cells free along each side wall
@@ -111,7 +114,7 @@ def _clutter_field(rng: np.random.Generator, sparser: float) -> tuple[float, flo
         padded = np.pad(grid, 1).astype(np.int64)
         count = sum(padded[1 + di:1 + di + nx, 1 + dj:1 + dj + ny] for di in (-1, 0, 1) for dj in (-1, 0, 1))
         grid = count >= 5
-    x_left, y_field = -width / 2 + cell * 2.5, 2.0
+    x_left, y_field = -width / 2 + cell * 2.5, FIELD_Y
     cyl = [{"x": float(x_left + i * cell), "y": float(y_field + (j + 0.5) * cell), "radius": 0.075, "height": 1.0}
            for i, j in zip(*np.nonzero(grid))]
     return width, length, cyl
@@ -119,7 +122,7 @@ def _clutter_field(rng: np.random.Generator, sparser: float) -> tuple[float, flo
 
 def _clutter(rng: np.random.Generator, sparser: float = 1.0) -> dict:
     width, length, cyl = _clutter_field(rng, sparser)
-    y_goal = 2.0 + length + 1.5
+    y_goal = FIELD_Y + length + 1.5
     extent = [-width / 2 - 0.5, width / 2 + 0.5, -0.5, y_goal + 1.5]
     return {
         "bounds": {"extent": extent},
@@ -136,8 +139,9 @@ def _field(rng: np.random.Generator, sparser: float = 1.0) -> dict:
     empty cloud past the field, which BARN shows and the closed ``clutter`` corridor never
     does). The start 2 m before the field, the goal 3.5 m past it, BARN's distances."""
     width, length, cyl = _clutter_field(rng, sparser)
-    cyl = [dict(c, y=c["y"] + 1.0) for c in cyl]  # the field from y = 3 m: the start at 1 m is 2 m before it
-    y_end = 3.0 + length
+    shift = 1.0  # the field from y = 3 m: the start at 1 m is 2 m before it
+    cyl = [dict(c, y=c["y"] + shift) for c in cyl]
+    y_end = FIELD_Y + shift + length
     low = {"thickness": WALL["thickness"], "height": 1.0}
     x0, x1 = -width / 2, width / 2
     walls = [{"x1": x0, "y1": y_end, "x2": x0, "y2": 0.0, **low}, {"x1": x0, "y1": 0.0, "x2": x1, "y2": 0.0, **low},
