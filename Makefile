@@ -32,11 +32,13 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/bevnav bench sim --json benchmarks/results/sim.json
 
-# the reports of the paper's tables from the runs under runs/reproduce (both collision models),
-# then the README's results table from docs/results/summary.md; trains nothing
+# the reports of the paper's tables from the repo's copy of the runs (artifacts/runs/reproduce,
+# both collision models), then the README's results table from docs/results/summary.md; trains
+# nothing. After a `bevnav reproduce` of your own: RUNS=runs/reproduce make results
+RUNS ?= artifacts/runs/reproduce
 results: $(STAMP)
-	$(BIN)/bevnav reproduce all --seeds 3 --report-only
-	$(BIN)/bevnav reproduce all --seeds 3 --collision footprint --report-only
+	$(BIN)/bevnav reproduce all --seeds 3 --report-only --out $(RUNS)
+	$(BIN)/bevnav reproduce all --seeds 3 --collision footprint --report-only --out $(RUNS)
 	$(BIN)/python tools/readme_results.py
 
 clean:

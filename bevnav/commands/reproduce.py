@@ -15,7 +15,10 @@ import sys
 from bevnav.task import HISTORY_FIELDS  # the past-cloud trial's EnvSpec fields
 
 DEFAULT_OUT = "runs/reproduce"
-DEFAULT_RESULTS = "docs/results"  # the reports of DEFAULT_OUT's runs: the repo's, which the README quotes
+#: the repo's copy of the 27 runs (config, logs, final policy, evaluation JSON; no checkpoints):
+#: what ``make results`` reads on a fresh clone, where runs/ is empty
+ARTIFACTS_OUT = "artifacts/runs/reproduce"
+DEFAULT_RESULTS = "docs/results"  # the reports of DEFAULT_OUT's (or ARTIFACTS_OUT's) runs, which the README quotes
 
 HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, write Markdown)"
 
@@ -159,11 +162,15 @@ def check_history_trial(args: argparse.Namespace, table, history: dict) -> None:
                         "methods with --methods, e.g. --methods bevnav")
 
 
+def _repo_runs(out: str) -> bool:
+    """Whether ``out`` holds the repo's runs: :data:`DEFAULT_OUT` or its copy :data:`ARTIFACTS_OUT`."""
+    return pathlib.Path(out).resolve() in (pathlib.Path(DEFAULT_OUT).resolve(), pathlib.Path(ARTIFACTS_OUT).resolve())
+
+
 def results_dir(out: str) -> str:
     """Where the reports of the runs in ``out`` go without ``--results``: :data:`DEFAULT_RESULTS`
-    for :data:`DEFAULT_OUT`'s, beside the runs for any other ``out``."""
-    same = pathlib.Path(out).resolve() == pathlib.Path(DEFAULT_OUT).resolve()
-    return DEFAULT_RESULTS if same else str(pathlib.Path(out) / "results")
+    for the repo's runs (:data:`DEFAULT_OUT`, :data:`ARTIFACTS_OUT`), beside the runs for any other ``out``."""
+    return DEFAULT_RESULTS if _repo_runs(out) else str(pathlib.Path(out) / "results")
 
 
 def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
@@ -197,13 +204,21 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
 
 def table_command(argv: list[str]) -> list[str]:
     """``argv`` as the command that reproduces the whole table: without ``--methods`` (the report
-    has every row), ``--report-only``, ``--eval-only``, ``--same-code`` and ``--dry-run``."""
-    out, skip = [], False
-    for a in argv:
-        if skip:
-            skip = False
-        elif a == "--methods":
-            skip = True
-        elif not a.startswith("--methods=") and a not in ("--report-only", "--eval-only", "--same-code", "--dry-run"):
-            out.append(a)
+    has every row), ``--report-only``, ``--eval-only``, ``--same-code``, ``--dry-run``, ``--results``
+    (where the reports go, not how the runs were made) and an ``--out`` of the repo's runs (so the
+    reports written from :data:`ARTIFACTS_OUT` are the ones written from :data:`DEFAULT_OUT`)."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        flag, _, value = a.partition("=")
+        takes_value = flag in ("--methods", "--results", "--out") and not value
+        if takes_value:
+            value = argv[i + 1] if i + 1 < len(argv) else ""
+        if flag in ("--methods", "--results") or (flag == "--out" and _repo_runs(value)):
+            pass
+        elif a in ("--report-only", "--eval-only", "--same-code", "--dry-run"):
+            pass
+        else:
+            out += [a, value] if takes_value else [a]
+        i += 2 if takes_value else 1
     return out

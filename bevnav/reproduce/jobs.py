@@ -14,10 +14,30 @@ from bevnav.reproduce.cache import (eval_paths, eval_spec, report_eval_code, reu
                                     same_episode_set)
 from bevnav.reproduce.config import WORKER_ENV, ReproduceConfig
 
+
+def _worker_threads() -> None:
+    """One thread per job: :data:`WORKER_ENV` into the environment before the job's first torch or
+    numba work, and numba's config re-read at once. numba reads ``NUMBA_NUM_THREADS`` at import
+    and refuses a changed value at its next compile once its threads run: in a serial reproduce
+    (the CLI's own process, numba imported before the job) a kernel not yet in the cache crashed
+    the run so. Where the threads already run, the variable stays as it is and the pool is capped
+    with ``numba.set_num_threads`` (the count changes results: docs/experiments.md)."""
+    import numba
+    from numba.np.ufunc import parallel
+
+    running = parallel._is_initialized  # numba's own test before it refuses a new count
+    for k, v in WORKER_ENV.items():
+        if not (running and k == "NUMBA_NUM_THREADS"):
+            os.environ.setdefault(k, v)
+    if running:
+        numba.set_num_threads(1)
+    else:
+        numba.core.config.reload_config()
+
+
 def train_job(cfg_dict: dict) -> dict:
     """Train (or resume) one run to its step budget and mark it done."""
-    for k, v in WORKER_ENV.items():
-        os.environ.setdefault(k, v)
+    _worker_threads()
     from bevnav.train import train
     from bevnav.runs import TrainConfig, load_checkpoint
 
@@ -38,8 +58,7 @@ def train_job(cfg_dict: dict) -> dict:
 
 def eval_job(run_dir: str, world: str, pedestrians: int, rc_dict: dict) -> dict:
     """Evaluate a run's final policy in ``(world, pedestrians)``; writes the JSON and the plot."""
-    for k, v in WORKER_ENV.items():
-        os.environ.setdefault(k, v)
+    _worker_threads()
     import torch
 
     from bevnav.analysis.figures import plot_trajectories

@@ -362,12 +362,15 @@ def _curve_lines(table: Table, rc: ReproduceConfig, fig_dir: pathlib.Path, stem:
 
 
 def _trajectory_lines(rows: list, rc: ReproduceConfig, fig_dir: pathlib.Path, stem: str) -> list[str]:
-    """Seed 0's trajectory plot per row, copied beside the report."""
+    """Seed 0's trajectory plot per row, copied beside the report; a plot already there is kept
+    when the run has none (the repo's artifacts/ holds the runs without their plots, which live
+    in docs/results/ once)."""
     shots = []
     for row, _ in rows:
         _, png = eval_paths(pathlib.Path(rc.out) / row.run(0).name, row.world, row.pedestrians, rc.collision)
+        dst = fig_dir / f"{row.run(0).name}_{row.setting}.png"
         if png.exists():
-            dst = fig_dir / f"{row.run(0).name}_{row.setting}.png"
             shutil.copy2(png, dst)
+        if dst.exists():
             shots.append(f"![{row.run(0).name} in {row.setting}]({stem}/{dst.name})")
     return ["", "## Trajectories (seed 0)", "", *shots] if shots else []
