@@ -191,6 +191,53 @@ def test_ros_node_drives_ros_sim_robot_to_the_goal_and_stops_there(master, tmp_p
             r.close()
 
 
+def _path_msg(points, frame="odom"):
+    from bevnav.ros.messages import set_pose2d
+
+    msg = M.nav.Path()
+    msg.header.frame_id, msg.header.stamp = frame, rospy.Time.now()
+    for x, y in points:
+        q = M.geometry.PoseStamped()
+        q.header.frame_id = frame
+        set_pose2d(q.pose, float(x), float(y), 0.0)
+        msg.poses.append(q)
+    return msg
+
+
+def test_ros_node_with_subgoals_follows_the_global_plan_on_its_topic(master, tmp_path):
+    """--subgoals: the policy is handed the point 0.5 m along the latest nav_msgs/Path, so the
+    robot follows a plan that bends 1.2 m off the straight line to the goal (the goal-seeker
+    alone drives that line: the drive test above)."""
+    ns = _ns()
+    bend = np.concatenate([np.linspace((0.0, 0.0), (1.0, 1.2), 12), np.linspace((1.0, 1.2), (2.0, 0.0), 12)[1:]])
+    plan = rospy.Publisher(f"{ns}/plan", M.nav.Path, queue_size=1)
+    status = Recorder(f"{ns}_sim/status", M.std.String)
+    odom = Recorder(f"{ns}/odom", M.nav.Odometry)
+    stop = threading.Event()
+
+    def replan():  # as move_base does: the plan comes after the goal (a new goal drops the old plan), again and again
+        while not stop.wait(0.1):
+            plan.publish(_path_msg(bend))
+
+    publisher = threading.Thread(target=replan, daemon=True)
+    publisher.start()
+    try:
+        with bevnav(tmp_path, "sim", "ros-sim", "--name", f"{ns[1:]}_sim", "--world", str(DATA / "goal_ahead.toml"),
+                    "--start", "0 0 0", "--goal", "2 0", "--rate", "20", *_topics(ns)), \
+                bevnav(tmp_path, "node", "ros-node", "--scripted", "--subgoals", "0.5", "--plan-topic", f"{ns}/plan",
+                       *_topics(ns)) as node:
+            _wait_for(lambda: status.last() is not None and status.last().data == "success", 40,
+                      "the sim to report success", node)
+            ys = [m.pose.pose.position.y for _, m in odom.since(0.0)]
+            assert max(ys) > 0.8, f"the robot kept to y <= {max(ys):.2f}: it did not follow the plan"
+    finally:
+        stop.set()
+        publisher.join()
+        plan.unregister()
+        for r in (status, odom):
+            r.close()
+
+
 @pytest.fixture(scope="module")
 def onnx_policy(tmp_path_factory):
     pytest.importorskip("onnxruntime", reason="the ONNX node test needs onnxruntime")
