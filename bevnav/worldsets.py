@@ -8,7 +8,8 @@ the report adds the mean BARN score (``success * t_opt / clip(t, 2 t_opt, 8 t_op
 the reference path at 2 m/s; at most 0.5) with a bootstrap interval. A procedural world plays
 its first episode of episode seed 0 (the clutter family's is fixed, as BARN's; the others draw
 start and goal) within 500 steps. Both report SR, collision and timeout rates with Wilson
-intervals and every world's outcome. The robot is ours, not the challenge's Jackal: the P3-DX
+intervals and every world's outcome; in worlds with ``[[room]]``s (the rooms family) also SR over
+the worlds whose goal lies in another room than the start (``sr_other_room``). The robot is ours, not the challenge's Jackal: the P3-DX
 (collision by its footprint unless asked otherwise) with the policy's sensor.
 """
 
@@ -23,6 +24,7 @@ from bevnav.rl.acting import agent_policy
 from bevnav.runs import resolve_device
 from bevnav.sim.barn import barn_data, barn_ids, barn_score, reference_path_length
 from bevnav.sim.procedural import FAMILIES, HELD_OUT, MIXES
+from bevnav.sim.scenario import load_scenario
 
 BARN_STEPS = 1000  # the challenge's 100 s at our 0.1 s control period
 PROC_STEPS = 500  # a procedural world's limit (Tables 1-2's)
@@ -78,6 +80,13 @@ def play_worlds(policy, spec, worlds: list[str], device="cpu", deterministic: bo
                             progress=progress)
 
 
+def other_room(world: str, start, goal) -> bool | None:
+    """Whether ``goal`` lies in another ``[[room]]`` of ``world`` than ``start`` (or in none);
+    None for a world without rooms."""
+    sc = load_scenario(world)
+    return None if not len(sc.rooms) else sc.room_of(*start) != sc.room_of(*goal)
+
+
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
                     progress: bool = False, subgoals: float | None = None, batch: int = WORLD_BATCH,
                     deterministic: bool = True) -> dict:
@@ -103,6 +112,10 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
         if barn:
             row.update(reference_path_length=round(reference_path_length(i), 2),
                        score=round(barn_score(e.success, e.time, i), 4))
+        if not barn:
+            elsewhere = other_room(name(i), e.trajectory[0], e.goal)
+            if elsewhere is not None:
+                row["other_room"] = elsewhere
         rows.append(row)
     n = len(rows)
     count = lambda k: sum(r[k] for r in rows)
@@ -114,6 +127,10 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
            "worlds": ids, "num_worlds": n,
            "max_steps": BARN_STEPS if barn else PROC_STEPS,
            "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal"}
+    apart = [r["success"] for r in rows if r.get("other_room")]
+    if apart:
+        metrics.update(other_room_worlds=len(apart), sr_other_room=sum(apart) / len(apart),
+                       sr_other_room_ci=wilson_interval(sum(apart), len(apart)))
     if barn:
         scores = [r["score"] for r in rows]
         metrics.update(score=sum(scores) / n, score_ci=bootstrap_interval(scores))

@@ -125,6 +125,27 @@ def test_eval_benchmark_proc_plays_one_episode_in_each_held_out_world(tmp_path):
     assert all(r["success"] + r["collision"] + r["timeout"] == 1 for r in report["per_world"])
 
 
+def test_a_rooms_world_set_reports_sr_where_the_goal_lies_in_another_room(tmp_path):
+    from bevnav.cli import main
+    from bevnav.sim.scenario import load_scenario
+    from bevnav.worldsets import other_room
+
+    out = tmp_path / "rooms.json"
+    assert main(["eval", "--planner", "dwa", "--benchmark", "proc:rooms", "--worlds", "0-5", "--collision", "disc",
+                 "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    rows, m = report["per_world"], report["metrics"]
+    assert all(r["other_room"] in (True, False) for r in rows)
+    apart = [r for r in rows if r["other_room"]]
+    assert apart and m["other_room_worlds"] == len(apart)
+    assert m["sr_other_room"] == pytest.approx(sum(r["success"] for r in apart) / len(apart))
+    sc = load_scenario(rows[0]["world"])  # the flag itself: rooms' centres, and two points of one room
+    (x0, x1, y0, y1), (u0, u1, v0, v1) = sc.rooms[:2]
+    a, b = ((x0 + x1) / 2, (y0 + y1) / 2), ((u0 + u1) / 2, (v0 + v1) / 2)
+    assert other_room(rows[0]["world"], a, b) and not other_room(rows[0]["world"], a, (x0 + 0.1, y1 - 0.1))
+    assert other_room("proc:pillars:7", a, b) is None  # no rooms, no flag
+
+
 def test_worlds_played_in_one_batch_play_the_episodes_they_play_alone():
     from dataclasses import asdict
 

@@ -33,6 +33,7 @@ def write(tmp_path, text, name="bad.toml"):
     (lambda t: t.replace("region = [-4.0, 4.0, -4.0, 4.0]", "region = [4.0, -4.0, -4.0, 4.0]"), "spawn.region",
      "min < max"),
     (lambda t: t + "oops = [", "<toml>", "not valid TOML"),
+    (lambda t: t + "[[room]]\nname = 'hall'\nregion = [1.0, 0.0, 0.0, 1.0]\n", "room[0].region", "min < max"),
 ])
 def test_malformed_scenario_raises_scenario_error_naming_file_key_and_reason(tmp_path, edit, key, reason):
     p = write(tmp_path, edit(OPEN_WORLD))
@@ -88,3 +89,11 @@ def test_spawned_episode_respects_rules():
             assert np.hypot(*(b[:2] - ep.start[:2])) >= 1.5 and np.hypot(*(b[:2] - ep.goal)) >= 1.5
         assert sp._valid_point(*ep.start[:2]) and sp._valid_point(*ep.goal)
         assert ep.optimal_path_length >= np.hypot(*(ep.goal - ep.start[:2])) - 1e-9
+
+
+def test_rooms_name_areas_and_a_point_is_in_the_first_room_that_holds_it(tmp_path):
+    rooms = "[[room]]\nname = 'west'\nregion = [-4.0, 0.0, -4.0, 4.0]\n[[room]]\nregion = [0.0, 4.0, -4.0, 4.0]\n"
+    sc = load_scenario(write(tmp_path, OPEN_WORLD + rooms))
+    assert sc.room_names == ["west", "room[1]"] and sc.rooms.shape == (2, 4)
+    assert (sc.room_of(-1.0, 2.0), sc.room_of(0.0, 0.0), sc.room_of(3.0, -1.0), sc.room_of(5.0, 0.0)) == (0, 0, 1, None)
+    assert len(load_scenario(write(tmp_path, OPEN_WORLD)).rooms) == 0

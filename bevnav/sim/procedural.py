@@ -181,9 +181,11 @@ def _rooms(rng: np.random.Generator, sparser: float = 1.0) -> dict:
                 y = rng.uniform(ys[r] + 0.8 + sy / 2, ys[r + 1] - 0.8 - sy / 2)
                 boxes.append({"x": float(x), "y": float(y), "yaw": float(rng.uniform(0, math.pi)),
                               "size": [float(sx), float(sy), float(rng.uniform(0.4, 1.0))]})
+    rooms = [{"name": f"room {r},{c}", "region": [float(xs[c]), float(xs[c + 1]), float(ys[r]), float(ys[r + 1])]}
+             for r in range(rows) for c in range(cols)]
     return {
         "bounds": {"extent": [xs[0] - 0.5, xs[-1] + 0.5, ys[0] - 0.5, ys[-1] + 0.5]},
-        "wall": walls, "box": boxes,
+        "wall": walls, "box": boxes, "room": rooms,
         "spawn": {"region": [xs[0] + 0.4, xs[-1] - 0.4, ys[0] + 0.4, ys[-1] - 0.4], "goal_distance": [3.0, 12.0],
                   "clearance": 0.1},
     }

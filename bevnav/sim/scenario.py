@@ -25,6 +25,8 @@ A scenario is plain data. Built-in ones live in ``bevnav/sim/scenarios/`` (``squ
     id = "a"  x = 1.0  y = 0.0  r = 0.5
     [[pedestrian_group]]
     x = 1.0  y = 0.0  n = 2  dx = 0.5  dy = 0.5  waypoints = ["a", "b"]
+    [[room]]                                   # named areas, for reports ("goal in another room")
+    name = "hall"  region = [0.0, 10.0, -1.5, 1.5]
 
 Any unknown key, wrong type, negative size or dangling waypoint reference raises
 :class:`~bevnav.errors.ScenarioError` naming the file, the key and the reason.
@@ -106,10 +108,18 @@ class Scenario:
     waypoints: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     pedestrian_groups: list[PedestrianGroup] = field(default_factory=list)
     description: str = ""
+    rooms: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (R, 4) x_min, x_max, y_min, y_max
+    room_names: list[str] = field(default_factory=list)
 
     @property
     def max_pedestrians(self) -> int:
         return sum(g.n for g in self.pedestrian_groups)
+
+    def room_of(self, x: float, y: float) -> int | None:
+        """The index of the first ``[[room]]`` whose region holds (x, y), or None (no room there)."""
+        r = self.rooms
+        inside = np.nonzero((r[:, 0] <= x) & (x <= r[:, 1]) & (r[:, 2] <= y) & (y <= r[:, 3]))[0]
+        return int(inside[0]) if len(inside) else None
 
 
 # --------------------------------------------------------------------------------------
@@ -137,8 +147,9 @@ _SCHEMA: dict[str, dict[str, tuple[str, bool, object]]] = {
                  "r": ("pos", True, None)},
     "pedestrian_group": {"x": ("float", True, None), "y": ("float", True, None), "n": ("count", True, None),
                          "dx": ("nonneg", False, 0.0), "dy": ("nonneg", False, 0.0), "waypoints": ("strs", True, None)},
+    "room": {"name": ("str", False, ""), "region": ("vec4", True, None)},
 }
-_ARRAYS = {"wall", "box", "cylinder", "waypoint", "pedestrian_group"}
+_ARRAYS = {"wall", "box", "cylinder", "waypoint", "pedestrian_group", "room"}
 
 
 def _is_num(v) -> bool:
@@ -317,6 +328,8 @@ def scenario_from_dict(raw: dict, file: str, path: pathlib.Path) -> Scenario:
         cylinders=np.asarray(cyls, dtype=np.float64).reshape(-1, 5),
         box_names=box_names, cylinder_names=cyl_names, spawn=spawn, random_boxes=rb,
         waypoints=waypoints, pedestrian_groups=groups, description=meta.get("description") or "",
+        rooms=np.asarray([r["region"] for r in tabs["room"]], dtype=np.float64).reshape(-1, 4),
+        room_names=[r["name"] or f"room[{i}]" for i, r in enumerate(tabs["room"])],
     )
 
 
