@@ -98,7 +98,11 @@ class EnvSpec:
         if self.new_world_every and not (isinstance(self.world, str) and self.world.startswith("proc:")):
             raise BevnavError(f"new_world_every: needs a procedural world (proc:FAMILY:SEED), got {self.world!r}")
         if self.new_world_every and self.pedestrians:
-            raise BevnavError("new_world_every: procedural worlds have no pedestrians yet")
+            from bevnav.sim.procedural import CROWD_FAMILIES, parse_proc_name  # here: the robot side never needs it
+
+            if parse_proc_name(self.world)[0] not in CROWD_FAMILIES:
+                raise BevnavError(f"new_world_every with pedestrians: only {', '.join(f'proc:{f}' for f in CROWD_FAMILIES)} "
+                                  f"worlds have pedestrian routes, got {self.world!r}")
         if self.collision not in COLLISION_MODELS:
             raise BevnavError(f"collision: unknown collision model {self.collision!r} "
                               f"(choose from {', '.join(COLLISION_MODELS)})")

@@ -156,14 +156,44 @@ def test_each_env_plays_a_new_world_of_the_family_every_n_episodes_the_same_for_
     assert worlds_played(0)[0] == played and worlds_played(1)[0] != played
 
 
-def test_a_new_world_per_env_needs_a_procedural_world_without_pedestrians():
+def test_a_new_world_per_env_needs_a_procedural_world_and_pedestrians_need_its_routes():
     from bevnav.errors import BevnavError
     from bevnav.task import EnvSpec
 
     with pytest.raises(BevnavError, match="new_world_every: needs a procedural world"):
         EnvSpec("square", new_world_every=3)
-    with pytest.raises(BevnavError, match="no pedestrians"):
+    with pytest.raises(BevnavError, match="only proc:lanes worlds have pedestrian routes, got 'proc:rooms:1'"):
         EnvSpec("proc:rooms:1", pedestrians=2, new_world_every=3)
+    EnvSpec("proc:lanes:1", pedestrians=8, new_world_every=3)
+
+
+def test_pedestrians_walk_each_envs_new_world_on_its_own_routes():
+    from bevnav.envs import make_vec_env
+    from bevnav.sim.scenario import pedestrian_routes, select_pedestrians
+
+    P = 8
+    env = make_vec_env("proc:lanes:0", pedestrians=P, num_envs=3, seed=0, new_world_every=1, max_steps=20)
+    env.reset(seed=0)
+    w, seen = env.world, set()
+    for step in range(70):  # 20-step episodes: a new world per env every episode
+        env.step(np.tile([-1.0, 0.0], (3, 1)).astype(np.float32))  # the robots stand still
+        for e, sc in enumerate(w.scenarios):
+            seen.add(sc.name)
+            routes, lens = pedestrian_routes(sc, select_pedestrians(sc, P))
+            assert np.array_equal(w.crowd.route_len[e], lens)
+            assert np.array_equal(w.crowd.routes[e, :, :routes.shape[1]], routes)
+            # the sensor and collisions see the crowd where it walks, after the world's own cylinders
+            assert w.nc[e] == len(sc.cylinders) + P and np.array_equal(w.cyls[e, :len(sc.cylinders)], sc.cylinders)
+            assert np.array_equal(w.cyls[e, len(sc.cylinders):w.nc[e], :2], w.crowd.pos[e])
+            assert w.n_caps[e] == w.n_static_caps[e] + w.num_random_boxes
+        assert np.isfinite(w.crowd.pos).all()
+    assert len(seen) >= 9  # 3 envs x 3 or more episodes
+    # each env's pedestrians walked its own world's lanes: each stays within its world's bounds
+    for e, sc in enumerate(w.scenarios):
+        x0, x1, y0, y1 = sc.extent
+        assert ((w.crowd.pos[e, :, 0] > x0) & (w.crowd.pos[e, :, 0] < x1) & (w.crowd.pos[e, :, 1] > y0)
+                & (w.crowd.pos[e, :, 1] < y1)).all()
+    env.close()
 
 
 def test_a_frame_after_a_new_world_draws_that_world():

@@ -19,6 +19,7 @@ import math
 import numpy as np
 from gymnasium import spaces
 
+from bevnav.errors import ScenarioError
 from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_action  # noqa: F401 - re-exported
 from bevnav.robot.history import CloudHistory
 from bevnav.robot.paths import nearest_segment, point_along
@@ -59,11 +60,21 @@ def noise_streams(rngs: list[np.random.Generator]) -> list[np.random.Generator]:
     return [r.spawn(1)[0] for r in rngs]
 
 
-def next_world(world: str, rng: np.random.Generator):
+#: draws of a new world with room for a run's pedestrians before giving up (lanes worlds hold 12
+#: but for a crowded hall's fewer lanes: a handful of draws at most)
+WORLD_DRAWS = 100
+
+
+def next_world(world: str, rng: np.random.Generator, pedestrians: int = 0):
     """The next world of ``world``'s procedural family (``proc:FAMILY:SEED``), its seed drawn from
-    ``rng`` below :data:`~bevnav.sim.procedural.HELD_OUT` (the test worlds' seeds)."""
+    ``rng`` below :data:`~bevnav.sim.procedural.HELD_OUT` (the test worlds' seeds); with
+    ``pedestrians``, the next one with room for that many (worlds with fewer are drawn past)."""
     family, _ = parse_proc_name(world)
-    return load_scenario(f"proc:{family}:{int(rng.integers(HELD_OUT))}")
+    for _ in range(WORLD_DRAWS):
+        sc = load_scenario(f"proc:{family}:{int(rng.integers(HELD_OUT))}")
+        if sc.max_pedestrians >= pedestrians:
+            return sc
+    raise ScenarioError(world, "pedestrians", f"no world of proc:{family} in {WORLD_DRAWS} draws holds {pedestrians}")
 
 
 def check_actions(actions: np.ndarray, num_envs: int) -> np.ndarray:
@@ -134,7 +145,7 @@ class NavCore:
         every = self.spec.new_world_every
         for e in ids:
             if every and self.episodes[e] % every == 0:
-                self.world.set_scenario(int(e), next_world(self.spec.world, rngs[e]))
+                self.world.set_scenario(int(e), next_world(self.spec.world, rngs[e], self.world.num_pedestrians))
             self.episodes[e] += 1
             self.world.reset_env(int(e), rngs[e], options.get("start"), options.get("goal"))
             self.steps[e] = 0

@@ -1,6 +1,7 @@
 """Pedestrians: the social force model of PEDSIM (libpedsim), batched over envs and agents.
 
-Every env holds the same ``P`` pedestrians (same routes), each at its own state. One call
+Every env holds ``P`` pedestrians, each at its own state, on the same routes unless
+:meth:`Crowd.set_routes` gives an env its own (another world's). One call
 to :meth:`Crowd.step` advances all envs by ``duration`` seconds in substeps of about
 ``params.dt`` (PEDSIM runs at 25 Hz). Per substep, as ``Ped::Tscene::moveAgents`` does:
 
@@ -239,7 +240,7 @@ def _step_envs(pos, vel, wp, heading, routes, route_len, obstacles, n_obs, robot
                robot_radius, use_robot, n_sub, h, v0, vmax, radius, tau, f_des, f_soc, lam, gamma,
                n, n_prime, neighbor_range, f_obs, sigma, robot_scale, heading_min_speed):
     for e in prange(pos.shape[0]):
-        _step_env(pos[e], vel[e], wp[e], heading[e], routes, route_len, obstacles[e], n_obs[e], robot_pos[e],
+        _step_env(pos[e], vel[e], wp[e], heading[e], routes[e], route_len[e], obstacles[e], n_obs[e], robot_pos[e],
                   robot_vel[e], robot_radius, use_robot, n_sub, h, v0, vmax, radius, tau, f_des, f_soc, lam,
                   gamma, n, n_prime, neighbor_range, f_obs, sigma, robot_scale, heading_min_speed)
 
@@ -267,7 +268,8 @@ class Crowd:
     def __init__(self, num_envs: int, routes: np.ndarray, route_len: np.ndarray,
                  params: SocialForceParams = SocialForceParams(), parallel: bool = False):
         """routes: (P, W, 3) float waypoints (x, y, r) per pedestrian, padded; route_len: (P,) int.
-        Same P pedestrians in every env. All agents start at the origin; call :meth:`reset`.
+        Every env starts with these routes (:meth:`set_routes` gives an env others). All agents
+        start at the origin; call :meth:`reset`.
         parallel: step the envs with numba's prange kernel (off by default: see the note above)."""
         routes = np.ascontiguousarray(routes, dtype=np.float64)
         if routes.ndim == 2 and routes.shape[0] == 0:
@@ -284,8 +286,9 @@ class Crowd:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self.num_pedestrians = P
-        self.routes = routes
-        self.route_len = route_len
+        #: (E, P, W, 3) and (E, P): each env's routes (the same in all until :meth:`set_routes`)
+        self.routes = np.ascontiguousarray(np.broadcast_to(routes, (num_envs, P, W, 3)))
+        self.route_len = np.ascontiguousarray(np.broadcast_to(route_len, (num_envs, P)))
         self.params = params
         self.parallel = bool(parallel)
         self.pos = np.zeros((num_envs, P, 2))
@@ -316,14 +319,34 @@ class Crowd:
         wp = np.asarray(wp, dtype=np.int64)
         if wp.shape != (k, P):
             raise ValueError(f"wp must be ({k}, {P}), got shape {wp.shape}")
-        if np.any(wp < 0) or np.any((wp >= np.maximum(self.route_len, 1)[None, :])):
+        lens = self.route_len[env_ids]  # (k, P)
+        if np.any(wp < 0) or np.any(wp >= np.maximum(lens, 1)):
             raise ValueError("wp must index into each pedestrian's route (0 <= wp < route_len)")
         self.pos[env_ids] = pos
         self.vel[env_ids] = 0.0
         self.wp[env_ids] = wp
-        target = self.routes[np.arange(P)[None, :], wp, :2]  # (k, P, 2)
+        target = self.routes[env_ids[:, None], np.arange(P)[None, :], wp, :2]  # (k, P, 2)
         d = target - pos
-        self._heading[env_ids] = np.where(self.route_len[None, :] > 0, np.arctan2(d[..., 1], d[..., 0]), 0.0)
+        self._heading[env_ids] = np.where(lens > 0, np.arctan2(d[..., 1], d[..., 0]), 0.0)
+
+    def set_routes(self, e: int, routes: np.ndarray, route_len: np.ndarray) -> None:
+        """Give env ``e`` other routes, (P, W', 3) and (P,), for the same number of pedestrians
+        (another world's: :meth:`bevnav.sim.world.BatchedWorld.set_scenario`); the padded width
+        grows to the longest route. Call :meth:`reset` for the env before its next step."""
+        routes = np.asarray(routes, dtype=np.float64)
+        route_len = np.asarray(route_len, dtype=np.int64).reshape(-1)
+        P = self.num_pedestrians
+        if routes.ndim != 3 or routes.shape[0] != P or routes.shape[2] != 3 or route_len.shape != (P,):
+            raise ValueError(f"set_routes: env {e} has {P} pedestrians, got routes {routes.shape} and lengths "
+                             f"{route_len.shape}")
+        W = max(self.routes.shape[2], routes.shape[1])
+        if W > self.routes.shape[2]:  # wider routes: pad every env's
+            grown = np.zeros((self.num_envs, P, W, 3))
+            grown[:, :, :self.routes.shape[2]] = self.routes
+            self.routes = grown
+        self.routes[e] = 0.0
+        self.routes[e, :, :routes.shape[1]] = routes
+        self.route_len[e] = route_len
 
     def step(self, duration: float, obstacles: np.ndarray | None = None, n_obstacles: np.ndarray | None = None,
              robot_pos: np.ndarray | None = None, robot_vel: np.ndarray | None = None,

@@ -51,6 +51,8 @@ from bevnav.errors import ScenarioError
 FAMILIES = ("clutter", "rooms", "pillars", "lanes", "field")
 #: ``proc:MIX:N`` is world N of family ``MIXES[MIX][N % len(MIXES[MIX])]``: static families, mixed
 MIXES = {"mix": ("clutter", "rooms", "pillars"), "mix4": ("clutter", "rooms", "pillars", "field")}
+#: the families whose worlds have pedestrian routes (``--pedestrians`` with ``--new-world-every``)
+CROWD_FAMILIES = ("lanes",)
 #: seeds kept out of training for testing: ``proc:FAMILY:N`` with N >= 1_000_000
 HELD_OUT = 1_000_000
 WALL = {"thickness": 0.15, "height": 2.0}

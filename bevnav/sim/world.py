@@ -66,7 +66,7 @@ class BatchedWorld:
         # crowd obstacles: static capsules + each env's random boxes as capsules
         self._caps = np.zeros((E, len(static_caps) + n_rb, 5))
         self._caps[:, : len(static_caps)] = static_caps
-        self._n_static_caps = len(static_caps)
+        self.n_static_caps = np.full(E, len(static_caps), np.int64)  # each env's (its world's walls and objects)
         self.n_caps = np.full(E, len(static_caps) + n_rb, np.int64)
 
         # the collision rectangle as the numba kernel takes it (None: the disc)
@@ -89,7 +89,9 @@ class BatchedWorld:
         nbs = self.static_nb[e]
         self.boxes[e, nbs:nbs + self.num_random_boxes] = ep.boxes
         if self.crowd is not None:
-            self._caps[e, self._n_static_caps:] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)), PEDESTRIAN_HEIGHT)
+            n = self.n_static_caps[e]
+            self._caps[e, n:n + self.num_random_boxes] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)),
+                                                                             PEDESTRIAN_HEIGHT)
             self.crowd.reset(np.array([e]), ep.pedestrians[None])
             self._sync_pedestrians()
         return ep
@@ -109,22 +111,39 @@ class BatchedWorld:
 
     def set_scenario(self, e: int, sc: Scenario) -> None:
         """Give env ``e`` another world (its next :meth:`reset_env` draws an episode in it): its
-        static prisms replace the old world's, the arrays grow where it has more. Worlds without
-        pedestrians only, with as many random boxes as the first (the crowd and the random boxes'
-        slots are shared by the batch)."""
-        if self.num_pedestrians:
-            raise ValueError("set_scenario: a world per env needs worlds without pedestrians")
-        n_rb = _random_box_count(sc)
+        static prisms replace the old world's, the arrays grow where it has more. The world must
+        have as many random boxes as the first and room for the batch's pedestrians (their
+        number and slots are shared by the batch; their routes become the world's)."""
+        n_rb, P = _random_box_count(sc), self.num_pedestrians
         if n_rb != self.num_random_boxes:
             raise ValueError(f"set_scenario: {sc.name} has {n_rb} random boxes, this batch {self.num_random_boxes}")
+        picked = select_pedestrians(sc, P)  # a world with fewer than P is a ScenarioError
         nbs, ncs = len(sc.boxes), len(sc.cylinders)
-        self.boxes, self.cyls = _with_rows(self.boxes, nbs + n_rb), _with_rows(self.cyls, ncs)
+        self.boxes, self.cyls = _with_rows(self.boxes, nbs + n_rb), _with_rows(self.cyls, ncs + P)
         self.boxes[e], self.cyls[e] = 0.0, 0.0
         self.boxes[e, :nbs], self.cyls[e, :ncs] = sc.boxes, sc.cylinders
         self.static_nb[e], self.static_nc[e] = nbs, ncs
-        self.nb[e], self.nc[e] = nbs + n_rb, ncs
+        self.nb[e], self.nc[e] = nbs + n_rb, ncs + P
+        if P:
+            self.cyls[e, ncs:, 2], self.cyls[e, ncs:, 4] = self.pedestrian_radius, PEDESTRIAN_HEIGHT
+            self.crowd.set_routes(e, *pedestrian_routes(sc, picked))
+            caps = capsules_from_prisms(sc.boxes, sc.cylinders, PEDESTRIAN_HEIGHT)
+            self._caps = _with_rows(self._caps, len(caps) + n_rb)
+            self._caps[e] = 0.0
+            self._caps[e, :len(caps)] = caps
+            self.n_static_caps[e], self.n_caps[e] = len(caps), len(caps) + n_rb
         self.scenarios[e] = sc
-        self.spawners[e] = Spawner(sc, self.robot.radius, self.robot.height)
+        self.spawners[e] = Spawner(sc, self.robot.radius, self.robot.height, pedestrians=picked,
+                                   pedestrian_radius=self.pedestrian_radius)
+
+    def pedestrian_slots(self) -> np.ndarray:
+        """(E, P) the columns of :attr:`cyls` that hold each env's pedestrians (after its world's
+        static cylinders)."""
+        return self.static_nc[:, None] + np.arange(self.num_pedestrians)[None, :]
+
+    def pedestrian_cylinders(self) -> np.ndarray:
+        """(E, P, 5) each env's pedestrians as the cylinders the sensor and collisions see."""
+        return self.cyls[np.arange(self.num_envs)[:, None], self.pedestrian_slots()]
 
     def random_boxes(self, e: int) -> np.ndarray:
         """(n, 7) env ``e``'s random boxes of the current episode."""
@@ -132,8 +151,7 @@ class BatchedWorld:
         return self.boxes[e, nbs:nbs + self.num_random_boxes]
 
     def _sync_pedestrians(self) -> None:
-        ncs = self.num_static_cyls
-        self.cyls[:, ncs:, 0:2] = self.crowd.pos
+        self.cyls[np.arange(self.num_envs)[:, None], self.pedestrian_slots(), 0:2] = self.crowd.pos
 
     def step(self, v: np.ndarray, w: np.ndarray, active: np.ndarray | None = None) -> None:
         """Move every active env's robot with (v, w) for one control period, then the crowd."""
@@ -161,12 +179,12 @@ class BatchedWorld:
         and (E,) to the nearest pedestrian (inf without pedestrians). Negative = overlap."""
         fp = self._footprint
         if fp is not None:  # the rectangle: pedestrians are among the cylinders, after the static ones
-            ncs = self.num_static_cyls
             d = footprint_clearance(self.pose, fp, self.boxes, self.nb, self.cyls, self.nc, self.robot.height)
             if not self.num_pedestrians:
                 return d, np.full(self.num_envs, np.inf)
             dp = footprint_clearance(self.pose, fp, self.boxes[:, :0], np.zeros(self.num_envs, np.int64),
-                                     self.cyls[:, ncs:], self.nc - ncs, self.robot.height)
+                                     self.pedestrian_cylinders(), np.full(self.num_envs, self.num_pedestrians),
+                                     self.robot.height)
             return d, dp
         pts = self.pose[:, None, :2].copy()
         d = clearance(pts, self.boxes, self.nb, self.cyls, self.nc, self.robot.height)[:, 0] - self.robot.radius
@@ -228,11 +246,11 @@ class BatchedWorld:
         """Index (0..num_pedestrians-1) of the pedestrian nearest to env ``e``'s robot, measured
         as collisions are (disc centre or footprint); -1 without pedestrians. At a pedestrian
         collision: the one that was hit."""
-        ncs, P = self.num_static_cyls, self.num_pedestrians
+        P = self.num_pedestrians
         if P == 0:
             return -1
         x, y = self.pose[e, :2]
-        peds = self.cyls[e, ncs:ncs + P]
+        peds = self.cyls[e, self.static_nc[e]:self.static_nc[e] + P]
         if self._footprint is None:
             return int(np.argmin(np.hypot(peds[:, 0] - x, peds[:, 1] - y) - peds[:, 2]))
         return int(np.argmin([self._body_clearance(e, self.boxes[e, :0], peds[i:i + 1]) for i in range(P)]))
@@ -249,11 +267,10 @@ class BatchedWorld:
         within ``margin`` of a pedestrian's cylinder (side and height). What the policy could
         have seen of each, not a line-of-sight test: occluded or out-of-view pedestrians have no
         points, nor do those the cloud's random downsampling missed."""
-        ncs, P = self.num_static_cyls, self.num_pedestrians
-        if P == 0:
+        if self.num_pedestrians == 0:
             return np.zeros((self.num_envs, 0), bool)
         # floor_z: an empty cloud is all zeros (no return at all), never a point on anything
-        peds = np.ascontiguousarray(self.cyls[:, ncs:ncs + P])
+        peds = np.ascontiguousarray(self.pedestrian_cylinders())
         return points_on_cylinders(self.pose, np.asarray(points, np.float32), peds, margin,
                                    self.sensor.cfg.floor_z) >= min_points
 
