@@ -89,12 +89,13 @@ def other_room(world: str, start, goal) -> bool | None:
 
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
                     progress: bool = False, subgoals: float | None = None, batch: int = WORLD_BATCH,
-                    deterministic: bool = True) -> dict:
+                    deterministic: bool = True, max_steps: int | None = None) -> dict:
     """``source`` (a policy file or a planner's name) on world ``i`` of ``benchmark``
     (:data:`BENCHMARKS`) for each ``i`` in ``ids``; a JSON-ready report (the module docstring).
     ``subgoals``: :attr:`~bevnav.task.EnvSpec.subgoals` (None: the policy's own). ``batch``
     worlds play at once (:func:`play_worlds`). ``deterministic=False`` samples the policy's
-    actions (torch's generator seeded 0 first, so a rerun samples the same)."""
+    actions (torch's generator seeded 0 first, so a rerun samples the same). ``max_steps``: the
+    episode limit (None: :data:`BARN_STEPS` for BARN, :data:`PROC_STEPS` for procedural worlds)."""
     if benchmark not in BENCHMARKS:
         raise BevnavError(f"--benchmark {benchmark}: choose from {', '.join(BENCHMARKS)}")
     barn = benchmark == "barn"
@@ -102,7 +103,8 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     if not deterministic:
         torch.manual_seed(0)
     name = (lambda i: f"barn:{i}") if barn else (lambda i: f"{benchmark}:{HELD_OUT + i}")
-    spec = policy.env.for_evaluation(world=name(ids[0]), max_steps=BARN_STEPS if barn else PROC_STEPS,
+    max_steps = max_steps or (BARN_STEPS if barn else PROC_STEPS)
+    spec = policy.env.for_evaluation(world=name(ids[0]), max_steps=max_steps,
                                      collision=collision, **({} if subgoals is None else {"subgoals": subgoals}))
     rows = []
     for i, e in zip(ids, play_worlds(policy, spec, [name(i) for i in ids], device, deterministic, batch, progress)):
@@ -125,7 +127,7 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     out = {"benchmark": benchmark, "checkpoint": str(source), "method": policy.method, "sensor": policy.env.sensor,
            "collision_model": collision, "subgoals": spec.subgoals, "deterministic": deterministic,
            "worlds": ids, "num_worlds": n,
-           "max_steps": BARN_STEPS if barn else PROC_STEPS,
+           "max_steps": max_steps,
            "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal"}
     apart = [r["success"] for r in rows if r.get("other_room")]
     if apart:

@@ -123,6 +123,11 @@ def test_eval_benchmark_proc_plays_one_episode_in_each_held_out_world(tmp_path):
     m = report["metrics"]
     assert m["sr"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0) and "score" not in m
     assert all(r["success"] + r["collision"] + r["timeout"] == 1 for r in report["per_world"])
+    # --max-steps: another limit than the set's own
+    assert main(["eval", "--planner", "dwa", "--benchmark", "proc:pillars", "--worlds", "0-1", "--collision", "disc",
+                 "--max-steps", "20", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["max_steps"] == 20 and all(r["time_s"] <= 2.0 for r in report["per_world"])
 
 
 def test_a_rooms_world_set_reports_sr_where_the_goal_lies_in_another_room(tmp_path):

@@ -28,7 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_spec_arguments(p, ("world", "pedestrians", "max_steps", "collision", "subgoals"),
                        defaults={"world": "the policy's training world",
                                  "collision": "the policy's training model; footprint for --benchmark barn",
-                                 "subgoals": "the policy's training setting, 0 without"})
+                                 "subgoals": "the policy's training setting, 0 without",
+                                 "max_steps": "500; with --benchmark: 1000 for barn (its 100 s), 500 for proc:FAMILY"})
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode set (default 0)")
     p.add_argument("--num-envs", type=int, default=10, help="parallel envs; part of the episode set's definition")
@@ -97,7 +98,7 @@ def run_benchmark(checkpoint, args: argparse.Namespace) -> int:
     ids = parse_worlds(spec) if barn else parse_ids(spec)
     report = evaluate_worlds(checkpoint, args.benchmark, ids, collision=args.collision or "footprint",
                              device=args.device, progress=True, subgoals=args.subgoals,
-                             deterministic=not args.stochastic)
+                             deterministic=not args.stochastic, max_steps=args.max_steps)
     print(json.dumps({k: v for k, v in report.items() if k != "per_world"}, indent=2))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
