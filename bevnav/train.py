@@ -32,15 +32,16 @@ from bevnav.atomic import atomic_write_text
 from bevnav.envs import make_vec_env
 from bevnav.errors import BevnavError
 from bevnav.evaluate import run_episodes, summarize
-from bevnav.rl.acting import FrameStack, agent_policy, obs_to_torch
+from bevnav.init_from import init_from_policy, learned_on_differences
 from bevnav.machine import log_machine
+from bevnav.rl.acting import FrameStack, agent_policy, obs_to_torch
 from bevnav.rl.replay import ReplayBuffer, stored_shapes
 from bevnav.rl.sac import SACAgent
 from bevnav.runlock import run_lock
 from bevnav.runlog import (EVAL_FIELDS, PHASES, TRAIN_FIELDS, CSVLog, TrainClock, loss_fields, next_mark, round_log,
                            tensorboard_writer)
-from bevnav.runs import (TrainConfig, export_policy, init_from_policy, load_agent_state, load_checkpoint,
-                         policy_snapshot_path, read_config, resolve_device, save_checkpoint, learned_on_differences,
+from bevnav.runs import (TrainConfig, export_policy, load_agent_state, load_checkpoint,
+                         policy_snapshot_path, read_config, resolve_device, save_checkpoint,
                          set_np_rng_state, write_config)
 
 

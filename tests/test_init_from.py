@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from bevnav.rl.sac import SACAgent
-from bevnav.runs import CheckpointError, export_policy, init_from_policy, load_policy, learned_on_differences
+from bevnav.init_from import init_from_policy, learned_on_differences
+from bevnav.runs import CheckpointError, export_policy, load_policy
 from bevnav.pretrained import pretrained_path
 from bevnav.train import TrainLoop
 from tests.tiny import tiny_goal_ahead_config

@@ -339,11 +339,8 @@ class Crowd:
         if routes.ndim != 3 or routes.shape[0] != P or routes.shape[2] != 3 or route_len.shape != (P,):
             raise ValueError(f"set_routes: env {e} has {P} pedestrians, got routes {routes.shape} and lengths "
                              f"{route_len.shape}")
-        W = max(self.routes.shape[2], routes.shape[1])
-        if W > self.routes.shape[2]:  # wider routes: pad every env's
-            grown = np.zeros((self.num_envs, P, W, 3))
-            grown[:, :, :self.routes.shape[2]] = self.routes
-            self.routes = grown
+        if routes.shape[1] > self.routes.shape[2]:  # wider routes: pad every env's
+            self.routes = np.pad(self.routes, ((0, 0), (0, 0), (0, routes.shape[1] - self.routes.shape[2]), (0, 0)))
         self.routes[e] = 0.0
         self.routes[e, :, :routes.shape[1]] = routes
         self.route_len[e] = route_len
