@@ -106,6 +106,8 @@ class TrainConfig:
                                       "latents (SEER; 0: never)", metavar="STEP")
     frozen_updates_per_step: float = _flag(1.0, "gradient updates per env step once frozen")
     frozen_batch_size: int = _flag(256, "batch size once frozen")
+    frozen_buffer_size: int = _flag(0, "once frozen, keep latents only (no clouds or images) in a replay of this "
+                                       "many rows, the newest rows carried over (0: the replay as it is)")
     # fine-tuning (init_from_policy): a policy file's encoder and actor start the run; a fresh
     # critic trains alone for the first init_hold env steps (warm-up included), so that its random
     # gradients do not unlearn the actor, and the warm-up acts with the policy, not at random
@@ -125,7 +127,7 @@ class TrainConfig:
             if getattr(self, name) < 1:
                 raise BevnavError(f"{name}: must be >= 1, got {getattr(self, name)}")
         for name in ("warmup", "updates_per_step", "threads", "eval_every_s", "time_budget_s", "freeze_encoder_at",
-                     "frozen_updates_per_step"):
+                     "frozen_updates_per_step", "frozen_buffer_size"):
             if getattr(self, name) < 0:
                 raise BevnavError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if 0 < self.freeze_encoder_at < self.warmup:

@@ -178,7 +178,9 @@ class TrainLoop:
         set_np_rng_state(self.rng, ckpt["rng"]["numpy"])
         torch.set_rng_state(ckpt["rng"]["torch"])
         self.step, self.updates = int(ckpt["step"]), int(ckpt["updates"])
-        if (out / "replay.npz").exists():
+        if (out / "replay.npz").exists() and cfg.frozen_buffer_size and self.step > cfg.freeze_encoder_at > 0:
+            self.buffer = ReplayBuffer.from_file(out / "replay.npz")  # latents only, as the freeze left it
+        elif (out / "replay.npz").exists():
             self.buffer.load(out / "replay.npz")
         else:  # e.g. a checkpoint copied to a new machine without its (large) replay buffer
             self.refill_until = self.step + cfg.warmup
@@ -226,6 +228,8 @@ class TrainLoop:
     def freeze(self) -> None:
         """SEER: freeze the encoder, store every replay row's latent, switch to the frozen update plan."""
         freeze_encoder(self.agent, self.buffer, self.device, self.fs)
+        if self.cfg.frozen_buffer_size and self.agent.encoder.modality in self.buffer.obs:
+            self.buffer = self.buffer.resized(self.cfg.frozen_buffer_size, drop=("points", "depth"))
         self.ratio, self.sample_kw = update_plan(self.cfg, self.agent.frozen, self.buffer)
         print(f"bevnav train: encoder frozen at step {self.step}; actor and critic train on stored latents",
               flush=True)

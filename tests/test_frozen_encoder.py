@@ -168,3 +168,40 @@ def test_train_flags_and_recipe_set_the_freeze(argv, expected):
     add_arguments(parser)
     cfg = config_from_args(parser.parse_args(argv))
     assert (cfg.freeze_encoder_at, cfg.frozen_updates_per_step, cfg.frozen_batch_size) == expected
+
+
+def test_a_resized_replay_keeps_the_rows_in_order_without_the_dropped_entries_and_goes_on():
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(20, 2, {"points": (4, 3), "goal": (2,)}, 2)
+    for t in range(13):  # 13 steps into a 10-row ring: it has wrapped
+        buf.add({"points": rng.normal(size=(2, 4, 3)), "goal": np.full((2, 2), t)}, np.full((2, 2), t),
+                np.full(2, t), np.zeros(2, bool), np.zeros(2, bool), np.array([True, t % 5 != 4]))
+    big = buf.resized(60, drop=("points",))
+    assert set(big.obs) == {"goal"} and big.rows == 30 and big.count == 10 and big.pos == 10
+    assert big.reward[:10, 0].tolist() == list(range(3, 13))  # oldest first
+    assert np.array_equal(big.episode[:10], buf.episode[(buf.pos + np.arange(10)) % 10])
+    small_ = buf.resized(8)  # fewer rows: the newest
+    assert small_.count == 4 and small_.pos == 0 and small_.reward[:, 1].tolist() == [9, 10, 11, 12]
+    big.add({"goal": np.full((2, 2), 13)}, np.zeros((2, 2)), np.full(2, 13), np.zeros(2, bool), np.zeros(2, bool),
+            np.ones(2, bool))
+    assert big.reward[10].tolist() == [13, 13] and big.episode[10, 1] == buf._next_episode[1]
+    # samples follow episodes across the copy: 3-step returns sum rewards of rows that follow each other
+    batch = big.sample(64, rng=np.random.default_rng(1), n_step=3, gamma=0.5)
+    t, m = batch["obs"]["goal"][:, 0].numpy(), np.round(np.log2(1 / batch["discount"].numpy())).astype(int)
+    expected = [sum(0.5 ** j * (ti + j) for j in range(mi)) for ti, mi in zip(t, m)]
+    assert batch["reward"].numpy() == pytest.approx(expected) and (m == 3).any()
+    assert np.array_equal(batch["next_obs"]["goal"][:, 0].numpy(), t + m)  # o_{t+m}: the row m steps on
+
+
+def test_once_frozen_the_replay_keeps_latents_only_and_a_resume_goes_on_from_them(tmp_path, open_world, capsys):
+    full = frozen_run(tmp_path / "full", open_world, steps=90, frozen_buffer_size=4000)
+    train(full, progress=False)
+    assert "encoder frozen at step 60" in capsys.readouterr().out
+    part = frozen_run(tmp_path / "part", open_world, steps=80, checkpoint_every=80, frozen_buffer_size=4000)
+    train(part, progress=False)
+    saved = ReplayBuffer.from_file(tmp_path / "part" / "replay.npz")
+    assert "points" not in saved.obs and "latent" in saved.obs and saved.capacity == 4000 and saved.count == 40
+    part.steps = 90
+    train(part, resume=True, progress=False)
+    loss = lambda run: {r["step"]: r["critic_loss"] for r in csv.DictReader(open(tmp_path / run / "losses.csv"))}
+    assert loss("full")["82"] == loss("part")["82"]  # the same agent and the same (latent) replay

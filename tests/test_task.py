@@ -122,7 +122,7 @@ TRAIN_CHANGED = {"method": "sac-b", "steps": 1234, "seed": 7, "out": "runs/x", "
                  "num_envs": 3, "warmup": 50, "updates_per_step": 0.75, "buffer_size": 5000, "eval_every": 999,
                  "eval_episodes": 3, "checkpoint_every": 777, "save_buffer": False, "keep_policies": False,
                  "log_every": 55, "threads": 1, "freeze_encoder_at": 2000, "frozen_updates_per_step": 2.0,
-                 "frozen_batch_size": 64, "init_from": "pretrained", "init_hold": 100}
+                 "frozen_batch_size": 64, "frozen_buffer_size": 50000, "init_from": "pretrained", "init_hold": 100}
 SAC_CHANGED = {"k": 2, "aux_rows": 16, "n_step": 2, "pool": "max", "shift": 0.05, "lr_decay_every": 100}
 
 

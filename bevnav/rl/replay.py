@@ -227,6 +227,37 @@ class ReplayBuffer:
         self.obs[name] = np.zeros((self.rows, self.num_envs, *shape), dtype)
         return self.obs[name]
 
+    def resized(self, capacity: int, drop: tuple[str, ...] = ()) -> "ReplayBuffer":
+        """A buffer of ``capacity`` rows holding this one's rows, oldest first, without the
+        observation entries in ``drop`` (the newest rows where fewer fit); the next row it writes
+        follows the newest. Once the encoder is frozen its inputs are dead weight: 10 KiB a row
+        with past clouds against 0.2 KiB for a latent, so the same memory holds 50x the history."""
+        kept = {k: v for k, v in self.obs.items() if k not in drop}
+        out = ReplayBuffer(capacity, self.num_envs, {k: v.shape[2:] for k, v in kept.items()}, self.action.shape[2],
+                           {k: v.dtype for k, v in kept.items()})
+        order = (self.pos - self.count + np.arange(self.count)) % self.rows  # oldest first
+        order = order[max(0, len(order) - out.rows):]
+        n = len(order)
+        for k, v in kept.items():
+            out.obs[k][:n] = v[order]
+        for name in ("action", "reward", "terminated", "truncated", "is_transition", "episode"):
+            getattr(out, name)[:n] = getattr(self, name)[order]
+        out.pos, out.count = n % out.rows, n
+        out._next_episode[...], out._episode_counter = self._next_episode, self._episode_counter
+        return out
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike) -> "ReplayBuffer":
+        """The buffer :meth:`save` wrote to ``path``, with the rows and entries the file holds
+        (e.g. one :meth:`resized` after the freeze)."""
+        with np.load(path) as z:
+            R, E = z["reward"].shape
+            entries = {n[len("obs/"):]: (z[n].shape[2:], z[n].dtype) for n in z.files if n.startswith("obs/")}
+            action_dim = z["action"].shape[2]
+        buf = cls(R * E, E, {k: s for k, (s, _) in entries.items()}, action_dim, {k: d for k, (_, d) in entries.items()})
+        buf.load(path)
+        return buf
+
     def written_rows(self) -> np.ndarray:
         """Indices of the rows written so far (every row once the ring has wrapped)."""
         return np.arange(self.count)
