@@ -207,18 +207,14 @@ def table_command(argv: list[str]) -> list[str]:
     has every row), ``--report-only``, ``--eval-only``, ``--same-code``, ``--dry-run``, ``--results``
     (where the reports go, not how the runs were made) and an ``--out`` of the repo's runs (so the
     reports written from :data:`ARTIFACTS_OUT` are the ones written from :data:`DEFAULT_OUT`)."""
+    dropped = ("--report-only", "--eval-only", "--same-code", "--dry-run")
     out, i = [], 0
     while i < len(argv):
-        a = argv[i]
-        flag, _, value = a.partition("=")
-        takes_value = flag in ("--methods", "--results", "--out") and not value
+        flag, eq, value = argv[i].partition("=")
+        takes_value = flag in ("--methods", "--results", "--out") and not eq  # the value is the next word
         if takes_value:
             value = argv[i + 1] if i + 1 < len(argv) else ""
-        if flag in ("--methods", "--results") or (flag == "--out" and _repo_runs(value)):
-            pass
-        elif a in ("--report-only", "--eval-only", "--same-code", "--dry-run"):
-            pass
-        else:
-            out += [a, value] if takes_value else [a]
+        if not (flag in ("--methods", "--results") or (flag == "--out" and _repo_runs(value)) or argv[i] in dropped):
+            out += argv[i:i + 2] if takes_value else [argv[i]]
         i += 2 if takes_value else 1
     return out
