@@ -50,6 +50,49 @@ def test_a_robot_that_strays_from_its_path_gets_a_new_one_from_where_it_is():
     assert nearest_segment(w.paths[0], far[0])[1] < 1e-9
 
 
+def test_remaining_length_goes_along_the_path():
+    from bevnav.robot.paths import remaining_length
+
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])  # an L: 4 m
+    assert remaining_length(path, np.array([0.0, 0.0])) == pytest.approx(4.0)
+    assert remaining_length(path, np.array([1.0, 0.5])) == pytest.approx(0.5 + 1.0 + 2.0)  # off the first leg
+    assert remaining_length(path, np.array([2.0, 1.0]), first=1) == pytest.approx(1.0)
+    assert remaining_length(path, np.array([3.0, 3.0])) == pytest.approx(np.hypot(1.0, 1.0))  # past the end
+
+
+def test_with_subgoals_progress_is_measured_along_the_path_not_straight_at_the_goal():
+    """A robot that follows its path through a door away from the goal is rewarded for it: the
+    shaping's d_prev - d is the remaining path's, as the subgoals lead (rooms: goals behind walls)."""
+    from bevnav.robot.paths import remaining_length
+
+    env = make_vec_env(WORLD, num_envs=4, seed=3, subgoals=2.0, velocity_weight=0.0, progress_weight=1.0)
+    env.reset(seed=3)
+    w, core = env.core.world, env.core
+    seen_detour = False
+    for e in range(4):  # carry each robot 0.3 m along its path, from a point where the path turns away
+        path = w.paths[e]
+        for k in range(1, len(path) - 1):
+            a, b = path[k], path[k + 1]
+            step = (b - a) / np.linalg.norm(b - a) * min(0.3, np.linalg.norm(b - a))
+            if np.linalg.norm(b - w.goal[e]) > np.linalg.norm(a - w.goal[e]) + 0.05:
+                break
+        else:
+            continue
+        seen_detour = True
+        core.path_segment[e] = k
+        old = np.tile(w.pose[:, :2], 1)
+        old[e] = a
+        w.pose[e, :2] = a + step
+        active = np.zeros(4, bool)
+        active[e] = True
+        core.prev_dist[e] = np.linalg.norm(a - w.goal[e])
+        progress = core.path_progress(old, active)
+        assert progress[e] == pytest.approx(np.linalg.norm(step), abs=1e-6)  # along: +0.3 m
+        assert np.linalg.norm(w.pose[e, :2] - w.goal[e]) > core.prev_dist[e]  # straight at the goal: further
+        assert progress[e] == pytest.approx(remaining_length(path, a, k) - remaining_length(path, a + step, k))
+    assert seen_detour
+
+
 def test_subgoals_are_a_flag_of_train_and_eval_and_refuse_a_negative_distance():
     from bevnav.errors import BevnavError
     from bevnav.task import EnvSpec
@@ -57,3 +100,16 @@ def test_subgoals_are_a_flag_of_train_and_eval_and_refuse_a_negative_distance():
     assert EnvSpec(subgoals=3.0).for_evaluation().subgoals == 3.0  # a policy is evaluated as it trained
     with pytest.raises(BevnavError, match="subgoals: must be >= 0"):
         EnvSpec(subgoals=-1.0)
+
+
+def test_a_subgoal_step_is_rewarded_with_the_progress_along_the_path():
+    from bevnav.robot.paths import remaining_length
+
+    env = make_vec_env(WORLD, num_envs=4, seed=3, subgoals=2.0, velocity_weight=0.0, progress_weight=1.0)
+    env.reset(seed=3)
+    w, core = env.core.world, env.core
+    paths, segs, old = [p.copy() for p in w.paths], core.path_segment.copy(), w.pose[:, :2].copy()
+    _, reward, term, trunc, _ = env.step(np.tile([0.0, 0.3], (4, 1)).astype(np.float32))
+    expected = [remaining_length(p, o, s) - remaining_length(p, x, s) for p, o, s, x in zip(paths, old, segs, w.pose[:, :2])]
+    live = ~(term | trunc)
+    assert np.allclose(reward[live], np.array(expected)[live], atol=1e-6)

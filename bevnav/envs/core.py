@@ -22,7 +22,7 @@ from gymnasium import spaces
 from bevnav.errors import ScenarioError
 from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_action  # noqa: F401 - re-exported
 from bevnav.robot.history import CloudHistory
-from bevnav.robot.paths import nearest_segment, point_along
+from bevnav.robot.paths import nearest_segment, point_along, remaining_length
 from bevnav.sim.procedural import HELD_OUT, parse_proc_name
 from bevnav.sim.scenario import load_scenario
 from bevnav.sim.world import BatchedWorld
@@ -37,14 +37,15 @@ INFO_KEYS = ("is_success", "collision", "timeout", "path_length", "optimal_path_
 REPLAN_DISTANCE = 1.0
 
 
-def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig):
+def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig, progress=None):
     """Paper eq. 1 on arrays: ``(reward, success, collision)``. Success (``dist < goal_radius``)
     wins over a collision in the same step; otherwise the shaping
-    ``velocity_weight * (v - |w|) + progress_weight * (d_prev - d)``."""
+    ``velocity_weight * (v - |w|) + progress_weight * (d_prev - d)``; ``progress`` replaces
+    ``d_prev - d`` where given (with subgoals: the progress along the planned path)."""
     success = np.asarray(dist) < rc.goal_radius
     collision = ~success & np.asarray(collided, bool)
-    shaping = (rc.velocity_weight * (np.asarray(v) - np.abs(w))
-               + rc.progress_weight * (np.asarray(prev_dist) - np.asarray(dist)))
+    progress = np.asarray(prev_dist) - np.asarray(dist) if progress is None else np.asarray(progress)
+    shaping = rc.velocity_weight * (np.asarray(v) - np.abs(w)) + rc.progress_weight * progress
     reward = np.where(success, rc.goal_reward, np.where(collision, rc.collision_reward, shaping))
     return reward, success, collision
 
@@ -199,6 +200,19 @@ class NavCore:
             out[k] = point_along(w.paths[e], xy, seg, self.spec.subgoals)
         return out
 
+    def path_progress(self, old: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """(E,) how much nearer each robot came to its goal this step going along the path its
+        subgoals follow (:func:`~bevnav.robot.paths.remaining_length` from ``old`` and from
+        where it stands, on the same path), the straight-line progress where there is no path.
+        Straight-line progress would punish the detour through a door that the subgoals lead."""
+        w = self.world
+        out = self.prev_dist - w.goal_polar()[:, 0]
+        for e in np.flatnonzero(active):
+            if w.paths[e] is not None:
+                seg = self.path_segment[e]
+                out[e] = remaining_length(w.paths[e], old[e], seg) - remaining_length(w.paths[e], w.pose[e, :2], seg)
+        return out
+
     def step(self, actions: np.ndarray, active: np.ndarray | None = None):
         """Apply (E, 2) checked actions to the envs in ``active`` (all by default).
 
@@ -213,7 +227,8 @@ class NavCore:
         moved = np.hypot(*(w.pose[:, :2] - old).T)
         dist = w.goal_polar()[:, 0]
         clear, ped = w.clearances()
-        reward, success, collision = eq1_reward(v, om, dist, self.prev_dist, clear < 0.0, rc)
+        progress = self.path_progress(old, active) if self.spec.subgoals else None
+        reward, success, collision = eq1_reward(v, om, dist, self.prev_dist, clear < 0.0, rc, progress)
         success, collision = active & success, active & collision
         reward = np.where(active, reward, 0.0)
         self.steps += active

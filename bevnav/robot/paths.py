@@ -35,6 +35,16 @@ def point_along(path: np.ndarray, xy, segment: int, ahead: float) -> np.ndarray:
     return path[-1].copy()
 
 
+def remaining_length(path: np.ndarray, xy, first: int = 0) -> float:
+    """How far ``xy`` is from the end of ``path`` going along it: to its projection onto the
+    nearest segment from index ``first`` on, then along the path to its end (the distance a
+    robot that follows the path still has to go; :func:`nearest_segment`'s search)."""
+    seg, off = nearest_segment(path, xy, first)
+    a, b = path[seg], path[seg + 1]
+    here = a + (b - a) * float(np.clip(np.dot(xy - a, b - a) / max(float(np.dot(b - a, b - a)), 1e-12), 0.0, 1.0))
+    return off + math.hypot(*(b - here)) + polyline_length(path[seg + 1:])
+
+
 def polyline_length(pts: np.ndarray) -> float:
     """Length of the polyline through ``pts`` ``(K, 2)``, its segments summed in order."""
     total = 0.0
