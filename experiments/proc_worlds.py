@@ -10,6 +10,7 @@ Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pret
     bevnav eval POLICY --benchmark barn --worlds 0-199 --stochastic --json NAME/barn-stochastic.json
     bevnav eval POLICY --benchmark proc:clutter --worlds 0-99 --json NAME/proc-clutter.json
     bevnav eval POLICY --benchmark proc:field --worlds 0-99 --json NAME/proc-field.json
+    bevnav eval POLICY --benchmark proc:field --worlds 0-99 --max-steps 1000 --json NAME/proc-field-1000.json
     bevnav eval POLICY --benchmark proc:mix --worlds 0-99 --json NAME/proc-mix.json
     bevnav eval POLICY --benchmark proc:rooms --worlds 0-99 [--subgoals 3] --json NAME/proc-rooms[-subgoals].json
     bevnav map --world square --out maps/square.yaml        # the map round trip:
@@ -31,7 +32,7 @@ from bevnav.reproduce.paired import compare_reports
 from bevnav.sim.procedural import MIXES, mix_family
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
-SETS = ["barn", "barn-stochastic", "proc-clutter", "proc-field", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
+SETS = ["barn", "barn-stochastic", "proc-clutter", "proc-field", "proc-field-1000", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
         "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
 
 
