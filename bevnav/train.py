@@ -178,10 +178,11 @@ class TrainLoop:
         set_np_rng_state(self.rng, ckpt["rng"]["numpy"])
         torch.set_rng_state(ckpt["rng"]["torch"])
         self.step, self.updates = int(ckpt["step"]), int(ckpt["updates"])
-        if (out / "replay.npz").exists() and cfg.frozen_buffer_size and self.step > cfg.freeze_encoder_at > 0:
-            self.buffer = ReplayBuffer.from_file(out / "replay.npz")  # latents only, as the freeze left it
-        elif (out / "replay.npz").exists():
-            self.buffer.load(out / "replay.npz")
+        replay = out / "replay.npz"
+        if replay.exists() and cfg.frozen_buffer_size and self.step > cfg.freeze_encoder_at > 0:
+            self.buffer = ReplayBuffer.from_file(replay)  # latents only, as the freeze left it
+        elif replay.exists():
+            self.buffer.load(replay)
         else:  # e.g. a checkpoint copied to a new machine without its (large) replay buffer
             self.refill_until = self.step + cfg.warmup
             print(f"bevnav train: {out}: no replay.npz; refilling the replay with {cfg.warmup} env steps "

@@ -114,10 +114,8 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
         if barn:
             row.update(reference_path_length=round(reference_path_length(i), 2),
                        score=round(barn_score(e.success, e.time, i), 4))
-        if not barn:
-            elsewhere = other_room(name(i), e.trajectory[0], e.goal)
-            if elsewhere is not None:
-                row["other_room"] = elsewhere
+        elif (elsewhere := other_room(name(i), e.trajectory[0], e.goal)) is not None:
+            row["other_room"] = elsewhere
         rows.append(row)
     n = len(rows)
     count = lambda k: sum(r[k] for r in rows)

@@ -86,7 +86,7 @@ def test_with_subgoals_progress_is_measured_along_the_path_not_straight_at_the_g
         active = np.zeros(4, bool)
         active[e] = True
         core.prev_dist[e] = np.linalg.norm(a - w.goal[e])
-        progress = core.path_progress(old, active)
+        progress = core.path_progress(old, w.goal_polar()[:, 0], active)
         assert progress[e] == pytest.approx(np.linalg.norm(step), abs=1e-6)  # along: +0.3 m
         assert np.linalg.norm(w.pose[e, :2] - w.goal[e]) > core.prev_dist[e]  # straight at the goal: further
         assert progress[e] == pytest.approx(remaining_length(path, a, k) - remaining_length(path, a + step, k))

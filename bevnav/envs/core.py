@@ -200,13 +200,14 @@ class NavCore:
             out[k] = point_along(w.paths[e], xy, seg, self.spec.subgoals)
         return out
 
-    def path_progress(self, old: np.ndarray, active: np.ndarray) -> np.ndarray:
+    def path_progress(self, old: np.ndarray, dist: np.ndarray, active: np.ndarray) -> np.ndarray:
         """(E,) how much nearer each robot came to its goal this step going along the path its
         subgoals follow (:func:`~bevnav.robot.paths.remaining_length` from ``old`` and from
-        where it stands, on the same path), the straight-line progress where there is no path.
-        Straight-line progress would punish the detour through a door that the subgoals lead."""
+        where it stands, on the same path), the straight-line progress (to ``dist``, this step's
+        goal distances) where there is no path. Straight-line progress would punish the detour
+        through a door that the subgoals lead."""
         w = self.world
-        out = self.prev_dist - w.goal_polar()[:, 0]
+        out = self.prev_dist - dist
         for e in np.flatnonzero(active):
             if w.paths[e] is not None:
                 seg = self.path_segment[e]
@@ -227,7 +228,7 @@ class NavCore:
         moved = np.hypot(*(w.pose[:, :2] - old).T)
         dist = w.goal_polar()[:, 0]
         clear, ped = w.clearances()
-        progress = self.path_progress(old, active) if self.spec.subgoals else None
+        progress = self.path_progress(old, dist, active) if self.spec.subgoals else None
         reward, success, collision = eq1_reward(v, om, dist, self.prev_dist, clear < 0.0, rc, progress)
         success, collision = active & success, active & collision
         reward = np.where(active, reward, 0.0)

@@ -20,13 +20,17 @@ def nearest_segment(path: np.ndarray, xy, first: int = 0) -> tuple[int, float]:
     return first + i, float(d[i])
 
 
+def _projection(path: np.ndarray, xy, segment: int) -> np.ndarray:
+    """The point of segment ``path[segment]`` -> ``path[segment + 1]`` nearest ``xy``."""
+    a, b = path[segment], path[segment + 1]
+    ab = b - a
+    return a + ab * float(np.clip(np.dot(xy - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+
+
 def point_along(path: np.ndarray, xy, segment: int, ahead: float) -> np.ndarray:
     """The point ``ahead`` metres along ``path`` from ``xy``'s projection onto its segment
     ``segment`` (the path's end when it is nearer): a pure-pursuit lookahead point."""
-    a, b = path[segment], path[segment + 1]
-    ab = b - a
-    t = float(np.clip(np.dot(xy - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
-    here, left = a + t * ab, ahead
+    here, left = _projection(path, xy, segment), ahead
     for k in range(segment + 1, len(path)):
         step = math.hypot(*(path[k] - here))
         if step >= left:
@@ -40,9 +44,7 @@ def remaining_length(path: np.ndarray, xy, first: int = 0) -> float:
     nearest segment from index ``first`` on, then along the path to its end (the distance a
     robot that follows the path still has to go; :func:`nearest_segment`'s search)."""
     seg, off = nearest_segment(path, xy, first)
-    a, b = path[seg], path[seg + 1]
-    here = a + (b - a) * float(np.clip(np.dot(xy - a, b - a) / max(float(np.dot(b - a, b - a)), 1e-12), 0.0, 1.0))
-    return off + math.hypot(*(b - here)) + polyline_length(path[seg + 1:])
+    return off + math.hypot(*(path[seg + 1] - _projection(path, xy, seg))) + polyline_length(path[seg + 1:])
 
 
 def polyline_length(pts: np.ndarray) -> float:
