@@ -60,6 +60,11 @@ RECIPES: dict[str, dict[str, dict]] = {
     "frozen-memory": {"train": {**_FROZEN["train"], "cloud_history": 3, "history_stride": 3, "history_points": 256},
                       "sac": _FROZEN["sac"]},
 }
+#: ``long``: ``frozen-memory`` for runs of hours: at the freeze the replay keeps latents only, 1M
+#: rows of them (about 0.25 GiB), so that past 100k env steps (about 20 minutes here) the ring no
+#: longer drops the oldest rows; the same run as ``frozen-memory`` until then
+RECIPES["long"] = {"train": {**RECIPES["frozen-memory"]["train"], "frozen_buffer_size": 1_000_000},
+                   "sac": RECIPES["frozen-memory"]["sac"]}
 
 
 def _flag(default, text: str, **more):
