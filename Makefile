@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-all bench results clean
+.PHONY: setup demo test test-all bench results policies clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -40,6 +40,15 @@ results: $(STAMP)
 	$(BIN)/bevnav reproduce all --seeds 3 --report-only --out $(RUNS)
 	$(BIN)/bevnav reproduce all --seeds 3 --collision footprint --report-only --out $(RUNS)
 	$(BIN)/python tools/readme_results.py
+
+# the archived final policies (the 27 reproduce runs and more, 57 MiB) from the `policies` branch
+# into artifacts/runs/ (ignored there): the local branch, else origin's, else one fetched at depth 1
+POLICIES_DEST ?= .
+policies:
+	@ref=$$(git rev-parse -q --verify policies^{commit} || git rev-parse -q --verify origin/policies^{commit} \
+		|| { git fetch -q --depth 1 origin policies && git rev-parse FETCH_HEAD; }) \
+		&& mkdir -p "$(POLICIES_DEST)" && git archive "$$ref" artifacts | tar -x -C "$(POLICIES_DEST)" \
+		&& echo "policies: $$(git ls-tree -r --name-only $$ref artifacts | wc -l) files from $$ref into $(POLICIES_DEST)/artifacts"
 
 clean:
 	rm -rf $(VENV) .pytest_cache "$${XDG_CACHE_HOME:-$$HOME/.cache}/bevnav/numba"

@@ -211,7 +211,8 @@ def load_checkpoint(path) -> dict:
     :class:`CheckpointError` with one line."""
     path = pathlib.Path(path)
     if not path.exists():
-        raise CheckpointError(f"{path}: no such checkpoint")
+        hint = " (the archived policies are on the `policies` branch: `make policies`)" if "artifacts" in path.parts else ""
+        raise CheckpointError(f"{path}: no such checkpoint{hint}")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
