@@ -194,6 +194,18 @@ class _Assignments:
         self.playing[e] = j if j < self.episodes else None
 
 
+def _result(env, e: int, info: dict, ret: float, min_obs: float, min_ped: float, proxemics, hit: dict) -> EpisodeResult:
+    """Env ``e``'s record of the episode that ended this step, with what the loop tracked over it."""
+    return EpisodeResult(
+        success=bool(info["is_success"][e]), collision=bool(info["collision"][e]),
+        timeout=bool(info["timeout"][e]), ret=ret, steps=int(env.core.steps[e]),
+        time=float(info["time"][e]), path_length=float(info["path_length"][e]),
+        optimal_path_length=float(info["optimal_path_length"][e]), min_obstacle_distance=min_obs,
+        min_pedestrian_distance=min_ped, trajectory=list(env.core.trajectories[e]), proxemics=proxemics,
+        motion=motion_metrics(env.core.trajectories[e], env.world.robot.dt),
+        boxes=env.world.random_boxes(e).tolist(), goal=env.world.goal[e].tolist(), **hit)
+
+
 def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_envs: int = 10, frame_stack: int = 1,
                  device="cpu", progress: bool = False, frames: list | None = None,
                  worlds: list[str] | None = None) -> list[EpisodeResult]:
@@ -230,7 +242,6 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
     last_seen = np.where(env.world.pedestrians_in_cloud(obs["points"][:, :n_now]), 0, -1)
     obs_index = np.zeros(num_envs, np.int64)
     zones = ProxemicCounter(num_envs)
-    dt = env.world.robot.dt
     bar = None
     if progress:
         from tqdm import tqdm
@@ -251,17 +262,8 @@ def run_episodes(policy, spec: EnvSpec, episodes: int = 20, seed: int = 0, num_e
         for e in np.flatnonzero(term | trunc):
             if plan.playing[e] is not None:
                 hit = _hit(env.world, e, min_ped[e], last_seen[e], obs_index[e]) if info["collision"][e] else {}
-                results[plan.playing[e]] = EpisodeResult(
-                    success=bool(info["is_success"][e]), collision=bool(info["collision"][e]),
-                    timeout=bool(info["timeout"][e]), ret=float(ret[e]), steps=int(env.core.steps[e]),
-                    time=float(info["time"][e]), path_length=float(info["path_length"][e]),
-                    optimal_path_length=float(info["optimal_path_length"][e]),
-                    min_obstacle_distance=float(min_obs[e]), min_pedestrian_distance=float(min_ped[e]),
-                    trajectory=list(env.core.trajectories[e]),
-                    proxemics=zones.record(e, int(env.core.steps[e])) if P else None,
-                    motion=motion_metrics(env.core.trajectories[e], dt),
-                    boxes=env.world.random_boxes(e).tolist(),
-                    goal=env.world.goal[e].tolist(), **hit)
+                results[plan.playing[e]] = _result(env, e, info, float(ret[e]), float(min_obs[e]), float(min_ped[e]),
+                                                   zones.record(e, int(env.core.steps[e])) if P else None, hit)
                 plan.next(e)
                 if bar:
                     bar.update(1)
