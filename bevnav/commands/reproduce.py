@@ -30,7 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians), table3 (K = 0..3), "
                                  "a comma-separated list of them, or all (the three in one plan: shared runs "
-                                 "trained once, seed 0 of everything before seed 1 of anything)")
+                                 "trained once, seed 0 of everything before seed 1 of anything); barn: the "
+                                 "finished runs' final policies, DWA and the goal-seeker on BARN worlds 0-199 "
+                                 "(footprint collisions; barn.md), training nothing")
     p.add_argument("--seeds", type=int, default=3, help="training seeds per method (default 3)")
     p.add_argument("--preset", default="cpu", choices=list(SCALES), help="network sizes (default cpu)")
     p.add_argument("--steps", type=int, default=200_000, help="env steps per training run (default 200000)")
@@ -61,6 +63,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="print what would be trained and evaluated, then stop; each training's hours are "
                         "estimated from the env steps/s logged under --out (a planning figure, not a benchmark)")
+    p.add_argument("--worlds", default="0-199", help="with barn: BARN world ids (default 0-199, e.g. 0-49)")
     p.add_argument("--report-only", action="store_true", help="write the Markdown from what is done, train nothing")
     p.add_argument("--eval-only", action="store_true",
                    help="run the evaluations of the finished runs that lack them (e.g. after a new --collision), "
@@ -81,16 +84,13 @@ def run(args: argparse.Namespace) -> int:
     from bevnav.reproduce import (ReproduceConfig, execute, load_tables, merge_tables, plan, select_tables,
                                   write_summary, write_table)
     from bevnav.reproduce.runner import JobsFailed, check_ray_address
-    from bevnav.rl.methods import METHODS
 
+    require_positive(args, "seeds", "episodes", "num_cpus")
+    if args.table.strip() == "barn":
+        return run_barn(args)
     tables = full_tables = select_tables(args.table)  # the reports keep every row
     results = args.results or results_dir(args.out)
-    require_positive(args, "seeds", "episodes", "num_cpus")
-    if args.methods:
-        wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
-        bad = [m for m in wanted if m not in METHODS]
-        if bad:
-            raise UserError(f"--methods: unknown method {bad[0]!r} (choose from {', '.join(METHODS)})")
+    if wanted := methods_arg(args):
         tables = [dataclasses.replace(t, rows=[r for r in t.rows if r.method in wanted]) for t in tables]
         tables = [t for t in tables if t.rows]
         if not tables:
@@ -139,6 +139,30 @@ def run(args: argparse.Namespace) -> int:
     if len(full_tables) == len(load_tables()):  # every table: the README's summary of them
         print(f"wrote {write_summary(full_tables, rc, results, command)}")
     return 1 if failed else 0
+
+
+def methods_arg(args: argparse.Namespace) -> list[str] | None:
+    """``--methods`` as a list (None: all); an unknown method is a :class:`UserError`."""
+    from bevnav.cli import UserError
+    from bevnav.rl.methods import METHODS
+
+    if not args.methods:
+        return None
+    wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
+    bad = [m for m in wanted if m not in METHODS]
+    if bad:
+        raise UserError(f"--methods: unknown method {bad[0]!r} (choose from {', '.join(METHODS)})")
+    return wanted
+
+
+def run_barn(args: argparse.Namespace) -> int:
+    """``bevnav reproduce barn``: the runs' final policies (and the planners) on BARN worlds 0-199."""
+    from bevnav.reproduce import barn
+
+    command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
+    workers = 1 if args.serial else args.num_cpus or os.cpu_count() or 1
+    return barn.run(args.out, args.seeds, args.results or results_dir(args.out), command,
+                    methods=methods_arg(args), report_only=args.report_only, workers=workers, worlds=args.worlds)
 
 
 def check_history_trial(args: argparse.Namespace, table, history: dict) -> None:
