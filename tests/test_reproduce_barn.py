@@ -56,3 +56,13 @@ def test_report_only_trains_and_evaluates_nothing(tmp_path):
     assert main(["reproduce", "barn", "--seeds", "1", "--out", str(out), "--report-only"]) == 0
     assert not list(out.rglob("barn.json"))
     assert "| sac-b | 0 | – |" in (out / "results/barn.md").read_text()
+
+
+def test_a_pool_of_workers_writes_the_reports_one_process_would(tmp_path):
+    worlds = [3]
+    alone, pooled = tmp_path / "alone.json", tmp_path / "pooled.json"
+    barn.barn_job(str(TINY), str(alone), worlds)
+    todo = [barn.BarnJob("tiny", str(TINY), pooled), barn.BarnJob("dwa", "dwa", tmp_path / "dwa.json")]
+    assert barn.evaluate(todo, worlds, workers=2, progress=False) == []
+    assert json.loads(pooled.read_text())["per_world"] == json.loads(alone.read_text())["per_world"]
+    assert json.loads((tmp_path / "dwa.json").read_text())["worlds"] == worlds
