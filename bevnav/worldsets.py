@@ -15,6 +15,7 @@ the worlds whose goal lies in another room than the start (``sr_other_room``). T
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from bevnav.analysis.stats import bootstrap_interval, wilson_interval
@@ -87,6 +88,26 @@ def other_room(world: str, start, goal) -> bool | None:
     return None if not len(sc.rooms) else sc.room_of(*start) != sc.room_of(*goal)
 
 
+#: a timed-out episode that spent more than this share of its steps stopped (slower than
+#: :data:`bevnav.analysis.social.STOPPED_SPEED`) is a stall, one that kept moving wandered
+STALL_SHARE = 0.5
+
+
+def _goal_distance(e) -> float:
+    """How far from its goal an episode ended (m, the robot's centre)."""
+    return float(np.hypot(*(np.asarray(e.trajectory[-1][:2]) - np.asarray(e.goal[:2]))))
+
+
+def timeouts(rows: list[dict]) -> dict:
+    """How the timed-out worlds ended: the share that stalled (:data:`STALL_SHARE`) and the
+    median distance left to the goal; empty when none timed out."""
+    out = [r for r in rows if r["timeout"]]
+    if not out:
+        return {}
+    return {"timeout_stalled_share": sum(r["stopped_share"] > STALL_SHARE for r in out) / len(out),
+            "timeout_goal_distance_median": float(np.median([r["goal_distance"] for r in out]))}
+
+
 def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "footprint", device="cpu",
                     progress: bool = False, subgoals: float | None = None, batch: int = WORLD_BATCH,
                     deterministic: bool = True, max_steps: int | None = None) -> dict:
@@ -110,7 +131,8 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
     for i, e in zip(ids, play_worlds(policy, spec, [name(i) for i in ids], device, deterministic, batch, progress)):
         row = {"world": i if barn else name(i), "success": e.success, "collision": e.collision,
                "timeout": e.timeout, "time_s": round(e.time, 2), "path_length": round(e.path_length, 2),
-               "collided_with": e.collided_with}
+               "collided_with": e.collided_with, "goal_distance": round(_goal_distance(e), 2),
+               "stopped_share": round(e.motion["stopped_share"], 3)}
         if barn:
             row.update(reference_path_length=round(reference_path_length(i), 2),
                        score=round(barn_score(e.success, e.time, i), 4))
@@ -127,6 +149,7 @@ def evaluate_worlds(source, benchmark: str, ids: list[int], collision: str = "fo
            "worlds": ids, "num_worlds": n,
            "max_steps": max_steps,
            "robot": "ours: P3-DX (disc 0.3 m or footprint 0.44 x 0.38 m), not the challenge's Jackal"}
+    metrics.update(timeouts(rows))
     apart = [r["success"] for r in rows if r.get("other_room")]
     if apart:
         metrics.update(other_room_worlds=len(apart), sr_other_room=sum(apart) / len(apart),

@@ -178,3 +178,29 @@ def test_a_stochastic_world_set_samples_the_same_actions_on_a_rerun():
     mean = evaluate_worlds(tiny, "proc:pillars", [0, 1])
     assert mean["deterministic"] is True
     assert [r["path_length"] for r in mean["per_world"]] != [r["path_length"] for r in runs[0]["per_world"]]
+
+
+def test_world_rows_say_how_far_from_the_goal_an_episode_ended_and_timeouts_tell_stalls():
+    import pathlib
+
+    import numpy as np
+
+    from bevnav.sim.scenario import load_scenario
+    from bevnav.worldsets import STALL_SHARE, evaluate_worlds, timeouts
+
+    tiny = pathlib.Path(__file__).parent / "data" / "tiny_goal_ahead.pt"
+    report = evaluate_worlds(tiny, "barn", [0, 1], max_steps=20)  # 2 s: far from the goal, 10 m ahead
+    rows = report["per_world"]
+    assert all(r["timeout"] for r in rows)
+    spawn = load_scenario("barn:0").spawn
+    goal, start = spawn.goals[0][:2], spawn.starts[0][:2]
+    # at most 1 m/s for 2 s: between 8 and 10.x m left of the 10 m
+    assert all(np.linalg.norm(goal - start) - 2.1 <= r["goal_distance"] <= np.linalg.norm(goal - start) + 0.5
+               for r in rows)
+    assert all(0.0 <= r["stopped_share"] <= 1.0 for r in rows)
+    assert report["metrics"]["timeout_goal_distance_median"] == np.median([r["goal_distance"] for r in rows])
+    stalled = {"timeout": True, "stopped_share": STALL_SHARE + 0.1, "goal_distance": 4.0}
+    wandered = {"timeout": True, "stopped_share": 0.0, "goal_distance": 2.0}
+    reached = {"timeout": False, "stopped_share": 1.0, "goal_distance": 0.1}
+    assert timeouts([stalled, wandered, reached]) == {"timeout_stalled_share": 0.5, "timeout_goal_distance_median": 3.0}
+    assert timeouts([reached]) == {}
