@@ -104,6 +104,16 @@ def test_marks_thresholds_selection_and_case_medians():
     assert s["median_minutes_to_threshold"] is None  # half or more never reached it
 
 
+def test_a_policy_of_an_earlier_mark_is_paired_with_the_final_one_on_the_same_episodes():
+    marks = [{"step": s, "train_s": t, "sr": 0.5} for s, t in [(100, 290.0), (200, 600.5), (300, 900.0)]]
+    assert learning.mark_at(marks, 10)["step"] == 200  # within a second of the minute
+    assert learning.mark_at(marks, 14.9)["step"] == 200 and learning.mark_at(marks, 4) is None
+    final = {"sr": 0.5, "outcomes": "SSSCTSCT"}
+    then = {"sr": 0.375, "outcomes": "SCTSTCCS"}
+    assert learning.paired(final, then) == {"sr_difference": 0.125, "final_only": 3, "earlier_only": 2,
+                                            "mcnemar_p": 1.0}
+
+
 def test_bad_case_is_a_one_line_error():
     from bevnav.errors import BevnavError
 
@@ -142,8 +152,15 @@ def test_quick_learning_bench_reports_marks_test_sr_and_a_plot_and_reuses_finish
     again = json.loads((tmp_path / "l.json").read_text())["runs"][0]
     assert policy.stat().st_mtime_ns == stamp
     assert again["env_steps"] == run["env_steps"] and again["marks"] == run["marks"] and again["test"] == run["test"]
-    assert main([*argv, "--budget", "0.75"]) == 0  # a longer budget continues the finished run
+    assert main([*argv, "--budget", "0.75", "--test-at", "0.5"]) == 0  # a longer budget continues the finished run
     longer = json.loads((tmp_path / "l.json").read_text())["runs"][0]
+    (then,) = longer["test_at"]  # the policy of the last mark within the first 0.5 minutes, paired with the final
+    assert then["step"] == learning.mark_at(learning.read_marks(policy.parent), 0.5)["step"] < longer["env_steps"]
+    assert then["test"]["policy_step"] == then["step"] and len(then["test"]["outcomes"]) == 10
+    diff = then["final_vs_this"]
+    assert diff["sr_difference"] == pytest.approx(longer["test"]["sr"] - then["test"]["sr"])
+    assert diff["final_only"] - diff["earlier_only"] == round(10 * diff["sr_difference"])
+    assert json.loads((tmp_path / "l.json").read_text())["cases"][0]["mean_test_sr_at"] == {"0.5": then["test"]["sr"]}
     assert played  # the longer run's final policy is a new one: played
     assert longer["train_minutes"] >= 0.75 and longer["env_steps"] > run["env_steps"]
     assert longer["marks"][:len(run["marks"])] == run["marks"] and len(longer["marks"]) > len(run["marks"])

@@ -57,6 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-episodes", type=int, default=100, help="validation episodes per mark (default 100)")
     parser.add_argument("--test-episodes", type=int, default=TEST_SET["episodes"],
                         help="episodes of Table 1's test set (seed 0) at the end (default 100)")
+    parser.add_argument("--test-at", nargs="+", type=float, default=[], metavar="MINUTES",
+                        help="also play the test set with the policy of the last mark at or before each of these "
+                             "training minutes, paired with the final one (e.g. 60 for a 120-minute budget: "
+                             "did the second hour help?)")
     parser.add_argument("--out", default="runs/bench-learning", help="where the runs live (default runs/bench-learning)")
     parser.add_argument("--preset", default="cpu", help="network sizes (default cpu)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (default cpu)")
@@ -139,7 +143,7 @@ def test_sr(out: pathlib.Path, step: int, policy: pathlib.Path, args: argparse.N
 
     cache, key = out / "test_sets.json", f"{step}:{args.test_episodes}:{args.device}"
     known = json.loads(cache.read_text()) if cache.exists() else {}
-    if key not in known:
+    if "outcomes" not in known.get(key, {}):  # (entries before 2026-12-25 lack the episodes' outcomes)
         known[key] = _play_test_set(policy, args)
         atomic_write_text(cache, json.dumps(known, indent=1) + "\n")
     return known[key]
@@ -155,7 +159,33 @@ def _play_test_set(policy: pathlib.Path, args: argparse.Namespace) -> dict:
                                 num_envs=min(TEST_SET["num_envs"], args.test_episodes), device=args.device)
     m = report["metrics"]
     return {"policy_step": report["policy_step"], "sr": m["sr"], "sr_ci95": m["sr_ci"],
-            "collision_rate": m["collision_rate"], "timeout_rate": m["timeout_rate"]}
+            "collision_rate": m["collision_rate"], "timeout_rate": m["timeout_rate"],
+            "outcomes": "".join(OUTCOME[_ending(e)] for e in report["episodes"])}
+
+
+#: an episode's ending as one letter of a test entry's ``outcomes`` (episode order)
+OUTCOME = {"success": "S", "collision": "C", "timeout": "T"}
+
+
+def _ending(episode: dict) -> str:
+    return next((k for k in ("success", "collision") if episode[k]), "timeout")
+
+
+def paired(final: dict, earlier: dict) -> dict:
+    """The final policy against an earlier one on the same test episodes: the SR difference,
+    the episodes only one of them reached, and the exact McNemar p-value."""
+    from bevnav.analysis.stats import mcnemar_exact
+
+    a, b = final["outcomes"], earlier["outcomes"]
+    final_only = sum(x == "S" and y != "S" for x, y in zip(a, b))
+    earlier_only = sum(y == "S" and x != "S" for x, y in zip(a, b))
+    return {"sr_difference": round(final["sr"] - earlier["sr"], 4), "final_only": final_only,
+            "earlier_only": earlier_only, "mcnemar_p": round(mcnemar_exact(final_only, earlier_only), 4)}
+
+
+def mark_at(marks: list[dict], minutes: float) -> dict | None:
+    """The last mark at or before ``minutes`` of training (None if the first came later)."""
+    return next((m for m in reversed(marks) if m["train_s"] <= 60.0 * minutes + 1.0), None)
 
 
 def run_row(method: str, recipe: str, seed: int, cfg, args: argparse.Namespace) -> dict:
@@ -172,6 +202,12 @@ def run_row(method: str, recipe: str, seed: int, cfg, args: argparse.Namespace) 
     # the selected policy is often the final one: its test set is then played once
     selected = (test if pick["step"] == done["step"]
                 else test_sr(out, pick["step"], policy_snapshot_path(out, pick["step"]), args))
+    earlier = []
+    for minutes in getattr(args, "test_at", []):
+        if (m := mark_at(marks, minutes)) is not None and m["step"] != done["step"]:
+            t = test_sr(out, m["step"], policy_snapshot_path(out, m["step"]), args)
+            earlier.append({"minutes": minutes, "mark_minutes": round(m["train_s"] / 60, 2), "step": m["step"],
+                            "test": t, "final_vs_this": paired(test, t)})
     return {
         "method": method, "recipe": recipe, "seed": seed, "run": str(out),
         "minutes_to_threshold": round(hit["train_s"] / 60, 2) if hit else None,
@@ -182,6 +218,7 @@ def run_row(method: str, recipe: str, seed: int, cfg, args: argparse.Namespace) 
         "marks": [{"minutes": round(m["train_s"] / 60, 2), "step": m["step"], "val_sr": m["sr"],
                    "eval_s": m["eval_s"]} for m in marks],
         "test": test, "selected_step": pick["step"], "test_selected": selected,
+        **({"test_at": earlier} if earlier else {}),
     }
 
 
@@ -196,7 +233,22 @@ def case_summary(rows: list[dict], budget_min: float) -> dict:
             "mean_test_sr": mean([r["test"]["sr"] for r in rows]),
             "mean_test_sr_selected": mean([r["test_selected"]["sr"] for r in rows]),
             "median_env_steps_per_s": statistics.median(r["env_steps_per_s"] for r in rows),
-            "median_updates_per_s": statistics.median(r["updates_per_s"] for r in rows)}
+            "median_updates_per_s": statistics.median(r["updates_per_s"] for r in rows),
+            **_at_summary(rows)}
+
+
+def _at_summary(rows: list[dict]) -> dict:
+    """Per ``--test-at`` minute: the mean test SR over the seeds that have it, and the mean of
+    (final - then)."""
+    at: dict[str, list[dict]] = {}
+    for r in rows:
+        for t in r.get("test_at", []):
+            at.setdefault(f"{t['minutes']:g}", []).append(t)
+    if not at:
+        return {}
+    mean = lambda xs: round(statistics.fmean(xs), 3)
+    return {"mean_test_sr_at": {k: mean([t["test"]["sr"] for t in ts]) for k, ts in at.items()},
+            "mean_final_minus_at": {k: mean([t["final_vs_this"]["sr_difference"] for t in ts]) for k, ts in at.items()}}
 
 
 def plot(rows: list[dict], threshold: float, path: str, events: list[tuple[float, str]] = ()) -> None:
