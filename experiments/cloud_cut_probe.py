@@ -9,6 +9,8 @@ the env, the episodes and the policy are otherwise unchanged. Without a cut it g
 
     python experiments/cloud_cut_probe.py artifacts/runs/reproduce/sac-p-s0/policy.pt --world lobby --z-max 1.05
 
+(`make policies` first: the reproduce runs' policies live on the `policies` branch.)
+
 One JSON line per run: the cut, SR, collision and timeout rates. About 3-4 min for 100 lobby
 episodes of sac-p on one core.
 """

@@ -16,6 +16,8 @@ actions (``--steps`` x 8 envs), so no policy's own state distribution is favoure
     python experiments/latent_probe.py sac-b=artifacts/runs/sac-b-flat-square-s0/policy.pt \\
         bevnav=artifacts/runs/reproduce/bevnav-s0/policy.pt random-flatten --json docs/latent_probe.json
 
+(`make policies` first: the reproduce runs' policies live on the `policies` branch.)
+
 About 10 s per policy on one core after a 30 s data collection. (The sac-b development policy
 left the tree: artifacts/README.md says how to bring it back.)
 """
