@@ -90,3 +90,44 @@ def test_a_lookahead_point_walks_along_the_path_from_the_robots_projection():
     seg, off = nearest_segment(path, np.array([2.2, 2.0]))
     assert seg == 1 and off == pytest.approx(0.2)
     assert nearest_segment(path, np.array([0.5, 0.1]), first=1)[0] == 1  # never back before `first`
+
+
+def _clearance_along(grid: GridMap, path: np.ndarray, obstacles) -> float:
+    """The least distance (beyond the 0.3 m inflation) from the path to any obstacle box."""
+    from scipy.ndimage import distance_transform_edt
+
+    clear = distance_transform_edt(~grid.blocked) * grid.res
+    pts = [a + t * (b - a) for a, b in zip(path[:-1], path[1:]) for t in np.linspace(0, 1, 200)]
+    return min(clear[grid.cell(*p)] for p in pts[5:-5])  # away from start and goal
+
+
+def test_a_guide_path_keeps_a_margin_from_a_corner_the_shortest_path_grazes():
+    m = wall_map()
+    start, goal = (-2.0, 0.0), (2.0, 0.0)
+    shortest, guide = m.path(start, goal), m.guide_path(start, goal)
+    assert _clearance_along(m, shortest, None) < 0.06  # round the wall's end at the inflation radius
+    assert _clearance_along(m, guide, None) >= 0.3 - 0.05  # GUIDE_MARGIN, less a cell
+    assert polyline_length(guide) < 1.15 * polyline_length(shortest)  # a detour of a few %
+    assert np.allclose(guide[0], start) and np.allclose(guide[-1], goal)
+    assert all(m.segment_free(a, b) for a, b in zip(guide[:-1], guide[1:]))
+
+
+def test_a_guide_path_runs_down_the_middle_of_a_door_narrower_than_its_margin():
+    # a wall across x = 0 with a 1.0 m door (y in [-0.5, 0.5]): 0.2 m of room beyond the radius
+    wall = np.array([[0.0, 2.75, 0.0, 0.075, 2.25, 0.0, 1.0], [0.0, -2.75, 0.0, 0.075, 2.25, 0.0, 1.0]])
+    m = GridMap.from_prisms((-5, 5, -5, 5), 0.05, wall, np.zeros((0, 5)), 0.3, 0.4)
+    start, goal = (-2.0, 2.5), (2.0, 1.5)  # both above the door: the shortest way hugs its upper frame
+    shortest, guide = m.path(start, goal), m.guide_path(start, goal)
+    y_door = lambda p: np.interp(0.0, p[:, 0], p[:, 1])  # where the path crosses the wall
+    assert abs(y_door(guide)) < 0.08  # the door's middle
+    assert y_door(shortest) > 0.12  # the shortest cuts along the frame
+    assert _clearance_along(m, guide, None) >= 0.2 - 0.06
+
+
+def test_a_lookahead_stops_at_a_corner_it_cannot_see_past():
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
+    xy = np.array([1.0, 0.0])
+    assert np.allclose(point_along(path, xy, 0, 2.0), [2.0, 1.0])  # round the corner
+    assert np.allclose(point_along(path, xy, 0, 2.0, visible=lambda a, b: True), [2.0, 1.0])
+    assert np.allclose(point_along(path, xy, 0, 2.0, visible=lambda a, b: False), [2.0, 0.0])  # the corner
+    assert np.allclose(point_along(path, xy, 0, 0.5, visible=lambda a, b: False), [1.5, 0.0])  # on its own leg

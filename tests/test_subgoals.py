@@ -20,8 +20,10 @@ def test_without_subgoals_the_observation_is_the_goal_and_with_them_a_point_on_t
     assert np.array_equal(o_plain["points"], o_led["points"])  # the same episodes
     assert np.allclose(o_plain["goal"], goal_observation(w.pose, w.goal))
     for e in range(4):
-        path = w.paths[e]
-        assert polyline_length(path) == pytest.approx(w.optimal_path_length[e])
+        path = w.paths[e]  # the guide path (GridMap.guide_path), no shorter than SPL's shortest one
+        assert np.allclose(path[0], w.pose[e, :2]) and np.allclose(path[-1], w.goal[e])
+        assert w.optimal_path_length[e] - 1e-9 <= polyline_length(path) < 1.3 * w.optimal_path_length[e]
+        assert np.allclose(plain.core.world.optimal_path_length, w.optimal_path_length)  # SPL's path: the same
         if w.optimal_path_length[e] > 2.0:  # the subgoal: 2 m along the path, in the robot's frame
             d, bearing = o_led["goal"][e]
             sub = w.pose[e, :2] + d * np.array([np.cos(w.pose[e, 2] + bearing), np.sin(w.pose[e, 2] + bearing)])
@@ -113,3 +115,14 @@ def test_a_subgoal_step_is_rewarded_with_the_progress_along_the_path():
     expected = [remaining_length(p, o, s) - remaining_length(p, x, s) for p, o, s, x in zip(paths, old, segs, w.pose[:, :2])]
     live = ~(term | trunc)
     assert np.allclose(reward[live], np.array(expected)[live], atol=1e-6)
+
+
+def test_a_goal_seeker_that_follows_the_subgoals_reaches_goals_in_other_rooms():
+    """The goal-seeker ignores the cloud: what it reaches, the subgoals led it to. Without them
+    it drives at the wall between; along the shortest path it clipped door frames (SR 0.24 on
+    100 held-out worlds, 0.90 along the guide path)."""
+    from bevnav.worldsets import evaluate_worlds
+
+    led = evaluate_worlds("goal-seeker", "proc:rooms", list(range(10)), subgoals=1.5)["metrics"]["sr"]
+    plain = evaluate_worlds("goal-seeker", "proc:rooms", list(range(10)), subgoals=0.0)["metrics"]["sr"]
+    assert led >= 0.7 and plain <= 0.2

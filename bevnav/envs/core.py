@@ -149,6 +149,8 @@ class NavCore:
                 self.world.set_scenario(int(e), next_world(self.spec.world, rngs[e], self.world.num_pedestrians))
             self.episodes[e] += 1
             self.world.reset_env(int(e), rngs[e], options.get("start"), options.get("goal"))
+            if self.spec.subgoals:  # the path to follow keeps a margin from obstacles (SPL keeps the shortest)
+                self.world.guide(int(e))
             self.steps[e] = 0
             self.path_length[e] = 0.0
             self.path_segment[e] = 0
@@ -183,7 +185,8 @@ class NavCore:
     def targets(self, sel: np.ndarray) -> np.ndarray:
         """Where the policy of each env in ``sel`` is sent, ``(len(sel), 2)``: its goal, or with
         ``spec.subgoals`` the point that far along the path planned to it, re-planned from where
-        the robot is once it strays :data:`REPLAN_DISTANCE` from that path."""
+        the robot is once it strays :data:`REPLAN_DISTANCE` from that path, and never past a
+        corner of the path that the robot cannot see past on the grid it was planned on."""
         w = self.world
         out = w.goal[sel].copy()
         if not self.spec.subgoals:
@@ -193,11 +196,11 @@ class NavCore:
                 continue
             xy = w.pose[e, :2]
             seg, off = nearest_segment(w.paths[e], xy, self.path_segment[e])
-            if off > REPLAN_DISTANCE and (path := w.plan(e)) is not None:
-                w.paths[e] = path
+            if off > REPLAN_DISTANCE and (path := w.guide(e)) is not None:
                 seg, _ = nearest_segment(path, xy)
             self.path_segment[e] = seg
-            out[k] = point_along(w.paths[e], xy, seg, self.spec.subgoals)
+            grid = w.path_grids[e]
+            out[k] = point_along(w.paths[e], xy, seg, self.spec.subgoals, None if grid is None else grid.segment_free)
         return out
 
     def path_progress(self, old: np.ndarray, dist: np.ndarray, active: np.ndarray) -> np.ndarray:

@@ -27,14 +27,21 @@ def _projection(path: np.ndarray, xy, segment: int) -> np.ndarray:
     return a + ab * float(np.clip(np.dot(xy - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
 
 
-def point_along(path: np.ndarray, xy, segment: int, ahead: float) -> np.ndarray:
+def point_along(path: np.ndarray, xy, segment: int, ahead: float, visible=None) -> np.ndarray:
     """The point ``ahead`` metres along ``path`` from ``xy``'s projection onto its segment
-    ``segment`` (the path's end when it is nearer): a pure-pursuit lookahead point."""
+    ``segment`` (the path's end when it is nearer): a pure-pursuit lookahead point.
+
+    ``visible(a, b)``: whether the straight way from ``a`` to ``b`` is free. Given, a point past
+    a corner of the path counts only if the way to it from ``xy`` is, else the corner is the
+    point: a follower aiming past a door's corner would cut it and clip the frame."""
     here, left = _projection(path, xy, segment), ahead
     for k in range(segment + 1, len(path)):
         step = math.hypot(*(path[k] - here))
         if step >= left:
-            return here + (path[k] - here) * (left / step)
+            p = here + (path[k] - here) * (left / step)
+            return p if visible is None or k == segment + 1 or visible(xy, p) else path[k - 1].copy()
+        if visible is not None and k > segment + 1 and not visible(xy, path[k]):
+            return path[k - 1].copy()
         here, left = path[k], left - step
     return path[-1].copy()
 

@@ -21,6 +21,10 @@ from bevnav.jit import njit
 from bevnav.robot.paths import polyline_length
 
 
+#: guide paths (:meth:`GridMap.guide_path`): a cell nearer than GUIDE_MARGIN (m, beyond the
+#: robot's radius) to an obstacle costs up to 1 + GUIDE_WEIGHT times a free one to cross
+GUIDE_MARGIN, GUIDE_WEIGHT = 0.3, 4.0
+
 # 16-connected moves
 _MOVES = np.array([(1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1),
                    (2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1)], np.int64)
@@ -77,15 +81,42 @@ class GridMap:
             return None
         if self.segment_free(start, goal):
             return np.array([start[:2], goal[:2]], np.float64)
+        pts = self._cell_path(start, goal, np.zeros((0, 0)))
+        return None if pts is None else pts[_string_pull(self.blocked, self.x0, self.y0, self.res, pts)]
+
+    def guide_path(self, start, goal, margin: float = GUIDE_MARGIN, weight: float = GUIDE_WEIGHT) -> np.ndarray | None:
+        """A path for a robot to follow, as its corners ``(K, 2)``, None when none exists.
+
+        :meth:`path`'s shortest path grazes every corner at exactly the inflation radius, so a
+        follower a few cm off it clips a door frame. Here each cell costs ``1 + weight * max(0,
+        1 - c / margin)`` to cross, ``c`` its clearance (the distance from its centre to the
+        nearest blocked cell: room beyond the robot's radius), as a costmap's inflation layer
+        does: the A* path keeps ``margin`` from obstacles where the detour is cheap and runs
+        down the middle of a passage where it is not. Its line-of-sight shortcuts must keep
+        the clearance of the stretch they replace (at most ``margin``)."""
+        if not (self.is_free(*start) and self.is_free(*goal)):
+            return None
+        from scipy.ndimage import distance_transform_edt
+
+        clear = distance_transform_edt(~self.blocked) * self.res  # 0 on blocked cells
+        cost = 1.0 + weight * np.clip(1.0 - clear / margin, 0.0, 1.0)
+        pts = self._cell_path(start, goal, cost)
+        if pts is None:
+            return None
+        return pts[_string_pull_clear(self.blocked, clear, self.x0, self.y0, self.res, pts, margin)]
+
+    def _cell_path(self, start, goal, cost: np.ndarray) -> np.ndarray | None:
+        """A*'s path from start to goal as points ``(K, 2)``: start, the cells' centres, goal
+        (``cost``: each cell's, or empty for 1 everywhere); None when unreachable."""
         si, sj = self.cell(*start)
         gi, gj = self.cell(*goal)
-        cells = _astar(self.blocked, si, sj, gi, gj, _MOVES)
+        cells = _astar(self.blocked, si, sj, gi, gj, _MOVES, cost)
         if len(cells) == 0:
             return None
         pts = np.empty((len(cells) + 2, 2))
         pts[0], pts[-1] = start[:2], goal[:2]
         pts[1:-1] = np.column_stack([self.x0 + (cells[:, 0] + 0.5) * self.res, self.y0 + (cells[:, 1] + 0.5) * self.res])
-        return pts[_string_pull(self.blocked, self.x0, self.y0, self.res, pts)]
+        return pts
 
 
 @njit(cache=True)
@@ -123,8 +154,11 @@ def _add_prisms(blocked, x0, y0, res, boxes, cyls, inflate, max_z0):
 
 
 @njit(cache=True)
-def _astar(blocked, si, sj, gi, gj, moves):
-    """A* over grid cells; returns the cell path (K, 2) from start to goal, empty if unreachable."""
+def _astar(blocked, si, sj, gi, gj, moves, cost):
+    """A* over grid cells; returns the cell path (K, 2) from start to goal, empty if unreachable.
+    ``cost`` (NX, NY) >= 1: a move costs its length times the mean of its two cells' costs
+    (empty: 1 everywhere, the plain shortest path)."""
+    uniform = cost.shape[0] == 0
     nx, ny = blocked.shape
     g = np.full((nx, ny), np.inf)
     parent = np.full((nx, ny), -1, np.int64)
@@ -163,7 +197,8 @@ def _astar(blocked, si, sj, gi, gj, moves):
             elif abs(di) + abs(dj) == 2:  # diagonal: no corner cutting
                 if blocked[i + di, j] or blocked[i, j + dj]:
                     continue
-            ng = g[i, j] + math.sqrt(di * di + dj * dj)
+            step = math.sqrt(di * di + dj * dj)
+            ng = g[i, j] + (step if uniform else step * 0.5 * (cost[i, j] + cost[ni, nj]))
             if ng < g[ni, nj]:
                 g[ni, nj] = ng
                 parent[ni, nj] = i * ny + j
@@ -194,6 +229,48 @@ def _string_pull(blocked, x0, y0, res, pts):
     while a < n - 1:
         b = n - 1
         while b > a + 1 and not _visible(blocked, x0, y0, res, pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1]):
+            b -= 1
+        keep.append(b)
+        a = b
+    return np.array(keep, np.int64)
+
+
+@njit(cache=True)
+def _min_clearance(clear, x0, y0, res, ax, ay, bx, by):
+    """The least clearance of the cells under the segment a-b (samples every res/4)."""
+    nx, ny = clear.shape
+    n = max(2, int(math.hypot(bx - ax, by - ay) / (0.25 * res)) + 1)
+    low = math.inf
+    for k in range(n):
+        s = k / (n - 1)
+        i = int(math.floor((ax + s * (bx - ax) - x0) / res))
+        j = int(math.floor((ay + s * (by - ay) - y0) / res))
+        if i < 0 or j < 0 or i >= nx or j >= ny:
+            return 0.0
+        low = min(low, clear[i, j])
+    return low
+
+
+@njit(cache=True)
+def _string_pull_clear(blocked, clear, x0, y0, res, pts, margin):
+    """:func:`_string_pull` whose shortcut from corner a to b must also keep, less half a cell,
+    the least clearance of the points it replaces (at most ``margin``)."""
+    keep = [0]
+    a = 0
+    n = pts.shape[0]
+    nx, ny = clear.shape
+    need = np.empty(n)
+    while a < n - 1:
+        low = margin
+        for k in range(a, n):  # need[k]: the least clearance of points a..k, capped at margin
+            i = min(max(int(math.floor((pts[k, 0] - x0) / res)), 0), nx - 1)
+            j = min(max(int(math.floor((pts[k, 1] - y0) / res)), 0), ny - 1)
+            low = min(low, clear[i, j])
+            need[k] = low
+        b = n - 1
+        while b > a + 1 and not (_visible(blocked, x0, y0, res, pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1])
+                                 and _min_clearance(clear, x0, y0, res, pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1])
+                                 >= need[b] - 0.5 * res):
             b -= 1
         keep.append(b)
         a = b

@@ -144,6 +144,13 @@ class Spawner:
         """The world's inflated grid with an episode's random ``boxes`` (K, 7) rasterised in."""
         return self.map.with_prisms(boxes, np.zeros((0, 5)), self.radius, self.height) if len(boxes) else self.map
 
+    def guide(self, boxes: np.ndarray, start, goal) -> tuple[np.ndarray | None, GridMap]:
+        """A path for a robot to follow from ``start`` to ``goal`` (x, y) among the world and an
+        episode's ``boxes`` (:meth:`~bevnav.sim.planner.GridMap.guide_path`: away from obstacles
+        where there is room), and the grid it was planned on."""
+        grid = self.grid_with(boxes)
+        return grid.guide_path(start[:2], goal[:2]), grid
+
     def sample(self, rng: np.random.Generator, start=None, goal=None) -> Episode:
         """A feasible episode. ``start`` (x, y, yaw) and/or ``goal`` (x, y) fix those parts."""
         sp = self.sc.spawn

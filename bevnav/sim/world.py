@@ -75,7 +75,8 @@ class BatchedWorld:
         self.vel = np.zeros((E, 2))  # last commanded (v, w)
         self.goal = np.zeros((E, 2))
         self.optimal_path_length = np.zeros(E)
-        self.paths: list[np.ndarray | None] = [None] * E  # each env's planned path (Episode.path)
+        self.paths: list[np.ndarray | None] = [None] * E  # each env's planned path (Episode.path, or guide's)
+        self.path_grids: list = [None] * E  # the grid each guide path was planned on (None: Episode.path's)
 
     # ----------------------------------------------------------------------------------
     def reset_env(self, e: int, rng: np.random.Generator, start=None, goal=None) -> Episode:
@@ -85,7 +86,7 @@ class BatchedWorld:
         self.vel[e] = 0.0
         self.goal[e] = ep.goal
         self.optimal_path_length[e] = ep.optimal_path_length
-        self.paths[e] = ep.path
+        self.paths[e], self.path_grids[e] = ep.path, None
         nbs = self.static_nb[e]
         self.boxes[e, nbs:nbs + self.num_random_boxes] = ep.boxes
         if self.crowd is not None:
@@ -96,13 +97,17 @@ class BatchedWorld:
             self._sync_pedestrians()
         return ep
 
-    def plan(self, e: int) -> np.ndarray | None:
-        """A path ``(K, 2)`` for env ``e`` from where its robot is to its goal, around the
-        world's obstacles and the episode's boxes (the spawner's grid), None when the robot
-        stands where the inflated grid has no room."""
+    def guide(self, e: int) -> np.ndarray | None:
+        """Plan a path ``(K, 2)`` for env ``e``'s robot to follow from where it is to its goal,
+        around the world's obstacles and the episode's boxes with a margin where there is room
+        (:meth:`~bevnav.sim.spawn.Spawner.guide`): kept in :attr:`paths`, its grid in
+        :attr:`path_grids`. None (both kept as they were) where the robot stands in no room."""
         nbs = self.static_nb[e]
         boxes = self.boxes[e, nbs:nbs + self.num_random_boxes]
-        return self.spawners[e].grid_with(boxes).path(self.pose[e, :2], self.goal[e])
+        path, grid = self.spawners[e].guide(boxes, self.pose[e, :2], self.goal[e])
+        if path is not None:
+            self.paths[e], self.path_grids[e] = path, grid
+        return path
 
     @property
     def scenario(self) -> Scenario:
