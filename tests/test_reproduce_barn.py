@@ -4,6 +4,7 @@ written once, the table from the reports."""
 from __future__ import annotations
 
 import json
+import os
 import pathlib
 import shutil
 
@@ -44,6 +45,10 @@ def test_reproduce_barn_evaluates_what_is_missing_and_tabulates_it(tmp_path, cap
     before = (out / "bevnav-s0/eval/barn.json").stat().st_mtime_ns
     assert main(argv) == 0
     assert (out / "bevnav-s0/eval/barn.json").stat().st_mtime_ns == before
+    shutil.copy(TINY, out / "bevnav-s0" / "policy.pt")  # trained again: a newer policy is evaluated again
+    os.utime(out / "bevnav-s0" / "policy.pt", ns=(before + 10**9, before + 10**9))
+    assert main(argv) == 0
+    assert (out / "bevnav-s0/eval/barn.json").stat().st_mtime_ns > before
     assert main(argv[:-3] + ["--worlds", "2", "--serial"]) == 0
     assert json.loads((out / "bevnav-s0/eval/barn.json").read_text())["worlds"] == [2]
     assert "# BARN worlds 2:" in (out / "results/barn.md").read_text()

@@ -83,9 +83,12 @@ def barn_job(source: str, report: str, worlds: list[int]) -> str:
 
 
 def done(job: BarnJob, worlds: list[int]) -> bool:
-    """Whether ``job``'s report is there and played exactly ``worlds``."""
+    """Whether ``job``'s report is there, played exactly ``worlds`` and is newer than its policy
+    file (a run trained again is evaluated again)."""
     try:
-        return json.loads(job.report.read_text())["worlds"] == list(worlds)
+        same = json.loads(job.report.read_text())["worlds"] == list(worlds)
+        policy = pathlib.Path(job.source)
+        return same and not (policy.exists() and policy.stat().st_mtime > job.report.stat().st_mtime)
     except (OSError, ValueError, KeyError):
         return False
 
