@@ -46,6 +46,13 @@ class RewardConfig:
     progress_weight: float = 1.0  # weight of d_prev - d (1.0 in the paper and the official code)
 
 
+def _members(world: str) -> list:
+    """:func:`bevnav.sim.scenario.world_members`, imported only for a world name with a ``+``."""
+    from bevnav.sim.scenario import world_members  # here: the robot side never needs it
+
+    return world_members(world)
+
+
 def _help(text: str, **more) -> dict:
     """A field's metadata: its ``--flag`` help (``choices``: a callable giving the registry's names)."""
     return {"help": text, **more}
@@ -82,7 +89,8 @@ class EnvSpec:
     new_world_every: int = field(default=0, metadata=_help(
         "with a procedural world (proc:FAMILY:SEED): each env plays a new world of the family every N of its "
         "episodes, its seed drawn from the env's episode stream below the held-out seeds (1,000,000 on), so a "
-        "run rarely sees a layout twice; 0: the one world", metavar="N"))
+        "run rarely sees a layout twice; with a mix A+B (e.g. proc:field:0+square) each new world is one of "
+        "them, a procedural one with a new seed; 0: the one world", metavar="N"))
     subgoals: float = field(default=0.0, metadata=_help(
         "hand the policy, in place of the goal, the point this many metres along the path the env's planner "
         "finds to it (re-planned when the robot strays 1 m from it), as move_base and Nav2 hand a local "
@@ -95,8 +103,15 @@ class EnvSpec:
                 raise BevnavError(f"{name}: must be >= {low}, got {getattr(self, name)}")
         if not isinstance(self.sensor, SensorConfig) and self.sensor not in SENSORS:  # a name, or your own sensor
             raise BevnavError(f"sensor: unknown sensor {self.sensor!r} (choose from {', '.join(SENSORS)})")
-        if self.new_world_every and not (isinstance(self.world, str) and self.world.startswith("proc:")):
-            raise BevnavError(f"new_world_every: needs a procedural world (proc:FAMILY:SEED), got {self.world!r}")
+        mix = isinstance(self.world, str) and "+" in self.world and len(_members(self.world)) > 1
+        if mix and not self.new_world_every:
+            raise BevnavError(f"world: a mix of worlds ({self.world!r}) needs new_world_every")
+        if self.new_world_every and not mix and not (isinstance(self.world, str) and self.world.startswith("proc:")):
+            raise BevnavError(f"new_world_every: needs a procedural world (proc:FAMILY:SEED) or a mix of worlds "
+                              f"(A+B, e.g. proc:field:0+square), got {self.world!r}")
+        if mix and self.pedestrians:
+            raise BevnavError(f"new_world_every with pedestrians: one procedural world with pedestrian routes "
+                              f"(proc:lanes:0), not a mix, got {self.world!r}")
         if self.new_world_every and self.pedestrians:
             from bevnav.sim.procedural import CROWD_FAMILIES, parse_proc_name  # here: the robot side never needs it
 
@@ -130,9 +145,13 @@ class EnvSpec:
         """The task a policy trained on this one is evaluated on: its world, sensor, collision
         model, depth image, subgoals and past clouds (the policy's own), with the paper's reward, no
         pedestrians and 500 steps (EnvSpec's defaults) where ``changes`` do not say otherwise."""
-        own = ("world", "sensor", "collision", "depth_image", "subgoals", *HISTORY_FIELDS)
-        # (a new world every N episodes is a training distribution: an evaluation keeps its world unless told)
-        return EnvSpec(**{k: getattr(self, k) for k in own}).replace(**changes)
+        own = ("sensor", "collision", "depth_image", "subgoals", *HISTORY_FIELDS)
+        # (a new world every N episodes is a training distribution: an evaluation keeps its world
+        # unless told, a mix's first world)
+        world = self.world
+        if isinstance(world, str) and "+" in world:
+            world = _members(world)[0]
+        return EnvSpec(world=changes.pop("world", world), **{k: getattr(self, k) for k in own}).replace(**changes)
 
     def to_dict(self) -> dict:
         """The fields as a TOML-ready dict (``world`` as its name)."""
@@ -155,6 +174,6 @@ def env_spec(spec: EnvSpec | Any | None = None, **changes) -> EnvSpec:
     ``changes``: how the env constructors read their arguments."""
     if spec is None:
         spec = EnvSpec()
-    elif not isinstance(spec, EnvSpec):
-        spec = EnvSpec(world=spec)
+    elif not isinstance(spec, EnvSpec):  # the world and the changes at once: a mix needs its new_world_every
+        return EnvSpec().replace(**{"world": spec, **changes})
     return spec.replace(**changes) if changes else spec

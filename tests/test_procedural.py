@@ -167,6 +167,46 @@ def test_a_new_world_per_env_needs_a_procedural_world_and_pedestrians_need_its_r
     EnvSpec("proc:lanes:1", pedestrians=8, new_world_every=3)
 
 
+def test_a_mix_of_worlds_gives_each_new_world_from_one_of_them_with_its_own_random_boxes():
+    from bevnav.envs import make_vec_env
+    from bevnav.envs.core import next_world
+    from bevnav.sim.procedural import HELD_OUT
+
+    env = make_vec_env("proc:field:0+square", num_envs=4, seed=0, new_world_every=1, max_steps=15)
+    env.reset()
+    w, seen = env.world, set()
+    for _ in range(150):
+        env.step(np.tile([-1.0, 1.0], (4, 1)))  # turning on the spot: every episode times out
+        for e, sc in enumerate(w.scenarios):
+            square = sc.name == "square"
+            seen.add("square" if square else sc.name.split(":")[1])
+            # Square-World places 4 random boxes an episode, the field none: each env its own count
+            assert len(w.random_boxes(e)) == (4 if square else 0) == w.n_random[e]
+            assert w.nb[e] == w.static_nb[e] + w.n_random[e] and w.static_nb[e] == len(sc.boxes)
+    assert seen == {"square", "field"}
+    assert w.num_random_boxes == 4
+    # a single procedural world draws its next world from the stream as it did before mixes
+    a, b = np.random.default_rng(7), np.random.default_rng(7)
+    assert next_world("proc:field:0", a).name == f"proc:field:{int(b.integers(HELD_OUT))}"
+    # a mix's world that is not procedural is the world itself; an evaluation plays the mix's first
+    assert next_world("lobby+square", np.random.default_rng(0)).name in ("lobby", "square")
+    assert next_world("square+square", np.random.default_rng(0)) is next_world("square+square", a)  # loaded once
+    assert env.env_spec.for_evaluation().world == "proc:field:0"
+
+
+def test_a_mix_of_worlds_needs_new_world_every_and_no_pedestrians():
+    from bevnav.errors import BevnavError, ScenarioError
+    from bevnav.task import EnvSpec
+
+    with pytest.raises(BevnavError, match="a mix of worlds .* needs new_world_every"):
+        EnvSpec("proc:field:0+square")
+    with pytest.raises(BevnavError, match="one procedural world with pedestrian routes"):
+        EnvSpec("proc:lanes:0+square", pedestrians=4, new_world_every=1)
+    with pytest.raises(ScenarioError, match="a mix of worlds is A\\+B"):
+        EnvSpec("square+", new_world_every=1)
+    EnvSpec("proc:clutter:0+proc:field:0+lobby", new_world_every=2)
+
+
 def test_pedestrians_walk_each_envs_new_world_on_its_own_routes():
     from bevnav.envs import make_vec_env
     from bevnav.sim.scenario import pedestrian_routes, select_pedestrians

@@ -14,6 +14,7 @@ Action, observation and reward follow DESIGN.md:
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -24,7 +25,7 @@ from bevnav.robot.body import action_to_velocity, goal_observation, velocity_to_
 from bevnav.robot.history import CloudHistory
 from bevnav.robot.paths import nearest_segment, point_along, remaining_length
 from bevnav.sim.procedural import HELD_OUT, parse_proc_name
-from bevnav.sim.scenario import load_scenario
+from bevnav.sim.scenario import load_scenario, world_members
 from bevnav.sim.world import BatchedWorld
 from bevnav.task import EnvSpec, RewardConfig  # noqa: F401 - RewardConfig re-exported
 
@@ -50,6 +51,12 @@ def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig, progress=None)
     return reward, success, collision
 
 
+@functools.lru_cache(maxsize=16)
+def _fixed_world(world: str):
+    """A mix's world that is not procedural, loaded once per process (its episodes still differ)."""
+    return load_scenario(world)
+
+
 def noise_streams(rngs: list[np.random.Generator]) -> list[np.random.Generator]:
     """One sensor-noise generator per env, spawned from the env's episode generator.
 
@@ -69,7 +76,13 @@ WORLD_DRAWS = 100
 def next_world(world: str, rng: np.random.Generator, pedestrians: int = 0):
     """The next world of ``world``'s procedural family (``proc:FAMILY:SEED``), its seed drawn from
     ``rng`` below :data:`~bevnav.sim.procedural.HELD_OUT` (the test worlds' seeds); with
-    ``pedestrians``, the next one with room for that many (worlds with fewer are drawn past)."""
+    ``pedestrians``, the next one with room for that many (worlds with fewer are drawn past).
+    For a mix ``A+B+...`` (:func:`~bevnav.sim.scenario.world_members`) one of its worlds first,
+    drawn uniformly from ``rng``: a procedural one as above, any other as it is."""
+    if len(members := world_members(world)) > 1:
+        world = members[int(rng.integers(len(members)))]
+        if not world.startswith("proc:"):
+            return _fixed_world(world)
     family, _ = parse_proc_name(world)
     for _ in range(WORLD_DRAWS):
         sc = load_scenario(f"proc:{family}:{int(rng.integers(HELD_OUT))}")

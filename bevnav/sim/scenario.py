@@ -225,6 +225,22 @@ def _table(file: str, name: str, raw: dict, kind: str | None = None) -> dict:
     return out
 
 
+#: joins the worlds of a training mix, e.g. ``proc:field:0+square`` (with ``new_world_every``:
+#: each new world is one of them, drawn uniformly; a procedural one with a fresh seed)
+MIX_SEPARATOR = "+"
+
+
+def world_members(world) -> list:
+    """The worlds of a mix ``"A+B+..."``, or ``[world]`` for one world (a scenario file whose
+    name holds a ``+`` is one world); an empty member is a one-line :class:`ScenarioError`."""
+    if not isinstance(world, str) or MIX_SEPARATOR not in world or pathlib.Path(world).exists():
+        return [world]
+    members = world.split(MIX_SEPARATOR)
+    if not all(m.strip() for m in members):
+        raise ScenarioError(world, "world", f"a mix of worlds is A{MIX_SEPARATOR}B, e.g. proc:field:0+square")
+    return [m.strip() for m in members]
+
+
 def resolve_path(world: str | pathlib.Path) -> pathlib.Path:
     """``"square"`` / ``"lobby"`` -> the built-in file; anything else is a path (``barn:N``
     names are built by :func:`load_scenario`, not read from a file)."""
@@ -241,7 +257,9 @@ def load_scenario(world: str | pathlib.Path) -> Scenario:
     """Load and validate a scenario by built-in name (``square``, ``lobby``, ``barn:N`` for BARN
     world N: :mod:`bevnav.sim.barn`, ``proc:FAMILY:SEED`` for a procedural world:
     :mod:`bevnav.sim.procedural`) or path: a scenario TOML, or a ROS map_server map's YAML
-    (:mod:`bevnav.sim.occupancy`)."""
+    (:mod:`bevnav.sim.occupancy`). A mix ``A+B`` (:func:`world_members`) loads its first world."""
+    if len(members := world_members(world)) > 1:
+        return load_scenario(members[0])
     if isinstance(world, str) and world.startswith("barn:"):
         from bevnav.sim.barn import barn_scenario_dict
 

@@ -51,7 +51,8 @@ class BatchedWorld:
         # per env: its world and what draws its episodes (one for all, until set_scenario gives an env its own)
         self.scenarios, self.spawners = [sc] * E, [spawner] * E
 
-        self.num_random_boxes = n_rb = _random_box_count(sc)
+        n_rb = _random_box_count(sc)
+        self.n_random = np.full(E, n_rb, np.int64)  # each env's random boxes an episode (its world's count)
         nbs, ncs = len(sc.boxes), len(sc.cylinders)
         self.num_static_boxes, self.num_static_cyls = nbs, ncs  # the first world's (pedestrians come after them)
         self.static_nb, self.static_nc = np.full(E, nbs, np.int64), np.full(E, ncs, np.int64)  # each env's
@@ -88,10 +89,10 @@ class BatchedWorld:
         self.optimal_path_length[e] = ep.optimal_path_length
         self.paths[e], self.path_grids[e] = ep.path, None
         nbs = self.static_nb[e]
-        self.boxes[e, nbs:nbs + self.num_random_boxes] = ep.boxes
+        self.boxes[e, nbs:nbs + self.n_random[e]] = ep.boxes
         if self.crowd is not None:
             n = self.n_static_caps[e]
-            self._caps[e, n:n + self.num_random_boxes] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)),
+            self._caps[e, n:n + self.n_random[e]] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)),
                                                                              PEDESTRIAN_HEIGHT)
             self.crowd.reset(np.array([e]), ep.pedestrians[None])
             self._sync_pedestrians()
@@ -102,9 +103,7 @@ class BatchedWorld:
         around the world's obstacles and the episode's boxes with a margin where there is room
         (:meth:`~bevnav.sim.spawn.Spawner.guide`): kept in :attr:`paths`, its grid in
         :attr:`path_grids`. None (both kept as they were) where the robot stands in no room."""
-        nbs = self.static_nb[e]
-        boxes = self.boxes[e, nbs:nbs + self.num_random_boxes]
-        path, grid = self.spawners[e].guide(boxes, self.pose[e, :2], self.goal[e])
+        path, grid = self.spawners[e].guide(self.random_boxes(e), self.pose[e, :2], self.goal[e])
         if path is not None:
             self.paths[e], self.path_grids[e] = path, grid
         return path
@@ -116,18 +115,17 @@ class BatchedWorld:
 
     def set_scenario(self, e: int, sc: Scenario) -> None:
         """Give env ``e`` another world (its next :meth:`reset_env` draws an episode in it): its
-        static prisms replace the old world's, the arrays grow where it has more. The world must
-        have as many random boxes as the first and room for the batch's pedestrians (their
-        number and slots are shared by the batch; their routes become the world's)."""
+        static prisms and its count of random boxes replace the old world's, the arrays grow
+        where it has more. The world must have room for the batch's pedestrians (their number
+        and slots are shared by the batch; their routes become the world's)."""
         n_rb, P = _random_box_count(sc), self.num_pedestrians
-        if n_rb != self.num_random_boxes:
-            raise ValueError(f"set_scenario: {sc.name} has {n_rb} random boxes, this batch {self.num_random_boxes}")
         picked = select_pedestrians(sc, P)  # a world with fewer than P is a ScenarioError
         nbs, ncs = len(sc.boxes), len(sc.cylinders)
         self.boxes, self.cyls = _with_rows(self.boxes, nbs + n_rb), _with_rows(self.cyls, ncs + P)
         self.boxes[e], self.cyls[e] = 0.0, 0.0
         self.boxes[e, :nbs], self.cyls[e, :ncs] = sc.boxes, sc.cylinders
         self.static_nb[e], self.static_nc[e] = nbs, ncs
+        self.n_random[e] = n_rb
         self.nb[e], self.nc[e] = nbs + n_rb, ncs + P
         if P:
             self.cyls[e, ncs:, 2], self.cyls[e, ncs:, 4] = self.pedestrian_radius, PEDESTRIAN_HEIGHT
@@ -153,7 +151,12 @@ class BatchedWorld:
     def random_boxes(self, e: int) -> np.ndarray:
         """(n, 7) env ``e``'s random boxes of the current episode."""
         nbs = self.static_nb[e]
-        return self.boxes[e, nbs:nbs + self.num_random_boxes]
+        return self.boxes[e, nbs:nbs + self.n_random[e]]
+
+    @property
+    def num_random_boxes(self) -> int:
+        """The most random boxes any env's world places an episode."""
+        return int(self.n_random.max())
 
     def _sync_pedestrians(self) -> None:
         self.cyls[np.arange(self.num_envs)[:, None], self.pedestrian_slots(), 0:2] = self.crowd.pos
