@@ -93,7 +93,7 @@ class BatchedWorld:
         if self.crowd is not None:
             n = self.n_static_caps[e]
             self._caps[e, n:n + self.n_random[e]] = capsules_from_prisms(ep.boxes, np.zeros((0, 5)),
-                                                                             PEDESTRIAN_HEIGHT)
+                                                                         PEDESTRIAN_HEIGHT)
             self.crowd.reset(np.array([e]), ep.pedestrians[None])
             self._sync_pedestrians()
         return ep
