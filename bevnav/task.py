@@ -44,6 +44,8 @@ class RewardConfig:
     collision_reward: float = -100.0  # r_c
     velocity_weight: float = 1.0
     progress_weight: float = 1.0  # weight of d_prev - d (1.0 in the paper and the official code)
+    stall_penalty: float = 0.0  # ours, not eq. 1's: a cost per step while v < stall_speed
+    stall_speed: float = 0.05  # m/s (the evaluation's STOPPED_SPEED, bevnav.analysis.social)
 
 
 def _members(world: str) -> list:
@@ -80,6 +82,9 @@ class EnvSpec:
         "training reward: weight of eq. 1's v - |w| term (paper 1.0, official code 0.5)"))
     progress_weight: float = field(default=1.0, metadata=_help(
         "training reward: weight of eq. 1's d_prev - d term (paper 1.0)"))
+    stall_penalty: float = field(default=0.0, metadata=_help(
+        "training reward: a cost per step while the robot drives slower than 0.05 m/s (turning in place "
+        "included), against policies that halt before clutter; 0: none (eq. 1)"))
     cloud_history: int = field(default=0, metadata=_help(
         "append this many past clouds to each observation's, moved into the current frame with the robot's "
         "motion (a memory of what left the view; point-cloud methods)", metavar="FRAMES"))
@@ -98,7 +103,7 @@ class EnvSpec:
 
     def __post_init__(self):
         for name, low in (("pedestrians", 0), ("max_steps", 1), ("cloud_history", 0), ("history_stride", 1),
-                          ("history_points", 0), ("new_world_every", 0), ("subgoals", 0)):
+                          ("history_points", 0), ("new_world_every", 0), ("subgoals", 0), ("stall_penalty", 0)):
             if getattr(self, name) < low:
                 raise BevnavError(f"{name}: must be >= {low}, got {getattr(self, name)}")
         if not isinstance(self.sensor, SensorConfig) and self.sensor not in SENSORS:  # a name, or your own sensor
@@ -128,7 +133,8 @@ class EnvSpec:
 
     def reward(self) -> RewardConfig:
         """The training reward (eq. 1 with this spec's weights)."""
-        return RewardConfig(velocity_weight=self.velocity_weight, progress_weight=self.progress_weight)
+        return RewardConfig(velocity_weight=self.velocity_weight, progress_weight=self.progress_weight,
+                            stall_penalty=self.stall_penalty)
 
     def history(self) -> HistoryConfig | None:
         """The past clouds of each observation, or None."""

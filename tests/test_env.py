@@ -39,17 +39,20 @@ def test_reaching_the_goal_gives_plus_80(open_world):
     assert info["optimal_path_length"] == pytest.approx(1.05)
 
 
-@pytest.mark.parametrize("vw, pw", [(1.0, 1.0), (0.5, 10.0)])
-def test_shaping_term_equals_v_minus_abs_w_plus_progress(open_world, vw, pw):
-    env = make_env(open_world, velocity_weight=vw, progress_weight=pw)
+@pytest.mark.parametrize("vw, pw, stall", [(1.0, 1.0, 0.0), (0.5, 10.0, 0.0), (0.5, 10.0, 0.7)])
+def test_shaping_term_equals_v_minus_abs_w_plus_progress(open_world, vw, pw, stall):
+    env = make_env(open_world, velocity_weight=vw, progress_weight=pw, stall_penalty=stall)
     obs, _ = env.reset(seed=1, options={"start": (0.0, 0.0, 0.3), "goal": (-3.0, -3.0)})
     rng = np.random.default_rng(0)
     d_prev = obs["goal"][0]
-    for _ in range(10):
+    for k in range(10):
         a = rng.uniform(-1, 1, 2)
+        if k % 3 == 0:
+            a[0] = -0.95  # v = 0.025 m/s: standing (almost) still
         obs, r, term, trunc, info = env.step(a)
         v, w = (a[0] + 1) / 2, a[1]
-        assert r == pytest.approx(vw * (v - abs(w)) + pw * (d_prev - obs["goal"][0]), abs=1e-4)
+        expected = vw * (v - abs(w)) + pw * (d_prev - obs["goal"][0]) - stall * (v < 0.05)
+        assert r == pytest.approx(expected, abs=1e-4)
         np.testing.assert_allclose(obs["prev_action"], [v, w], atol=1e-6)
         d_prev = obs["goal"][0]
 

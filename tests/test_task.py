@@ -16,7 +16,7 @@ from bevnav.task import SPEC_FIELDS, EnvSpec
 #: a value other than the default for each EnvSpec field that is a flag
 CHANGED = {"world": "lobby", "pedestrians": 3, "sensor": "vlp16", "collision": "footprint", "max_steps": 77,
            "velocity_weight": 0.25, "progress_weight": 4.0, "cloud_history": 2, "history_stride": 3,
-           "history_points": 128, "subgoals": 2.5}
+           "history_points": 128, "subgoals": 2.5, "stall_penalty": 0.3}
 #: the fields that need a procedural world (and no pedestrians), checked on their own
 PROCEDURAL = {"world": "proc:rooms:3", "new_world_every": 5}
 

@@ -41,12 +41,15 @@ REPLAN_DISTANCE = 1.0
 def eq1_reward(v, w, dist, prev_dist, collided, rc: RewardConfig, progress=None):
     """Paper eq. 1 on arrays: ``(reward, success, collision)``. Success (``dist < goal_radius``)
     wins over a collision in the same step; otherwise the shaping
-    ``velocity_weight * (v - |w|) + progress_weight * (d_prev - d)``; ``progress`` replaces
-    ``d_prev - d`` where given (with subgoals: the progress along the planned path)."""
+    ``velocity_weight * (v - |w|) + progress_weight * (d_prev - d)``, less ``stall_penalty``
+    while ``v < stall_speed``; ``progress`` replaces ``d_prev - d`` where given (with subgoals:
+    the progress along the planned path)."""
     success = np.asarray(dist) < rc.goal_radius
     collision = ~success & np.asarray(collided, bool)
     progress = np.asarray(prev_dist) - np.asarray(dist) if progress is None else np.asarray(progress)
     shaping = rc.velocity_weight * (np.asarray(v) - np.abs(w)) + rc.progress_weight * progress
+    if rc.stall_penalty:
+        shaping = shaping - rc.stall_penalty * (np.asarray(v) < rc.stall_speed)
     reward = np.where(success, rc.goal_reward, np.where(collision, rc.collision_reward, shaping))
     return reward, success, collision
 
