@@ -205,6 +205,10 @@ def test_a_mix_of_worlds_needs_new_world_every_and_no_pedestrians():
     with pytest.raises(ScenarioError, match="a mix of worlds is A\\+B"):
         EnvSpec("square+", new_world_every=1)
     EnvSpec("proc:clutter:0+proc:field:0+lobby", new_world_every=2)
+    from bevnav.envs import make_vec_env
+
+    with pytest.raises(ScenarioError, match="nope.toml: world: no such scenario file"):  # at once, not at its draw
+        make_vec_env("proc:field:0+nope.toml", num_envs=1, new_world_every=1)
 
 
 def test_pedestrians_walk_each_envs_new_world_on_its_own_routes():
