@@ -42,13 +42,10 @@ results: $(STAMP)
 	$(BIN)/python tools/readme_results.py
 
 # the archived final policies (the 27 reproduce runs and more, 57 MiB) from the `policies` branch
-# into artifacts/runs/ (ignored there): the local branch, else origin's, else one fetched at depth 1
+# (or main's history) into artifacts/runs/, ignored there: tools/policies.sh
 POLICIES_DEST ?= .
 policies:
-	@ref=$$(git rev-parse -q --verify policies^{commit} || git rev-parse -q --verify origin/policies^{commit} \
-		|| { git fetch -q --depth 1 origin policies && git rev-parse FETCH_HEAD; }) \
-		&& mkdir -p "$(POLICIES_DEST)" && git archive "$$ref" artifacts | tar -x -C "$(POLICIES_DEST)" \
-		&& echo "policies: $$(git ls-tree -r --name-only $$ref artifacts | wc -l) files from $$ref into $(POLICIES_DEST)/artifacts"
+	@tools/policies.sh "$(POLICIES_DEST)"
 
 clean:
 	rm -rf $(VENV) .pytest_cache "$${XDG_CACHE_HOME:-$$HOME/.cache}/bevnav/numba"

@@ -22,11 +22,12 @@ def _git(*args: str) -> subprocess.CompletedProcess:
 def _has_branch() -> bool:
     if shutil.which("git") is None or _git("rev-parse", "--git-dir").returncode:
         return False
+    last_tracked = (REPO / "tools/policies.sh").read_text().split("LAST_TRACKED=")[1].split()[0]
     return any(_git("rev-parse", "-q", "--verify", f"{ref}^{{commit}}").returncode == 0
-               for ref in ("policies", "origin/policies"))
+               for ref in ("policies", "origin/policies", last_tracked))
 
 
-@pytest.mark.skipif(not _has_branch(), reason="no git checkout with a policies branch (a tarball or a bare copy)")
+@pytest.mark.skipif(not _has_branch(), reason="no git checkout with the policies branch or main's history (a tarball, a shallow clone)")
 def test_make_policies_restores_the_reproduce_runs_policies(tmp_path):
     done = subprocess.run(["make", "-s", "-C", str(REPO), "policies", f"POLICIES_DEST={tmp_path}"],
                           capture_output=True, text=True)
