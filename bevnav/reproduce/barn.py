@@ -191,7 +191,8 @@ def run(out: str, seeds: int, results: str, command: str, methods: list[str] | N
     if not report_only:
         skipped = evaluate(todo, ids, workers, progress=sys.stderr.isatty())
         if skipped:
-            print(f"bevnav reproduce barn: no policy file for {', '.join(skipped)} (the repo's are on the "
-                  "`policies` branch: make policies)", file=sys.stderr)
+            print(f"bevnav reproduce barn: no policy file for {', '.join(skipped)} under {out} (the repo's "
+                  "runs are in artifacts/runs/reproduce, their policies on the `policies` branch: make policies, "
+                  "then --out artifacts/runs/reproduce)", file=sys.stderr)
     print(f"wrote {write_report(out_dir, runs, pathlib.Path(results), command, worlds)}")
     return 0
