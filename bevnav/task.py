@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from bevnav.errors import BevnavError
-from bevnav.robot.body import COLLISION_MODELS, RobotConfig, robot_config
+from bevnav.robot.body import COLLISION_MODELS, STOPPED_SPEED, RobotConfig, robot_config
 from bevnav.robot.history import HistoryConfig, history_config
 from bevnav.robot.sensors import SENSORS, SensorConfig
 
@@ -45,7 +45,7 @@ class RewardConfig:
     velocity_weight: float = 1.0
     progress_weight: float = 1.0  # weight of d_prev - d (1.0 in the paper and the official code)
     stall_penalty: float = 0.0  # ours, not eq. 1's: a cost per step while v < stall_speed
-    stall_speed: float = 0.05  # m/s (the evaluation's STOPPED_SPEED, bevnav.analysis.social)
+    stall_speed: float = STOPPED_SPEED  # m/s, as the evaluation counts time stopped
 
 
 def _members(world: str) -> list:

@@ -89,7 +89,7 @@ def other_room(world: str, start, goal) -> bool | None:
 
 
 #: a timed-out episode that spent more than this share of its steps stopped (slower than
-#: :data:`bevnav.analysis.social.STOPPED_SPEED`) is a stall, one that kept moving wandered
+#: :data:`bevnav.robot.body.STOPPED_SPEED`) is a stall, one that kept moving wandered
 STALL_SHARE = 0.5
 
 

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from bevnav.robot.body import wrap_angle
+from bevnav.robot.body import STOPPED_SPEED, wrap_angle
 
 #: Hall's proxemic zones (Hall 1966, as social navigation benchmarks score them: Francis et al.
 #: 2023, SocNavBench), on the free distance between the robot's body and the nearest
 #: pedestrian's: intimate < 0.45 m, personal 0.45-1.2 m, social 1.2-3.6 m
 PROXEMIC_ZONES = {"intimate": (0.0, 0.45), "personal": (0.45, 1.2), "social": (1.2, 3.6)}
-STOPPED_SPEED = 0.05  # m/s: slower than this counts as stopped
 
 
 def motion_metrics(trajectory, dt: float) -> dict:

@@ -114,7 +114,10 @@ class NavCore:
         self.spec = spec
         self.world = world = BatchedWorld(spec.world, num_envs, spec.pedestrians, spec.sensor, spec.robot())
         for member in world_members(spec.world)[1:]:  # a mix: a bad world fails now, not hours into a run
-            parse_proc_name(member) if member.startswith("proc:") else _fixed_world(member)
+            if member.startswith("proc:"):
+                parse_proc_name(member)
+            else:
+                _fixed_world(member)
         history = spec.history()
         self.history = None  # past clouds: a bevnav.robot.history.CloudHistory
         if history is not None:

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 from bevnav.atomic import atomic_write_text
 from bevnav.reproduce.tables import RunSpec, load_tables, merge_tables
 
-#: the reference rows beside the runs: name -> what :func:`bevnav.evaluate.open_any_policy` opens
-#: ("pretrained" is resolved to the shipped policy's file in the job)
-BASELINES = {"pretrained": "pretrained", "dwa": "dwa", "goal-seeker": "goal-seeker"}
+#: the reference rows beside the runs, each its own source: a planner's name
+#: (:func:`bevnav.evaluate.open_any_policy`) or "pretrained", the shipped policy's file (in the job)
+BASELINES = ("pretrained", "dwa", "goal-seeker")
 BASELINE_TITLES = {"pretrained": "shipped policy (bevnav, Square-World)", "dwa": "DWA (the classical baseline)",
                    "goal-seeker": "goal-seeker (floor)"}
 
@@ -54,7 +54,7 @@ def jobs(out: pathlib.Path, runs: list[RunSpec], baselines: bool = True) -> list
     """Every evaluation of the table, done or not: the runs', then the baselines'."""
     todo = [BarnJob(r.name, str(out / r.name / "policy.pt"), report_path(out, r.name)) for r in runs]
     if baselines:
-        todo += [BarnJob(n, s, report_path(out, n)) for n, s in BASELINES.items()]
+        todo += [BarnJob(n, n, report_path(out, n)) for n in BASELINES]
     return todo
 
 

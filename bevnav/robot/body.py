@@ -34,6 +34,8 @@ P3DX_FOOTPRINT = (-0.2661, 0.1761, -0.1906, 0.1906)  # chassis + top plate, base
 
 #: collision models by name: the 0.3 m disc about base_link (the default) or the P3-DX rectangle
 COLLISION_MODELS = {"disc": RobotConfig(), "footprint": RobotConfig(footprint=P3DX_FOOTPRINT)}
+#: m/s: a robot slower than this counts as stopped (the evaluation's time stopped, the stall penalty)
+STOPPED_SPEED = 0.05
 
 
 def robot_config(collision: str = "disc") -> RobotConfig:

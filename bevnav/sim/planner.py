@@ -11,6 +11,7 @@ Written in numba: SciPy and scikit-image offer only 8-connected grid paths.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 from dataclasses import dataclass
@@ -96,14 +97,21 @@ class GridMap:
         the clearance of the stretch they replace (at most ``margin``)."""
         if not (self.is_free(*start) and self.is_free(*goal)):
             return None
-        from scipy.ndimage import distance_transform_edt
-
-        clear = distance_transform_edt(~self.blocked) * self.res  # 0 on blocked cells
+        clear = self.clearance
         cost = 1.0 + weight * np.clip(1.0 - clear / margin, 0.0, 1.0)
         pts = self._cell_path(start, goal, cost)
         if pts is None:
             return None
         return pts[_string_pull_clear(self.blocked, clear, self.x0, self.y0, self.res, pts, margin)]
+
+    @functools.cached_property
+    def clearance(self) -> np.ndarray:
+        """(NX, NY) each cell centre's distance (m) to the nearest blocked cell's, 0 on blocked
+        ones; computed once per grid (a world without random boxes keeps one grid for all its
+        episodes and re-plans)."""
+        from scipy.ndimage import distance_transform_edt
+
+        return distance_transform_edt(~self.blocked) * self.res
 
     def _cell_path(self, start, goal, cost: np.ndarray) -> np.ndarray | None:
         """A*'s path from start to goal as points ``(K, 2)``: start, the cells' centres, goal
