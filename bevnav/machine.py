@@ -17,6 +17,7 @@ import os
 import pathlib
 import platform
 
+from bevnav import __version__
 from bevnav.atomic import atomic_write_text
 
 MACHINE_FIELDS = ("step", "utc", "cpu", "cpu_capability", "cpus", "platform", "torch", "code")
@@ -47,8 +48,6 @@ def code_version() -> str:
     process (:mod:`bevnav.evaluate` asks at import, when the code is loaded), so a long run that
     outlives a commit keeps naming the code it runs."""
     import subprocess
-
-    from bevnav import __version__
 
     version = f"bevnav {__version__}"
     root = pathlib.Path(__file__).resolve().parent.parent

@@ -9,6 +9,7 @@ import pathlib
 import numpy as np
 
 from bevnav.analysis.figures import save_png
+from bevnav.analysis.stats import wilson_interval
 
 
 def read_csv(path: pathlib.Path) -> dict[str, np.ndarray]:
@@ -47,8 +48,6 @@ def plot_curves(runs: list[str | pathlib.Path], out: str | pathlib.Path, title: 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from bevnav.analysis.stats import wilson_interval
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
     (ax_sr, ax_ret), (ax_train, ax_loss) = axes

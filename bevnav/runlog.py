@@ -11,6 +11,7 @@ import pathlib
 import time
 
 from bevnav.atomic import atomic_write_text
+from bevnav.rl.aux_losses import AUX_LOSSES
 
 
 class CSVLog:
@@ -52,8 +53,6 @@ def drop_rows_after(path: pathlib.Path, step: int) -> int:
 
 def loss_fields() -> list[str]:
     """Columns of losses.csv: one ``<name>_loss`` per registered auxiliary loss."""
-    from bevnav.rl.aux_losses import AUX_LOSSES
-
     return (["step", "updates", "critic_loss", "actor_loss", "alpha", "entropy", "q"]
             + [f"{name}_loss" for name in AUX_LOSSES] + ["env_steps_per_s", "updates_per_s", "lr"]
             + [f"{phase}_share" for phase in PHASES])

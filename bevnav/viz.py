@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bevnav.perception.pointcloud import BEVGrid, pillar_index
+
 
 def _figure_to_array(fig) -> np.ndarray:
     fig.canvas.draw()
@@ -24,8 +26,6 @@ def bev_image(cloud, path=None, encoder=None, grid=None) -> np.ndarray:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import torch
-
-    from bevnav.perception.pointcloud import BEVGrid, pillar_index
 
     grid = grid or (encoder.grid if encoder is not None else BEVGrid())
     points = torch.as_tensor(np.asarray(cloud, dtype=np.float32))

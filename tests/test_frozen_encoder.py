@@ -95,10 +95,10 @@ def test_replay_entries_added_later_are_gathered_saved_and_loaded(tmp_path):
 
 
 def frozen_run(out, world, steps, freeze_at=60, **kw):
+    kw = {"checkpoint_every": 10**9, "buffer_size": 2000, **kw}
     return make_config("drq-b", "cpu", world=str(world), steps=steps, warmup=40, num_envs=2, updates_per_step=0.5,
-                       eval_every=10**9, checkpoint_every=kw.pop("checkpoint_every", 10**9), buffer_size=2000,
-                       max_steps=30, log_every=2, seed=5, freeze_encoder_at=freeze_at, frozen_updates_per_step=2.0,
-                       frozen_batch_size=16, out=str(out), sac_overrides={"hidden_dim": 32, "batch_size": 8}, **kw)
+                       eval_every=10**9, max_steps=30, log_every=2, seed=5, freeze_encoder_at=freeze_at,
+                       frozen_updates_per_step=2.0, frozen_batch_size=16, out=str(out), sac_overrides={"hidden_dim": 32, "batch_size": 8}, **kw)
 
 
 def test_training_freezes_the_encoder_at_its_step_and_then_updates_at_the_frozen_ratio(tmp_path, open_world, capsys):
@@ -205,3 +205,15 @@ def test_once_frozen_the_replay_keeps_latents_only_and_a_resume_goes_on_from_the
     train(part, resume=True, progress=False)
     loss = lambda run: {r["step"]: r["critic_loss"] for r in csv.DictReader(open(tmp_path / run / "losses.csv"))}
     assert loss("full")["82"] == loss("part")["82"]  # the same agent and the same (latent) replay
+
+
+def test_a_larger_latent_replay_is_the_same_run_until_the_ring_fills(tmp_path, open_world):
+    """``long`` is ``frozen-memory`` with ``frozen_buffer_size`` 1M: the same samples, so the same
+    losses, until the replay of ``buffer_size`` rows would drop its first row; then they part."""
+    for name, rows in (("ring", 0), ("kept", 4000)):
+        train(frozen_run(tmp_path / name, open_world, steps=100, buffer_size=80, frozen_buffer_size=rows),
+              progress=False)
+    loss = lambda run: {int(r["step"]): r["critic_loss"] for r in csv.DictReader(open(tmp_path / run / "losses.csv"))}
+    ring, kept = loss("ring"), loss("kept")
+    assert [ring[s] for s in ring if s <= 80] == [kept[s] for s in ring if s <= 80]
+    assert any(ring[s] != kept[s] for s in ring if s > 84)

@@ -3,6 +3,8 @@ counted too), and the shared robot layer imports nothing of bevnav above it."""
 
 import ast
 import pathlib
+import subprocess
+import sys
 
 import bevnav
 
@@ -66,3 +68,13 @@ def test_the_robot_layer_imports_only_itself_and_the_errors():
     assert len(robot) >= 4
     for m in robot:
         assert all(t.startswith("bevnav.robot") or t == "bevnav.errors" for t in graph[m]), (m, graph[m])
+
+
+def test_the_reproduce_package_loads_neither_torch_nor_numba():
+    """A Ray task imports bevnav.reproduce, then sets its threads (WORKER_ENV) before torch and
+    numba load: a module-level import of the trainer or the simulator there would undo it."""
+    probe = ("import sys, pkgutil, importlib, bevnav.reproduce as r\n"
+             "[importlib.import_module(f'bevnav.reproduce.{m.name}') for m in pkgutil.iter_modules(r.__path__)]\n"
+             "print(sorted(m for m in ('torch', 'numba', 'gymnasium', 'bevnav.sim') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -37,7 +37,7 @@ def plot_trajectories(episodes: list[EpisodeResult], world, path, title: str = "
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Polygon
 
-    from bevnav.sim.scenario import load_scenario
+    from bevnav.sim.scenario import load_scenario  # the simulator, only for a trajectory figure
 
     sc = load_scenario(world)
     fig, ax = plt.subplots(figsize=(7, 7 * (sc.extent[3] - sc.extent[2]) / (sc.extent[1] - sc.extent[0]) + 0.5))

@@ -26,7 +26,9 @@ from torch import nn
 
 from bevnav.deploy.policy import FORMAT, INPUTS, OUTPUT
 from bevnav.errors import BevnavError
+from bevnav.perception.synthetic import synthetic_cloud
 from bevnav.rl.networks import state_vector
+
 OPSET = 18  # ScatterElements with reduction "max" (the pillar max pool) needs opset >= 18
 
 
@@ -66,7 +68,6 @@ def export_onnx(agent, cfg, path, num_points: int = 1024, metadata: dict | None 
 
     path = pathlib.Path(path)
     module = DeterministicPolicy(agent, backend).eval()
-    from bevnav.perception.synthetic import synthetic_cloud
 
     # trace with a real-looking cloud: with an empty one every size would be 1, and the tracer
     # could fold a size-1 dimension into a constant shape

@@ -19,6 +19,7 @@ import pathlib
 import numpy as np
 
 from bevnav.errors import BevnavError
+from bevnav.task import SPEC_FIELDS, EnvSpec
 
 #: The exported graph's interface (``bevnav export``); here so that running it needs no torch.
 FORMAT = "bevnav-onnx-policy-1"
@@ -32,7 +33,7 @@ class TorchPolicy:
     name = "torch"
 
     def __init__(self, path, threads: int = 1):
-        import torch
+        import torch  # torch only for a .pt policy: an ONNX one runs without it
 
         from bevnav.runs import load_policy
 
@@ -81,7 +82,6 @@ class OnnxPolicy:
             raise BevnavError(f"{path}: not a bevnav policy (inputs {list(names)}, expected {list(INPUTS)})")
         self.metadata = meta
         self.config = json.loads(meta["config"]) if "config" in meta else {}
-        from bevnav.task import SPEC_FIELDS, EnvSpec
 
         # past clouds the node adds (bevnav.ros.node), as TorchPolicy.history; the task's fields
         # are the config's [env] table (flat in exports from before it)
@@ -115,7 +115,7 @@ def planners() -> dict:
     """Planners that need no training, by name: the goal-seeker and the DWA local planner
     (:mod:`bevnav.deploy.dwa`). ``bevnav eval --planner``, ``bevnav ros-node --planner`` and
     evaluation's agent adapter all read this one registry."""
-    from bevnav.deploy.dwa import DWAPlanner
+    from bevnav.deploy.dwa import DWAPlanner  # scipy, only when a planner is asked for
 
     return {GoalSeeker.name: GoalSeeker, DWAPlanner.name: DWAPlanner}
 

@@ -74,7 +74,7 @@ class NavEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from bevnav.sim.render import Renderer
+        from bevnav.sim.render import Renderer  # matplotlib, only when frames are asked for
 
         if self._renderer is not None and self._renderer.scenario is not self.world.scenarios[0]:
             self._renderer.close()  # a new world since the last frame (EnvSpec.new_world_every)

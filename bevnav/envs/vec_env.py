@@ -133,7 +133,7 @@ class NavVecEnv(VectorEnv):
 
     def render_env(self, e: int):
         """The frame of env ``e`` alone (top-down view beside its cloud), whatever the render mode."""
-        from bevnav.sim.render import Renderer
+        from bevnav.sim.render import Renderer  # matplotlib, only when frames are asked for
 
         if self._renderer is not None and self._renderer.scenario is not self.world.scenarios[e]:
             self._renderer.close()  # env e plays in another world than the one drawn (EnvSpec.new_world_every)

@@ -64,6 +64,7 @@ def missing_policy(job: BarnJob) -> bool:
 
 def barn_job(source: str, report: str, worlds: list[int]) -> str:
     """Evaluate ``source`` on BARN's ``worlds`` and write its report atomically; a pool task."""
+    # torch and numba load only after _worker_threads has set the task's threads (WORKER_ENV)
     from bevnav.reproduce.jobs import _worker_threads
 
     _worker_threads()

@@ -9,7 +9,9 @@ import os
 import pathlib
 
 from bevnav.errors import BevnavError
+from bevnav.machine import eval_code, eval_code_at
 from bevnav.reproduce.config import ReproduceConfig
+
 
 def _comparable(d: dict) -> dict:
     """A config dict without the fields that may change between invocations of one run."""
@@ -79,8 +81,6 @@ def report_eval_code(report: dict) -> str | None:
     """The evaluation code (:func:`bevnav.machine.eval_code`) that wrote an evaluation report: its
     ``eval_code``, or for a report from before they carried one, that of the commit its ``code``
     names (None: not recorded, uncommitted changes, or a commit this checkout lacks)."""
-    from bevnav.machine import eval_code_at
-
     if report.get("eval_code"):
         return report["eval_code"]
     commit = report_commit(report)
@@ -104,8 +104,6 @@ def same_code(report: dict) -> bool:
     (reports, docs, commands) keep their evaluations. A report from before reports named their
     code never matches."""
     import torch
-
-    from bevnav.machine import eval_code
 
     return report_eval_code(report) == eval_code() and report.get("torch", torch.__version__) == torch.__version__
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections import Counter
 
+from bevnav.robot.sensors import get_sensor
+
 #: how an episode can end, in the order of the reports' columns and the figure's stack
 ENDINGS = ("success", "static", "box", "pedestrian", "collision, not recorded", "timeout")
 ENDING_TITLES = {"static": "wall / object", "box": "random box", "pedestrian": "pedestrian",
@@ -44,8 +46,6 @@ def ending_counts(reports: list[dict]) -> Counter:
     field of view at that step (``collision_bearing`` beyond half of it: hit from the side or
     behind, where the camera cannot see; the paper blames part of its crowd failures on this),
     and under :data:`SEEN`'s values whether the policy had seen that pedestrian before."""
-    from bevnav.sim.sensors import get_sensor
-
     counts = Counter()
     for r in reports:
         half_fov = math.degrees(get_sensor(r.get("sensor", "d435")).hfov) / 2  # older reports: the default d435

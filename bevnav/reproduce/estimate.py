@@ -24,6 +24,8 @@ import re
 import statistics
 from dataclasses import dataclass
 
+from bevnav.machine import cpu_model
+from bevnav.reproduce.cache import logged_step
 from bevnav.reproduce.tables import RunSpec
 
 RECENT_ROWS = 20  # log rows (1,000 env steps each by default) a rate is the median of
@@ -96,8 +98,6 @@ def run_machines(run_dir: pathlib.Path) -> list[str]:
 def logged_here(run_dir: pathlib.Path) -> bool | None:
     """Whether a run's latest start (``machines.csv``'s last row) was on a machine like this one
     (the same CPU model and core count); None when the run has no record of it."""
-    from bevnav.machine import cpu_model
-
     try:
         with (run_dir / "machines.csv").open(newline="") as f:
             rows = list(csv.DictReader(f))
@@ -263,8 +263,6 @@ class PlanEstimate:
 def plan_estimate(p, rc) -> PlanEstimate:
     """:class:`PlanEstimate` of a :class:`~bevnav.reproduce.runner.Plan` under ``rc``
     (a :class:`~bevnav.reproduce.config.ReproduceConfig`)."""
-    from bevnav.reproduce.cache import logged_step
-
     out = pathlib.Path(rc.out)
     left = list(p.train) + [(spec, "busy") for spec, _ in p.busy]
     steps = [logged_step(out / spec.name) if state != "new" else None for spec, state in left]

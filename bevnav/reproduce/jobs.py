@@ -38,6 +38,7 @@ def _worker_threads() -> None:
 def train_job(cfg_dict: dict) -> dict:
     """Train (or resume) one run to its step budget and mark it done."""
     _worker_threads()
+    # torch and numba load only after _worker_threads has set the task's threads (WORKER_ENV)
     from bevnav.train import train
     from bevnav.runs import TrainConfig, load_checkpoint
 

@@ -31,6 +31,8 @@ import pathlib
 import numpy as np
 
 from bevnav.errors import ScenarioError
+from bevnav.robot.body import RobotConfig
+from bevnav.sim.planner import GridMap
 
 MAP_SUFFIXES = (".yaml", ".yml")
 SIMPLE_KEYS = ("height", "clearance", "goal_distance", "starts", "goals")
@@ -161,9 +163,6 @@ def write_map(scenario, path: pathlib.Path, resolution: float = 0.05) -> pathlib
     the PGM's path."""
     import imageio.v3 as iio
     import yaml
-
-    from bevnav.robot.body import RobotConfig
-    from bevnav.sim.planner import GridMap
 
     path = pathlib.Path(path)
     x0, x1, y0, y1 = scenario.extent

@@ -47,6 +47,9 @@ import math
 import numpy as np
 
 from bevnav.errors import ScenarioError
+from bevnav.sim.geometry import clearance as distances
+from bevnav.sim.geometry import wall_box
+from bevnav.sim.planner import GridMap
 
 FAMILIES = ("clutter", "rooms", "pillars", "lanes", "field")
 #: ``proc:MIX:N`` is world N of family ``MIXES[MIX][N % len(MIXES[MIX])]``: static families, mixed
@@ -285,8 +288,6 @@ def _lanes(rng: np.random.Generator, sparser: float = 1.0) -> dict:
 def _clear_line(prisms: tuple[np.ndarray, np.ndarray], a, b, clearance: float) -> bool:
     """No prism of ``prisms`` (:func:`_prisms`' boxes and cylinders) within ``clearance`` of the
     segment a-b (sampled every 0.1 m)."""
-    from bevnav.sim.geometry import clearance as distances
-
     boxes, cyls = prisms
     n = max(2, int(math.dist(a, b) / 0.1) + 1)
     pts = np.linspace(a, b, n)[None]
@@ -298,8 +299,6 @@ def _solvable(tables: dict) -> bool:
     """Every room or region reachable: for a fixed episode, a path from its start to its goal;
     otherwise every free cell of the spawn region in one connected piece (so any drawn start
     reaches any drawn goal), on the grid inflated by the disc's radius and :data:`CHECK_MARGIN`."""
-    from bevnav.sim.planner import GridMap
-
     boxes, cyls = _prisms(tables)
     grid = GridMap.from_prisms(tables["bounds"]["extent"], CHECK_RESOLUTION, boxes, cyls,
                                ROBOT_RADIUS + CHECK_MARGIN, ROBOT_HEIGHT)
@@ -315,8 +314,6 @@ def _prisms(tables: dict) -> tuple[np.ndarray, np.ndarray]:
     Read here (walls by the loader's own :func:`~bevnav.sim.geometry.wall_box`), not through
     :func:`~bevnav.sim.scenario.scenario_from_dict`, which loads this module: the generator stays
     below the scenario loader."""
-    from bevnav.sim.geometry import wall_box
-
     boxes = [wall_box(w["x1"], w["y1"], w["x2"], w["y2"], w["thickness"], 0.0, w["height"]) for w in tables.get("wall", [])]
     boxes += [[b["x"], b["y"], b["yaw"], b["size"][0] / 2, b["size"][1] / 2, 0.0, b["size"][2]]
               for b in tables.get("box", [])]

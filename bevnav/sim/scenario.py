@@ -42,7 +42,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bevnav.errors import ScenarioError
+from bevnav.sim.barn import barn_scenario_dict
 from bevnav.sim.geometry import wall_box
+from bevnav.sim.occupancy import map_scenario_dict
+from bevnav.sim.procedural import procedural_scenario_dict
 
 SCENARIO_DIR = pathlib.Path(__file__).parent / "scenarios"
 
@@ -261,17 +264,11 @@ def load_scenario(world: str | pathlib.Path) -> Scenario:
     if len(members := world_members(world)) > 1:
         return load_scenario(members[0])
     if isinstance(world, str) and world.startswith("barn:"):
-        from bevnav.sim.barn import barn_scenario_dict
-
         return scenario_from_dict(barn_scenario_dict(world), world, pathlib.Path(world))
     if isinstance(world, str) and world.startswith("proc:"):
-        from bevnav.sim.procedural import procedural_scenario_dict
-
         return scenario_from_dict(procedural_scenario_dict(world), world, pathlib.Path(world.replace(":", "-")))
     path = resolve_path(world)
     if path.suffix.lower() in (".yaml", ".yml"):  # a ROS map_server map
-        from bevnav.sim.occupancy import map_scenario_dict
-
         return scenario_from_dict(map_scenario_dict(path), path.name, path)
     file = path.name
     try:

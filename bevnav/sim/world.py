@@ -15,6 +15,7 @@ import numpy as np
 from bevnav.robot.body import (COLLISION_MODELS, P3DX_FOOTPRINT, RobotConfig, goal_polar,  # noqa: F401 - re-exported
                                integrate_unicycle, robot_config, to_base, to_world)
 from bevnav.robot.sensors import SensorConfig
+from bevnav.sim.crowd import Crowd, SocialForceParams
 from bevnav.sim.geometry import (PARALLEL_MIN_ENVS, box_sdf, capsules_from_prisms, clearance, footprint_clearance,
                                   points_on_cylinders)
 from bevnav.sim.scenario import Scenario, load_scenario, pedestrian_routes, select_pedestrians
@@ -36,8 +37,6 @@ class BatchedWorld:
         self.num_pedestrians = P = len(picked)
         self.crowd = None
         if P:
-            from bevnav.sim.crowd import Crowd, SocialForceParams
-
             params = crowd_params or SocialForceParams()
             routes, lens = pedestrian_routes(sc, picked)
             # threads pay off for batches, as for the ray cast (geometry.PARALLEL_MIN_ENVS)
