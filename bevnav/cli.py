@@ -12,6 +12,9 @@ import importlib
 import os
 import sys
 
+from bevnav.errors import BevnavError
+from bevnav.task import EnvSpec
+
 # name -> module under bevnav.commands; add a line here to add a command.
 COMMANDS = {
     "train": "train",
@@ -92,24 +95,17 @@ def add_spec_arguments(p: argparse.ArgumentParser, names=None, defaults: dict | 
                        aliases: dict | None = None) -> None:
     """:func:`add_dataclass_arguments` of :class:`bevnav.task.EnvSpec`: the task's flags (every
     field with a help text, or ``names``); choices from the registries (sensors, collision models)."""
-    from bevnav.task import EnvSpec
-
     add_dataclass_arguments(p, EnvSpec, names, defaults, aliases)
 
 
 def given_spec_fields(args: argparse.Namespace) -> dict:
     """The :class:`~bevnav.task.EnvSpec` fields among ``args`` that were given (not None)."""
-    from bevnav.task import EnvSpec
-
     return given_fields(args, EnvSpec)
 
 
 def spec_from_args(args: argparse.Namespace, base=None):
     """``base`` (a :class:`~bevnav.task.EnvSpec`; default EnvSpec()) with the task's flags given in
     ``args``; a bad value is a :class:`UserError` naming its flag."""
-    from bevnav.errors import BevnavError
-    from bevnav.task import EnvSpec
-
     try:
         return (base or EnvSpec()).replace(**given_spec_fields(args))
     except BevnavError as exc:  # EnvSpec names its field ("cloud_history: ..."); the user typed a flag
@@ -182,7 +178,6 @@ def main(argv: list[str] | None = None) -> int:
     module.add_arguments(cmd_parser)
     args = cmd_parser.parse_args(argv[1:])
     args.argv = argv[1:]  # as typed, for commands that record how they were called (reproduce)
-    from bevnav.errors import BevnavError
 
     try:
         return run_tool(lambda: module.run(args), prog=f"bevnav {name}")

@@ -73,10 +73,11 @@ def _flag(default, text: str, **more):
     return field(default=default, metadata={"help": text, **more})
 
 
-#: the recipe of ``bevnav train`` when none is named: the one that reached validation SR 0.8
-#: fastest per wall-clock second here (docs/learning_speed.md, "Memory of what left the view").
-#: ``bevnav reproduce`` keeps ``tuned``, the recipe its 27 runs were trained with.
-DEFAULT_RECIPE = "frozen-memory"
+#: the recipe of ``bevnav train`` when none is named: ``long``, the run of ``frozen-memory`` (the
+#: fastest to validation SR 0.8 here, docs/learning_speed.md) until its replay would drop a row,
+#: and the only recipe measured past that, for 2 hours without a decline ("Two hours: recipe
+#: long"). ``bevnav reproduce`` keeps ``tuned``, the recipe its 27 runs were trained with.
+DEFAULT_RECIPE = "long"
 
 
 @dataclass

@@ -13,10 +13,16 @@ Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pret
     bevnav eval POLICY --benchmark proc:field --worlds 0-99 --max-steps 1000 --json NAME/proc-field-1000.json
     bevnav eval POLICY --benchmark proc:mix --worlds 0-99 --json NAME/proc-mix.json
     bevnav eval POLICY --benchmark proc:rooms --worlds 0-99 [--subgoals 3] --json NAME/proc-rooms[-subgoals].json
+    bevnav eval POLICY --benchmark proc:rooms --worlds 0-99 --subgoals 1.5 --json NAME/proc-rooms-sub15.json
+    bevnav eval POLICY --world square --episodes 100 --num-envs 10 --subgoals 1.5 --json NAME/square-p0-sub15.json
+    bevnav eval POLICY --benchmark barn --worlds 0-199 --subgoals 1.5 --json NAME/barn-sub15.json
     bevnav map --world square --out maps/square.yaml        # the map round trip:
     bevnav eval POLICY --world maps/square.yaml --episodes 100 --num-envs 10 --json NAME/square-map.json
     bevnav eval POLICY --world square --episodes 100 --num-envs 10 --json NAME/square-p0.json
     bevnav eval POLICY --world lobby --pedestrians P --episodes 100 --num-envs 10 --json NAME/lobby-pP.json
+
+A policy trained with ``--subgoals`` is handed them in every evaluation unless ``--subgoals 0``
+is given: its columns without a ``-sub15`` or ``-subgoals`` suffix were written with ``--subgoals 0``.
 
 Answer: docs/experiments.md, "Procedural worlds against BARN" and "Training on open-ended fields".
 """
@@ -32,8 +38,9 @@ from bevnav.reproduce.paired import compare_reports
 from bevnav.sim.procedural import MIXES, mix_family
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
-SETS = ["barn", "barn-stochastic", "proc-clutter", "proc-field", "proc-field-1000", "proc-mix", "proc-rooms", "proc-rooms-subgoals", "square-p0", "square-map", "lobby-p0",
-        "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
+SETS = ["barn", "barn-stochastic", "barn-sub15", "proc-clutter", "proc-field", "proc-field-1000", "proc-mix", "proc-rooms",
+        "proc-rooms-subgoals", "proc-rooms-sub15", "square-p0", "square-p0-sub15", "square-map", "lobby-p0", "lobby-p5",
+        "lobby-p10", "lobby-p15", "lobby-p20"]
 
 
 def _cell(report: dict | None) -> str:

@@ -153,11 +153,13 @@ def test_the_frozen_recipe_is_fast_until_it_freezes():
 
 
 @pytest.mark.parametrize("argv, expected", [
-    ([], (20_000, 1.0, 128)),  # the default recipe, frozen-memory, freezes as frozen does
-    (["--recipe", "tuned"], (0, 1.0, 256)),  # never frozen
-    (["--recipe", "frozen"], (20_000, 1.0, 128)),
-    (["--recipe", "frozen", "--freeze-encoder-at", "0"], (0, 1.0, 128)),  # flags win
-    (["--freeze-encoder-at", "5000", "--frozen-updates-per-step", "2", "--frozen-batch-size", "64"], (5000, 2.0, 64)),
+    ([], (20_000, 1.0, 128, 1_000_000)),  # the default recipe, long: frozen-memory keeping 1M latents
+    (["--recipe", "frozen-memory"], (20_000, 1.0, 128, 0)),  # freezes as frozen does
+    (["--recipe", "tuned"], (0, 1.0, 256, 0)),  # never frozen
+    (["--recipe", "frozen"], (20_000, 1.0, 128, 0)),
+    (["--recipe", "frozen", "--freeze-encoder-at", "0"], (0, 1.0, 128, 0)),  # flags win
+    (["--freeze-encoder-at", "5000", "--frozen-updates-per-step", "2", "--frozen-batch-size", "64"],
+     (5000, 2.0, 64, 1_000_000)),
 ])
 def test_train_flags_and_recipe_set_the_freeze(argv, expected):
     import argparse
@@ -167,7 +169,7 @@ def test_train_flags_and_recipe_set_the_freeze(argv, expected):
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     cfg = config_from_args(parser.parse_args(argv))
-    assert (cfg.freeze_encoder_at, cfg.frozen_updates_per_step, cfg.frozen_batch_size) == expected
+    assert (cfg.freeze_encoder_at, cfg.frozen_updates_per_step, cfg.frozen_batch_size, cfg.frozen_buffer_size) == expected
 
 
 def test_a_resized_replay_keeps_the_rows_in_order_without_the_dropped_entries_and_goes_on():

@@ -445,7 +445,7 @@ def test_train_recipe_sets_the_reward_weights_and_pooling_that_flags_do_not(argv
 
 
 @pytest.mark.parametrize("argv, expected", [
-    ([], (8, 0.25, 3)),  # the default, frozen-memory: fast's envs and ratio until the freeze
+    ([], (8, 0.25, 3)),  # the default, long (frozen-memory's): fast's envs and ratio until the freeze
     (["--recipe", "tuned"], (4, 0.5, 1)),  # the long runs' 4 envs, 0.5 updates per env step, 1-step returns
     (["--recipe", "fast"], (8, 0.25, 3)),
     (["--recipe", "fast", "--num-envs", "16", "--n-step", "1"], (16, 0.25, 1)),  # flags win

@@ -37,11 +37,11 @@ fi
 echo "== learner benchmark on $DEVICE"
 timeout 120 $PY -m bevnav.cli bench learner --device "$DEVICE" --methods sac-b bevnav --no-sb3 "${REPS[@]}" \
   --json "$OUT/learner_$DEVICE.json" || echo "BENCH FAILED"
-echo "== learning speed on $DEVICE: bevnav, the default recipe (frozen-memory), paper preset, $BUDGET min of training"
+echo "== learning speed on $DEVICE: bevnav, the default recipe (long), paper preset, $BUDGET min of training"
 # one seed; validation marks every $MARK min (their own time excluded); the final and the
 # validation-selected policies on Table 1's test set; curves in learning_$DEVICE.png
-timeout 330 $PY -m bevnav.cli bench learning --cases bevnav:frozen-memory --seeds 0 --preset paper --device "$DEVICE" \
+timeout 330 $PY -m bevnav.cli bench learning --cases bevnav:long --seeds 0 --preset paper --device "$DEVICE" \
   --budget "$BUDGET" --mark "$MARK" --val-episodes "$EPISODES" --test-episodes "$EPISODES" --out /tmp/device_runs \
   --plot "$OUT/learning_$DEVICE.png" --json "$OUT/learning_$DEVICE.json" || echo "LEARNING BENCH FAILED"
-cp /tmp/device_runs/bevnav-frozen-memory-s0/losses.csv "$OUT/train_paper.csv" 2>/dev/null
+cp /tmp/device_runs/bevnav-long-s0/losses.csv "$OUT/train_paper.csv" 2>/dev/null
 tail -n 3 "$OUT/train_paper.csv" 2>/dev/null

@@ -37,9 +37,14 @@ import statistics
 import sys
 
 from bevnav.analysis.figures import save_png
+from bevnav.analysis.stats import mcnemar_exact
+from bevnav.atomic import atomic_write_text
+from bevnav.cli import field_as_flag
+from bevnav.errors import BevnavError
 from bevnav.machine import loadavg, machine_info
 
-DEFAULT_CASES = ("bevnav:frozen", "drq-b:frozen", "bevnav:fast", "drq-b:fast", "bevnav:tuned", "drq-b:tuned")
+#: the default recipe beside the one the long runs and ``bevnav reproduce`` trained with
+DEFAULT_CASES = ("bevnav:long", "drq-b:long", "bevnav:tuned", "drq-b:tuned")
 TEST_SET = {"episodes": 100, "seed": 0, "num_envs": 10, "max_steps": 500}  # Table 1's (bevnav reproduce)
 
 
@@ -72,7 +77,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def parse_case(text: str) -> tuple[str, str]:
     """``"bevnav:fast"`` -> ``("bevnav", "fast")``; a bad method or recipe is a one-line error."""
-    from bevnav.errors import BevnavError
     from bevnav.rl.methods import METHODS
     from bevnav.runs import RECIPES
 
@@ -139,8 +143,6 @@ def test_sr(out: pathlib.Path, step: int, policy: pathlib.Path, args: argparse.N
     that reads the finished run (e.g. one JSON for runs trained in two processes) does not play
     the set again; the evaluation is deterministic.
     """
-    from bevnav.atomic import atomic_write_text
-
     cache, key = out / "test_sets.json", f"{step}:{args.test_episodes}:{args.device}"
     known = json.loads(cache.read_text()) if cache.exists() else {}
     if "outcomes" not in known.get(key, {}):  # (entries before 2026-12-25 lack the episodes' outcomes)
@@ -174,8 +176,6 @@ def _ending(episode: dict) -> str:
 def paired(final: dict, earlier: dict) -> dict:
     """The final policy against an earlier one on the same test episodes: the SR difference,
     the episodes only one of them reached, and the exact McNemar p-value."""
-    from bevnav.analysis.stats import mcnemar_exact
-
     a, b = final["outcomes"], earlier["outcomes"]
     final_only = sum(x == "S" and y != "S" for x, y in zip(a, b))
     earlier_only = sum(y == "S" and x != "S" for x, y in zip(a, b))
@@ -289,9 +289,6 @@ def plot(rows: list[dict], threshold: float, path: str, events: list[tuple[float
 def run(args: argparse.Namespace) -> dict:
     import numba
 
-    from bevnav.cli import field_as_flag
-    from bevnav.errors import BevnavError
-
     if args.quick:
         args.mark, args.val_episodes, args.test_episodes = 0.25, 10, 10
     if args.budget is None:
@@ -339,7 +336,5 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def write_json(result: dict, path: str) -> None:
-    from bevnav.atomic import atomic_write_text
-
     pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(pathlib.Path(path), json.dumps(result, indent=2) + "\n")

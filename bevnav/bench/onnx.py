@@ -26,6 +26,10 @@ import time
 
 import numpy as np
 
+from bevnav.deploy.cloud import CloudConfig, prepare_cloud
+from bevnav.deploy.policy import OnnxPolicy, TorchPolicy
+from bevnav.ros.sim import SimCore, sensor_to_base
+
 
 def _median_ms(fns: dict, inputs, warmup: int, repeats: int) -> dict:
     """Median ms per call of each function, called in turn on the same input (interleaved, so
@@ -45,8 +49,6 @@ def _median_ms(fns: dict, inputs, warmup: int, repeats: int) -> dict:
 
 def _recorded(n: int):
     """``n`` observations and raw camera clouds of a Square-World drive (random actions)."""
-    from bevnav.ros.sim import SimCore
-
     sim = SimCore("square", seed=0)
     rng = np.random.default_rng(0)
     obs, raws = [], []
@@ -64,13 +66,10 @@ def _recorded(n: int):
 def bench(checkpoint: str | None, repeats: int, warmup: int) -> dict:
     import torch
 
-    from bevnav.deploy.cloud import CloudConfig, prepare_cloud
     from bevnav.deploy.export import DeterministicPolicy, export_onnx
-    from bevnav.deploy.policy import OnnxPolicy, TorchPolicy
     from bevnav.rl.sac import SACAgent
-    from bevnav.ros.sim import sensor_to_base
-    from bevnav.sim import D435
     from bevnav.runs import export_policy, make_config
+    from bevnav.sim import D435
 
     torch.set_num_threads(1)
     obs, raws = _recorded(50)

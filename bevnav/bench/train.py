@@ -21,7 +21,11 @@ import sys
 import tempfile
 import time
 
+from bevnav.cli import field_as_flag
+from bevnav.errors import BevnavError
 from bevnav.machine import loadavg, machine_info
+from bevnav.reproduce.config import ReproduceConfig, run_config
+from bevnav.reproduce.tables import RunSpec
 from bevnav.rl.methods import SCALES
 
 METHODS = ("sac-b", "drq-b", "curl-b", "bevnav", "sac-p", "dmcl")
@@ -47,9 +51,6 @@ def bench_config(method: str, args: argparse.Namespace, out_dir: str, history: i
     """The TrainConfig ``method`` is timed with: ``bevnav reproduce``'s recipe for ``args.steps``
     env steps, with ``history`` past clouds (None: a depth-image method asked for past clouds)."""
     import dataclasses
-
-    from bevnav.reproduce.config import ReproduceConfig, run_config
-    from bevnav.reproduce.tables import RunSpec
 
     rc = ReproduceConfig(out=out_dir, preset=args.preset, steps=args.steps, device=args.device)
     rc.train.update(warmup=args.warmup, log_every=args.log_every, eval_every=10**9, checkpoint_every=10**9,
@@ -91,9 +92,6 @@ def bench_configs(args: argparse.Namespace, out_dir: str) -> list:
     """Every (method, past clouds) run's config, built before the first run trains so that a value
     out of range (``--steps 0``, ``--history-stride 0``, a negative ``--cloud-history``) is a
     one-line error naming its flag, not a failure minutes in. None for a skipped depth method."""
-    from bevnav.cli import field_as_flag
-    from bevnav.errors import BevnavError
-
     try:
         return [(m, h, bench_config(m, args, out_dir, h)) for m in args.methods for h in args.cloud_history]
     except BevnavError as exc:

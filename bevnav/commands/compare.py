@@ -17,6 +17,9 @@ import argparse
 import json
 import pathlib
 
+from bevnav.cli import UserError, output_paths
+from bevnav.reproduce.paired import UnpairedReports, compare_reports, compare_runs, compare_table
+
 HELP = "compare two groups of runs on the same fixed episodes: paired successes, exact McNemar p"
 
 
@@ -31,9 +34,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError, output_paths
-    from bevnav.reproduce.paired import UnpairedReports, compare_reports, compare_runs
-
     given = [pathlib.Path(r) for r in [*args.a, *args.vs]]
     if all(p.suffix == ".json" for p in given):  # evaluation reports, not run directories
         missing = [p for p in given if not p.is_file()]
@@ -62,8 +62,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print(lines: list[dict], args: argparse.Namespace) -> int:
-    from bevnav.reproduce.paired import compare_table
-
     print(f"A: {', '.join(args.a)}\nB: {', '.join(args.vs)}")
     print("\n".join(compare_table(lines)))
     if args.json:

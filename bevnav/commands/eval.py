@@ -6,6 +6,11 @@ import argparse
 import json
 import pathlib
 
+from bevnav.analysis.figures import plot_trajectories
+from bevnav.cli import UserError, add_spec_arguments, given_spec_fields, output_paths, require_positive
+from bevnav.deploy.policy import planners
+from bevnav.pretrained import pretrained_path
+
 HELP = "evaluate a policy: SR, velocity, SPL, reward (+ CIs) on a fixed episode set; JSON, plot, video"
 
 
@@ -16,13 +21,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scripted", action="store_true",
                    help="evaluate the scripted goal-seeker (turns to the goal, ignores obstacles): a floor for SR "
                         "(the same as --planner goal-seeker)")
-    from bevnav.deploy.policy import planners
 
     p.add_argument("--planner", default=None, choices=sorted(planners()),
                    help="evaluate a planner that needs no training: dwa, a Dynamic Window Approach local planner on "
                         "the same cloud and action limits (the classical baseline; bevnav/deploy/dwa.py), or the "
                         "goal-seeker")
-    from bevnav.cli import add_spec_arguments
 
     # the task's flags, from bevnav.task.EnvSpec; the sensor and the past clouds are the policy's own
     add_spec_arguments(p, ("world", "pedestrians", "max_steps", "collision", "subgoals"),
@@ -49,8 +52,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.analysis.figures import plot_trajectories
-    from bevnav.cli import UserError, given_spec_fields, output_paths, require_positive
     from bevnav.evaluate import SCRIPTED, evaluate_policy, open_any_policy
 
     require_positive(args, "episodes", "num_envs", "max_steps")
@@ -59,8 +60,6 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("give exactly one of CHECKPOINT, --pretrained, --scripted and --planner")
     checkpoint = SCRIPTED if args.scripted else args.planner or args.checkpoint
     if args.pretrained:
-        from bevnav.pretrained import pretrained_path
-
         checkpoint = pretrained_path()
     if args.benchmark:
         return run_benchmark(checkpoint, args)
@@ -88,7 +87,6 @@ def run(args: argparse.Namespace) -> int:
 
 def run_benchmark(checkpoint, args: argparse.Namespace) -> int:
     """``--benchmark``: the summary on stdout, the whole report in ``--json``."""
-    from bevnav.cli import UserError
     from bevnav.worldsets import evaluate_worlds, parse_ids, parse_worlds
 
     if args.plot or args.video or args.world:

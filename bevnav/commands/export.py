@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import pathlib
 
+from bevnav.cli import UserError, require_positive
+from bevnav.deploy.policy import OnnxPolicy, TorchPolicy
+
 HELP = "export a trained policy to ONNX (cloud, goal, previous action -> action; onnxruntime, no torch)"
 
 
@@ -25,9 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from bevnav.cli import UserError, require_positive
     from bevnav.deploy.export import export_onnx
-    from bevnav.deploy.policy import OnnxPolicy, TorchPolicy
 
     require_positive(args, "num_points")
     try:

@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import pathlib
 
+from bevnav.cli import UserError
+
 HELP = "write a world as a ROS map_server map (YAML + PGM) that bevnav reads back as a world"
 
 
@@ -27,7 +29,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError
     from bevnav.sim.occupancy import MAP_SUFFIXES, write_map
     from bevnav.sim.scenario import load_scenario
 

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import pathlib
 
+from bevnav.cli import UserError, output_paths
+from bevnav.report import plot_curves
+
 HELP = "plot learning curves (eval SR and return, training success, losses) of run directories"
 
 
@@ -15,9 +18,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError, output_paths
-    from bevnav.report import plot_curves
-
     for r in args.runs:
         if not (pathlib.Path(r) / "config.toml").exists():
             raise UserError(f"{r}: not a run directory (no config.toml)")

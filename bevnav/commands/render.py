@@ -20,7 +20,7 @@ import sys
 
 import numpy as np
 
-from bevnav.cli import UserError, spec_from_args
+from bevnav.cli import UserError, add_spec_arguments, spec_from_args
 from bevnav.deploy.policy import GoalSeeker
 
 HELP = "draw a world (top-down + point cloud) to PNG, or drive it and record a video"
@@ -30,8 +30,6 @@ DRIVERS = ("goal", "random")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from bevnav.cli import add_spec_arguments
-
     # the task's flags, from bevnav.task.EnvSpec (past clouds: as a policy trained with them sees them)
     add_spec_arguments(parser, ("world", "pedestrians", "sensor", "collision", "max_steps", "cloud_history",
                                 "history_stride", "history_points"))

@@ -12,6 +12,15 @@ import pathlib
 import shlex
 import sys
 
+from bevnav.cli import UserError, add_spec_arguments, field_as_flag, require_positive
+from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
+from bevnav.errors import BevnavError
+from bevnav.reproduce import (ReproduceConfig, barn, execute, load_tables, merge_tables, plan, select_tables,
+                              write_summary, write_table)
+from bevnav.reproduce.cache import eval_paths
+from bevnav.reproduce.estimate import eval_line, plan_estimate
+from bevnav.reproduce.runner import JobsFailed, check_ray_address
+from bevnav.robot.body import COLLISION_MODELS
 from bevnav.task import HISTORY_FIELDS  # the past-cloud trial's EnvSpec fields
 
 DEFAULT_OUT = "runs/reproduce"
@@ -24,9 +33,7 @@ HELP = "re-run the paper's tables (train all methods x seeds on Ray, evaluate, w
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from bevnav.cli import add_spec_arguments
     from bevnav.rl.methods import SCALES
-    from bevnav.robot.body import COLLISION_MODELS
 
     p.add_argument("table", help="table1 (no pedestrians), table2 (lobby, 5-20 pedestrians), table3 (K = 0..3), "
                                  "a comma-separated list of them, or all (the three in one plan: shared runs "
@@ -78,12 +85,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import dataclasses
-
-    from bevnav.cli import UserError, require_positive
-    from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
-    from bevnav.reproduce import (ReproduceConfig, execute, load_tables, merge_tables, plan, select_tables,
-                                  write_summary, write_table)
-    from bevnav.reproduce.runner import JobsFailed, check_ray_address
 
     require_positive(args, "seeds", "episodes", "num_cpus")
     if args.table.strip() == "barn":
@@ -143,7 +144,6 @@ def run(args: argparse.Namespace) -> int:
 
 def methods_arg(args: argparse.Namespace) -> list[str] | None:
     """``--methods`` as a list (None: all); an unknown method is a :class:`UserError`."""
-    from bevnav.cli import UserError
     from bevnav.rl.methods import METHODS
 
     if not args.methods:
@@ -157,8 +157,6 @@ def methods_arg(args: argparse.Namespace) -> list[str] | None:
 
 def run_barn(args: argparse.Namespace) -> int:
     """``bevnav reproduce barn``: the runs' final policies (and the planners) on BARN worlds 0-199."""
-    from bevnav.reproduce import barn
-
     command = "bevnav reproduce " + " ".join(shlex.quote(a) for a in table_command(args.argv))
     workers = 1 if args.serial else args.num_cpus or os.cpu_count() or 1
     return barn.run(args.out, args.seeds, args.results or results_dir(args.out), command,
@@ -168,8 +166,6 @@ def run_barn(args: argparse.Namespace) -> int:
 def check_history_trial(args: argparse.Namespace, table, history: dict) -> None:
     """A ``--cloud-history`` reproduce is a trial beside the paper's runs, never among them: it
     needs its own ``--out`` and point-cloud methods only (:class:`UserError` otherwise)."""
-    from bevnav.cli import UserError, field_as_flag
-    from bevnav.errors import BevnavError
     from bevnav.rl.methods import METHODS
     from bevnav.runs import make_config
 
@@ -201,9 +197,6 @@ def print_dry_run(p, rc, parallel: int | None, training: bool = True) -> None:
     """What a plan would train (with each run's estimated hours, :mod:`bevnav.reproduce.estimate`)
     and evaluate, then the totals; ``parallel``: trainings at once (None: unknown, a cluster);
     ``training=False`` (``--eval-only``): the evaluations alone."""
-    from bevnav.reproduce.estimate import eval_line, plan_estimate
-    from bevnav.reproduce.cache import eval_paths
-
     pe = plan_estimate(p, rc)
     pids = dict(p.busy)
     for (spec, state), step, e in zip(pe.left, pe.steps, pe.estimates):

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from bevnav.cli import UserError, option
 from bevnav.deploy.cloud import CloudConfig
 from bevnav.deploy.policy import planners
 from bevnav.robot.body import RobotConfig
+from bevnav.ros.node import run_node
 
 HELP = "drive a ROS robot with a trained policy (PointCloud2 + Odometry + goal -> Twist)"
 
@@ -59,9 +61,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError, option
-    from bevnav.ros.node import run_node
-
     for name in ("rate", "watchdog", "max_v", "max_w"):
         if not getattr(args, name) > 0:
             raise UserError(f"{option(name)}: must be > 0, got {getattr(args, name)}")

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from bevnav.cli import UserError, add_spec_arguments
+from bevnav.ros.sim import run_sim
+
 
 def _floats(n: int, what: str):
     def parse(text: str):
@@ -22,8 +25,6 @@ HELP = "the embedded simulator as a ROS node (PointCloud2, Odometry, markers; ta
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from bevnav.cli import add_spec_arguments
-
     add_spec_arguments(p, ("world", "pedestrians", "sensor", "collision"))  # bevnav.task.EnvSpec's
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start", type=_floats(3, "--start"), default=None, metavar="'X Y YAW'",
@@ -44,9 +45,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.cli import UserError
-    from bevnav.ros.sim import run_sim
-
     if not args.rate > 0:
         raise UserError(f"--rate: must be > 0, got {args.rate}")
     try:

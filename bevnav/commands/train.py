@@ -7,6 +7,11 @@ import dataclasses
 import json
 import pathlib
 
+from bevnav.cli import (add_dataclass_arguments, add_spec_arguments, field_as_flag, given_fields,
+                        given_spec_fields, option)
+from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
+from bevnav.errors import BevnavError
+
 HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continues a run"
 
 
@@ -29,7 +34,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     (:class:`~bevnav.runs.TrainConfig`), the task's (:class:`~bevnav.task.EnvSpec`) and the
     learner's (:class:`~bevnav.rl.sac.SACConfig`, those with a help text), then the recipe and
     the options of this invocation."""
-    from bevnav.cli import add_dataclass_arguments, add_spec_arguments
     from bevnav.rl.sac import SACConfig
     from bevnav.runs import DEFAULT_RECIPE, RECIPES, TrainConfig
 
@@ -38,9 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_dataclass_arguments(p, SACConfig, defaults=RECIPE_DEFAULTS)
     p.add_argument("--recipe", default=DEFAULT_RECIPE, choices=sorted(RECIPES),
                    help="defaults of the reward weights, pooling, envs, update ratio, n-step, freeze and past "
-                        "clouds: frozen-memory (the default: frozen with 3 past clouds 0.3 s apart; the fastest "
-                        "to SR 0.8 here, docs/learning_speed.md), long (frozen-memory with 1M rows of latents once frozen: "
-                        "for runs of hours), frozen (fast, then the encoder frozen at step "
+                        "clouds: long (the default: frozen-memory keeping 1M rows of latents once frozen, the same run "
+                        "until its replay would drop a row, and no decline over 2 hours), frozen-memory (frozen with 3 "
+                        "past clouds 0.3 s apart; the fastest to SR 0.8 here, docs/learning_speed.md), frozen (fast, then the encoder frozen at step "
                         "20000 and actor and critic trained on stored latents), fast (tuned's reward and pooling, "
                         "8 envs, 0.25 updates per env step, 3-step returns), tuned (0.5, 10, flatten, 4 envs, "
                         "0.5, 1: what the long runs and bevnav reproduce used) or paper (1, 1, max: eq. 1 and "
@@ -59,8 +63,6 @@ RESUME_OPTIONS = ("resume", "steps", "no_progress", "time_limit")
 def ignored_on_resume(args: argparse.Namespace) -> list[str]:
     """The options given beside ``--resume`` that it would not apply (those differing from their
     defaults), as ``--flag`` names."""
-    from bevnav.cli import option
-
     p = argparse.ArgumentParser()
     add_arguments(p)
     defaults = vars(p.parse_args([]))
@@ -69,8 +71,6 @@ def ignored_on_resume(args: argparse.Namespace) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bevnav.deadline import EXIT_TIME_LIMIT, interrupt_after
-
     metrics = None  # stays None when the limit came outside the training loop (setting up): nothing to save
     with interrupt_after(args.time_limit) as deadline:
         metrics = _run(args)
@@ -82,10 +82,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> dict:
-    from bevnav.cli import field_as_flag
-    from bevnav.errors import BevnavError
-    from bevnav.train import train
     from bevnav.runs import read_config
+    from bevnav.train import train
 
     if args.resume:
         ignored = ignored_on_resume(args)
@@ -107,8 +105,6 @@ def _run(args: argparse.Namespace) -> dict:
 def config_from_args(args: argparse.Namespace):
     """The :class:`~bevnav.runs.TrainConfig` of a new run: the flags given, with ``--recipe``'s
     values (:data:`bevnav.runs.RECIPES`) and then the dataclasses' defaults for the others."""
-    from bevnav.cli import field_as_flag, given_fields, given_spec_fields
-    from bevnav.errors import BevnavError
     from bevnav.rl.sac import SACConfig
     from bevnav.runs import TrainConfig, recipe_config
 

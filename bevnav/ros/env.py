@@ -43,10 +43,12 @@ from gymnasium import spaces
 
 from bevnav.deploy.cloud import CloudConfig, camera_to_base, parse_pose, prepare_cloud
 from bevnav.envs.core import RewardConfig, check_actions, eq1_reward
+from bevnav.errors import BevnavError
 from bevnav.robot.body import action_to_velocity, goal_observation
 from bevnav.robot.history import CloudHistory, HistoryConfig
-from bevnav.errors import BevnavError
 from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
+from bevnav.ros.messages import CloudError, decode_pointcloud2, pose2d
+from bevnav.ros.rosimport import check_topic, import_ros_messages, import_rospy
 from bevnav.sim.world import RobotConfig
 
 
@@ -91,7 +93,6 @@ class RosNavEnv(gym.Env):
                  reward: RewardConfig = RewardConfig(), cloud: CloudConfig = CloudConfig(), goal_sampler=None,
                  max_goal_distance: float = 100.0, timeout: float = 5.0, node_name: str = "bevnav_env",
                  history: HistoryConfig | None = None):
-        from bevnav.ros.rosimport import check_topic, import_ros_messages, import_rospy
 
         if max_steps < 1:
             raise ValueError(f"max_steps: must be >= 1, got {max_steps}")
@@ -179,8 +180,6 @@ class RosNavEnv(gym.Env):
                 self._cond.wait(min(left, 0.1))
 
     def _observe(self) -> dict[str, np.ndarray]:
-        from bevnav.ros.messages import CloudError, decode_pointcloud2, pose2d
-
         with self._cond:
             cloud_msg, odom_msg = self._cloud.msg, self._odom.msg
         try:

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from bevnav.deploy.cloud import yaw_of_quaternion
+from bevnav.deploy.cloud import quaternion_matrix, transform_matrix, yaw_of_quaternion
 
 # sensor_msgs/PointField datatypes -> numpy
 _FIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
@@ -84,8 +84,6 @@ def set_pose2d(pose, x: float, y: float, yaw: float) -> None:
 
 def transform_to_matrix(t) -> np.ndarray:
     """4 x 4 matrix of a ``geometry_msgs/Transform``."""
-    from bevnav.deploy.cloud import quaternion_matrix, transform_matrix
-
     q = t.rotation
     return transform_matrix([t.translation.x, t.translation.y, t.translation.z],
                             quaternion_matrix(q.x, q.y, q.z, q.w))

@@ -32,10 +32,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bevnav.deploy.cloud import CloudConfig, prepare_cloud
+from bevnav.deploy.cloud import CloudConfig, camera_to_base, parse_pose, prepare_cloud
+from bevnav.deploy.policy import load_runner
+from bevnav.errors import BevnavError
 from bevnav.robot.body import RobotConfig, action_to_velocity, goal_observation
 from bevnav.robot.history import CloudHistory, HistoryConfig
 from bevnav.robot.paths import nearest_segment, point_along
+from bevnav.ros import messages
+from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
+from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
+from bevnav.ros.tf import TransformTree
 
 WATCHDOG_HZ = 50.0
 
@@ -206,13 +212,6 @@ class RosNode:
     is its last word on shutdown) and throttled warnings."""
 
     def __init__(self, args):
-        from bevnav.deploy.cloud import camera_to_base, parse_pose
-        from bevnav.deploy.policy import load_runner
-        from bevnav.errors import BevnavError
-        from bevnav.ros import messages
-        from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
-        from bevnav.ros.tf import TransformTree
-
         self.args, self.messages = args, messages  # (decoders imported before the first message)
         self.rospy = rospy = import_rospy()
         self.m = m = import_ros_messages()
@@ -249,8 +248,6 @@ class RosNode:
 
     def spin(self) -> None:
         """Subscribe, start the timers and serve until shutdown."""
-        from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
-
         rospy, m, topics, cfg = self.rospy, self.m, self.topics, self.cfg
         keepers = [keep_subscribed(rospy, topics["cloud_topic"], m.sensor.PointCloud2, self.on_cloud, queue_size=1,
                                    buff_size=2**24),

@@ -27,8 +27,13 @@ import threading
 
 import numpy as np
 
+from bevnav.cli import given_spec_fields
 from bevnav.deploy.cloud import OPTICAL_RPY, rpy_matrix, transform_matrix
 from bevnav.robot.body import goal_observation, velocity_to_action
+from bevnav.ros import messages
+from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
+from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
+from bevnav.task import env_spec
 
 
 def sensor_to_base(sensor_cfg) -> np.ndarray:
@@ -68,7 +73,6 @@ class SimCore:
         """``spec`` (a :class:`bevnav.task.EnvSpec`, or a world) with ``changes`` (EnvSpec fields):
         the task, whose episodes never time out here."""
         from bevnav.envs import make_env
-        from bevnav.task import env_spec
 
         self.env = make_env(env_spec(spec, **changes).replace(max_steps=10**9), seed=seed)
         self.world = self.env.world
@@ -169,10 +173,6 @@ class RosSim:
     (``--rate`` steps per second, or one step per Twist with ``--lockstep``)."""
 
     def __init__(self, args):
-        from bevnav.cli import given_spec_fields
-        from bevnav.ros import messages
-        from bevnav.ros.rosimport import check_frame, check_topic, import_ros_messages, import_rospy
-
         self.args, self.messages = args, messages
         self.rospy = rospy = import_rospy()
         self.m = m = import_ros_messages()
@@ -206,8 +206,6 @@ class RosSim:
 
     def spin(self) -> None:
         """Subscribe, offer ``~reset``, publish the first state and run the clock until shutdown."""
-        from bevnav.ros.keeper import keep_subscribed, watch_subscriptions
-
         rospy, m, args, topics, sim = self.rospy, self.m, self.args, self.topics, self.sim
         keepers = [keep_subscribed(rospy, topics["cmd_topic"], m.geometry.Twist, self.on_cmd, queue_size=1),
                    keep_subscribed(rospy, topics["goal_topic"], m.geometry.PoseStamped, self.on_goal, queue_size=1)]

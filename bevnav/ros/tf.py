@@ -12,6 +12,8 @@ import threading
 
 import numpy as np
 
+from bevnav.ros.messages import transform_to_matrix
+
 
 class TransformTree:
     """Frames joined by parent -> child transforms; :meth:`lookup` chains them."""
@@ -27,8 +29,6 @@ class TransformTree:
 
     def add_message(self, msg) -> None:
         """Record every transform of a ``tf2_msgs/TFMessage``."""
-        from bevnav.ros.messages import transform_to_matrix
-
         for t in msg.transforms:
             self.set(t.header.frame_id, t.child_frame_id, transform_to_matrix(t.transform))
 
