@@ -98,7 +98,8 @@ def frozen_run(out, world, steps, freeze_at=60, **kw):
     kw = {"checkpoint_every": 10**9, "buffer_size": 2000, **kw}
     return make_config("drq-b", "cpu", world=str(world), steps=steps, warmup=40, num_envs=2, updates_per_step=0.5,
                        eval_every=10**9, max_steps=30, log_every=2, seed=5, freeze_encoder_at=freeze_at,
-                       frozen_updates_per_step=2.0, frozen_batch_size=16, out=str(out), sac_overrides={"hidden_dim": 32, "batch_size": 8}, **kw)
+                       frozen_updates_per_step=2.0, frozen_batch_size=16, out=str(out),
+                       sac_overrides={"hidden_dim": 32, "batch_size": 8}, **kw)
 
 
 def test_training_freezes_the_encoder_at_its_step_and_then_updates_at_the_frozen_ratio(tmp_path, open_world, capsys):
@@ -169,7 +170,8 @@ def test_train_flags_and_recipe_set_the_freeze(argv, expected):
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     cfg = config_from_args(parser.parse_args(argv))
-    assert (cfg.freeze_encoder_at, cfg.frozen_updates_per_step, cfg.frozen_batch_size, cfg.frozen_buffer_size) == expected
+    got = (cfg.freeze_encoder_at, cfg.frozen_updates_per_step, cfg.frozen_batch_size, cfg.frozen_buffer_size)
+    assert got == expected
 
 
 def test_a_resized_replay_keeps_the_rows_in_order_without_the_dropped_entries_and_goes_on():
