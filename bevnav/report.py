@@ -256,7 +256,7 @@ def results_figure(groups: dict[str, list[dict]], floors: dict[str, dict], metri
 def plot_aggregates(panels: dict[str, list], out: str | pathlib.Path, title: str | None = None) -> pathlib.Path:
     """Interval estimates at a glance: one panel per (group, collision model), two a row; in each
     a configuration's IQM success rate (dot) with its 95% stratified bootstrap interval (bar),
-    the reference on top. ``panels``: title -> :class:`~bevnav.reproduce.aggregate.MethodAggregate` list."""
+    the reference on top. ``panels``: title -> :class:`~bevnav.analysis.aggregate.MethodAggregate` list."""
     import matplotlib
 
     matplotlib.use("Agg")

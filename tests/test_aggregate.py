@@ -1,4 +1,4 @@
-"""Aggregates over settings and seeds (bevnav/reproduce/aggregate.py) and their summary table."""
+"""Aggregates over settings and seeds (bevnav/analysis/aggregate.py) and their summary table."""
 
 import json
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from bevnav.reproduce.aggregate import (aggregate, format_estimate, interval_estimate, iqm,
+from bevnav.analysis.aggregate import (aggregate, format_estimate, interval_estimate, iqm,
                                         probability_of_improvement)
 
 

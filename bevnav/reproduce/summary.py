@@ -2,7 +2,7 @@
 both collision models side by side, for the README.
 
 Below it, every configuration's success rates aggregated over a group of settings and its seeds
-(:mod:`bevnav.reproduce.aggregate`: interquartile mean and the probability that bevnav beats it,
+(:mod:`bevnav.analysis.aggregate`: interquartile mean and the probability that bevnav beats it,
 with stratified bootstrap intervals over the seeds), and ``aggregate.png``, their picture; then
 every configuration paired with bevnav on the same episodes (exact McNemar), line by line; and
 what the runs cost (hours, rates, CPUs) with the plan's totals. ``summary.json`` holds the
@@ -22,7 +22,7 @@ import pathlib
 import re
 
 from bevnav.report import plot_aggregates, plot_paired
-from bevnav.reproduce.aggregate import REPS, MethodAggregate, aggregate, format_estimate
+from bevnav.analysis.aggregate import REPS, MethodAggregate, aggregate, format_estimate
 from bevnav.reproduce.cells import format_cell, paper_cell, row_results
 from bevnav.reproduce.report import COLLISION_TITLES, COLLISIONS, WORLD_TITLES, recipe_text, row_reports
 from bevnav.reproduce.config import ReproduceConfig
@@ -321,7 +321,7 @@ def write_summary(tables: list[Table], rc: ReproduceConfig, results_dir: str | p
         "Each configuration's runs pooled over a group's settings: one SR per (seed, setting). IQM: the "
         "interquartile mean of those SRs; P(bevnav > it): the chance that a bevnav run beats one of its runs in a "
         "setting (ties half), averaged over the settings. Intervals: 95% stratified bootstrap, each setting's "
-        f"runs redrawn with replacement ({REPS} times; `bevnav/reproduce/aggregate.py`), so they count how the "
+        f"runs redrawn with replacement ({REPS} times; `bevnav/analysis/aggregate.py`), so they count how the "
         "seeds differ, which the paired tests of the reports do not; with 1-3 seeds they are coarse. "
         "A value without an interval has one seed in some setting: nothing to redraw there. "
         "A configuration is listed once it has a run evaluated in every setting of its group: "
