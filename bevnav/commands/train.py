@@ -46,8 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "until its replay would drop a row, and no decline over 2 hours), frozen-memory (frozen with 3 "
                         "past clouds 0.3 s apart; the fastest to SR 0.8 here, docs/learning_speed.md), frozen (fast, "
                         "then the encoder frozen at step 20000 and actor and critic trained on stored latents), fast "
-                        "(tuned's reward and pooling, 8 envs, 0.25 updates per env step, 3-step returns), tuned (0.5, 10, flatten, 4 envs, "
-                        "0.5, 1: what the long runs and bevnav reproduce used) or paper (1, 1, max: eq. 1 and "
+                        "(tuned's reward and pooling, 8 envs, 0.25 updates per env step, 3-step returns), tuned "
+                        "(0.5, 10, flatten, 4 envs, 0.5, 1: what the long runs and bevnav reproduce used) or paper (1, 1, max: eq. 1 and "
                         "eq. 2 as printed); flags win")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
