@@ -65,6 +65,16 @@ RECIPES: dict[str, dict[str, dict]] = {
 #: longer drops the oldest rows; the same run as ``frozen-memory`` until then
 RECIPES["long"] = {"train": {**RECIPES["frozen-memory"]["train"], "frozen_buffer_size": 1_000_000},
                    "sac": RECIPES["frozen-memory"]["sac"]}
+#: each recipe in a phrase, for ``--help`` (the comments above say why each is what it is)
+RECIPE_SUMMARY = {
+    "long": "frozen-memory keeping 1M rows of latents once frozen: the same run until its replay would drop a "
+            "row, and no decline over 2 hours",
+    "frozen-memory": "frozen with 3 past clouds 0.3 s apart in every observation",
+    "frozen": "fast, then the encoder frozen at step 20000 and actor and critic trained on stored latents",
+    "fast": "tuned's reward and pooling, 8 envs, 0.25 updates per env step, 3-step returns",
+    "tuned": "the reward weights (0.5, 10) and flatten pooling that learn here; what bevnav reproduce uses",
+    "paper": "eq. 1's reward and eq. 2's max pool as printed",
+}
 
 
 def _flag(default, text: str, **more):

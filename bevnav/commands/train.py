@@ -15,18 +15,27 @@ from bevnav.errors import BevnavError
 HELP = "train a navigation policy (SAC + BEVNav or a baseline); --resume continues a run"
 
 
-#: what a recipe (:data:`bevnav.runs.RECIPES`) may set, as the help says it
-RECIPE_DEFAULTS = {"num_envs": "from --recipe: 8; tuned, paper 4",
-                   "updates_per_step": "from --recipe: 0.25; tuned, paper 0.5",
-                   "freeze_encoder_at": "from --recipe: 20000; fast, tuned, paper never",
-                   "frozen_batch_size": "from --recipe: 128; others 256",
-                   "velocity_weight": "from --recipe: 0.5; paper 1.0",
-                   "progress_weight": "from --recipe: 10; paper 1.0",
-                   "cloud_history": "from --recipe: 3; frozen, fast, tuned, paper 0",
-                   "history_stride": "from --recipe: 3; others 1",
-                   "history_points": "from --recipe: 256; others 0 (all)",
-                   "n_step": "from --recipe: 3; tuned, paper 1", "pool": "from --recipe: flatten; paper max",
-                   "out": "runs/METHOD-WORLD-sSEED"}
+def recipe_defaults() -> dict[str, str]:
+    """``--help``'s default for each field a recipe (:data:`bevnav.runs.RECIPES`) sets: the default
+    recipe's value, then the recipes whose value differs, e.g. ``from --recipe: 8; paper, tuned 4``
+    (0 is the fields' "off": never frozen, all points, the replay's own size)."""
+    from bevnav.runs import DEFAULT_RECIPE, RECIPES, recipe_config
+
+    configs = {name: recipe_config(recipe=name) for name in RECIPES}
+
+    def value(cfg, name):
+        return next(getattr(part, name) for part in (cfg, cfg.env, cfg.sac) if hasattr(part, name))
+
+    texts = {"out": "runs/METHOD-WORLD-sSEED"}
+    for name in sorted({k for recipe in RECIPES.values() for part in recipe.values() for k in part}):
+        default = value(configs[DEFAULT_RECIPE], name)
+        others: dict = {}
+        for recipe, cfg in configs.items():
+            if value(cfg, name) != default:
+                others.setdefault(value(cfg, name), []).append(recipe)
+        texts[name] = "; ".join([f"from --recipe: {default}"]
+                                + [f"{', '.join(sorted(recipes))} {v}" for v, recipes in others.items()])
+    return texts
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -35,20 +44,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     learner's (:class:`~bevnav.rl.sac.SACConfig`, those with a help text), then the recipe and
     the options of this invocation."""
     from bevnav.rl.sac import SACConfig
-    from bevnav.runs import DEFAULT_RECIPE, RECIPES, TrainConfig
+    from bevnav.runs import DEFAULT_RECIPE, RECIPE_SUMMARY, RECIPES, TrainConfig
 
-    add_dataclass_arguments(p, TrainConfig, defaults=RECIPE_DEFAULTS)
-    add_spec_arguments(p, aliases={"max_steps": ("--max-episode-steps",)}, defaults=RECIPE_DEFAULTS)
-    add_dataclass_arguments(p, SACConfig, defaults=RECIPE_DEFAULTS)
+    defaults = recipe_defaults()
+    add_dataclass_arguments(p, TrainConfig, defaults=defaults)
+    add_spec_arguments(p, aliases={"max_steps": ("--max-episode-steps",)}, defaults=defaults)
+    add_dataclass_arguments(p, SACConfig, defaults=defaults)
     p.add_argument("--recipe", default=DEFAULT_RECIPE, choices=sorted(RECIPES),
-                   help="defaults of the reward weights, pooling, envs, update ratio, n-step, freeze and past "
-                        "clouds: long (the default: frozen-memory keeping 1M rows of latents once frozen, the same run "
-                        "until its replay would drop a row, and no decline over 2 hours), frozen-memory (frozen with 3 "
-                        "past clouds 0.3 s apart; the fastest to SR 0.8 here, docs/learning_speed.md), frozen (fast, "
-                        "then the encoder frozen at step 20000 and actor and critic trained on stored latents), fast "
-                        "(tuned's reward and pooling, 8 envs, 0.25 updates per env step, 3-step returns), tuned "
-                        "(0.5, 10, flatten, 4 envs, 0.5, 1: what the long runs and bevnav reproduce used) or paper (1, 1, max: eq. 1 and "
-                        "eq. 2 as printed); flags win")
+                   help="defaults of the reward weights, pooling, envs, update ratio, n-step, freeze and past clouds "
+                        "(flags win): " + "; ".join(f"{name} ({text})" for name, text in RECIPE_SUMMARY.items())
+                        + f". Default: {DEFAULT_RECIPE}; docs/learning_speed.md")
     p.add_argument("--resume", metavar="RUN", default=None, help="continue the run in this directory")
     p.add_argument("--time-limit", type=float, default=None, metavar="HOURS",
                    help="stop as Ctrl-C would after this many hours (checkpoint written; exit code 124; "
