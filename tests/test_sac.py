@@ -477,7 +477,7 @@ def test_train_help_gives_each_recipe_the_value_it_sets():
             cfg = recipe_config(recipe=recipe)
             value = next(getattr(o, name) for o in (cfg, cfg.env, cfg.sac) if hasattr(o, name))
             assert said[recipe] == str(value), (name, recipe)
-        assert said[DEFAULT_RECIPE] == first.removeprefix("from --recipe: ")
+        assert said[DEFAULT_RECIPE] == first.removeprefix("from --recipe: ")  # never listed as differing
 
 
 def test_the_sensor_is_part_of_a_run_and_its_evaluations(tmp_path, open_world):
