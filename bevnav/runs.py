@@ -65,6 +65,16 @@ RECIPES: dict[str, dict[str, dict]] = {
 #: longer drops the oldest rows; the same run as ``frozen-memory`` until then
 RECIPES["long"] = {"train": {**RECIPES["frozen-memory"]["train"], "frozen_buffer_size": 1_000_000},
                    "sac": RECIPES["frozen-memory"]["sac"]}
+#: the fields some recipe sets (TrainConfig's, EnvSpec's or SACConfig's)
+RECIPE_FIELDS = sorted({name for recipe in RECIPES.values() for part in recipe.values() for name in part})
+
+
+def config_field(cfg: "TrainConfig", name: str):
+    """The value of field ``name`` of a run's config, wherever it lives: the run's own fields, its
+    task (``cfg.env``) or its learner (``cfg.sac``)."""
+    return next(getattr(part, name) for part in (cfg, cfg.env, cfg.sac) if hasattr(part, name))
+
+
 #: each recipe in a phrase, for ``--help`` (the comments above say why each is what it is)
 RECIPE_SUMMARY = {
     "long": "frozen-memory keeping 1M rows of latents once frozen: the same run until its replay would drop a "

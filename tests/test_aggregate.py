@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bevnav.analysis.aggregate import (aggregate, format_estimate, interval_estimate, iqm,
-                                        probability_of_improvement)
+                                       probability_of_improvement)
 
 
 def test_iqm_is_the_mean_of_the_middle_half():

@@ -463,20 +463,18 @@ def test_train_recipe_sets_envs_update_ratio_and_n_step_that_flags_do_not(argv, 
 
 def test_train_help_gives_each_recipe_the_value_it_sets():
     from bevnav.commands.train import recipe_defaults
-    from bevnav.runs import DEFAULT_RECIPE, RECIPE_SUMMARY, RECIPES, recipe_config
+    from bevnav.runs import DEFAULT_RECIPE, RECIPE_FIELDS, RECIPE_SUMMARY, RECIPES, config_field, recipe_config
 
     assert set(RECIPE_SUMMARY) == set(RECIPES)  # a recipe added without its phrase fails here
     texts = recipe_defaults()
-    for name in {k for r in RECIPES.values() for part in r.values() for k in part}:
+    for name in RECIPE_FIELDS:
         first, *rest = texts[name].split("; ")
         said = {r: first.removeprefix("from --recipe: ") for r in RECIPES}  # the default recipe's, unless named
         for part in rest:
             recipes, value = part.rsplit(" ", 1)
             said.update({r: value for r in recipes.split(", ")})
         for recipe in RECIPES:
-            cfg = recipe_config(recipe=recipe)
-            value = next(getattr(o, name) for o in (cfg, cfg.env, cfg.sac) if hasattr(o, name))
-            assert said[recipe] == str(value), (name, recipe)
+            assert said[recipe] == str(config_field(recipe_config(recipe=recipe), name)), (name, recipe)
         assert said[DEFAULT_RECIPE] == first.removeprefix("from --recipe: ")  # never listed as differing
 
 

@@ -19,20 +19,16 @@ def recipe_defaults() -> dict[str, str]:
     """``--help``'s default for each field a recipe (:data:`bevnav.runs.RECIPES`) sets: the default
     recipe's value, then the recipes whose value differs, e.g. ``from --recipe: 8; paper, tuned 4``
     (0 is the fields' "off": never frozen, all points, the replay's own size)."""
-    from bevnav.runs import DEFAULT_RECIPE, RECIPES, recipe_config
+    from bevnav.runs import DEFAULT_RECIPE, RECIPE_FIELDS, RECIPES, config_field, recipe_config
 
     configs = {name: recipe_config(recipe=name) for name in RECIPES}
-
-    def value(cfg, name):
-        return next(getattr(part, name) for part in (cfg, cfg.env, cfg.sac) if hasattr(part, name))
-
     texts = {"out": "runs/METHOD-WORLD-sSEED"}
-    for name in sorted({k for recipe in RECIPES.values() for part in recipe.values() for k in part}):
-        default = value(configs[DEFAULT_RECIPE], name)
+    for name in RECIPE_FIELDS:
+        default = config_field(configs[DEFAULT_RECIPE], name)
         others: dict = {}
         for recipe, cfg in configs.items():
-            if value(cfg, name) != default:
-                others.setdefault(value(cfg, name), []).append(recipe)
+            if (value := config_field(cfg, name)) != default:
+                others.setdefault(value, []).append(recipe)
         texts[name] = "; ".join([f"from --recipe: {default}"]
                                 + [f"{', '.join(sorted(recipes))} {v}" for v, recipes in others.items()])
     return texts

@@ -21,8 +21,8 @@ import json
 import pathlib
 import re
 
-from bevnav.report import plot_aggregates, plot_paired
 from bevnav.analysis.aggregate import REPS, MethodAggregate, aggregate, format_estimate
+from bevnav.report import plot_aggregates, plot_paired
 from bevnav.reproduce.cells import format_cell, paper_cell, row_results
 from bevnav.reproduce.report import COLLISION_TITLES, COLLISIONS, WORLD_TITLES, recipe_text, row_reports
 from bevnav.reproduce.config import ReproduceConfig
