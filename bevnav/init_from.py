@@ -13,7 +13,8 @@ from bevnav.rl.sac import SACAgent
 from bevnav.runs import CheckpointError, TrainConfig, load_checkpoint, policy_weights
 
 #: the settings that shape the encoder and the actor, named when a policy cannot start a run
-SHAPING = {"sac": ("encoder", "preset", "feature_dim", "hidden_dim", "pool", "frame_stack"), "env": ("cloud_history",)}
+SHAPING = {"sac": ("encoder", "preset", "feature_dim", "hidden_dim", "pool", "bev_blocks", "frame_stack"),
+           "env": ("cloud_history",)}
 
 
 def init_from_path(cfg: TrainConfig) -> pathlib.Path:

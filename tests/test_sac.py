@@ -530,3 +530,22 @@ def test_train_time_limit_checkpoints_exits_124_and_resumes(tmp_path, open_world
     assert json.loads((run / "done.json").read_text())["step"] >= step + 20
     assert main([*argv, "--time-limit", "-1"]) == 2
     assert "--time-limit: must be > 0 hours, got -1" in capsys.readouterr().err
+
+
+def test_bev_blocks_ends_the_encoder_on_finer_cells_and_the_policy_keeps_them(tmp_path):
+    from bevnav.runs import export_policy
+
+    cfg = make_config("sac-b", sac_overrides={"pool": "flatten", "bev_blocks": 3}, out=str(tmp_path / "run"))
+    agent = SACAgent(cfg.sac)
+    default = SACAgent(method_config("sac-b", pool="flatten"))
+    assert default.encoder.trunk.bev_shape == (8, 16)  # the cpu preset's four blocks: 1.2 m cells
+    assert agent.encoder.trunk.bev_shape == (16, 32)  # three: 0.6 m cells, four times the flattened latent
+    assert agent.encoder.trunk.out_dim == 4 * default.encoder.trunk.out_dim
+    export_policy(tmp_path / "policy.pt", agent, cfg, step=1)
+    loaded, loaded_cfg = load_policy(tmp_path / "policy.pt")
+    assert loaded_cfg.sac.bev_blocks == 3 and loaded.encoder.trunk.bev_shape == (16, 32)
+    clouds = torch.rand(2, 256, 3) * torch.tensor([9.0, 18.0, 1.5]) - torch.tensor([0.0, 9.0, 0.0])
+    with torch.no_grad():
+        assert torch.equal(loaded.encoder.trunk(clouds), agent.encoder.trunk(clouds))
+    with pytest.raises(ValueError, match="bev_blocks: the cpu preset has 1 to 4 sparse blocks, got 5"):
+        method_config("sac-b", bev_blocks=5)

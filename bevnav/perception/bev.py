@@ -58,6 +58,16 @@ PRESETS: dict[str, BEVConfig] = {
 }
 
 
+def bev_sparse_channels(preset: str, blocks: int) -> tuple[int, ...]:
+    """The first ``blocks`` sparse blocks of ``preset`` (:data:`PRESETS`): the encoder's last
+    stage then works on cells ``2 ** (blocks - 1)`` pillars wide (``BEVConfig.sparse_channels``;
+    ``SACConfig.bev_blocks``). A one-line ``ValueError`` outside 1 to the preset's count."""
+    channels = PRESETS[preset].sparse_channels
+    if not 1 <= blocks <= len(channels):
+        raise ValueError(f"bev_blocks: the {preset} preset has 1 to {len(channels)} sparse blocks, got {blocks}")
+    return tuple(channels[:blocks])
+
+
 class SparseDenseBEV(nn.Module):
     """Point cloud ``(B, N, 3)`` (or ``(N, 3)``) in base_link -> latent ``(B, out_dim)``.
 

@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from bevnav.perception.bev import bev_sparse_channels
 from bevnav.rl.aux_losses import AUX_LOSSES
 from bevnav.rl.networks import Actor, Critic, Encoder, state_vector
 
@@ -65,10 +66,18 @@ class SACConfig:
     pool: str = field(default="max", metadata={"help": "BEV latent pooling: max (the paper's eq. 2) or flatten (keeps "
                                                        "where obstacles are; BEVConfig.pool)",
                                                "choices": lambda: ["max", "flatten"]})
+    bev_blocks: int = field(default=0, metadata={"help": "sparse blocks of the BEV encoder, each after the first "
+                                                         "halving the grid: 4 (both presets) ends at 8 x 16 cells of "
+                                                         "1.2 m, 3 at 16 x 32 of 0.6 m, 2 at 32 x 64 of 0.3 m; 0: the "
+                                                         "preset's"})
 
     def __post_init__(self):
         if self.n_step < 1:
             raise ValueError(f"n_step: must be >= 1, got {self.n_step}")
+        if self.bev_blocks < 0:
+            raise ValueError(f"bev_blocks: must be >= 0 (0: the preset's), got {self.bev_blocks}")
+        if self.bev_blocks and self.encoder == "bev":
+            bev_sparse_channels(self.preset, self.bev_blocks)  # within the preset's blocks, or a one-line error
         unknown = [a for a in self.aux if a not in AUX_LOSSES]
         if unknown:
             raise ValueError(f"aux: unknown auxiliary loss {unknown[0]!r} (choose from {', '.join(AUX_LOSSES)})")
@@ -113,6 +122,8 @@ class SACAgent(nn.Module):
         super().__init__()
         self.cfg = cfg
         trunk_kw = {"backend": cfg.backend, "pool": cfg.pool} if cfg.encoder == "bev" else {}
+        if cfg.encoder == "bev" and cfg.bev_blocks:
+            trunk_kw["sparse_channels"] = bev_sparse_channels(cfg.preset, cfg.bev_blocks)
         if cfg.encoder == "depth":
             trunk_kw["frames"] = cfg.frame_stack
             trunk_kw["image_size"] = tuple(cfg.depth_crop)
