@@ -7,7 +7,11 @@ sparse block and a 32-channel dense conv on 4 x 8) made a sac-b update 1.21x fas
 bevnav update 1.25x: the update is bound by per-op overhead and memory-bound ops on skinny
 tensors (gathers, norms, the pillar net over 65k points), not by GEMM throughput.
 
-Run: ``NUMBA_NUM_THREADS=1 python experiments/bev_flops_vs_time.py [sac-b,bevnav]`` (~2.5 min, idle machine).
+``s3d64`` is ``bevnav train --bev-blocks 3`` (the last stage on 16 x 32 cells of 0.6 m; finer,
+not cheaper: docs/perception.md, "Finer last-stage cells").
+
+Run: ``NUMBA_NUM_THREADS=1 python experiments/bev_flops_vs_time.py [METHODS [VARIANTS]]``, e.g.
+``sac-b,bevnav`` (the default) and ``cpu,s3d64`` (default: all; ~2.5 min, idle machine).
 """
 
 import statistics
@@ -28,6 +32,7 @@ VARIANTS = {  # name -> BEV config (the cpu preset first); registered as presets
     "s5d64": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32, 32, 32), subm_per_block=0, dense_channels=(64,)),
     "s5d32": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32, 32, 32), subm_per_block=0, dense_channels=(32,)),
     "p8s16d32": BEVConfig(pfn_channels=8, sparse_channels=(8, 16, 16, 32), subm_per_block=0, dense_channels=(32,)),
+    "s3d64": BEVConfig(pfn_channels=16, sparse_channels=(8, 16, 32), subm_per_block=0, dense_channels=(64,)),
 }
 
 
@@ -38,8 +43,9 @@ def main() -> None:
         methods.SCALES[name] = {"preset": name, "hidden_dim": 256}
     buffers, _ = fill_buffers(300, 4, 0, False)
     wanted = sys.argv[1].split(",") if len(sys.argv) > 1 else ["sac-b", "bevnav"]
+    variants = sys.argv[2].split(",") if len(sys.argv) > 2 else list(VARIANTS)
     cases = []
-    for name in VARIANTS:
+    for name in variants:
         for method in wanted:
             for n in (1, 3) if method == "bevnav" else (1,):
                 case = _Case(method, name, buffers, 64, 0, "cpu", pool="flatten", n_step=n)
