@@ -11,6 +11,7 @@ Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pret
     bevnav eval POLICY --benchmark proc:clutter --worlds 0-99 --json NAME/proc-clutter.json
     bevnav eval POLICY --benchmark proc:field --worlds 0-99 --json NAME/proc-field.json
     bevnav eval POLICY --benchmark proc:field --worlds 0-99 --max-steps 1000 --json NAME/proc-field-1000.json
+    bevnav eval POLICY --benchmark proc:field --worlds 0-99 --subgoals 1.5 --json NAME/proc-field-sub15.json
     bevnav eval POLICY --benchmark proc:mix --worlds 0-99 --json NAME/proc-mix.json
     bevnav eval POLICY --benchmark proc:rooms --worlds 0-99 [--subgoals 3] --json NAME/proc-rooms[-subgoals].json
     bevnav eval POLICY --benchmark proc:rooms --worlds 0-99 --subgoals 1.5 --json NAME/proc-rooms-sub15.json
@@ -38,9 +39,9 @@ from bevnav.reproduce.paired import compare_reports
 from bevnav.sim.procedural import MIXES, mix_family
 
 ROOT = pathlib.Path("benchmarks/results/proc_worlds")
-SETS = ["barn", "barn-stochastic", "barn-sub15", "proc-clutter", "proc-field", "proc-field-1000", "proc-mix", "proc-rooms",
-        "proc-rooms-subgoals", "proc-rooms-sub15", "square-p0", "square-p0-sub15", "square-map", "lobby-p0", "lobby-p5",
-        "lobby-p10", "lobby-p15", "lobby-p20"]
+SETS = ["barn", "barn-stochastic", "barn-sub15", "proc-clutter", "proc-field", "proc-field-1000", "proc-field-sub15",
+        "proc-mix", "proc-rooms", "proc-rooms-subgoals", "proc-rooms-sub15", "square-p0", "square-p0-sub15",
+        "square-map", "lobby-p0", "lobby-p5", "lobby-p10", "lobby-p15", "lobby-p20"]
 
 
 def _cell(report: dict | None) -> str:
