@@ -1,8 +1,8 @@
 """Does a policy trained on procedural worlds drive through BARN's clutter? (issue #40, session 36)
 
-Reads the evaluations under ``benchmarks/results/proc_worlds/NAME/`` and prints one Markdown
-table (BARN worlds 0-199, 100 held-out procedural worlds of each set, Tables 1-2's settings)
-and the paired comparisons of every policy with the first on the same worlds and episodes.
+Reads the evaluations under ``benchmarks/results/proc_worlds/NAME/`` (or the folder NAME) and
+prints one Markdown table (BARN worlds 0-199, 100 held-out procedural worlds of each set, Tables
+1-2's settings) and the paired comparisons of every policy with the first on the same worlds and episodes.
 Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pretrained`` or
 ``--planner dwa``):
 
@@ -55,10 +55,17 @@ def _cell(report: dict | None) -> str:
     return text
 
 
+def folder(name: str) -> pathlib.Path:
+    """Where NAME's evaluations are: ``ROOT / NAME``, or NAME itself when it is a folder (e.g.
+    a reproduce run's ``artifacts/runs/reproduce/bevnav-s0/eval``, whose Table 1-2 reports use
+    the same episodes and file names)."""
+    return pathlib.Path(name) if pathlib.Path(name).is_dir() else ROOT / name
+
+
 def main(names: list[str]) -> None:
     names = names or sorted(p.name for p in ROOT.iterdir() if p.is_dir())
-    reports = {n: {s: json.loads((ROOT / n / f"{s}.json").read_text()) for s in SETS
-                   if (ROOT / n / f"{s}.json").is_file()} for n in names}
+    reports = {n: {s: json.loads((folder(n) / f"{s}.json").read_text()) for s in SETS
+                   if (folder(n) / f"{s}.json").is_file()} for n in names}
     print("| policy | " + " | ".join(SETS) + " |")
     print("| --- |" + " --- |" * len(SETS))
     for n in names:
@@ -76,7 +83,7 @@ def main(names: list[str]) -> None:
     for n in names[1:]:
         for s in SETS:
             if s in reports[base] and s in reports[n]:
-                (x,) = compare_reports([ROOT / base / f"{s}.json"], [ROOT / n / f"{s}.json"])
+                (x,) = compare_reports([folder(base) / f"{s}.json"], [folder(n) / f"{s}.json"])
                 lo, hi = x["diff_ci"]
                 score = _score_difference(reports[base][s], reports[n][s])
                 print(f"- {n}, {s}: {x['sr_a'] - x['sr_b']:+.2f} [{lo:+.2f}, {hi:+.2f}], "
