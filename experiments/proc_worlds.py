@@ -1,8 +1,9 @@
 """Does a policy trained on procedural worlds drive through BARN's clutter? (issue #40, session 36)
 
 Reads the evaluations under ``benchmarks/results/proc_worlds/NAME/`` (or the folder NAME) and
-prints one Markdown table (BARN worlds 0-199, 100 held-out procedural worlds of each set, Tables
-1-2's settings) and the paired comparisons of every policy with the first on the same worlds and episodes.
+prints one Markdown table (BARN worlds 0-199, 100 held-out procedural worlds of each set,
+Tables 1-2's settings) and the paired comparisons of every policy with the first on the same
+worlds and episodes.
 Each NAME folder was written by these commands (POLICY a ``policy.pt``, ``--pretrained`` or
 ``--planner dwa``):
 
