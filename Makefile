@@ -41,7 +41,7 @@ results: $(STAMP)
 	$(BIN)/bevnav reproduce all --seeds 3 --collision footprint --report-only --out $(RUNS)
 	$(BIN)/python tools/readme_results.py
 
-# the archived final policies (the 27 reproduce runs and more, 63 MiB) from the `policies` branch
+# the archived final policies (the 27 reproduce runs and more, 70 MiB) from the `policies` branch
 # (or main's history) into artifacts/runs/, ignored there: tools/policies.sh
 POLICIES_DEST ?= .
 policies:

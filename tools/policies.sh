@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # `make policies`: the archived final policies (the 27 reproduce runs' and the procedural runs'
-# the lab notebook cites, 63 MiB) into DEST/artifacts/runs/ (ignored by git there).
+# the lab notebook cites, 70 MiB) into DEST/artifacts/runs/ (ignored by git there).
 #
 # They live on the `policies` branch; the same files are in main's history up to LAST_TRACKED,
 # the last commit of main that tracked them. Tried in order: the local branch, origin's, that
