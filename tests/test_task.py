@@ -123,7 +123,8 @@ TRAIN_CHANGED = {"method": "sac-b", "steps": 1234, "seed": 7, "out": "runs/x", "
                  "eval_episodes": 3, "checkpoint_every": 777, "save_buffer": False, "keep_policies": False,
                  "log_every": 55, "threads": 1, "freeze_encoder_at": 2000, "frozen_updates_per_step": 2.0,
                  "frozen_batch_size": 64, "frozen_buffer_size": 50000, "init_from": "pretrained", "init_hold": 100}
-SAC_CHANGED = {"k": 2, "aux_rows": 16, "n_step": 2, "pool": "max", "shift": 0.05, "lr_decay_every": 100}
+SAC_CHANGED = {"k": 2, "aux_rows": 16, "n_step": 2, "pool": "max", "shift": 0.05, "lr_decay_every": 100,
+               "bev_blocks": 3}
 
 
 def test_the_run_and_learner_flags_are_generated_from_their_dataclasses_too():
