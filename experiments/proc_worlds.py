@@ -65,8 +65,8 @@ def folder(name: str) -> pathlib.Path:
 
 def main(names: list[str]) -> None:
     names = names or sorted(p.name for p in ROOT.iterdir() if p.is_dir())
-    reports = {n: {s: json.loads((folder(n) / f"{s}.json").read_text()) for s in SETS
-                   if (folder(n) / f"{s}.json").is_file()} for n in names}
+    files = {n: {s: folder(n) / f"{s}.json" for s in SETS} for n in names}
+    reports = {n: {s: json.loads(f.read_text()) for s, f in files[n].items() if f.is_file()} for n in names}
     print("| policy | " + " | ".join(SETS) + " |")
     print("| --- |" + " --- |" * len(SETS))
     for n in names:
@@ -84,7 +84,7 @@ def main(names: list[str]) -> None:
     for n in names[1:]:
         for s in SETS:
             if s in reports[base] and s in reports[n]:
-                (x,) = compare_reports([folder(base) / f"{s}.json"], [folder(n) / f"{s}.json"])
+                (x,) = compare_reports([files[base][s]], [files[n][s]])
                 lo, hi = x["diff_ci"]
                 score = _score_difference(reports[base][s], reports[n][s])
                 print(f"- {n}, {s}: {x['sr_a'] - x['sr_b']:+.2f} [{lo:+.2f}, {hi:+.2f}], "
